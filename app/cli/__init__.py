@@ -1,0 +1,55 @@
+"""``glassrecon`` command line: one subcommand module per concern.
+
+Each module in ``_COMMAND_MODULES`` defines ``register(subparsers)`` which adds its
+subcommands and sets ``func(args) -> int`` on them. Errors of the GlassRecon family and
+:class:`~app.cli.common.CliError` become a one-line message on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from glassrecon_core.errors import GlassReconError
+
+from .common import CliError
+
+__all__ = ["build_parser", "main"]
+
+_COMMAND_MODULES = (
+    "app.cli.data",
+    "app.cli.synth",
+    "app.cli.alignment",
+    "app.cli.prior",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="glassrecon",
+        description="GlassRecon: glass-aware depth from RGB-D sensors and monocular depth priors.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in _COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (GlassReconError, CliError) as exc:
+        print(f"glassrecon {args.command}: error: {exc}", file=sys.stderr)  # noqa: T201
+        return 2
+    except KeyboardInterrupt:
+        print(f"glassrecon {args.command}: interrupted", file=sys.stderr)  # noqa: T201
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""Shared pieces of the command-line interface: errors, progress bars, path checks."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import TypeVar
+
+from tqdm import tqdm
+
+__all__ = ["CliError", "existing_dir", "progress"]
+
+T = TypeVar("T")
+
+
+class CliError(Exception):
+    """A user error the CLI reports as one line on stderr, exit code 2."""
+
+
+def progress(items: Iterable[T], *, desc: str, total: int | None = None) -> Iterator[T]:
+    """Wrap ``items`` in a progress bar on stderr (hidden when stderr is not a terminal
+    and GLASSRECON_NO_PROGRESS is set; tqdm itself handles non-tty output)."""
+    yield from tqdm(items, desc=desc, total=total, unit="sample", file=sys.stderr, leave=False,
+                    dynamic_ncols=True, mininterval=0.5)
+
+
+def existing_dir(path: str | Path, what: str = "dataset") -> Path:
+    """Return ``path`` as a Path, or raise CliError when it is not an existing folder."""
+    p = Path(path)
+    if not p.exists():
+        raise CliError(f"{what} folder not found: {p}")
+    if not p.is_dir():
+        raise CliError(f"{what} is not a folder: {p}")
+    return p

@@ -1,0 +1,311 @@
+"""Pinhole camera: intrinsics, their file formats, pixel rays and back-projection.
+
+Conventions (design): pixel (u, v) is (column, row) with pixel centres at integers;
+its ray is ``K^-1 [u, v, 1]^T`` (so z = 1); depth is z-depth along the optical axis,
+in meters. Camera frame: x right, y down, z forward (OpenCV).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .errors import IntrinsicsError
+
+__all__ = [
+    "Intrinsics",
+    "backproject",
+    "backproject_pixels",
+    "load_intrinsics",
+    "parse_intrinsics",
+    "parse_matterport_conf",
+    "pixel_rays",
+]
+
+_MATRIX_KEYS = ("K", "intrinsic_matrix", "camera_matrix", "intrinsics_matrix")
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels.
+
+    fx, fy: focal lengths, pixels; cx, cy: principal point, pixels (u = column, v = row);
+    width, height: image size, pixels. ``depth_scale`` (sensor units per meter) is kept
+    when a file states it, else ``None`` (the dataset default applies).
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    depth_scale: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("fx", "fy", "cx", "cy"):
+            value = getattr(self, name)
+            if not isinstance(value, int | float) or not math.isfinite(value):
+                raise IntrinsicsError(f"intrinsics: {name} must be a finite number, got {value!r}")
+        if self.fx <= 0 or self.fy <= 0:
+            raise IntrinsicsError(
+                f"intrinsics: focal lengths must be positive, got fx={self.fx}, fy={self.fy}"
+            )
+        if int(self.width) != self.width or int(self.height) != self.height:
+            raise IntrinsicsError(
+                f"intrinsics: width and height must be integers, got {self.width}x{self.height}"
+            )
+        if self.width <= 0 or self.height <= 0:
+            raise IntrinsicsError(
+                f"intrinsics: width and height must be positive, got {self.width}x{self.height}"
+            )
+        if self.depth_scale is not None and not (
+            math.isfinite(self.depth_scale) and self.depth_scale > 0
+        ):
+            raise IntrinsicsError(
+                f"intrinsics: depth_scale must be a positive number, got {self.depth_scale!r}"
+            )
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
+
+    @property
+    def K(self) -> npt.NDArray[np.float64]:  # noqa: N802 - the standard name
+        """(3, 3) float64 camera matrix."""
+        return np.array(
+            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]], dtype=np.float64
+        )
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(height, width) of the image, pixels."""
+        return (self.height, self.width)
+
+    @classmethod
+    def from_matrix(
+        cls, K: Any, width: int, height: int, *, depth_scale: float | None = None
+    ) -> Intrinsics:
+        """Build from a 3x3 matrix (nested or flat row-major list of 9 numbers)."""
+        try:
+            mat = np.asarray(K, dtype=np.float64).reshape(3, 3)
+        except (TypeError, ValueError) as exc:
+            raise IntrinsicsError(f"intrinsics: camera matrix must be 3x3 numbers ({exc})") from exc
+        if not np.all(np.isfinite(mat)):
+            raise IntrinsicsError("intrinsics: camera matrix contains NaN or inf")
+        if abs(mat[0, 1]) > 1e-9 * max(1.0, abs(mat[0, 0])):
+            raise IntrinsicsError(
+                f"intrinsics: skewed camera matrices are not supported (K[0][1]={mat[0, 1]})"
+            )
+        if not np.allclose(mat[2], [0.0, 0.0, 1.0]) or abs(mat[1, 0]) > 1e-9:
+            raise IntrinsicsError(f"intrinsics: not a pinhole camera matrix: {mat.tolist()}")
+        return cls(
+            fx=float(mat[0, 0]),
+            fy=float(mat[1, 1]),
+            cx=float(mat[0, 2]),
+            cy=float(mat[1, 2]),
+            width=width,
+            height=height,
+            depth_scale=depth_scale,
+        )
+
+    def to_json(self) -> dict[str, float | int]:
+        """The flat JSON form of the design's data layout."""
+        out: dict[str, float | int] = {
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
+            "width": self.width,
+            "height": self.height,
+        }
+        if self.depth_scale is not None:
+            out["depth_scale"] = self.depth_scale
+        return out
+
+    def scaled(self, width: int, height: int) -> Intrinsics:
+        """Intrinsics of the same camera with the image resized to width x height."""
+        sx, sy = width / self.width, height / self.height
+        return Intrinsics(
+            fx=self.fx * sx,
+            fy=self.fy * sy,
+            cx=(self.cx + 0.5) * sx - 0.5,
+            cy=(self.cy + 0.5) * sy - 0.5,
+            width=width,
+            height=height,
+            depth_scale=self.depth_scale,
+        )
+
+
+def _number(data: Mapping[str, Any], key: str, where: str) -> float:
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise IntrinsicsError(f"{where}: '{key}' must be a number, got {value!r}")
+    return float(value)
+
+
+def parse_intrinsics(
+    data: Mapping[str, Any],
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    where: str = "intrinsics",
+) -> Intrinsics:
+    """Parse an intrinsics JSON object in any form of the design's data layout.
+
+    Accepted: flat keys ``fx, fy, cx, cy`` (+ optional ``width, height, depth_scale``), or a
+    3x3 matrix, nested or as 9 numbers, under ``K``, ``intrinsic_matrix``, ``camera_matrix``
+    or ``intrinsics_matrix``. ``width``/``height`` fill in a size the file does not state
+    (normally the RGB image's). ``where`` names the source in error messages.
+    """
+    if not isinstance(data, Mapping):
+        raise IntrinsicsError(f"{where}: expected a JSON object, got {type(data).__name__}")
+    w = data.get("width", width)
+    h = data.get("height", height)
+    if w is None or h is None:
+        raise IntrinsicsError(f"{where}: image width/height unknown (not in the file or given)")
+    if isinstance(w, bool) or isinstance(h, bool) or not isinstance(w, int | float):
+        raise IntrinsicsError(f"{where}: width/height must be integers, got {w!r}x{h!r}")
+    scale_raw = data.get("depth_scale")
+    depth_scale = None
+    if scale_raw is not None:
+        if isinstance(scale_raw, bool) or not isinstance(scale_raw, int | float):
+            raise IntrinsicsError(f"{where}: 'depth_scale' must be a number, got {scale_raw!r}")
+        depth_scale = float(scale_raw)
+    try:
+        if all(k in data for k in ("fx", "fy", "cx", "cy")):
+            return Intrinsics(
+                fx=_number(data, "fx", where),
+                fy=_number(data, "fy", where),
+                cx=_number(data, "cx", where),
+                cy=_number(data, "cy", where),
+                width=int(w),
+                height=int(h),
+                depth_scale=depth_scale,
+            )
+        for key in _MATRIX_KEYS:
+            if key in data:
+                return Intrinsics.from_matrix(data[key], int(w), int(h), depth_scale=depth_scale)
+    except IntrinsicsError as exc:
+        msg = str(exc)
+        raise IntrinsicsError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+    raise IntrinsicsError(
+        f"{where}: no intrinsics found: expected fx, fy, cx, cy or a 3x3 matrix under one of "
+        + ", ".join(_MATRIX_KEYS)
+    )
+
+
+def load_intrinsics(
+    path: str | Path, *, width: int | None = None, height: int | None = None
+) -> Intrinsics:
+    """Read intrinsics from a JSON file (any design form) or a Matterport3D ``.conf`` file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise IntrinsicsError(f"{p}: cannot read intrinsics ({exc.strerror})") from exc
+    if p.suffix == ".conf":
+        return parse_matterport_conf(text, width=width, height=height, where=str(p))
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise IntrinsicsError(f"{p}: invalid JSON at line {exc.lineno}: {exc.msg}") from exc
+    return parse_intrinsics(data, width=width, height=height, where=str(p))
+
+
+def parse_matterport_conf(
+    text: str,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    index: int = 0,
+    where: str = "conf",
+) -> Intrinsics:
+    """Parse the ``index``-th ``intrinsics_matrix fx 0 cx 0 fy cy 0 0 1`` line of a Matterport3D
+    ``.conf`` file. Size comes from ``width``/``height`` or a ``dimensions W H`` line, else
+    Matterport3D's 1280x1024."""
+    mats = re.findall(r"^\s*intrinsics_matrix\s+(.+)$", text, flags=re.MULTILINE)
+    if not mats:
+        raise IntrinsicsError(f"{where}: no 'intrinsics_matrix' line found")
+    if index >= len(mats):
+        raise IntrinsicsError(f"{where}: has {len(mats)} intrinsics_matrix lines, asked for {index}")
+    try:
+        values = [float(x) for x in mats[index].split()]
+    except ValueError as exc:
+        raise IntrinsicsError(f"{where}: intrinsics_matrix line is not numbers ({exc})") from exc
+    if len(values) != 9:
+        raise IntrinsicsError(
+            f"{where}: intrinsics_matrix needs 9 numbers, got {len(values)}"
+        )
+    if width is None or height is None:
+        dims = re.search(r"^\s*dimensions\s+(\d+)\s+(\d+)", text, flags=re.MULTILINE)
+        width, height = (int(dims.group(1)), int(dims.group(2))) if dims else (1280, 1024)
+    try:
+        return Intrinsics.from_matrix(values, width, height)
+    except IntrinsicsError as exc:
+        raise IntrinsicsError(f"{where}: {exc}") from None
+
+
+def pixel_rays(
+    intrinsics: Intrinsics,
+    u: npt.ArrayLike | None = None,
+    v: npt.ArrayLike | None = None,
+) -> npt.NDArray[np.float64]:
+    """Rays ``K^-1 [u, v, 1]^T`` (z = 1) for pixels.
+
+    u, v: (N,) columns and rows (float or int, pixel centres at integers). With both None,
+    rays for the whole image are returned as (H, W, 3); else (N, 3). float64, unitless.
+    """
+    if u is None and v is None:
+        vv, uu = np.mgrid[0 : intrinsics.height, 0 : intrinsics.width].astype(np.float64)
+        return np.stack(
+            [(uu - intrinsics.cx) / intrinsics.fx, (vv - intrinsics.cy) / intrinsics.fy, np.ones_like(uu)],
+            axis=-1,
+        )
+    if u is None or v is None:
+        raise ValueError("pixel_rays: give both u and v, or neither")
+    uu = np.asarray(u, dtype=np.float64).reshape(-1)
+    vv = np.asarray(v, dtype=np.float64).reshape(-1)
+    if uu.shape != vv.shape:
+        raise ValueError(f"pixel_rays: u and v differ in length ({uu.size} vs {vv.size})")
+    return np.stack(
+        [(uu - intrinsics.cx) / intrinsics.fx, (vv - intrinsics.cy) / intrinsics.fy, np.ones_like(uu)],
+        axis=-1,
+    )
+
+
+def backproject_pixels(
+    intrinsics: Intrinsics, u: npt.ArrayLike, v: npt.ArrayLike, depth_m: npt.ArrayLike
+) -> npt.NDArray[np.float64]:
+    """Camera-frame points (N, 3) float64 meters of pixels (u, v) at z-depths ``depth_m`` (N,)."""
+    rays = pixel_rays(intrinsics, u, v)
+    z = np.asarray(depth_m, dtype=np.float64).reshape(-1)
+    if z.shape[0] != rays.shape[0]:
+        raise ValueError(f"backproject_pixels: {rays.shape[0]} pixels but {z.shape[0]} depths")
+    return rays * z[:, None]
+
+
+def backproject(
+    depth_m: npt.NDArray[np.floating[Any]], intrinsics: Intrinsics
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
+    """Back-project a depth map to camera-frame points.
+
+    depth_m: (H, W) float, meters; values <= 0 or non-finite are invalid.
+    Returns ``points`` (H, W, 3) float32 meters (0 where invalid) and ``valid`` (H, W) bool.
+    """
+    depth = np.asarray(depth_m)
+    if depth.shape != intrinsics.shape:
+        raise ValueError(
+            f"backproject: depth is {depth.shape[1] if depth.ndim == 2 else '?'}x"
+            f"{depth.shape[0]} but intrinsics are {intrinsics.width}x{intrinsics.height}"
+        )
+    valid = np.isfinite(depth) & (depth > 0)
+    z = np.where(valid, depth, 0.0).astype(np.float64)
+    points = pixel_rays(intrinsics) * z[..., None]
+    return points.astype(np.float32), valid

@@ -1,0 +1,383 @@
+"""Read and write datasets in the GlassRecon layout (see ``docs/design.md``).
+
+```
+<dataset>/images/<stem>.png|.jpg            RGB
+<dataset>/sensor_depths/<stem>.png          uint16; meters = value / depth_scale; 0 = no reading
+<dataset>/masks/<stem>.png                  uint8; 0 = not glass; binary (255) or ids 1..K
+<dataset>/intrinsics/<stem>.json            fx, fy, cx, cy (+ width, height, depth_scale) or K
+<dataset>/annotations/<stem>.json           {"instances": [{"mask_id", "points"}]}
+<dataset>/evaluation_depths/depths_npy/<stem>.npy   float32 GT meters; 0 = excluded
+<dataset>/completed_depths/<stem>.npy       float32 meters
+```
+
+Every error is a :class:`~glassrecon_core.errors.DatasetError` that names the file.
+Writes are atomic (temporary file in the same folder, then rename), so a crash never
+leaves a half-written file under its final name.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from .annotation import Annotation, annotation_to_json, load_annotation
+from .camera import Intrinsics, load_intrinsics
+from .errors import DatasetError, IntrinsicsError
+from .matching import instance_ids
+
+__all__ = [
+    "DEFAULT_DEPTH_SCALE",
+    "Sample",
+    "SamplePaths",
+    "atomic_write",
+    "list_stems",
+    "load_sample",
+    "read_depth_png",
+    "read_gt",
+    "read_mask",
+    "read_rgb",
+    "sample_paths",
+    "validate_stem",
+    "write_annotation",
+    "write_depth_png",
+    "write_npy",
+    "write_sample",
+]
+
+#: Sensor units per meter when neither the sample nor the caller says (Matterport3D: 0.25 mm).
+DEFAULT_DEPTH_SCALE = 4000.0
+_IMAGE_EXTS = (".png", ".jpg", ".jpeg")
+_STEM_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,199}$")
+
+IMAGES = "images"
+SENSOR_DEPTHS = "sensor_depths"
+MASKS = "masks"
+INTRINSICS = "intrinsics"
+ANNOTATIONS = "annotations"
+GT_DIR = "evaluation_depths/depths_npy"
+COMPLETED_DIR = "completed_depths"
+
+
+def validate_stem(stem: str) -> str:
+    """Return ``stem`` if it is a safe file stem (letters, digits, ``._-``; no ``..``,
+    slashes or absolute paths), else raise DatasetError."""
+    if not isinstance(stem, str) or not _STEM_RE.match(stem) or ".." in stem:
+        raise DatasetError(f"invalid sample name {stem!r}: use letters, digits, '.', '_', '-'")
+    return stem
+
+
+@dataclass(frozen=True)
+class SamplePaths:
+    """Where each part of sample ``stem`` lives (files may not exist)."""
+
+    root: Path
+    stem: str
+    rgb: Path
+    sensor_depth: Path
+    mask: Path
+    intrinsics: Path
+    annotation: Path
+    gt: Path
+    completed: Path
+
+
+def sample_paths(root: str | Path, stem: str) -> SamplePaths:
+    """Paths of sample ``stem`` in dataset ``root``; the RGB may be .png, .jpg or .jpeg."""
+    r = Path(root)
+    validate_stem(stem)
+    rgb = r / IMAGES / f"{stem}.png"
+    for ext in _IMAGE_EXTS:
+        cand = r / IMAGES / f"{stem}{ext}"
+        if cand.exists():
+            rgb = cand
+            break
+    intr = r / INTRINSICS / f"{stem}.json"
+    if not intr.exists() and (r / INTRINSICS / f"{stem}.conf").exists():
+        intr = r / INTRINSICS / f"{stem}.conf"
+    return SamplePaths(
+        root=r,
+        stem=stem,
+        rgb=rgb,
+        sensor_depth=r / SENSOR_DEPTHS / f"{stem}.png",
+        mask=r / MASKS / f"{stem}.png",
+        intrinsics=intr,
+        annotation=r / ANNOTATIONS / f"{stem}.json",
+        gt=r / GT_DIR / f"{stem}.npy",
+        completed=r / COMPLETED_DIR / f"{stem}.npy",
+    )
+
+
+def list_stems(root: str | Path) -> list[str]:
+    """Sorted stems of every RGB image in ``root/images``. Raises if the folder is missing."""
+    img_dir = Path(root) / IMAGES
+    if not img_dir.is_dir():
+        raise DatasetError(f"{img_dir}: not found (a dataset needs an images/ folder)")
+    stems = {
+        p.stem
+        for p in img_dir.iterdir()
+        if p.suffix.lower() in _IMAGE_EXTS and p.is_file() and _STEM_RE.match(p.stem)
+    }
+    return sorted(stems)
+
+
+def _imread(path: Path, flags: int, what: str) -> npt.NDArray[Any]:
+    if not path.exists():
+        raise DatasetError(f"{path}: {what} not found")
+    data = np.fromfile(str(path), dtype=np.uint8)
+    img = cv2.imdecode(data, flags) if data.size else None
+    if img is None:
+        raise DatasetError(f"{path}: unreadable {what} (not a valid image file)")
+    return img
+
+
+def read_rgb(path: str | Path) -> npt.NDArray[np.uint8]:
+    """RGB image (H, W, 3) uint8, RGB order. Grey images are expanded to 3 channels;
+    16-bit images are scaled to 8 bits; alpha is dropped."""
+    p = Path(path)
+    img = _imread(p, cv2.IMREAD_UNCHANGED, "RGB image")
+    if img.dtype == np.uint16:
+        img = (img / 257.0).round().astype(np.uint8)
+    if img.dtype != np.uint8:
+        raise DatasetError(f"{p}: RGB image must be 8 or 16 bit, got {img.dtype}")
+    if img.ndim == 2:
+        img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    elif img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
+    else:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    return np.ascontiguousarray(img)
+
+
+def read_depth_png(path: str | Path, depth_scale: float) -> npt.NDArray[np.float32]:
+    """Sensor depth (H, W) float32 meters from a uint16 PNG (value / depth_scale); 0 = none."""
+    p = Path(path)
+    if not depth_scale > 0:
+        raise DatasetError(f"{p}: depth_scale must be positive, got {depth_scale}")
+    img = _imread(p, cv2.IMREAD_UNCHANGED, "sensor depth")
+    if img.ndim != 2:
+        raise DatasetError(f"{p}: sensor depth must be single-channel, got {img.shape[2]} channels")
+    if img.dtype not in (np.uint16, np.uint8):
+        raise DatasetError(f"{p}: sensor depth must be uint16, got {img.dtype}")
+    return (img.astype(np.float32) / np.float32(depth_scale)).astype(np.float32)
+
+
+def write_depth_png(
+    path: str | Path, depth_m: npt.NDArray[np.floating[Any]], depth_scale: float
+) -> None:
+    """Write depth (H, W) meters as uint16 PNG (round(m * depth_scale)); invalid -> 0.
+
+    Values beyond the uint16 range are written as 0 (no reading) rather than clipped."""
+    d = np.asarray(depth_m, dtype=np.float64)
+    units = np.where(np.isfinite(d) & (d > 0), np.round(d * depth_scale), 0.0)
+    units = np.where(units > 65535, 0.0, units)
+    ok, buf = cv2.imencode(".png", units.astype(np.uint16))
+    if not ok:  # pragma: no cover - cv2 failure
+        raise DatasetError(f"{path}: could not encode depth PNG")
+    with atomic_write(path) as f:
+        f.write(buf.tobytes())
+
+
+def read_mask(path: str | Path) -> npt.NDArray[np.int32]:
+    """Instance mask (H, W) int32: 0 = not glass, 1..K instances (binary masks split by
+    8-connected components, ids in raster order of first pixel)."""
+    p = Path(path)
+    img = _imread(p, cv2.IMREAD_UNCHANGED, "glass mask")
+    if img.ndim == 3:
+        if not (np.all(img[..., 0] == img[..., 1]) and np.all(img[..., 1] == img[..., 2])):
+            raise DatasetError(f"{p}: glass mask must be single-channel (got a colour image)")
+        img = img[..., 0]
+    return instance_ids(img)
+
+
+def read_gt(path: str | Path) -> npt.NDArray[np.float32]:
+    """Ground-truth depth (H, W) float32 meters from .npy; 0 = excluded. NaN is an error."""
+    p = Path(path)
+    if not p.exists():
+        raise DatasetError(f"{p}: ground-truth depth not found")
+    try:
+        arr = np.load(p, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise DatasetError(f"{p}: unreadable .npy ({exc})") from exc
+    if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.floating):
+        raise DatasetError(f"{p}: depth must be a 2-D float array, got {arr.dtype} {arr.shape}")
+    if np.isnan(arr).any():
+        raise DatasetError(f"{p}: contains NaN ({int(np.isnan(arr).sum())} pixels); use 0 to exclude")
+    return arr.astype(np.float32)
+
+
+@contextmanager
+def atomic_write(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path``; on success rename it onto ``path``
+    (fsynced), on error delete it. The final name never holds a partial file."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, mode) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def write_npy(path: str | Path, array: npt.NDArray[Any]) -> None:
+    """Atomically write ``array`` as .npy."""
+    with atomic_write(path) as f:
+        np.save(f, np.asarray(array), allow_pickle=False)
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    """Atomically write ``data`` as indented JSON."""
+    with atomic_write(path, "w") as f:
+        json.dump(data, f, indent=2)
+        f.write("\n")
+
+
+def write_annotation(path: str | Path, annotation: Annotation) -> None:
+    """Atomically write ``annotations/<stem>.json``."""
+    write_json(path, annotation_to_json(annotation))
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One RGB-D sample with glass.
+
+    rgb: (H, W, 3) uint8 RGB. depth_m: (H, W) float32 sensor depth, meters, 0 = no reading.
+    mask: (H, W) int32 instance ids, 0 = not glass. gt_depth_m: (H, W) float32 meters,
+    0 = excluded, or None. depth_scale: sensor units per meter of the depth PNG.
+    """
+
+    stem: str
+    rgb: npt.NDArray[np.uint8]
+    depth_m: npt.NDArray[np.float32]
+    mask: npt.NDArray[np.int32]
+    intrinsics: Intrinsics
+    depth_scale: float = DEFAULT_DEPTH_SCALE
+    annotation: Annotation | None = None
+    gt_depth_m: npt.NDArray[np.float32] | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W)."""
+        return (int(self.depth_m.shape[0]), int(self.depth_m.shape[1]))
+
+    @property
+    def instance_ids(self) -> list[int]:
+        """Sorted instance ids present in the mask (1..K)."""
+        return [int(i) for i in np.unique(self.mask) if i != 0]
+
+
+def _check_shape(path: Path, what: str, shape: tuple[int, ...], want: tuple[int, int]) -> None:
+    if tuple(shape[:2]) != want:
+        raise DatasetError(
+            f"{path}: {what} is {shape[1]}x{shape[0]} but the RGB image is {want[1]}x{want[0]}"
+        )
+
+
+def load_sample(
+    root: str | Path,
+    stem: str,
+    *,
+    depth_scale: float | None = None,
+    default_depth_scale: float = DEFAULT_DEPTH_SCALE,
+    require_mask: bool = True,
+) -> Sample:
+    """Load sample ``stem``. Required: RGB, sensor depth, intrinsics and (unless
+    ``require_mask`` is False, then an empty mask) the glass mask. Optional: annotation, GT.
+
+    depth_scale: overrides everything (CLI flag); else the intrinsics JSON's
+    ``depth_scale``; else ``default_depth_scale``.
+    """
+    paths = sample_paths(root, stem)
+    rgb = read_rgb(paths.rgb)
+    shape = (int(rgb.shape[0]), int(rgb.shape[1]))
+    try:
+        intr = load_intrinsics(paths.intrinsics, width=shape[1], height=shape[0])
+    except IntrinsicsError as exc:
+        if not paths.intrinsics.exists():
+            raise DatasetError(f"{paths.intrinsics}: intrinsics not found") from None
+        raise DatasetError(str(exc)) from None
+    if intr.shape != shape:
+        raise DatasetError(
+            f"{paths.intrinsics}: intrinsics are for {intr.width}x{intr.height} but the RGB "
+            f"image is {shape[1]}x{shape[0]}"
+        )
+    scale = depth_scale or intr.depth_scale or default_depth_scale
+    depth = read_depth_png(paths.sensor_depth, scale)
+    _check_shape(paths.sensor_depth, "sensor depth", depth.shape, shape)
+    if paths.mask.exists() or require_mask:
+        mask = read_mask(paths.mask)
+        _check_shape(paths.mask, "glass mask", mask.shape, shape)
+    else:
+        mask = np.zeros(shape, dtype=np.int32)
+    annotation = load_annotation(paths.annotation) if paths.annotation.exists() else None
+    gt = None
+    if paths.gt.exists():
+        gt = read_gt(paths.gt)
+        _check_shape(paths.gt, "ground truth", gt.shape, shape)
+    return Sample(
+        stem=stem,
+        rgb=rgb,
+        depth_m=depth,
+        mask=mask,
+        intrinsics=intr,
+        depth_scale=float(scale),
+        annotation=annotation,
+        gt_depth_m=gt,
+    )
+
+
+def write_sample(
+    root: str | Path,
+    sample: Sample,
+    *,
+    rgb_ext: str = ".png",
+    extra: Callable[[SamplePaths], None] | None = None,
+) -> SamplePaths:
+    """Write every part of ``sample`` that it has into dataset ``root`` (atomic per file).
+
+    The mask is written as uint8 instance ids (K <= 255); intrinsics as flat JSON with
+    width, height and the sample's depth_scale. Returns the paths written.
+    """
+    validate_stem(sample.stem)
+    r = Path(root)
+    paths = SamplePaths(**{**sample_paths(r, sample.stem).__dict__,
+                           "rgb": r / IMAGES / f"{sample.stem}{rgb_ext}"})
+    ok, buf = cv2.imencode(rgb_ext, cv2.cvtColor(sample.rgb, cv2.COLOR_RGB2BGR))
+    if not ok:  # pragma: no cover
+        raise DatasetError(f"{paths.rgb}: could not encode image")
+    with atomic_write(paths.rgb) as f:
+        f.write(buf.tobytes())
+    write_depth_png(paths.sensor_depth, sample.depth_m, sample.depth_scale)
+    if int(sample.mask.max(initial=0)) > 255:
+        raise DatasetError(f"{paths.mask}: more than 255 glass instances cannot be stored as uint8")
+    ok, buf = cv2.imencode(".png", sample.mask.astype(np.uint8))
+    with atomic_write(paths.mask) as f:
+        f.write(buf.tobytes())
+    intr = sample.intrinsics.to_json()
+    intr["depth_scale"] = sample.depth_scale
+    write_json(paths.intrinsics, intr)
+    if sample.annotation is not None:
+        write_annotation(paths.annotation, sample.annotation)
+    if sample.gt_depth_m is not None:
+        write_npy(paths.gt, sample.gt_depth_m.astype(np.float32))
+    if extra is not None:
+        extra(paths)
+    return paths

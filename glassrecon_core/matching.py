@@ -1,0 +1,121 @@
+"""Glass instances from masks, and matching clicked points to an instance by
+intersection-over-hull (the published annotation pipeline, step ii).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from . import tolerances as tol
+from .errors import MatchError
+
+__all__ = ["HullMatch", "hull_mask", "instance_ids", "match_instance", "ring_mask"]
+
+
+def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
+    """Instance ids (H, W) int32 from a glass mask (H, W) of any integer dtype.
+
+    A binary mask (values only 0 and one other value, e.g. 255) is split into
+    8-connected components; ids 1..K are given in raster order of each component's
+    first pixel. A mask with several non-zero values is already an instance mask and is
+    returned as is (0 = not glass).
+    """
+    m = np.asarray(mask)
+    if m.ndim != 2:
+        raise ValueError(f"instance_ids: mask must be (H, W), got shape {m.shape}")
+    values = np.unique(m)
+    nonzero = values[values != 0]
+    if nonzero.size > 1:
+        return m.astype(np.int32)
+    if nonzero.size == 0:
+        return np.zeros(m.shape, dtype=np.int32)
+    n, labels = cv2.connectedComponents((m != 0).astype(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    if n <= 2:
+        return labels.astype(np.int32)
+    flat = labels.ravel()
+    first = np.full(n, flat.size, dtype=np.int64)
+    np.minimum.at(first, flat, np.arange(flat.size))
+    order = np.argsort(first[1:], kind="stable") + 1  # labels sorted by first raster pixel
+    remap = np.zeros(n, dtype=np.int32)
+    remap[order] = np.arange(1, n, dtype=np.int32)
+    return remap[labels]
+
+
+def hull_mask(points_uv: npt.ArrayLike, shape: tuple[int, int]) -> npt.NDArray[np.bool_]:
+    """Filled convex hull of pixel points as an (H, W) bool mask.
+
+    points_uv: (N, 2) pixels (u = column, v = row). Fewer than 3 distinct points give
+    the rasterised points or segment (still a non-empty mask when inside the image).
+    """
+    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(shape, dtype=np.uint8)
+    if pts.shape[0] == 0:
+        return out.astype(bool)
+    ipts = np.round(pts).astype(np.int32)
+    hull = cv2.convexHull(ipts.reshape(-1, 1, 2))
+    cv2.fillConvexPoly(out, hull, 1)
+    cv2.polylines(out, [hull], isClosed=True, color=1, thickness=1)
+    return out.astype(bool)
+
+
+def ring_mask(
+    mask: npt.NDArray[np.bool_], *, width_px: int = tol.BORDER_RING_PX
+) -> npt.NDArray[np.bool_]:
+    """Pixels within ``width_px`` (8-connected dilation) outside ``mask`` (H, W) bool."""
+    m = np.asarray(mask, dtype=np.uint8)
+    kernel = np.ones((2 * width_px + 1, 2 * width_px + 1), dtype=np.uint8)
+    return (cv2.dilate(m, kernel) > 0) & ~m.astype(bool)
+
+
+@dataclass(frozen=True)
+class HullMatch:
+    """Result of matching clicked points to an instance.
+
+    mask_id: the best instance (1..K). ratio: |hull ∩ instance| / |hull| of it, in [0, 1].
+    ratios: that ratio for every instance id present.
+    """
+
+    mask_id: int
+    ratio: float
+    ratios: dict[int, float]
+
+
+def match_instance(
+    points_uv: npt.ArrayLike,
+    instances: npt.NDArray[np.integer[Any]],
+    *,
+    min_ratio: float = tol.MATCH_MIN_RATIO,
+    where: str = "annotation",
+) -> HullMatch:
+    """Match clicked pixels to the instance with the highest intersection-over-hull.
+
+    points_uv: (N, 2) pixels; instances: (H, W) int instance ids (0 = not glass).
+    Raises MatchError (naming ``where``) when there are no points, no instances, or the
+    best ratio is below ``min_ratio``. Ties go to the lower id.
+    """
+    ids = np.asarray(instances)
+    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    if pts.shape[0] == 0:
+        raise MatchError(f"{where}: no points to match")
+    hull = hull_mask(pts, (int(ids.shape[0]), int(ids.shape[1])))
+    area = int(hull.sum())
+    if area == 0:
+        raise MatchError(f"{where}: the points' hull lies outside the image")
+    inside = ids[hull]
+    counts = np.bincount(inside.astype(np.int64).ravel(), minlength=int(ids.max(initial=0)) + 1)
+    present = [int(i) for i in np.unique(ids) if i != 0]
+    if not present:
+        raise MatchError(f"{where}: the mask has no glass instance")
+    ratios = {i: float(counts[i]) / area if i < counts.size else 0.0 for i in present}
+    best = max(present, key=lambda i: (ratios[i], -i))
+    if ratios[best] < min_ratio:
+        raise MatchError(
+            f"{where}: the points' hull overlaps no glass instance enough (best: instance "
+            f"{best} with {ratios[best]:.3f} < {min_ratio})"
+        )
+    return HullMatch(mask_id=best, ratio=ratios[best], ratios=ratios)

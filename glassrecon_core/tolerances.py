@@ -1,0 +1,45 @@
+"""Numerical tolerances and thresholds, in one place (design convention 6).
+
+Units are in each name or comment. Change a value here, never inline.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "BORDER_RING_PX",
+    "COLLINEAR_RATIO",
+    "DEPTH_VALID_MAX_M",
+    "DEPTH_VALID_MIN_M",
+    "DET_EPS",
+    "DISPARITY_EPS",
+    "EASY_HARD_ABSREL",
+    "GT_VALID_MIN_M",
+    "MATCH_MIN_RATIO",
+    "MIN_PLANE_POINTS",
+    "PARALLEL_EPS",
+    "POINT_DEPTH_WINDOW_PX",
+]
+
+#: Sensor depth counts as valid in the open interval (min, max), meters (authors' release).
+DEPTH_VALID_MIN_M = 0.01
+DEPTH_VALID_MAX_M = 100.0
+#: Ground truth counts as valid above this, meters (metrics).
+GT_VALID_MIN_M = 1e-6
+#: 2x2 least squares draws with |det| below this are skipped (authors' release).
+DET_EPS = 1e-8
+#: Easy / hard split: AbsRel(raw vs GT) <= this is easy.
+EASY_HARD_ABSREL = 0.03
+#: A plane needs at least this many points.
+MIN_PLANE_POINTS = 3
+#: Points are (nearly) collinear when sigma_2 / sigma_1 of the centred points is below this.
+COLLINEAR_RATIO = 1e-3
+#: |n . ray| / |ray| below this counts as a ray parallel to the plane.
+PARALLEL_EPS = 1e-9
+#: Disparity at or below this inverts to 0 (invalid), 1/m.
+DISPARITY_EPS = 1e-6
+#: Below this intersection-over-hull ratio a pane is not matched.
+MATCH_MIN_RATIO = 0.05
+#: Half-size of the window (pixels) whose valid sensor depths give a clicked point's depth.
+POINT_DEPTH_WINDOW_PX = 2
+#: Width (pixels) of the ring just outside a mask where the border depth jump is measured.
+BORDER_RING_PX = 3
