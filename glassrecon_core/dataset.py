@@ -21,11 +21,11 @@ import json
 import os
 import re
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Literal
 
 import cv2
 import numpy as np
@@ -41,7 +41,12 @@ __all__ = [
     "Sample",
     "SamplePaths",
     "atomic_write",
+    "PriorInfo",
+    "list_priors",
     "list_stems",
+    "prior_path",
+    "read_prior",
+    "read_prior_info",
     "load_sample",
     "read_depth_png",
     "read_gt",
@@ -51,7 +56,10 @@ __all__ = [
     "validate_stem",
     "write_annotation",
     "write_depth_png",
+    "write_json",
     "write_npy",
+    "write_prior",
+    "write_prior_info",
     "write_sample",
 ]
 
@@ -67,6 +75,8 @@ INTRINSICS = "intrinsics"
 ANNOTATIONS = "annotations"
 GT_DIR = "evaluation_depths/depths_npy"
 COMPLETED_DIR = "completed_depths"
+PRIORS_DIR = "priors"
+_PRIOR_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
 
 
 def validate_stem(stem: str) -> str:
@@ -381,3 +391,103 @@ def write_sample(
     if extra is not None:
         extra(paths)
     return paths
+
+
+# ---------------------------------------------------------------- precomputed priors
+
+
+@dataclass(frozen=True)
+class PriorInfo:
+    """``priors/<name>/prior.json``: space of the values, the model that made them, and
+    whether they are metric depth (then usable unaligned, method ``none``)."""
+
+    name: str
+    space: Literal["depth", "disparity"]
+    model: str = ""
+    metric: bool = False
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {**dict(self.extra), "space": self.space, "model": self.model, "metric": self.metric}
+
+
+def _check_prior_name(name: str) -> str:
+    if not isinstance(name, str) or not _PRIOR_NAME_RE.match(name) or ".." in name:
+        raise DatasetError(f"invalid prior name {name!r}: use letters, digits, '.', '_', '-'")
+    return name
+
+
+def prior_path(root: str | Path, name: str, stem: str) -> Path:
+    """``root/priors/<name>/<stem>.npy``."""
+    return Path(root) / PRIORS_DIR / _check_prior_name(name) / f"{validate_stem(stem)}.npy"
+
+
+def list_priors(root: str | Path) -> list[str]:
+    """Names of the priors in ``root/priors`` that have a prior.json, sorted."""
+    d = Path(root) / PRIORS_DIR
+    if not d.is_dir():
+        return []
+    return sorted(p.name for p in d.iterdir() if (p / "prior.json").is_file())
+
+
+def read_prior_info(root: str | Path, name: str) -> PriorInfo:
+    """Parse ``priors/<name>/prior.json``; errors name the file."""
+    p = Path(root) / PRIORS_DIR / _check_prior_name(name) / "prior.json"
+    if not p.exists():
+        raise DatasetError(f"{p}: prior '{name}' not found (no prior.json)")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{p}: unreadable prior.json ({exc})") from exc
+    if not isinstance(data, Mapping):
+        raise DatasetError(f"{p}: prior.json must be a JSON object")
+    space = data.get("space")
+    if space not in ("depth", "disparity"):
+        raise DatasetError(f"{p}: 'space' must be \"depth\" or \"disparity\", got {space!r}")
+    metric = data.get("metric", False)
+    if not isinstance(metric, bool):
+        raise DatasetError(f"{p}: 'metric' must be true or false, got {metric!r}")
+    model = data.get("model", "")
+    extra = {k: v for k, v in data.items() if k not in ("space", "model", "metric")}
+    return PriorInfo(name=name, space=space, model=str(model), metric=metric, extra=extra)
+
+
+def write_prior_info(root: str | Path, info: PriorInfo) -> Path:
+    """Atomically write ``priors/<info.name>/prior.json``."""
+    p = Path(root) / PRIORS_DIR / _check_prior_name(info.name) / "prior.json"
+    write_json(p, info.to_json())
+    return p
+
+
+def read_prior(
+    root: str | Path, name: str, stem: str, *, shape: tuple[int, int] | None = None
+) -> npt.NDArray[np.float32]:
+    """Precomputed prior (H, W) float32 (relative depth or disparity, see PriorInfo).
+
+    ``shape`` (H, W), if given, must match. Non-finite values are kept (alignment treats
+    them as invalid)."""
+    p = prior_path(root, name, stem)
+    if not p.exists():
+        raise DatasetError(f"{p}: prior '{name}' has no values for sample '{stem}'")
+    try:
+        arr = np.load(p, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise DatasetError(f"{p}: unreadable .npy ({exc})") from exc
+    arr = np.squeeze(arr)
+    if arr.ndim != 2 or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise DatasetError(f"{p}: prior must be a 2-D numeric array, got {arr.dtype} {arr.shape}")
+    if shape is not None and tuple(arr.shape) != tuple(shape):
+        raise DatasetError(
+            f"{p}: prior is {arr.shape[1]}x{arr.shape[0]} but the sample is {shape[1]}x{shape[0]}"
+        )
+    return arr.astype(np.float32)
+
+
+def write_prior(root: str | Path, name: str, stem: str, values: npt.NDArray[Any]) -> Path:
+    """Atomically write ``priors/<name>/<stem>.npy`` as float32 (H, W)."""
+    p = prior_path(root, name, stem)
+    arr = np.asarray(values, dtype=np.float32)
+    if arr.ndim != 2:
+        raise DatasetError(f"{p}: prior must be (H, W), got shape {arr.shape}")
+    write_npy(p, arr)
+    return p

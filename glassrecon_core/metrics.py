@@ -1,0 +1,127 @@
+"""Depth metrics as published: AbsRel, delta < 1.25, and the easy / hard split.
+
+Over pixels with GT > 1e-6 and finite. AbsRel = mean |gt - pred| / gt; delta1 =
+mean(max(pred / gt, gt / pred) < 1.25). A non-positive or non-finite prediction at a
+valid GT pixel is a miss, never dropped: it contributes relative error 1.0 to AbsRel
+(the prediction is taken as 0) and fails delta1. Per-image values are averaged over
+images.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from . import tolerances as tol
+
+__all__ = [
+    "DepthMetrics",
+    "Split",
+    "depth_metrics",
+    "mean_metrics",
+    "sensor_absrel",
+    "split_of",
+]
+
+Split = Literal["easy", "hard"]
+
+
+@dataclass(frozen=True)
+class DepthMetrics:
+    """AbsRel (unitless, lower is better), delta1 (fraction in [0, 1], higher is better)
+    and n, the number of valid GT pixels they were computed over (0: both NaN)."""
+
+    absrel: float
+    delta1: float
+    n: int
+
+    def to_json(self) -> dict[str, float | int | None]:
+        return {
+            "absrel": None if np.isnan(self.absrel) else float(self.absrel),
+            "delta1": None if np.isnan(self.delta1) else float(self.delta1),
+            "n": self.n,
+        }
+
+
+def _valid_gt(gt: npt.NDArray[Any]) -> npt.NDArray[np.bool_]:
+    return np.isfinite(gt) & (gt > tol.GT_VALID_MIN_M)
+
+
+def depth_metrics(
+    pred_m: npt.NDArray[np.floating[Any]],
+    gt_m: npt.NDArray[np.floating[Any]],
+    *,
+    region: npt.NDArray[np.bool_] | None = None,
+) -> DepthMetrics:
+    """Metrics of one image.
+
+    pred_m, gt_m: (H, W) float, meters. region: optional (H, W) bool restricting the
+    evaluation (e.g. glass pixels). Pixels with GT <= 1e-6 or non-finite GT are ignored;
+    a non-positive or non-finite prediction at a valid pixel is a miss. Returns NaN
+    metrics with n = 0 when no pixel is valid.
+    """
+    pred = np.asarray(pred_m, dtype=np.float64)
+    gt = np.asarray(gt_m, dtype=np.float64)
+    if pred.shape != gt.shape:
+        raise ValueError(f"depth_metrics: prediction {pred.shape} and GT {gt.shape} differ in shape")
+    valid = _valid_gt(gt)
+    if region is not None:
+        if region.shape != gt.shape:
+            raise ValueError(f"depth_metrics: region {region.shape} and GT {gt.shape} differ")
+        valid &= region
+    n = int(valid.sum())
+    if n == 0:
+        return DepthMetrics(absrel=float("nan"), delta1=float("nan"), n=0)
+    g = gt[valid]
+    p = pred[valid]
+    hit = np.isfinite(p) & (p > 0)
+    p_safe = np.where(hit, p, 0.0)
+    rel = np.abs(g - p_safe) / g
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(hit, np.maximum(p_safe / g, g / np.where(hit, p_safe, 1.0)), np.inf)
+    return DepthMetrics(absrel=float(rel.mean()), delta1=float((ratio < 1.25).mean()), n=n)
+
+
+def sensor_absrel(
+    raw_m: npt.NDArray[np.floating[Any]], gt_m: npt.NDArray[np.floating[Any]]
+) -> float:
+    """AbsRel of the raw sensor depth against GT over pixels valid in both (the
+    published easy/hard criterion). NaN if none."""
+    raw = np.asarray(raw_m, dtype=np.float64)
+    gt = np.asarray(gt_m, dtype=np.float64)
+    both = _valid_gt(gt) & np.isfinite(raw) & (raw > 0)
+    if not both.any():
+        return float("nan")
+    return float((np.abs(gt[both] - raw[both]) / gt[both]).mean())
+
+
+def split_of(
+    raw_m: npt.NDArray[np.floating[Any]],
+    gt_m: npt.NDArray[np.floating[Any]],
+    *,
+    threshold: float = tol.EASY_HARD_ABSREL,
+) -> Split:
+    """'easy' if the sensor's AbsRel <= threshold (0.03), else 'hard' (also when NaN)."""
+    a = sensor_absrel(raw_m, gt_m)
+    return "easy" if a <= threshold else "hard"
+
+
+def mean_metrics(per_image: Iterable[DepthMetrics | Mapping[str, Any]]) -> DepthMetrics:
+    """Average per-image metrics over images (images with n = 0 are left out); n of the
+    result is the number of images averaged."""
+    absrels, deltas = [], []
+    for m in per_image:
+        a, d, n = (m.absrel, m.delta1, m.n) if isinstance(m, DepthMetrics) else (
+            m["absrel"], m["delta1"], m.get("n", 1))
+        if n and a is not None and d is not None and np.isfinite(a) and np.isfinite(d):
+            absrels.append(float(a))
+            deltas.append(float(d))
+    if not absrels:
+        return DepthMetrics(absrel=float("nan"), delta1=float("nan"), n=0)
+    return DepthMetrics(
+        absrel=float(np.mean(absrels)), delta1=float(np.mean(deltas)), n=len(absrels)
+    )
