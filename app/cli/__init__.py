@@ -23,6 +23,7 @@ _COMMAND_MODULES = (
     "app.cli.synth",
     "app.cli.alignment",
     "app.cli.prior",
+    "app.cli.server",
 )
 
 
