@@ -8,12 +8,13 @@ if [ ! -x "$VENV/bin/python" ]; then
   echo "[glassrecon] creating $VENV" >&2
   "$PY" -m venv "$VENV"
 fi
-STAMP="$VENV/.glassrecon-installed"
-# Reinstall when pyproject.toml changed since the last install.
-if [ ! -f "$STAMP" ] || [ "$ROOT/pyproject.toml" -nt "$STAMP" ] || [ "${1:-}" != "${INSTALLED_EXTRAS:-}" -a ! -f "$STAMP.$1" ]; then
-  echo "[glassrecon] installing glassrecon[$1] into $VENV" >&2
+EXTRAS="${1:-dev}"
+STAMP="$VENV/.glassrecon-installed-$EXTRAS"
+# (Re)install when this set of extras was never installed or pyproject.toml changed since.
+if [ ! -f "$STAMP" ] || [ "$ROOT/pyproject.toml" -nt "$STAMP" ]; then
+  echo "[glassrecon] installing glassrecon[$EXTRAS] into $VENV" >&2
   "$VENV/bin/python" -m pip install -q --upgrade pip >&2
-  "$VENV/bin/python" -m pip install -q -e "$ROOT[$1]" >&2
-  touch "$STAMP" "$STAMP.$1"
+  "$VENV/bin/python" -m pip install -q -e "$ROOT[$EXTRAS]" >&2
+  touch "$STAMP"
 fi
 export PATH="$VENV/bin:$PATH"
