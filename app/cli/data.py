@@ -1,9 +1,112 @@
-"""Placeholder: filled by its owner."""
+"""Dataset commands: ``groundtruth`` (planes from clicks -> GT depth) and ``export-ply``."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from glassrecon_core import dataset as ds
+from glassrecon_core.errors import GlassReconError
+from glassrecon_core.export import depth_to_point_cloud, write_ply
+from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
+
+from .common import CliError, existing_dir, progress
+
+__all__ = ["register"]
 
 
-def register(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
-    return None
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "groundtruth",
+        help="build ground-truth depth from annotations (planes through clicked frame points)",
+        description=(
+            "For every sample with annotations/<stem>.json: fit each pane's plane from its "
+            "clicked frame points and write evaluation_depths/depths_npy/<stem>.npy (GT, meters) "
+            "and completed_depths/<stem>.npy, plus a diagnostics report "
+            "groundtruth_report.json."
+        ),
+    )
+    p.add_argument("dataset", help="dataset folder (design layout)")
+    p.add_argument("--out", help="write GT into this folder (same layout) instead of DATASET")
+    p.add_argument("--depth-scale", type=float, default=None,
+                   help="sensor units per meter (default: per-sample JSON, else 4000)")
+    p.add_argument("--stems", nargs="*", help="only these samples")
+    p.set_defaults(func=_groundtruth)
+
+    e = sub.add_parser(
+        "export-ply",
+        help="export a sample's raw or ground-truth depth as a coloured PLY point cloud",
+    )
+    e.add_argument("dataset", help="dataset folder")
+    e.add_argument("stem", help="sample name (file stem)")
+    e.add_argument("--depth", choices=("raw", "gt", "completed"), default="gt",
+                   help="which depth to back-project (default: gt)")
+    e.add_argument("--out", required=True, help="output .ply file")
+    e.add_argument("--stride", type=int, default=1, help="keep every N-th row/column")
+    e.add_argument("--depth-scale", type=float, default=None, help="sensor units per meter")
+    e.set_defaults(func=_export_ply)
+
+
+def _groundtruth(args: argparse.Namespace) -> int:
+    root = existing_dir(args.dataset)
+    out = Path(args.out) if args.out else root
+    stems = args.stems or ds.list_stems(root)
+    todo = [s for s in stems if ds.sample_paths(root, s).annotation.exists()]
+    if not todo:
+        raise CliError(f"no sample in {root} has an annotation (annotations/<stem>.json)")
+    report: dict[str, Any] = {"samples": {}, "failed": {}}
+    n_planes = n_warn = 0
+    for stem in progress(todo, desc="ground truth", total=len(todo)):
+        try:
+            sample = ds.load_sample(root, stem, depth_scale=args.depth_scale)
+            assert sample.annotation is not None
+            gt = build_ground_truth(sample.depth_m, sample.mask, sample.intrinsics,
+                                    sample.annotation)
+            write_ground_truth(out, stem, gt)
+        except GlassReconError as exc:
+            report["failed"][stem] = str(exc)
+            print(f"skipped {stem}: {exc}", file=sys.stderr)  # noqa: T201
+            continue
+        diag = gt.to_json()
+        unannotated = sorted(set(sample.instance_ids) - {f.mask_id for f in gt.instances if f.ok})
+        diag["unannotated_instances"] = unannotated
+        report["samples"][stem] = diag
+        n_planes += sum(f.ok for f in gt.instances)
+        for f in gt.instances:
+            for w in f.warnings:
+                n_warn += 1
+                print(f"warning {stem} instance {f.mask_id}: {w.message}",  # noqa: T201
+                      file=sys.stderr)
+    ds.write_json(out / "groundtruth_report.json", report)
+    done = len(report["samples"])
+    print(  # noqa: T201
+        f"ground truth for {done}/{len(todo)} samples ({n_planes} planes, {n_warn} warnings) "
+        f"written to {out / ds.GT_DIR}; report: {out / 'groundtruth_report.json'}"
+    )
+    return 0 if done else 1
+
+
+def _export_ply(args: argparse.Namespace) -> int:
+    root = existing_dir(args.dataset)
+    sample = ds.load_sample(root, args.stem, depth_scale=args.depth_scale, require_mask=False)
+    paths = ds.sample_paths(root, args.stem)
+    if args.depth == "raw":
+        depth = sample.depth_m
+    elif args.depth == "gt":
+        if sample.gt_depth_m is None:
+            raise CliError(f"{paths.gt}: no ground truth (run 'glassrecon groundtruth' first)")
+        depth = sample.gt_depth_m
+    else:
+        if not paths.completed.exists():
+            raise CliError(f"{paths.completed}: no completed depth (run 'glassrecon groundtruth')")
+        depth = ds.read_gt(paths.completed)
+    if args.stride < 1:
+        raise CliError("--stride must be >= 1")
+    points, colours = depth_to_point_cloud(depth, sample.intrinsics, rgb=sample.rgb,
+                                           stride=args.stride)
+    out = write_ply(args.out, points, colours)
+    print(f"wrote {len(points)} points to {out}")  # noqa: T201
+    return 0
+

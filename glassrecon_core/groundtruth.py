@@ -1,0 +1,349 @@
+"""Ground truth from clicked frame points: the published annotation pipeline.
+
+For each glass instance the annotator clicks 3+ pixels on reliable surfaces coplanar
+with the pane (its frame). Each click's depth is read robustly from the sensor (median
+of the valid, non-glass pixels in a small window), the clicks are matched to an instance
+by intersection-over-hull, lifted to 3D, a plane is fitted, and every pixel of the
+instance gets its depth by ray-plane intersection. Annotated instances get that depth;
+glass pixels of unannotated (or unfittable) instances are 0 in the GT (excluded); every
+other pixel keeps the sensor depth.
+
+``completed_depth_m`` is the same except that glass left without a plane keeps whatever
+the sensor returned (it is the corrected depth a robot would use; GT excludes it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from . import tolerances as tol
+from .annotation import Annotation
+from .camera import Intrinsics, backproject_pixels
+from .dataset import COMPLETED_DIR, GT_DIR, validate_stem, write_npy
+from .errors import DegenerateGeometryError, MatchError
+from .matching import match_instance, ring_mask
+from .planes import Plane, fit_plane
+from .rays import ray_plane_depth, ray_plane_depth_pixels
+
+__all__ = [
+    "FitWarning",
+    "GroundTruth",
+    "InstanceFit",
+    "build_ground_truth",
+    "fit_instance",
+    "point_depths",
+    "sensor_valid",
+    "write_ground_truth",
+]
+
+
+def sensor_valid(depth_m: npt.NDArray[np.floating[Any]]) -> npt.NDArray[np.bool_]:
+    """(H, W) bool: sensor depth in (0.01, 100) m and finite (the authors' validity rule)."""
+    d = np.asarray(depth_m)
+    return np.isfinite(d) & (d > tol.DEPTH_VALID_MIN_M) & (d < tol.DEPTH_VALID_MAX_M)
+
+
+def point_depths(
+    depth_m: npt.NDArray[np.floating[Any]],
+    points_uv: npt.ArrayLike,
+    *,
+    window_px: int = tol.POINT_DEPTH_WINDOW_PX,
+    exclude: npt.NDArray[np.bool_] | None = None,
+) -> npt.NDArray[np.float64]:
+    """Robust sensor depth of clicked pixels.
+
+    depth_m: (H, W) float, meters (0 = no reading). points_uv: (N, 2) pixels (u, v),
+    rounded to the nearest pixel. For each point: the median of the valid sensor depths in
+    the (2 * window_px + 1)^2 window around it, leaving out pixels where ``exclude``
+    (H, W) bool is True (glass). Returns (N,) float64 meters; 0 where the window holds no
+    valid depth or the point lies outside the image.
+    """
+    d = np.asarray(depth_m, dtype=np.float64)
+    h, w = d.shape
+    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    ok = sensor_valid(d)
+    if exclude is not None:
+        ok &= ~np.asarray(exclude, dtype=bool)
+    out = np.zeros(pts.shape[0], dtype=np.float64)
+    for i, (u, v) in enumerate(pts):
+        if not (np.isfinite(u) and np.isfinite(v)):
+            continue
+        ui, vi = int(round(u)), int(round(v))
+        if not (0 <= ui < w and 0 <= vi < h):
+            continue
+        r0, r1 = max(vi - window_px, 0), min(vi + window_px + 1, h)
+        c0, c1 = max(ui - window_px, 0), min(ui + window_px + 1, w)
+        win = d[r0:r1, c0:c1][ok[r0:r1, c0:c1]]
+        if win.size:
+            out[i] = float(np.median(win))
+    return out
+
+
+@dataclass(frozen=True)
+class FitWarning:
+    """A problem with an instance's clicks, in words.
+
+    code: one of "too_few_points", "collinear", "no_depth", "outside_image",
+    "inside_glass", "low_hull_ratio", "mask_mismatch", "no_instance".
+    point_index: the click it concerns, if one.
+    """
+
+    code: str
+    message: str
+    point_index: int | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"code": self.code, "message": self.message, "point_index": self.point_index}
+
+
+@dataclass(frozen=True)
+class InstanceFit:
+    """The plane of one annotated instance and its diagnostics.
+
+    mask_id: the instance the plane applies to (the annotation's own id, else the hull
+    match), or None. matched_id / hull_ratio: best intersection-over-hull instance and
+    |hull ∩ instance| / |hull| of ``mask_id`` (or of the match). points_uv: (N, 2) pixels.
+    point_depths_m: (N,) float64 meters, 0 = none. residuals_m: (N,) float64 signed
+    point-to-plane distances, meters, NaN for clicks not used in the fit. rms_m: RMS of
+    the used residuals. border_jump_m: median |plane depth - sensor depth| in a thin ring
+    just outside the instance (large = the plane does not meet the frame).
+    """
+
+    mask_id: int | None
+    matched_id: int | None
+    hull_ratio: float | None
+    points_uv: npt.NDArray[np.float64]
+    point_depths_m: npt.NDArray[np.float64]
+    plane: Plane | None
+    residuals_m: npt.NDArray[np.float64]
+    rms_m: float | None
+    border_jump_m: float | None
+    warnings: tuple[FitWarning, ...]
+
+    @property
+    def ok(self) -> bool:
+        """True when a plane was fitted for a known instance."""
+        return self.plane is not None and self.mask_id is not None
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready diagnostics (meters; NaN residuals as null)."""
+        return {
+            "mask_id": self.mask_id,
+            "matched_id": self.matched_id,
+            "hull_ratio": self.hull_ratio,
+            "points": self.points_uv.tolist(),
+            "point_depths_m": self.point_depths_m.tolist(),
+            "plane": None if self.plane is None else self.plane.to_json(),
+            "residuals_m": [None if not np.isfinite(r) else float(r) for r in self.residuals_m],
+            "rms_m": self.rms_m,
+            "border_jump_m": self.border_jump_m,
+            "warnings": [w.to_json() for w in self.warnings],
+            "ok": self.ok,
+        }
+
+
+def fit_instance(
+    depth_m: npt.NDArray[np.floating[Any]],
+    instances: npt.NDArray[np.integer[Any]],
+    intrinsics: Intrinsics,
+    points_uv: npt.ArrayLike,
+    *,
+    mask_id: int | None = None,
+    window_px: int = tol.POINT_DEPTH_WINDOW_PX,
+    ring_px: int = tol.BORDER_RING_PX,
+) -> InstanceFit:
+    """Fit the plane of one instance from its clicks; never raises on bad clicks.
+
+    depth_m: (H, W) float32 sensor depth, meters. instances: (H, W) int ids (0 = not
+    glass). points_uv: (N, 2) clicked pixels. mask_id: the instance the clicks are for
+    (None: the best hull match). Problems are reported as ``warnings``; without a usable
+    plane, ``plane`` is None.
+    """
+    ids = np.asarray(instances)
+    h, w = ids.shape
+    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    n = pts.shape[0]
+    warnings: list[FitWarning] = []
+    glass = ids != 0
+
+    inside_img = (
+        np.isfinite(pts).all(axis=1)
+        & (np.round(pts[:, 0]) >= 0) & (np.round(pts[:, 0]) < w)
+        & (np.round(pts[:, 1]) >= 0) & (np.round(pts[:, 1]) < h)
+    )
+    on_glass = np.zeros(n, dtype=bool)
+    for i in np.nonzero(inside_img)[0].tolist():
+        on_glass[i] = bool(glass[int(round(pts[i, 1])), int(round(pts[i, 0]))])
+    depths = point_depths(depth_m, pts, window_px=window_px, exclude=glass)
+    for i in range(n):
+        if not inside_img[i]:
+            warnings.append(FitWarning("outside_image", f"point {i + 1} lies outside the image", i))
+        elif on_glass[i]:
+            warnings.append(FitWarning(
+                "inside_glass",
+                f"point {i + 1} is on glass, not on the frame; it is left out of the fit", i))
+        elif depths[i] <= 0:
+            warnings.append(FitWarning(
+                "no_depth", f"point {i + 1} has no valid sensor depth around it; left out", i))
+
+    matched_id: int | None = None
+    hull_ratio: float | None = None
+    ratios: dict[int, float] = {}
+    if n and inside_img.any():
+        try:
+            match = match_instance(pts[inside_img], ids)
+            matched_id, ratios = match.mask_id, match.ratios
+        except MatchError as exc:
+            msg = str(exc).split(": ", 1)[-1]
+            warnings.append(FitWarning("low_hull_ratio", f"no glass instance matched: {msg}"))
+    target = mask_id if mask_id else matched_id
+    if mask_id and not np.any(ids == mask_id):
+        warnings.append(FitWarning("no_instance", f"instance {mask_id} is not in the mask"))
+        target = None
+    if target is not None:
+        hull_ratio = ratios.get(target, 0.0) if ratios else None
+        if matched_id is not None and mask_id and matched_id != mask_id:
+            warnings.append(FitWarning(
+                "mask_mismatch",
+                f"the clicks are labelled instance {mask_id} but their hull overlaps instance "
+                f"{matched_id} most ({ratios.get(matched_id, 0.0):.2f} vs {hull_ratio or 0.0:.2f})"))
+
+    use = inside_img & ~on_glass & (depths > 0)
+    residuals = np.full(n, np.nan, dtype=np.float64)
+    plane: Plane | None = None
+    rms: float | None = None
+    border: float | None = None
+    if int(use.sum()) < tol.MIN_PLANE_POINTS:
+        warnings.append(FitWarning(
+            "too_few_points",
+            f"{int(use.sum())} usable point(s); a plane needs at least {tol.MIN_PLANE_POINTS} "
+            "on the frame with valid depth"))
+    else:
+        idx = np.nonzero(use)[0]
+        p3 = backproject_pixels(intrinsics, np.round(pts[idx, 0]), np.round(pts[idx, 1]),
+                                depths[idx])
+        try:
+            fit = fit_plane(p3)
+        except DegenerateGeometryError as exc:
+            warnings.append(FitWarning("collinear", str(exc).split(": ", 1)[-1]))
+        else:
+            plane, rms = fit.plane, fit.rms_m
+            residuals[idx] = fit.residuals_m
+            if target is not None:
+                border = _border_jump(depth_m, ids, intrinsics, plane, target, ring_px)
+    return InstanceFit(
+        mask_id=target,
+        matched_id=matched_id,
+        hull_ratio=hull_ratio,
+        points_uv=pts,
+        point_depths_m=depths,
+        plane=plane,
+        residuals_m=residuals,
+        rms_m=rms,
+        border_jump_m=border,
+        warnings=tuple(warnings),
+    )
+
+
+def _border_jump(
+    depth_m: npt.NDArray[np.floating[Any]],
+    ids: npt.NDArray[np.integer[Any]],
+    intrinsics: Intrinsics,
+    plane: Plane,
+    mask_id: int,
+    ring_px: int,
+) -> float | None:
+    ring = ring_mask(ids == mask_id, width_px=ring_px) & (ids == 0) & sensor_valid(depth_m)
+    if not ring.any():
+        return None
+    vv, uu = np.nonzero(ring)
+    z_plane = ray_plane_depth_pixels(intrinsics, plane, uu, vv)
+    hit = z_plane > 0
+    if not hit.any():
+        return None
+    return float(np.median(np.abs(z_plane[hit] - np.asarray(depth_m)[vv[hit], uu[hit]])))
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """gt_depth_m: (H, W) float32 meters, 0 = excluded (no sensor reading, or glass without
+    a plane). completed_depth_m: (H, W) float32 meters, 0 = no depth (sensor depth with
+    every fitted pane replaced by its plane). instances: one InstanceFit per annotation."""
+
+    gt_depth_m: npt.NDArray[np.float32]
+    completed_depth_m: npt.NDArray[np.float32]
+    instances: tuple[InstanceFit, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        """Per-instance diagnostics, JSON-ready."""
+        return {"instances": [f.to_json() for f in self.instances]}
+
+
+def build_ground_truth(
+    depth_m: npt.NDArray[np.floating[Any]],
+    instances: npt.NDArray[np.integer[Any]],
+    intrinsics: Intrinsics,
+    annotation: Annotation,
+    *,
+    window_px: int = tol.POINT_DEPTH_WINDOW_PX,
+) -> GroundTruth:
+    """Completed depth and GT of one sample (design: annotated instances get ray-plane
+    depth, glass of unannotated instances is 0, other pixels keep the sensor depth).
+
+    depth_m: (H, W) float sensor depth, meters. instances: (H, W) int ids. When two
+    annotations claim the same instance, the later one wins and the earlier gets a
+    "mask_mismatch" warning.
+    """
+    d = np.asarray(depth_m, dtype=np.float32)
+    ids = np.asarray(instances)
+    if d.shape != ids.shape or d.shape != intrinsics.shape:
+        raise DegenerateGeometryError(
+            f"ground truth: depth {d.shape}, mask {ids.shape} and intrinsics "
+            f"{intrinsics.shape} must have the same (H, W)"
+        )
+    sensor = np.where(sensor_valid(d), d, np.float32(0.0)).astype(np.float32)
+    gt = sensor.copy()
+    gt[ids != 0] = 0.0
+    completed = sensor.copy()
+    fits = [
+        fit_instance(d, ids, intrinsics, inst.points, mask_id=inst.mask_id, window_px=window_px)
+        for inst in annotation.instances
+    ]
+    claimed: dict[int, int] = {}
+    for i, f in enumerate(fits):
+        if f.ok and f.mask_id is not None:
+            if f.mask_id in claimed:
+                j = claimed[f.mask_id]
+                fits[j] = _with_warning(fits[j], FitWarning(
+                    "mask_mismatch",
+                    f"instance {f.mask_id} is annotated again later; this plane is not used"))
+            claimed[f.mask_id] = i
+    for mask_id, i in claimed.items():
+        plane = fits[i].plane
+        assert plane is not None  # claimed only holds ok fits
+        region = ids == mask_id
+        z = ray_plane_depth(intrinsics, plane, mask=region)
+        gt[region] = z[region]
+        completed[region] = z[region]
+    return GroundTruth(gt_depth_m=gt, completed_depth_m=completed, instances=tuple(fits))
+
+
+def _with_warning(fit: InstanceFit, warning: FitWarning) -> InstanceFit:
+    return InstanceFit(**{**fit.__dict__, "warnings": (*fit.warnings, warning)})
+
+
+def write_ground_truth(root: str | Path, stem: str, gt: GroundTruth) -> tuple[Path, Path]:
+    """Atomically write ``evaluation_depths/depths_npy/<stem>.npy`` and
+    ``completed_depths/<stem>.npy`` under ``root``; returns both paths."""
+    validate_stem(stem)
+    r = Path(root)
+    gt_path = r / GT_DIR / f"{stem}.npy"
+    completed_path = r / COMPLETED_DIR / f"{stem}.npy"
+    write_npy(gt_path, gt.gt_depth_m.astype(np.float32))
+    write_npy(completed_path, gt.completed_depth_m.astype(np.float32))
+    return gt_path, completed_path
