@@ -21,7 +21,9 @@ __all__ = ["Plane", "PlaneFit", "fit_plane"]
 
 @dataclass(frozen=True)
 class Plane:
-    """normal: (3,) float64 unit vector, camera frame; offset: meters; n . P + offset = 0."""
+    """normal: (3,) float64 unit vector, camera frame; offset: meters; n . P + offset = 0.
+
+    A non-unit ``normal`` is accepted and the whole equation is divided by its norm."""
 
     normal: npt.NDArray[np.float64]
     offset: float
@@ -34,7 +36,7 @@ class Plane:
         n = n / norm
         n.setflags(write=False)
         object.__setattr__(self, "normal", n)
-        object.__setattr__(self, "offset", float(self.offset))
+        object.__setattr__(self, "offset", float(self.offset) / norm)
 
     def signed_distance(self, points_m: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """Signed distances (N,) float64 meters of points (N, 3) meters to the plane."""

@@ -31,8 +31,10 @@ DET_EPS = 1e-8
 EASY_HARD_ABSREL = 0.03
 #: A plane needs at least this many points.
 MIN_PLANE_POINTS = 3
-#: Points are (nearly) collinear when sigma_2 / sigma_1 of the centred points is below this.
-COLLINEAR_RATIO = 1e-3
+#: Points are (nearly) collinear when sigma_2 / sigma_1 of the centred points is below this:
+#: e.g. clicks along one 1 m frame edge that stray by less than 2 cm from the line. Such a set
+#: fixes the plane's tilt about that line only through sensor noise.
+COLLINEAR_RATIO = 0.02
 #: |n . ray| / |ray| below this counts as a ray parallel to the plane.
 PARALLEL_EPS = 1e-9
 #: Disparity at or below this inverts to 0 (invalid), 1/m.

@@ -1,0 +1,99 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from glassrecon_core.annotation import Annotation, InstanceAnnotation
+from glassrecon_core.camera import Intrinsics
+from glassrecon_core.groundtruth import build_ground_truth, fit_instance, point_depths
+from glassrecon_core.matching import instance_ids
+from tests.scenes import CX, CY, FX, FY, H, W, make_scene
+
+K = Intrinsics(FX, FY, CX, CY, W, H)
+
+
+def _absrel_on(mask: np.ndarray, pred: np.ndarray, true: np.ndarray) -> float:
+    return float(np.mean(np.abs(pred[mask] - true[mask]) / true[mask]))
+
+
+def test_point_depth_is_a_robust_median_ignoring_glass_and_holes() -> None:
+    d = np.full((9, 9), 2.0, np.float32)
+    d[4, 4] = 9.0  # outlier under the click
+    d[3, 3] = 0.0  # hole
+    glass = np.zeros((9, 9), bool)
+    glass[:, 6:] = True
+    d[:, 6:] = 7.0  # see-through glass next to the click
+    got = point_depths(d, [[5, 4], [100, 1], [-1, 0]], window_px=2, exclude=glass)
+    assert got.tolist() == [2.0, 0.0, 0.0]
+    assert point_depths(np.zeros((5, 5)), [[2, 2]]).tolist() == [0.0]
+
+
+def test_ground_truth_reproduces_true_glass_depth() -> None:
+    sc = make_scene(seed=3)
+    ids = instance_ids(sc.mask)
+    ann = Annotation(tuple(InstanceAnnotation(None, np.array(c, float)) for c in sc.clicks))
+    gt = build_ground_truth(sc.sensor_m.astype(np.float32), ids, K, ann)
+    glass = ids > 0
+    assert _absrel_on(glass, gt.gt_depth_m, sc.true_glass_m) < 0.005
+    assert all(f.ok for f in gt.instances)
+    assert {f.mask_id for f in gt.instances} == {1, 2}
+    # outside glass: the sensor depth, unchanged
+    off = ~glass
+    np.testing.assert_array_equal(gt.gt_depth_m[off], sc.sensor_m.astype(np.float32)[off])
+    for f in gt.instances:
+        assert f.rms_m is not None and f.rms_m < 0.01
+        assert f.border_jump_m is not None and f.border_jump_m < 0.01
+        assert f.hull_ratio is not None and f.hull_ratio > 0.6
+
+
+def test_unannotated_glass_is_excluded_but_completed_keeps_the_sensor() -> None:
+    sc = make_scene(seed=1)
+    ids = instance_ids(sc.mask)
+    ann = Annotation((InstanceAnnotation(1, np.array(sc.clicks[0], float)),))
+    gt = build_ground_truth(sc.sensor_m.astype(np.float32), ids, K, ann)
+    assert np.all(gt.gt_depth_m[ids == 2] == 0)
+    np.testing.assert_array_equal(
+        gt.completed_depth_m[ids == 2], np.where(sc.sensor_m > 0.01, sc.sensor_m, 0).astype(np.float32)[ids == 2]
+    )
+    assert np.all(gt.gt_depth_m[ids == 1] > 0)
+
+
+def test_bad_clicks_give_warnings_not_exceptions() -> None:
+    sc = make_scene()
+    ids = instance_ids(sc.mask)
+    d = sc.sensor_m.astype(np.float32)
+    v0, v1, u0, u1 = sc.pane_boxes[0]
+    two = fit_instance(d, ids, K, sc.clicks[0][:2], mask_id=1)
+    assert not two.ok and "too_few_points" in [w.code for w in two.warnings]
+    line = fit_instance(d, ids, K, [[u0 - 3, v0 - 3], [u0 + 20, v0 - 3], [u0 + 40, v0 - 3]], mask_id=1)
+    assert "collinear" in {w.code for w in line.warnings} and line.plane is None
+    inside = fit_instance(d, ids, K, [*sc.clicks[0], [u0 + 10, v0 + 10]], mask_id=1)
+    assert inside.ok
+    assert [(w.code, w.point_index) for w in inside.warnings] == [("inside_glass", 6)]
+    assert np.isnan(inside.residuals_m[6])
+    outside = fit_instance(d, ids, K, [*sc.clicks[0], [5000, 3]], mask_id=1)
+    assert ("outside_image", 6) in [(w.code, w.point_index) for w in outside.warnings]
+    wrong = fit_instance(d, ids, K, sc.clicks[0], mask_id=2)
+    assert "mask_mismatch" in {w.code for w in wrong.warnings}
+    assert wrong.matched_id == 1 and wrong.mask_id == 2
+    missing = fit_instance(d, ids, K, sc.clicks[0], mask_id=9)
+    assert "no_instance" in {w.code for w in missing.warnings} and not missing.ok
+    hole = d.copy()
+    u, v = sc.clicks[0][0]
+    hole[v - 3 : v + 4, u - 3 : u + 4] = 0
+    nodepth = fit_instance(hole, ids, K, sc.clicks[0], mask_id=1)
+    assert ("no_depth", 0) in [(w.code, w.point_index) for w in nodepth.warnings]
+
+
+def test_json_diagnostics_have_no_nan() -> None:
+    sc = make_scene()
+    ids = instance_ids(sc.mask)
+    f = fit_instance(sc.sensor_m.astype(np.float32), ids, K, [*sc.clicks[0], [5000, 3]], mask_id=1)
+    j = f.to_json()
+    assert j["residuals_m"][-1] is None and j["ok"] is True
+    assert j["plane"]["offset"] > 0
+
+
+def test_shapes_must_agree() -> None:
+    with pytest.raises(ValueError, match="same"):
+        build_ground_truth(np.zeros((3, 3), np.float32), np.zeros((3, 3), np.int32), K, Annotation(()))
