@@ -18,6 +18,9 @@ __all__ = [
     "MIN_PLANE_POINTS",
     "PARALLEL_EPS",
     "POINT_DEPTH_WINDOW_PX",
+    "ALIGN_DIAG_INLIER_REL",
+    "ALIGN_SCORE_REL_EPS",
+    "PRIOR_CONSTANT_REL",
 ]
 
 #: Sensor depth counts as valid in the open interval (min, max), meters (authors' release).
@@ -45,3 +48,11 @@ MATCH_MIN_RATIO = 0.05
 POINT_DEPTH_WINDOW_PX = 2
 #: Width (pixels) of the ring just outside a mask where the border depth jump is measured.
 BORDER_RING_PX = 3
+#: Alignment: a prior whose standard deviation over the valid pixels is below this times
+#: its largest |value| counts as constant (scale and shift undetermined).
+PRIOR_CONSTANT_REL = 1e-9
+#: Alignment (local): relative rounding margin when bounding exact L1 scores; candidates
+#: within it of the best are rescored with the reference arithmetic.
+ALIGN_SCORE_REL_EPS = 1e-8
+#: Alignment diagnostics: |relative residual| at or below this counts as an inlier.
+ALIGN_DIAG_INLIER_REL = 0.05
