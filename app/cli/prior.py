@@ -1,9 +1,155 @@
-"""Placeholder: filled by its owner."""
+"""``glassrecon prior``: run a local ONNX depth model over a dataset's images.
+
+Writes ``priors/<name>/<stem>.npy`` (float32, the image's size) and
+``priors/<name>/prior.json`` (space, model, metric, preset, model SHA-256). Resumable:
+samples whose prior already exists are skipped, and every file is written atomically, so
+a crash or Ctrl-C never leaves a half-written prior under its final name.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from glassrecon_core import dataset as ds
+from glassrecon_core.errors import DatasetError
+from glassrecon_core.priors import PRESETS, OnnxDepthPrior
+
+from .common import CliError, existing_dir, progress
+
+__all__ = ["register"]
 
 
-def register(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
-    return None
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "prior",
+        help="compute a monocular depth prior for every image with a local ONNX model",
+        description=(
+            "Run a Depth Anything V2 (dav2), Depth Anything 3 (da3) or MoGe (moge) ONNX export "
+            "over DATASET/images and write DATASET/priors/NAME/<stem>.npy plus prior.json. "
+            "Samples that already have a prior are skipped (re-run to resume). Nothing is "
+            "downloaded: see docs/priors.md for where to get or how to make the .onnx file."
+        ),
+    )
+    p.add_argument("dataset", help="dataset folder (needs images/)")
+    p.add_argument("--model", required=True, help="the .onnx file")
+    p.add_argument("--preset", required=True, choices=PRESETS,
+                   help="model family: input size, normalisation and output handling")
+    p.add_argument("--name", required=True,
+                   help="prior name: output goes to DATASET/priors/NAME/ (letters, digits, ._-)")
+    p.add_argument("--metric", action="store_true",
+                   help="the model outputs metric depth in meters (prior.json gets metric: true)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="recompute every sample, replacing existing files and prior.json")
+    p.add_argument("--threads", type=int, default=None,
+                   help="onnxruntime CPU threads (default: onnxruntime's choice)")
+    p.add_argument("--input-size", type=int, default=None,
+                   help="dynamic-size models only: dav2 short side (default 518), da3 square "
+                        "side (default 504), moge short side (default: the image's size)")
+    p.add_argument("--num-tokens", type=int, default=None,
+                   help="moge exports with a num_tokens input: ViT tokens (default 2500)")
+    p.add_argument("--cpu", action="store_true", help="use the CPU even if CUDA is available")
+    p.set_defaults(func=_prior)
+
+
+def _is_valid_prior(path: Path) -> bool:
+    """Cheap check (header only) that ``path`` is a readable 2-D .npy."""
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, EOFError):
+        return False
+    return int(np.squeeze(arr).ndim) == 2 if arr.size else False
+
+
+def _check_existing(root: Path, name: str, info: ds.PriorInfo, overwrite: bool) -> None:
+    """Refuse to mix two models' outputs under one name unless --overwrite."""
+    prior_dir = root / ds.PRIORS_DIR / name
+    if overwrite or not prior_dir.exists():
+        return
+    hint = "pass --overwrite to replace it, or choose another --name"
+    if not (prior_dir / "prior.json").exists():
+        if any(prior_dir.glob("*.npy")):
+            raise CliError(f"{prior_dir} holds .npy files but no prior.json; {hint}")
+        return
+    old = ds.read_prior_info(root, name)
+    keys = ("preset", "model_sha256", "input_size", "num_tokens")
+    same = (
+        old.space == info.space
+        and old.metric == info.metric
+        and all(old.extra.get(k) == info.extra.get(k) for k in keys)
+    )
+    if not same:
+        made_by = (
+            f"model {old.model!r} (preset {old.extra.get('preset')}, {old.space}"
+            f"{', metric' if old.metric else ''})"
+            if old.extra.get("model_sha256") else "another source (no model_sha256)"
+        )
+        raise CliError(
+            f"prior '{name}' in {prior_dir} was made by {made_by}, not by "
+            f"{info.model!r} with these settings; {hint}"
+        )
+
+
+def _prior(args: argparse.Namespace) -> int:
+    root = existing_dir(args.dataset)
+    stems = ds.list_stems(root)
+    if not stems:
+        raise CliError(f"{root / ds.IMAGES}: no images (.png, .jpg, .jpeg)")
+    ds.prior_path(root, args.name, stems[0])  # validates the name before any work
+    if args.threads is not None and args.threads < 1:
+        raise CliError("--threads must be >= 1")
+    if args.input_size is not None and args.input_size < 1:
+        raise CliError("--input-size must be >= 1")
+    runner = OnnxDepthPrior(
+        args.model,
+        preset=args.preset,
+        metric=args.metric,
+        threads=args.threads,
+        providers=["CPUExecutionProvider"] if args.cpu else None,
+        input_size=args.input_size,
+        num_tokens=args.num_tokens,
+    )
+    extra: dict[str, Any] = {
+        "preset": args.preset,
+        "model_sha256": runner.model_sha256,
+        "input_size": args.input_size,
+        "num_tokens": args.num_tokens,
+        "source": "glassrecon prior",
+    }
+    info = ds.PriorInfo(name=args.name, space=runner.space, model=Path(args.model).name,
+                        metric=runner.metric, extra=extra)
+    _check_existing(root, args.name, info, args.overwrite)
+    info_path = ds.write_prior_info(root, info)
+
+    computed = skipped = 0
+    failed: list[str] = []
+    for stem in progress(stems, desc=f"prior {args.name}", total=len(stems)):
+        out = ds.prior_path(root, args.name, stem)
+        if not args.overwrite and out.exists() and _is_valid_prior(out):
+            skipped += 1
+            continue
+        try:
+            rgb = ds.read_rgb(ds.sample_paths(root, stem).rgb)
+        except DatasetError as exc:
+            failed.append(stem)
+            tqdm.write(f"skipped {stem}: {exc}", file=sys.stderr)
+            if args.overwrite:  # never leave the previous model's output for this sample
+                out.unlink(missing_ok=True)
+            continue
+        prior = runner.predict(rgb)  # a model failure (PriorError) stops the run: exit 2
+        ds.write_prior(root, args.name, stem, prior.values)
+        computed += 1
+
+    tag = info.space + (", metric" if info.metric else "")
+    print(  # noqa: T201
+        f"prior '{args.name}' ({args.preset}, {tag}; model {info.model}): {computed} computed, "
+        f"{skipped} already present, {len(failed)} failed -> {info_path.parent}"
+    )
+    if failed:
+        print(f"failed samples: {', '.join(failed)}", file=sys.stderr)  # noqa: T201
+    return 1 if failed else 0
