@@ -740,7 +740,7 @@ class PriorCache:
     (H, W), written atomically, so a crash never leaves a half file that reads as valid).
 
     A file that is unreadable or of the wrong shape counts as a miss and is recomputed.
-    ``hits`` and ``misses`` count lookups since construction.
+    ``hits`` and ``misses`` count :meth:`get_or_compute` lookups since construction.
     """
 
     def __init__(self, directory: str | Path) -> None:
