@@ -97,3 +97,17 @@ def test_json_diagnostics_have_no_nan() -> None:
 def test_shapes_must_agree() -> None:
     with pytest.raises(ValueError, match="same"):
         build_ground_truth(np.zeros((3, 3), np.float32), np.zeros((3, 3), np.int32), K, Annotation(()))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ground_truth_from_a_synthetic_scenes_own_frame_clicks(seed: int) -> None:
+    from glassrecon_core.synthetic import SceneConfig, generate_sample
+
+    syn = generate_sample(seed, config=SceneConfig(width=320, height=240))
+    s = syn.sample
+    assert s.annotation is not None
+    gt = build_ground_truth(s.depth_m, s.mask, s.intrinsics, s.annotation)
+    glass = s.mask > 0
+    assert glass.any()
+    assert all(f.ok for f in gt.instances)
+    assert _absrel_on(glass, gt.gt_depth_m, syn.true_depth_m) < 0.005
