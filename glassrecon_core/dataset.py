@@ -53,6 +53,7 @@ __all__ = [
     "read_mask",
     "read_rgb",
     "sample_paths",
+    "validate_prior_name",
     "validate_stem",
     "write_annotation",
     "write_depth_png",
@@ -411,7 +412,8 @@ class PriorInfo:
         return {**dict(self.extra), "space": self.space, "model": self.model, "metric": self.metric}
 
 
-def _check_prior_name(name: str) -> str:
+def validate_prior_name(name: str) -> str:
+    """Return ``name`` if it is a safe prior folder name, else raise DatasetError."""
     if not isinstance(name, str) or not _PRIOR_NAME_RE.match(name) or ".." in name:
         raise DatasetError(f"invalid prior name {name!r}: use letters, digits, '.', '_', '-'")
     return name
@@ -419,7 +421,7 @@ def _check_prior_name(name: str) -> str:
 
 def prior_path(root: str | Path, name: str, stem: str) -> Path:
     """``root/priors/<name>/<stem>.npy``."""
-    return Path(root) / PRIORS_DIR / _check_prior_name(name) / f"{validate_stem(stem)}.npy"
+    return Path(root) / PRIORS_DIR / validate_prior_name(name) / f"{validate_stem(stem)}.npy"
 
 
 def list_priors(root: str | Path) -> list[str]:
@@ -432,7 +434,7 @@ def list_priors(root: str | Path) -> list[str]:
 
 def read_prior_info(root: str | Path, name: str) -> PriorInfo:
     """Parse ``priors/<name>/prior.json``; errors name the file."""
-    p = Path(root) / PRIORS_DIR / _check_prior_name(name) / "prior.json"
+    p = Path(root) / PRIORS_DIR / validate_prior_name(name) / "prior.json"
     if not p.exists():
         raise DatasetError(f"{p}: prior '{name}' not found (no prior.json)")
     try:
@@ -454,7 +456,7 @@ def read_prior_info(root: str | Path, name: str) -> PriorInfo:
 
 def write_prior_info(root: str | Path, info: PriorInfo) -> Path:
     """Atomically write ``priors/<info.name>/prior.json``."""
-    p = Path(root) / PRIORS_DIR / _check_prior_name(info.name) / "prior.json"
+    p = Path(root) / PRIORS_DIR / validate_prior_name(info.name) / "prior.json"
     write_json(p, info.to_json())
     return p
 
