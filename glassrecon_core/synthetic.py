@@ -400,14 +400,14 @@ def _hit_box(box: _Box, o: _F64, d: _F64) -> _F64:
 
 def _box_face(box: _Box, p: _F64) -> tuple[npt.NDArray[np.int64], _F64, _F64]:
     """Face index 0..5 (-x,+x,-y,+y,-z,+z), world normal (outward) and local point."""
-    pl = (p - box.center) @ box.rot.T
-    q = np.abs(pl) / box.half
-    axis = np.argmax(q, axis=1)
-    sign = np.sign(pl[np.arange(len(pl)), axis])
-    face = axis * 2 + (sign > 0)
-    nl = np.zeros_like(pl)
-    nl[np.arange(len(pl)), axis] = np.where(sign > 0, 1.0, -1.0)
-    return face.astype(np.int64), nl @ box.rot, pl
+    rot = box.rot
+    pl = (p - box.center) @ rot.T
+    axis = np.argmax(np.abs(pl) / box.half, axis=1)
+    comp = np.take_along_axis(pl, axis[:, None], axis=1)[:, 0]
+    pos = comp > 0
+    face = axis * 2 + pos
+    nrm = rot[axis] * np.where(pos, 1.0, -1.0)[:, None]
+    return face.astype(np.int64), nrm, pl
 
 
 def _hit_sphere(s: _Sphere, o: _F64, d: _F64) -> _F64:
@@ -441,20 +441,26 @@ def _hit_pane(p: _PaneGeom, o: _F64, d: _F64) -> _F64:
 
 
 def _hit_room(scene: _Scene, o: _F64, d: _F64) -> _F64:
-    t = _hit_box(scene.room, o, d)
+    """Exit distance (N,) of rays from inside the (axis-aligned) room; inf through a window."""
+    room = scene.room
+    lo = room.center - room.half
+    hi = room.center + room.half
+    dd = np.where(np.abs(d) < 1e-12, 1e-12, d)
+    bound = np.where(dd > 0, hi, lo)
+    ta = (bound - o) / dd
+    axis = np.argmin(ta, axis=1)
+    t = np.take_along_axis(ta, axis[:, None], axis=1)[:, 0]
+    t = np.where(t > _T_EPS, t, np.inf)
     windows = [p for p in scene.panes if p.wall_face >= 0]
     if windows:
-        fin = np.isfinite(t)
-        p = o + np.where(fin, t, 0.0)[:, None] * d
-        face, _, _ = _box_face(scene.room, p)
+        face = axis * 2 + (np.take_along_axis(dd, axis[:, None], axis=1)[:, 0] > 0)
         for w in windows:
-            rel = p - w.center
-            hole = (
-                (face == w.wall_face)
-                & (np.abs(rel @ w.ex) <= w.a + w.fw)
-                & (np.abs(rel @ w.ey) <= w.b + w.fw)
-            )
-            t = np.where(hole, np.inf, t)
+            sel = np.flatnonzero((face == w.wall_face) & np.isfinite(t))
+            if sel.size == 0:
+                continue
+            rel = (o[sel] if o.ndim == 2 else o) + t[sel, None] * d[sel] - w.center
+            hole = (np.abs(rel @ w.ex) <= w.a + w.fw) & (np.abs(rel @ w.ey) <= w.b + w.fw)
+            t[sel[hole]] = np.inf
     return t
 
 
@@ -574,13 +580,14 @@ def _texture(mat: _Material, p: _F64, local: _F64 | None, face_axis: npt.NDArray
         return np.clip(base * (0.65 + 0.45 * hf + 0.15 * nse)[:, None], 0, 1)
     if mat.tex == "ground":
         return np.clip(base * (0.9 + 0.15 * nse)[:, None], 0, 1)
-    return np.clip(base * (1.0 + 0.07 * nse)[:, None], 0, 1)
+    return np.clip(base * (1.0 + 0.04 * nse)[:, None], 0, 1)
 
 
 def _shade(scene: _Scene, o: _F64, d: _F64, t: _F64, idx: npt.NDArray[np.int64],
-           depth: int = 0) -> _F64:
+           depth: int = 0, behind_hits: tuple[_F64, npt.NDArray[np.int64]] | None = None) -> _F64:
     """Linear RGB (N, 3) in [0, 1] of the hits (t, idx) of rays (o, d); glass recursively
-    blends what lies behind it (up to two panes deep)."""
+    blends what lies behind it (up to two panes deep). behind_hits: the first hits (t from
+    o, object index) behind the glass when already known (rays from one origin)."""
     n = d.shape[0]
     out = np.zeros((n, 3))
     objects = scene.objects
@@ -607,9 +614,11 @@ def _shade(scene: _Scene, o: _F64, d: _F64, t: _F64, idx: npt.NDArray[np.int64],
                 col[fsel] = alb * _light(scene, p[fsel], nrm, ds[fsel], mat.outdoor)[:, None]
             if glass.any():
                 gsel = sel[glass]
-                if depth < 2:
-                    skip = [int(i)]
-                    tb, ib = _cast(scene, p[glass], d[gsel], skip=skip)
+                if behind_hits is not None:
+                    behind = _shade(scene, o, d[gsel], behind_hits[0][gsel], behind_hits[1][gsel],
+                                    depth + 1)
+                elif depth < 2:
+                    tb, ib = _cast(scene, p[glass], d[gsel], skip=[int(i)])
                     behind = _shade(scene, p[glass], d[gsel], tb, ib, depth + 1)
                 else:
                     behind = np.broadcast_to(np.array([0.5, 0.55, 0.6]), (len(gsel), 3))
@@ -803,7 +812,8 @@ def _sample_scene(rng: np.random.Generator, config: SceneConfig, coverage: Cover
                             (m_trunk,) * 6))
         outdoor.append(_Sphere(np.array([tx, ground + th + r * 0.6, tz]), r, m))
 
-    light = np.array([(x0 + x1) / 2 + rng.uniform(-0.5, 0.5), ceil - 0.05, depth * rng.uniform(0.3, 0.7)])
+    light = np.array([(x0 + x1) / 2 + rng.uniform(-0.5, 0.5), ceil - rng.uniform(0.4, 0.8),
+                      depth * rng.uniform(0.3, 0.7)])
     sun = np.array([rng.uniform(-0.6, 0.6), rng.uniform(0.4, 1.0), -rng.uniform(0.2, 0.8)])
     sun /= np.linalg.norm(sun)
 
@@ -1014,7 +1024,8 @@ def _render_geometry(scene: _Scene, intr: Intrinsics) -> _Render:
 def _render_rgb(scene: _Scene, geo: _Render, rng: np.random.Generator, noise: bool) -> npt.NDArray[np.uint8]:
     intr = scene.intr
     d = pixel_rays(intr).reshape(-1, 3) @ scene.r_wc.T
-    col = _shade(scene, scene.cam_pos, d, geo.t.reshape(-1), geo.idx.reshape(-1))
+    col = _shade(scene, scene.cam_pos, d, geo.t.reshape(-1), geo.idx.reshape(-1),
+                 behind_hits=(geo.behind_t.reshape(-1), geo.behind_idx.reshape(-1)))
     img = col.reshape(intr.height, intr.width, 3).astype(np.float32)
     # vignetting, slight blur (optics), sensor noise
     vv, uu = np.mgrid[0:intr.height, 0:intr.width].astype(np.float32)
@@ -1088,8 +1099,9 @@ def _sensor_depth(geo: _Render, scene: _Scene, rng: np.random.Generator, noise: 
         seeds = (rng.random((h, w)) < p_seed).astype(np.uint8)
         holes = cv2.dilate(seeds, kernel) > 0
         valid &= ~(drop | holes)
-    valid &= (z > 0) & (z < SENSOR_MAX_RANGE_M) & np.isfinite(z)
-    z = np.where(valid, np.round(z * depth_scale) / depth_scale, 0.0)
+    z = np.where(valid & np.isfinite(z), np.round(z * depth_scale) / depth_scale, 0.0)
+    valid &= (z > 0) & (z < SENSOR_MAX_RANGE_M)
+    z = np.where(valid, z, 0.0)
     return z.astype(np.float32)
 
 
@@ -1135,14 +1147,16 @@ def _annotate(geo: _Render, sensor: _F32, n_panes: int, rng: np.random.Generator
 
 
 def _prior_params(quality: PriorQuality) -> dict[str, float]:
+    """Distortion strengths per prior quality (calibrated so that a global least-squares fit
+    of a "typical" depth prior to clean non-glass depth leaves AbsRel ~0.02-0.05)."""
     if quality == "good":
-        return {"gamma": 0.05, "lowfreq": 0.012, "blur": 1.0, "noise": 0.002, "seethrough": 0.0,
-                "bumps": 0.01}
+        return {"gamma": 0.1, "lowfreq": 0.025, "blur": 1.0, "noise": 0.003, "seethrough": 0.0,
+                "bumps": 0.015}
     if quality == "typical":
-        return {"gamma": 0.15, "lowfreq": 0.035, "blur": 2.0, "noise": 0.005, "seethrough": 0.15,
+        return {"gamma": 0.3, "lowfreq": 0.1, "blur": 2.0, "noise": 0.005, "seethrough": 0.15,
                 "bumps": 0.03}
-    return {"gamma": 0.3, "lowfreq": 0.08, "blur": 3.5, "noise": 0.01, "seethrough": 0.7,
-            "bumps": 0.06}
+    return {"gamma": 0.45, "lowfreq": 0.16, "blur": 3.5, "noise": 0.01, "seethrough": 0.7,
+            "bumps": 0.07}
 
 
 def _make_prior(true: _F64, behind: _F64, glass: npt.NDArray[np.int64], n_panes: int,
@@ -1165,15 +1179,15 @@ def _make_prior(true: _F64, behind: _F64, glass: npt.NDArray[np.int64], n_panes:
     sigma = prm["blur"] * rng.uniform(0.6, 1.2) * w / 640.0
     x = cv2.GaussianBlur(x.astype(np.float32), (0, 0), sigmaX=max(sigma, 0.3)).astype(np.float64)
     # monotone bend: a power with exponent around 1, blended with a log
-    gamma = 1.0 + rng.uniform(-prm["gamma"], prm["gamma"])
+    gamma = 1.0 + rng.uniform(0.3, 1.0) * prm["gamma"] * (1 if rng.random() < 0.5 else -1)
     xm = float(np.median(x))
     xn = x / xm
     bent = xn**gamma
-    beta = rng.uniform(0, 0.3) * prm["gamma"] / 0.15
+    beta = rng.uniform(0, 0.3) * prm["gamma"] / 0.3
     bent = (1 - min(beta, 0.6)) * bent + min(beta, 0.6) * np.log1p(xn) / math.log(2.0)
     # low-frequency multiplicative distortion and local bumps (textureless / thin parts)
     bent *= 1.0 + prm["lowfreq"] * _smooth_field(rng, (h, w), 3)
-    bent *= 1.0 + prm["bumps"] * _smooth_field(rng, (h, w), 12)
+    bent *= 1.0 + prm["bumps"] * _smooth_field(rng, (h, w), 7)
     # pixel noise (slightly correlated)
     nz = np.asarray(cv2.GaussianBlur(rng.standard_normal((h, w)).astype(np.float32), (0, 0),
                                      sigmaX=0.7), dtype=np.float64)

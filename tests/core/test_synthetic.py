@@ -163,15 +163,15 @@ def test_no_return_sensor_is_zero_on_glass() -> None:
 def test_mixed_has_both_behaviours() -> None:
     cfg = dataclasses.replace(SMALL, failure="mixed", coverage="large", noise=False)
     both = 0
-    for seed in range(3):
+    for seed in range(4):
         s = generate_sample(seed, config=cfg)
         for p in s.panes:
-            d = s.sample.depth_m[s.sample.mask == p.mask_id]
-            b = s.behind_depth_m[s.sample.mask == p.mask_id]
-            reachable = b < SENSOR_MAX_RANGE_M - 0.5
-            if reachable.mean() > 0.9:
+            g = s.sample.mask == p.mask_id
+            reachable = s.behind_depth_m[g] < SENSOR_MAX_RANGE_M - 0.5
+            d = s.sample.depth_m[g][reachable]
+            if d.size >= 100:
                 both += int((d == 0).mean() > 0.1 and (d > 0).mean() > 0.1)
-    assert both >= 1
+    assert both >= 2
 
 
 def test_annotation_points_on_frame_with_valid_depth(samples: list[SyntheticSample]) -> None:
@@ -233,20 +233,22 @@ def _ls_absrel(prior: np.ndarray, target: np.ndarray) -> float:
 
 
 def test_priors_bend_but_correlate(samples: list[SyntheticSample]) -> None:
-    absrels = []
+    absrels, corrs = [], []
     for s in samples:
         off = (s.sample.mask == 0) & (s.true_depth_m < SENSOR_MAX_RANGE_M)
         true = s.true_depth_m[off].astype(np.float64)
         pd = s.prior_depth[off].astype(np.float64)
         pv = s.prior_disparity[off].astype(np.float64)
         assert (s.prior_depth > 0).all() and (s.prior_disparity > 0).all()
-        assert np.corrcoef(pd, true)[0, 1] > 0.9
-        assert np.corrcoef(pv, 1.0 / true)[0, 1] > 0.9
+        corrs += [np.corrcoef(pd, true)[0, 1], np.corrcoef(pv, 1.0 / true)[0, 1]]
         absrels.append(_ls_absrel(pd, true))
+        assert absrels[-1] < 0.1
         assert _ls_absrel(pd, true) > 0.003  # not exactly affine
         assert _ls_absrel(pv, 1.0 / true) > 0.003
         assert 0.05 <= s.prior_scale <= 20 and 0.05 <= s.prior_disparity_scale <= 20
     assert 0.01 <= float(np.median(absrels)) <= 0.08, absrels
+    # a near-flat view (one wall) has little depth variance, so its correlation is lower
+    assert min(corrs) > 0.7 and float(np.median(corrs)) > 0.93, corrs
 
 
 def test_prior_quality_orders_error() -> None:
