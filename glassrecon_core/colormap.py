@@ -98,17 +98,23 @@ def value_range(
     values: npt.NDArray[np.floating[Any]],
     *,
     valid: npt.NDArray[np.bool_] | None = None,
+    positive: bool = True,
     percentiles: tuple[float, float] = (1.0, 99.0),
     default: tuple[float, float] = (0.0, 1.0),
 ) -> tuple[float, float]:
     """A display range (lo, hi) for a scalar map: the given percentiles of its valid values.
 
-    values: (H, W) float, any unit. valid: (H, W) bool (default: finite and > 0, as for
-    depth in meters). Returns ``default`` when no pixel is valid; widens a flat map so that
-    hi > lo always holds. Same unit as ``values``.
+    values: (H, W) float, any unit. valid: (H, W) bool, pixels to use (default: all);
+    non-finite values, and with ``positive`` (the default, as for depth in meters) values
+    <= 0, are always left out. Returns ``default`` when no pixel is valid; widens a flat
+    map so that hi > lo always holds. Same unit as ``values``.
     """
     v = np.asarray(values, dtype=np.float64)
-    ok = np.isfinite(v) & (v > 0) if valid is None else np.isfinite(v) & np.asarray(valid, bool)
+    ok = np.isfinite(v)
+    if positive:
+        ok &= v > 0
+    if valid is not None:
+        ok &= np.asarray(valid, dtype=bool)
     if not ok.any():
         return (float(default[0]), float(default[1]))
     p_lo, p_hi = percentiles

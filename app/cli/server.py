@@ -1,9 +1,245 @@
-"""Placeholder: filled by its owner."""
+"""``glassrecon serve``, ``glassrecon users ...`` and ``glassrecon export``."""
 
 from __future__ import annotations
 
 import argparse
+import ipaddress
+import logging
+import re
+import socket
+import sys
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from app.cli.common import CliError, existing_dir
+from app.errors import AppError
+
+__all__ = ["register"]
+
+log = logging.getLogger("glassrecon.app")
 
 
-def register(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
-    return None
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "serve", help="serve the annotation web app for a dataset",
+        description="Serve the annotation web app (REST API under /api, docs at /docs).",
+    )
+    p.add_argument("dataset", metavar="DATASET", help="dataset folder (with images/)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 = any free)")
+    p.add_argument("--db", metavar="URL", default=None,
+                   help="database URL (default sqlite at DATASET/.glassrecon/annotations.db; "
+                   "or postgresql+psycopg://USER:PASSWORD@HOST/DB)")
+    p.add_argument("--depth-scale", type=float, default=None,
+                   help="sensor units per meter for every sample (overrides the intrinsics)")
+    p.add_argument("--log-level", default="info",
+                   choices=["critical", "error", "warning", "info", "debug"])
+    p.set_defaults(func=_serve)
+
+    u = sub.add_parser("users", help="manage the web app's users and tokens")
+    usub = u.add_subparsers(dest="users_command", metavar="ACTION")
+    usub.required = True
+    ua = usub.add_parser("add", help="create a user; prints their token once, on the last line")
+    ua.add_argument("name", metavar="NAME")
+    ua.add_argument("--role", required=True, choices=["annotator", "reviewer", "admin"])
+    _db_args(ua)
+    ua.set_defaults(func=_users_add)
+    ul = usub.add_parser("list", help="list users (name, role, active)")
+    _db_args(ul)
+    ul.set_defaults(func=_users_list)
+    ut = usub.add_parser("token", help="issue a new token for a user (the old one stops working)")
+    ut.add_argument("name", metavar="NAME")
+    _db_args(ut)
+    ut.set_defaults(func=_users_token)
+    for action, active in (("disable", False), ("enable", True)):
+        ud = usub.add_parser(action, help=f"{action} a user")
+        ud.add_argument("name", metavar="NAME")
+        _db_args(ud)
+        ud.set_defaults(func=_users_set_active, active=active)
+
+    e = sub.add_parser(
+        "export", help="write the accepted samples to a folder in the dataset layout",
+    )
+    e.add_argument("dataset", metavar="DATASET")
+    e.add_argument("out", metavar="OUT", help="output folder")
+    e.add_argument("--db", metavar="URL", default=None, help="database URL (see serve)")
+    e.add_argument("--status", action="append", default=None,
+                   choices=["unlabeled", "in_progress", "labeled", "accepted", "rejected"],
+                   help="export samples with this status (repeatable; default accepted)")
+    e.add_argument("--priors", action="store_true", help="include precomputed priors")
+    e.set_defaults(func=_export)
+
+
+def _db_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--dataset", metavar="DATASET", help="use DATASET/.glassrecon/annotations.db")
+    g.add_argument("--db", metavar="URL", help="database URL")
+
+
+def _db_url(args: argparse.Namespace) -> str:
+    from app.settings import default_db_url
+
+    if getattr(args, "db", None):
+        return str(args.db)
+    return default_db_url(existing_dir(args.dataset))
+
+
+def _open(args: argparse.Namespace) -> Any:
+    from app.db import open_database
+
+    return open_database(_db_url(args))
+
+
+def _settings(**kwargs: Any) -> Any:
+    from app.settings import Settings
+
+    try:
+        return Settings(**{k: v for k, v in kwargs.items() if v is not None})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(x) for x in err.get("loc", ())) or "settings"
+        raise CliError(f"{where}: {str(err.get('msg', '')).removeprefix('Value error, ')}") from None
+
+
+class _RedactTokens(logging.Filter):
+    """Keep tokens of login links (``?token=...``) out of the access log."""
+
+    _re = re.compile(r"(token=)[^&\s\"]+")
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.args and isinstance(record.args, tuple):
+            record.args = tuple(
+                self._re.sub(r"\1REDACTED", a) if isinstance(a, str) else a for a in record.args
+            )
+        return True
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from app.main import create_app
+
+    if not 0 <= args.port <= 65535:
+        raise CliError(f"--port must be 0..65535, got {args.port}")
+    settings = _settings(dataset=existing_dir(args.dataset), db_url=args.db, host=args.host,
+                         port=args.port, depth_scale=args.depth_scale)
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s: %(message)s")
+    try:
+        app = create_app(settings)
+    except AppError as exc:
+        raise CliError(exc.detail) from None
+    family = socket.AF_INET6 if ":" in settings.host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((settings.host, settings.port))
+    except OSError as exc:
+        sock.close()
+        raise CliError(f"cannot listen on {settings.host}:{settings.port}: {exc.strerror}") from None
+    sock.listen(128)
+    sock.set_inheritable(True)
+    port = sock.getsockname()[1]
+    shown = f"[{settings.host}]" if ":" in settings.host else settings.host
+    if not _is_loopback(settings.host):
+        print(f"glassrecon serve: warning: listening on {settings.host}, "  # noqa: T201
+              "reachable from other machines; use https in front of it", file=sys.stderr)
+    db = app.state.services.db
+    print(f"glassrecon serve: {settings.dataset} at http://{shown}:{port}/ "  # noqa: T201
+          f"(database {db.url})", flush=True)
+    logging.getLogger("uvicorn.access").addFilter(_RedactTokens())
+    config = uvicorn.Config(app, log_level=args.log_level, access_log=True,
+                            timeout_graceful_shutdown=5, lifespan="on")
+    server = uvicorn.Server(config)
+    try:
+        server.run(sockets=[sock])
+    finally:
+        sock.close()
+    return 0
+
+
+def _users_add(args: argparse.Namespace) -> int:
+    from app.services import users
+
+    db = _open(args)
+    try:
+        info, token = users.add_user(db, args.name, args.role)
+    except AppError as exc:
+        raise CliError(exc.detail) from None
+    finally:
+        db.dispose()
+    print(f"created {info.role} {info.name!r}; their token (shown only now):")  # noqa: T201
+    print(token)  # noqa: T201
+    return 0
+
+
+def _users_token(args: argparse.Namespace) -> int:
+    from app.services import users
+
+    db = _open(args)
+    try:
+        info, token = users.rotate_token(db, args.name)
+    except AppError as exc:
+        raise CliError(exc.detail) from None
+    finally:
+        db.dispose()
+    print(f"new token for {info.role} {info.name!r} (the old one no longer works):")  # noqa: T201
+    print(token)  # noqa: T201
+    return 0
+
+
+def _users_set_active(args: argparse.Namespace) -> int:
+    from app.services import users
+
+    db = _open(args)
+    try:
+        info = users.update_user(db, args.name, active=args.active)
+    except AppError as exc:
+        raise CliError(exc.detail) from None
+    finally:
+        db.dispose()
+    print(f"{info.name}: {'enabled' if info.active else 'disabled'}")  # noqa: T201
+    return 0
+
+
+def _users_list(args: argparse.Namespace) -> int:
+    from app.services import users
+
+    db = _open(args)
+    try:
+        for u in users.list_users(db):
+            print(f"{u.name}\t{u.role}\t{'active' if u.active else 'disabled'}")  # noqa: T201
+    finally:
+        db.dispose()
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from app.main import build_services
+    from app.services import export
+
+    root = existing_dir(args.dataset)
+    settings = _settings(dataset=root, db_url=args.db)
+    services = build_services(settings)
+    try:
+        services.index.refresh()
+        items = export.collect(services.db, settings.dataset, statuses=args.status or ["accepted"],
+                               include_priors=args.priors, annotations=services.annotations)
+        n = export.export_to_folder(items, settings.dataset, Path(args.out))
+    except AppError as exc:
+        raise CliError(exc.detail) from None
+    finally:
+        services.db.dispose()
+    print(f"exported {n} sample(s) to {args.out}")  # noqa: T201
+    return 0

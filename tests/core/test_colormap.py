@@ -67,6 +67,10 @@ def test_value_range_percentiles_and_fallbacks() -> None:
     d = np.linspace(1.0, 5.0, 100, dtype=np.float32).reshape(10, 10)
     lo, hi = value_range(d, percentiles=(0.0, 100.0))
     assert lo == pytest.approx(1.0) and hi == pytest.approx(5.0)
+    rel = np.array([[-2.0, 0.0, 2.0, np.nan]], dtype=np.float32)
+    assert value_range(rel, positive=False, percentiles=(0.0, 100.0)) == (-2.0, 2.0)
+    assert value_range(rel, valid=np.array([[True, True, False, True]]), positive=False,
+                       percentiles=(0.0, 100.0)) == (-2.0, 0.0)
 
 
 @settings(max_examples=40, deadline=None)

@@ -1,0 +1,150 @@
+"""Errors of the web layer and their HTTP form.
+
+Services raise these (or a :class:`~glassrecon_core.errors.GlassReconError` from the core);
+:func:`install_error_handlers` maps them to JSON responses ``{"detail": "...", ...}``:
+
+=====================================  ======
+InvalidInput, GlassReconError, bad body  422 (``field`` names the offending field)
+Unauthorized                             401
+Forbidden                                403
+NotFound                                 404
+Conflict (stale version, wrong state)    409 (with ``current_version`` and more)
+PayloadTooLarge                          413
+=====================================  ======
+
+``detail`` is always one readable string (the pages show it as is). Anything else is a
+bug: it is logged with its traceback and answered 500 without internals.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from glassrecon_core.errors import GlassReconError
+
+__all__ = [
+    "AppError",
+    "Conflict",
+    "Forbidden",
+    "InvalidInput",
+    "NotFound",
+    "PayloadTooLarge",
+    "Unauthorized",
+    "format_loc",
+    "install_error_handlers",
+]
+
+log = logging.getLogger("glassrecon.app")
+
+
+class AppError(Exception):
+    """An error with an HTTP status and a one-line ``detail``; ``extra`` joins the body."""
+
+    status_code = 500
+
+    def __init__(self, detail: str, **extra: Any) -> None:
+        super().__init__(detail)
+        self.detail = detail
+        self.extra = extra
+
+    def body(self) -> dict[str, Any]:
+        return {"detail": self.detail, **self.extra}
+
+
+class InvalidInput(AppError):
+    """The request is well-formed JSON but a value is wrong; ``field`` says which
+    (``instances[0].points[2]``)."""
+
+    status_code = 422
+
+    def __init__(self, field: str, message: str, **extra: Any) -> None:
+        super().__init__(f"{field}: {message}", field=field, **extra)
+
+
+class Unauthorized(AppError):
+    status_code = 401
+
+
+class Forbidden(AppError):
+    status_code = 403
+
+
+class NotFound(AppError):
+    status_code = 404
+
+
+class Conflict(AppError):
+    status_code = 409
+
+
+class PayloadTooLarge(AppError):
+    status_code = 413
+
+
+def format_loc(loc: Sequence[Any]) -> str:
+    """``("body", "instances", 0, "points")`` -> ``instances[0].points``."""
+    parts = [p for p in loc if p not in ("body", "query", "path", "header", "cookie")]
+    out = ""
+    for p in parts:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        else:
+            out += f".{p}" if out else str(p)
+    return out or "body"
+
+
+def _validation_response(exc: RequestValidationError) -> JSONResponse:
+    errors = []
+    for err in exc.errors():
+        loc = tuple(err.get("loc", ()))
+        msg = str(err.get("msg", "invalid value"))
+        if err.get("type") == "json_invalid":
+            field, msg = "body", f"invalid JSON ({err.get('ctx', {}).get('error', msg)})"
+        else:
+            field = format_loc(loc)
+            if err.get("type") == "missing":
+                msg = "required"
+        errors.append({"field": field, "message": msg, "type": err.get("type")})
+    first = errors[0] if errors else {"field": "body", "message": "invalid request"}
+    detail = f"{first['field']}: {first['message']}"
+    if len(errors) > 1:
+        detail += f" (and {len(errors) - 1} more)"
+    return JSONResponse(
+        status_code=422, content={"detail": detail, "field": first["field"], "errors": errors}
+    )
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    """Register the mapping of the module docstring on ``app``."""
+
+    @app.exception_handler(AppError)
+    async def _app_error(_request: Request, exc: AppError) -> JSONResponse:
+        headers = {"WWW-Authenticate": "Bearer"} if exc.status_code == 401 else None
+        return JSONResponse(status_code=exc.status_code, content=exc.body(), headers=headers)
+
+    @app.exception_handler(GlassReconError)
+    async def _core_error(_request: Request, exc: GlassReconError) -> JSONResponse:
+        return JSONResponse(status_code=422, content={"detail": str(exc)})
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        return _validation_response(exc)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        return JSONResponse(
+            status_code=exc.status_code, content={"detail": detail}, headers=exc.headers
+        )
+
+    @app.exception_handler(Exception)
+    async def _bug(request: Request, exc: Exception) -> JSONResponse:
+        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        return JSONResponse(status_code=500, content={"detail": "internal server error"})

@@ -1,0 +1,100 @@
+"""The FastAPI application factory.
+
+``create_app(settings)`` opens (and migrates) the database, indexes the dataset folder,
+repairs annotation/GT files left behind by a crash, and wires routes, auth and error
+handling. Nothing is global: tests make as many apps as they like.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
+
+from app.auth import Authenticator, AuthMiddleware
+from app.db import Database, open_database
+from app.errors import install_error_handlers
+from app.routes import include_routers
+from app.services import Services
+from app.services.annotations import AnnotationService
+from app.services.images import ImageService
+from app.services.samples import SampleIndex, SampleStore, StemLocks
+from app.settings import Settings
+from glassrecon_core import __version__
+
+__all__ = ["build_services", "create_app"]
+
+log = logging.getLogger("glassrecon.app")
+
+API_DESCRIPTION = """GlassRecon annotation server.
+
+Authenticate with `Authorization: Bearer TOKEN` or the cookie set by `POST /api/login`.
+Errors are JSON `{"detail": "...", "field": ...}`: 401 without a valid token, 403 when
+your role may not do it, 404 unknown sample, 409 stale version or wrong workflow state,
+413 body too large, 422 invalid input (the field is named).
+"""
+
+
+def build_services(settings: Settings, db: Database | None = None) -> Services:
+    """Open the database (migrating it) and make the app's services."""
+    database = db if db is not None else open_database(settings.database_url)
+    store = SampleStore(
+        settings.dataset,
+        depth_scale=settings.depth_scale,
+        default_depth_scale=settings.default_depth_scale,
+        size=settings.sample_cache_size,
+    )
+    locks = StemLocks()
+    return Services(
+        settings=settings,
+        db=database,
+        store=store,
+        index=SampleIndex(database, store, interval_s=settings.reindex_interval_s),
+        annotations=AnnotationService(
+            database, store, locks,
+            max_points=settings.max_points_per_instance,
+            max_instances=settings.max_instances,
+        ),
+        images=ImageService(store, cache_size=settings.image_cache_size),
+        auth=Authenticator(database, cookie_name=settings.cookie_name),
+    )
+
+
+def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
+    """The web app for one dataset. ``settings`` default: from the environment
+    (``GLASSRECON_*``) and ``overrides``."""
+    st = settings if settings is not None else Settings(**overrides)
+    services = build_services(st)
+    services.index.refresh()
+    services.annotations.reconcile_files()
+
+    app = FastAPI(
+        title="GlassRecon",
+        version=__version__,
+        description=API_DESCRIPTION,
+        openapi_tags=[
+            {"name": "session", "description": "sign in and out"},
+            {"name": "samples", "description": "the dataset's samples"},
+            {"name": "annotations", "description": "fit, save and review annotations"},
+            {"name": "images", "description": "PNG views of a sample (ETag cached)"},
+            {"name": "export", "description": "accepted samples as a dataset"},
+            {"name": "admin", "description": "users, tokens, audit log"},
+        ],
+    )
+    app.state.services = services
+    install_error_handlers(app)
+    include_routers(app)
+    static = st.resolved_static_dir()
+    if static is not None:
+        app.mount("/static", StaticFiles(directory=static), name="static")
+    app.add_middleware(
+        AuthMiddleware, authenticator=services.auth, max_body_bytes=st.max_body_bytes
+    )
+
+    @app.on_event("shutdown")
+    def _close() -> None:  # pragma: no cover - exercised by the server process
+        services.db.dispose()
+
+    return app

@@ -1,0 +1,65 @@
+"""Fit, read and save annotations; review them."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from app.auth import AnnotatorUser, CurrentUser, ReviewerUser
+from app.deps import ServicesDep
+from app.routes.samples import StemPath
+from app.schemas import (
+    AnnotationOut,
+    AnnotationPut,
+    ErrorOut,
+    FitRequest,
+    FitResponse,
+    ReviewRequest,
+    ReviewResult,
+)
+from app.services import reviews
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/api/samples", tags=["annotations"])
+
+_ERR: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
+
+
+@router.post("/{stem}/fit", response_model=FitResponse, responses=_ERR)
+def fit(stem: StemPath, body: FitRequest, services: ServicesDep, _user: CurrentUser
+        ) -> dict[str, Any]:
+    """Fit a plane per instance: residual per point and RMS (mm), matched instance and
+    hull ratio, border depth jump (mm), warnings. Saves nothing."""
+    return {"stem": stem, "instances": services.annotations.fit(stem, body.instances)}
+
+
+@router.get("/{stem}/annotation", response_model=AnnotationOut, responses=_ERR)
+def get_annotation(stem: StemPath, services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
+    """The current annotation with its version (0 = never annotated) and status."""
+    return services.annotations.get(stem)
+
+
+@router.put("/{stem}/annotation", response_model=AnnotationOut,
+            responses={**_ERR, 409: {"model": ErrorOut}})
+def put_annotation(
+    stem: StemPath, body: AnnotationPut, services: ServicesDep, user: AnnotatorUser
+) -> dict[str, Any]:
+    """Save the annotation edited from ``version`` (409 with the current version and
+    annotation when stale) and regenerate the sample's ground truth."""
+    return services.annotations.save(
+        stem, body.instances, version=body.version, submit=body.submit, user=user
+    )
+
+
+@router.post("/{stem}/review", response_model=ReviewResult,
+             responses={**_ERR, 409: {"model": ErrorOut}})
+def review(
+    stem: StemPath, body: ReviewRequest, services: ServicesDep, user: ReviewerUser
+) -> dict[str, Any]:
+    """Accept or reject (with a reason and a comment) the labeled annotation."""
+    return reviews.review(
+        services.db, stem, decision=body.decision, reason=body.reason, comment=body.comment,
+        version=body.version, user=user,
+    )

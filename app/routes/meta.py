@@ -1,0 +1,37 @@
+"""``GET /api/meta``: what the pages need to know about this server and dataset."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from app.auth import CurrentUser
+from app.deps import ServicesDep
+from app.models import ROLES, STATUSES
+from app.schemas import MetaOut
+from app.services.images import DEPTH_KINDS
+from app.services.reviews import REJECT_REASONS
+from glassrecon_core import __version__, dataset
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/api", tags=["meta"])
+
+
+@router.get("/meta", response_model=MetaOut)
+def meta(services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
+    st = services.settings
+    priors = dataset.list_priors(st.dataset)
+    return {
+        "dataset": st.dataset.name,
+        "statuses": list(STATUSES),
+        "roles": list(ROLES),
+        "depth_kinds": [*DEPTH_KINDS, *(f"prior-{p}" for p in priors)],
+        "priors": priors,
+        "reject_reasons": list(REJECT_REASONS),
+        "limits": {"max_body_bytes": st.max_body_bytes,
+                   "max_points_per_instance": st.max_points_per_instance,
+                   "max_instances": st.max_instances},
+        "version": __version__,
+    }

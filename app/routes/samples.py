@@ -1,0 +1,61 @@
+"""Samples: the paged list, one sample's details, its reviews and history."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Path, Query
+
+from app.auth import CurrentUser
+from app.deps import ServicesDep
+from app.schemas import AuditPage, ErrorOut, ReviewOut, SampleDetail, SampleList, Status
+from app.services import catalog, reviews
+
+__all__ = ["StemPath", "router"]
+
+router = APIRouter(prefix="/api/samples", tags=["samples"])
+
+StemPath = Annotated[str, Path(max_length=200, description="sample name (file stem)")]
+_404: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
+
+
+@router.get("", response_model=SampleList)
+def list_samples(
+    services: ServicesDep,
+    _user: CurrentUser,
+    status: Annotated[Status | None, Query()] = None,
+    offset: Annotated[int, Query(ge=0)] = 0,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 50,
+    q: Annotated[str | None, Query(max_length=200, description="stem contains")] = None,
+) -> dict[str, Any]:
+    """Samples ordered by stem, optionally of one status. New files in the dataset folder
+    are indexed on the fly."""
+    services.index.maybe_refresh()
+    return catalog.list_samples(services.db, status=status, offset=offset, limit=limit, q=q)
+
+
+@router.get("/{stem}", response_model=SampleDetail, responses=_404)
+def sample_detail(stem: StemPath, services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
+    """Size, intrinsics, instances with ids and pixel counts, status, version, URLs."""
+    services.index.maybe_refresh()
+    return catalog.sample_detail(services.db, services.store, services.index, stem)
+
+
+@router.get("/{stem}/reviews", response_model=list[ReviewOut], responses=_404)
+def sample_reviews(
+    stem: StemPath, services: ServicesDep, _user: CurrentUser
+) -> list[dict[str, Any]]:
+    """Every review of the sample, newest first."""
+    return reviews.list_reviews(services.db, stem)
+
+
+@router.get("/{stem}/history", response_model=AuditPage, responses=_404)
+def sample_history(
+    stem: StemPath,
+    services: ServicesDep,
+    _user: CurrentUser,
+    offset: Annotated[int, Query(ge=0)] = 0,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+) -> dict[str, Any]:
+    """The audit log of the sample (saves, reviews), newest first, with before/after."""
+    return catalog.audit_page(services.db, stem=stem, offset=offset, limit=limit)

@@ -1,0 +1,247 @@
+"""Request and response bodies of the REST API (pydantic; they make the OpenAPI schema).
+
+Request models are strict: no type coercion (``"1"`` is not an integer), no NaN or
+infinity, no unknown keys. A violation is a 422 whose ``detail`` names the field.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = [
+    "AnnotationOut",
+    "AnnotationPut",
+    "AuditEntryOut",
+    "AuditPage",
+    "ErrorOut",
+    "FitRequest",
+    "FitResponse",
+    "InstanceFitOut",
+    "InstanceIn",
+    "InstanceOut",
+    "IntrinsicsOut",
+    "LoginRequest",
+    "MetaOut",
+    "PlaneOut",
+    "ReviewOut",
+    "ReviewRequest",
+    "ReviewResult",
+    "SampleDetail",
+    "SampleList",
+    "SampleSummary",
+    "UserCreate",
+    "UserOut",
+    "UserPatch",
+    "UserWithToken",
+]
+
+Role = Literal["annotator", "reviewer", "admin"]
+Status = Literal["unlabeled", "in_progress", "labeled", "accepted", "rejected"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
+
+
+Point = Annotated[list[float], Field(min_length=2, max_length=2, description="[u, v] pixels")]
+
+
+class InstanceIn(_Strict):
+    """Clicked points of one glass instance."""
+
+    mask_id: int | None = Field(
+        default=None, ge=0, le=65535,
+        description="instance id in the mask (1..K); null or 0: the best hull match",
+    )
+    points: list[Point] = Field(
+        max_length=4096, description="[[u, v], ...] pixels; u = column, v = row"
+    )
+
+
+class FitRequest(_Strict):
+    instances: list[InstanceIn] = Field(max_length=1024)
+
+
+class AnnotationPut(FitRequest):
+    version: int = Field(ge=0, description="the version this edit started from")
+    submit: bool = Field(
+        default=False, description="true: status labeled (ready for review); false: in_progress"
+    )
+
+
+class ReviewRequest(_Strict):
+    decision: Literal["accept", "reject"]
+    reason: str | None = Field(default=None, max_length=200, description="required to reject")
+    comment: str | None = Field(default=None, max_length=4000)
+    version: int | None = Field(
+        default=None, ge=0, description="the version reviewed (409 if it changed meanwhile)"
+    )
+
+
+class LoginRequest(_Strict):
+    token: str = Field(min_length=1, max_length=256)
+
+
+class UserCreate(_Strict):
+    name: str = Field(min_length=1, max_length=64)
+    role: Role
+
+
+class UserPatch(_Strict):
+    role: Role | None = None
+    active: bool | None = None
+
+
+# ---------------------------------------------------------------------- responses
+
+
+class ErrorOut(BaseModel):
+    detail: str
+    field: str | None = None
+    current_version: int | None = None
+
+
+class UserOut(BaseModel):
+    id: int
+    name: str
+    role: Role
+    active: bool
+
+
+class UserWithToken(UserOut):
+    token: str = Field(description="shown once; only its hash is stored")
+
+
+class PlaneOut(BaseModel):
+    normal: list[float] = Field(description="unit normal (3,), camera frame")
+    offset: float = Field(description="meters; n . P + offset = 0")
+
+
+class FitWarningOut(BaseModel):
+    code: str = Field(description="too_few_points, collinear, no_depth, inside_glass, "
+                      "low_hull_ratio, mask_mismatch, no_instance, outside_image")
+    message: str
+    point_index: int | None = None
+
+
+class InstanceFitOut(BaseModel):
+    index: int
+    mask_id: int | None = Field(description="the instance the plane applies to")
+    matched_id: int | None = Field(description="best intersection-over-hull instance")
+    hull_ratio: float | None
+    points: list[list[float]]
+    point_depths_m: list[float | None] | None = None
+    plane: PlaneOut | None
+    residuals_mm: list[float | None] | None = Field(description="per point; null = not used")
+    rms_mm: float | None
+    border_jump_mm: float | None = Field(
+        description="median |plane - sensor| just outside the pane"
+    )
+    warnings: list[FitWarningOut]
+    ok: bool
+
+
+class FitResponse(BaseModel):
+    stem: str
+    instances: list[InstanceFitOut]
+
+
+class AnnotationOut(BaseModel):
+    stem: str
+    version: int
+    status: Status
+    updated_at: str | None
+    updated_by: str | None
+    instances: list[InstanceFitOut]
+
+
+class ReviewOut(BaseModel):
+    id: int
+    version: int
+    decision: Literal["accept", "reject"]
+    reason: str | None
+    comment: str | None
+    reviewer: str | None
+    created_at: str
+
+
+class ReviewResult(BaseModel):
+    stem: str
+    status: Status
+    version: int
+    review: ReviewOut
+
+
+class SampleSummary(BaseModel):
+    stem: str
+    status: Status
+    version: int
+    width: int | None
+    height: int | None
+    instance_count: int | None
+    updated_at: str | None
+    updated_by: str | None
+    last_review: ReviewOut | None
+
+
+class SampleList(BaseModel):
+    total: int
+    offset: int
+    limit: int
+    counts: dict[str, int] = Field(description="samples per status (whole dataset)")
+    items: list[SampleSummary]
+
+
+class InstanceOut(BaseModel):
+    mask_id: int
+    pixel_count: int
+    bbox: list[int] = Field(description="[x0, y0, x1, y1] pixels, x1/y1 exclusive")
+
+
+class IntrinsicsOut(BaseModel):
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+
+class SampleDetail(SampleSummary):
+    intrinsics: IntrinsicsOut
+    depth_scale: float
+    instances: list[InstanceOut]
+    has_gt: bool
+    has_completed: bool
+    priors: list[str]
+    urls: dict[str, str]
+
+
+class AuditEntryOut(BaseModel):
+    id: int
+    at: str
+    user: str | None
+    action: str
+    target: str | None
+    before: Any
+    after: Any
+
+
+class AuditPage(BaseModel):
+    total: int
+    offset: int
+    limit: int
+    items: list[AuditEntryOut]
+
+
+class MetaOut(BaseModel):
+    dataset: str
+    statuses: list[str]
+    roles: list[str]
+    depth_kinds: list[str]
+    priors: list[str]
+    reject_reasons: list[str]
+    limits: dict[str, int]
+    version: str

@@ -1,0 +1,398 @@
+"""Annotations: validate clicked points, fit planes (core), save with optimistic
+versioning, regenerate the sample's ground truth, and keep the dataset files in step.
+
+Save protocol (one sample at a time, :class:`~app.services.samples.StemLocks`):
+
+1. the body names the ``version`` it was edited from; a stale one is a 409 that carries
+   the current version and annotation, so the client loses nothing;
+2. the ground truth is computed (core :func:`~glassrecon_core.groundtruth.build_ground_truth`);
+3. one transaction bumps ``samples.version`` with ``UPDATE ... WHERE version = V`` (so two
+   writers can never both win, on SQLite or PostgreSQL), replaces the sample's
+   annotation rows and writes the audit entry with before/after;
+4. after the commit, ``annotations/<stem>.json`` and the GT files are written atomically
+   (temp file + rename) and ``files_version`` is set. A crash between 3 and 4 is repaired
+   at the next startup by :func:`reconcile_files`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol, cast
+
+import numpy as np
+import sqlalchemy as sa
+from sqlalchemy.orm import Session
+
+from app.db import Database
+from app.errors import Conflict, InvalidInput
+from app.models import InstanceAnnotationRow, Sample, User, utcnow
+from app.services import audit
+from app.services.samples import SampleStore, StemLocks, get_sample_row
+from app.services.users import UserInfo
+from glassrecon_core.annotation import Annotation, InstanceAnnotation
+from glassrecon_core.dataset import write_annotation
+from glassrecon_core.groundtruth import (
+    InstanceFit,
+    build_ground_truth,
+    fit_instance,
+    write_ground_truth,
+)
+
+__all__ = [
+    "AnnotationService",
+    "PointsLike",
+    "fit_to_json",
+    "row_to_json",
+]
+
+log = logging.getLogger("glassrecon.app")
+
+EDITABLE_BY_ANNOTATOR = ("unlabeled", "in_progress", "labeled", "rejected")
+
+
+class PointsLike(Protocol):
+    """One instance of a request body: ``mask_id`` (None or 0 = match by hull) and
+    ``points`` [[u, v], ...] pixels."""
+
+    @property
+    def mask_id(self) -> int | None: ...
+
+    @property
+    def points(self) -> Sequence[Sequence[float]]: ...
+
+
+def _num(x: float | None, scale: float = 1.0, digits: int = 6) -> float | None:
+    if x is None or not math.isfinite(float(x)):
+        return None
+    return round(float(x) * scale, digits)
+
+
+def _plain_points(points: Any) -> list[list[float]]:
+    return [[float(u), float(v)] for u, v in np.asarray(points, dtype=np.float64).tolist()]
+
+
+def fit_to_json(fit: InstanceFit, index: int) -> dict[str, Any]:
+    """API form of one instance fit: lengths in mm except ``plane.offset`` and
+    ``point_depths_m`` (meters); NaN/inf become null."""
+    plane = None
+    if fit.plane is not None:
+        plane = {"normal": [float(x) for x in fit.plane.normal], "offset": float(fit.plane.offset)}
+    return {
+        "index": index,
+        "mask_id": fit.mask_id,
+        "matched_id": fit.matched_id,
+        "hull_ratio": _num(fit.hull_ratio),
+        "points": _plain_points(fit.points_uv),
+        "point_depths_m": [_num(d) for d in fit.point_depths_m.tolist()],
+        "plane": plane,
+        "residuals_mm": [_num(r, 1000.0, 3) for r in fit.residuals_m.tolist()],
+        "rms_mm": _num(fit.rms_m, 1000.0, 3),
+        "border_jump_mm": _num(fit.border_jump_m, 1000.0, 3),
+        "warnings": [w.to_json() for w in fit.warnings],
+        "ok": fit.ok,
+    }
+
+
+def _row_values(fit_json: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "mask_id": fit_json["mask_id"],
+        "points": fit_json["points"],
+        "plane": fit_json["plane"],
+        "residuals_mm": fit_json["residuals_mm"],
+        "rms_mm": fit_json["rms_mm"],
+        "hull_ratio": fit_json["hull_ratio"],
+        "matched_id": fit_json["matched_id"],
+        "border_jump_mm": fit_json["border_jump_mm"],
+        "warnings": fit_json["warnings"],
+    }
+
+
+def row_to_json(row: InstanceAnnotationRow) -> dict[str, Any]:
+    """API form of a saved instance (as :func:`fit_to_json`, without point depths)."""
+    return {
+        "index": row.position,
+        "mask_id": row.mask_id,
+        "matched_id": row.matched_id,
+        "hull_ratio": row.hull_ratio,
+        "points": row.points,
+        "plane": row.plane,
+        "residuals_mm": row.residuals_mm,
+        "rms_mm": row.rms_mm,
+        "border_jump_mm": row.border_jump_mm,
+        "warnings": row.warnings or [],
+        "ok": row.plane is not None and row.mask_id is not None,
+    }
+
+
+def _annotation_of_rows(rows: Sequence[InstanceAnnotationRow]) -> Annotation:
+    return Annotation(instances=tuple(
+        InstanceAnnotation(mask_id=r.mask_id, points=np.asarray(r.points, dtype=np.float64))
+        for r in sorted(rows, key=lambda r: r.position)
+    ))
+
+
+@dataclass
+class AnnotationService:
+    """Fits, reads and saves annotations of one dataset (see the module docstring)."""
+
+    db: Database
+    store: SampleStore
+    locks: StemLocks
+    max_points: int = 512
+    max_instances: int = 255
+
+    # ------------------------------------------------------------ validation and fit
+
+    def parse(self, stem: str, items: Sequence[PointsLike]) -> Annotation:
+        """Validate request instances against sample ``stem`` (points inside the image,
+        mask ids present, no id twice). Raises InvalidInput naming the field."""
+        loaded = self.store.load(stem)
+        h, w = loaded.sample.shape
+        present = set(loaded.sample.instance_ids)
+        if len(items) > self.max_instances:
+            raise InvalidInput("instances", f"at most {self.max_instances} instances")
+        seen: dict[int, int] = {}
+        out = []
+        for i, item in enumerate(items):
+            pts = [list(p) for p in item.points]
+            if len(pts) > self.max_points:
+                raise InvalidInput(f"instances[{i}].points", f"at most {self.max_points} points")
+            for j, p in enumerate(pts):
+                if len(p) != 2 or not all(isinstance(c, int | float) and math.isfinite(c) for c in p):
+                    raise InvalidInput(f"instances[{i}].points[{j}]", "must be [u, v] numbers")
+                u, v = float(p[0]), float(p[1])
+                if not (-0.5 <= u < w - 0.5 and -0.5 <= v < h - 0.5):
+                    raise InvalidInput(
+                        f"instances[{i}].points[{j}]",
+                        f"[{u:g}, {v:g}] lies outside the {w}x{h} image "
+                        f"(u in [0, {w - 1}], v in [0, {h - 1}])",
+                    )
+            mask_id = item.mask_id or None
+            if mask_id is not None:
+                if mask_id not in present:
+                    ids = ", ".join(str(k) for k in sorted(present)) or "none"
+                    raise InvalidInput(
+                        f"instances[{i}].mask_id",
+                        f"instance {mask_id} is not in the mask of {stem!r} (ids: {ids})",
+                    )
+                if mask_id in seen:
+                    raise InvalidInput(
+                        f"instances[{i}].mask_id",
+                        f"instance {mask_id} is already annotated by instances[{seen[mask_id]}]",
+                    )
+                seen[mask_id] = i
+            out.append(InstanceAnnotation(
+                mask_id=mask_id, points=np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+            ))
+        return Annotation(instances=tuple(out))
+
+    def fit(self, stem: str, items: Sequence[PointsLike]) -> list[dict[str, Any]]:
+        """Per-instance plane fits of the request's points; saves nothing."""
+        annotation = self.parse(stem, items)
+        s = self.store.load(stem).sample
+        return [
+            fit_to_json(
+                fit_instance(s.depth_m, s.mask, s.intrinsics, inst.points, mask_id=inst.mask_id),
+                i,
+            )
+            for i, inst in enumerate(annotation.instances)
+        ]
+
+    # ------------------------------------------------------------ read
+
+    def _rows(self, s: Session, sample: Sample) -> list[InstanceAnnotationRow]:
+        return list(s.scalars(
+            sa.select(InstanceAnnotationRow)
+            .where(InstanceAnnotationRow.sample_id == sample.id)
+            .order_by(InstanceAnnotationRow.position)
+        ))
+
+    def _state(self, s: Session, sample: Sample) -> dict[str, Any]:
+        rows = self._rows(s, sample)
+        updated_by = s.get(User, sample.updated_by_id) if sample.updated_by_id else None
+        return {
+            "stem": sample.stem,
+            "version": sample.version,
+            "status": sample.status,
+            "updated_at": sample.updated_at.isoformat() if sample.updated_at else None,
+            "updated_by": updated_by.name if updated_by else None,
+            "instances": [row_to_json(r) for r in rows],
+        }
+
+    def get(self, stem: str) -> dict[str, Any]:
+        """The current annotation of ``stem`` with its version and status. Instances
+        imported from disk without a fit are fitted on first read."""
+        with self.db.read() as s:
+            sample = get_sample_row(s, stem)
+            state = self._state(s, sample)
+            unfitted = any(r.warnings is None for r in self._rows(s, sample))
+        if unfitted:
+            self._fill_fits(stem)
+            with self.db.read() as s:
+                state = self._state(s, get_sample_row(s, stem))
+        return state
+
+    def _fill_fits(self, stem: str) -> None:
+        with self.locks.hold(stem):
+            with self.db.read() as s:
+                sample = get_sample_row(s, stem)
+                version = sample.version
+                ann = _annotation_of_rows(self._rows(s, sample))
+            smp = self.store.load(stem).sample
+            gt = build_ground_truth(smp.depth_m, smp.mask, smp.intrinsics, ann)
+            fits = [fit_to_json(f, i) for i, f in enumerate(gt.instances)]
+            with self.db.write() as s:
+                sample = get_sample_row(s, stem)
+                if sample.version != version:
+                    return
+                for row in self._rows(s, sample):
+                    if row.position < len(fits):
+                        vals = _row_values(fits[row.position])
+                        vals.pop("points")
+                        vals.pop("mask_id")
+                        for k, v in vals.items():
+                            setattr(row, k, v)
+
+    # ------------------------------------------------------------ save
+
+    def save(
+        self,
+        stem: str,
+        items: Sequence[PointsLike],
+        *,
+        version: int,
+        submit: bool,
+        user: UserInfo,
+    ) -> dict[str, Any]:
+        """Save a new annotation of ``stem`` edited from ``version``; regenerate its GT.
+
+        Status becomes ``labeled`` when ``submit`` else ``in_progress``. 409 when
+        ``version`` is stale, or the sample is accepted and ``user`` is not an admin."""
+        with self.locks.hold(stem):
+            with self.db.read() as s:
+                sample = get_sample_row(s, stem)
+                self._check_editable(s, sample, version, user)
+            annotation = self.parse(stem, items)
+            smp = self.store.load(stem).sample
+            gt = build_ground_truth(smp.depth_m, smp.mask, smp.intrinsics, annotation)
+            fits = [fit_to_json(f, i) for i, f in enumerate(gt.instances)]
+            new_status = "labeled" if submit else "in_progress"
+            try:
+                after = self._commit(stem, fits, version=version, status=new_status, user=user)
+            except _Raced:
+                with self.db.read() as s:
+                    self._check_editable(s, get_sample_row(s, stem), version, user)
+                raise Conflict(f"{stem!r} changed meanwhile; reload it") from None
+            self._write_files(stem, version + 1, gt_annotation(fits), gt)
+            return after
+
+    def _commit(
+        self, stem: str, fits: list[dict[str, Any]], *, version: int, status: str, user: UserInfo
+    ) -> dict[str, Any]:
+        """One transaction: version check-and-bump, annotation rows, audit entry."""
+        with self.db.write() as s:
+            sample = get_sample_row(s, stem)
+            self._check_editable(s, sample, version, user)
+            before = self._state(s, sample)
+            res = cast(sa.CursorResult[Any], s.execute(
+                sa.update(Sample)
+                .where(Sample.id == sample.id, Sample.version == version)
+                .values(version=version + 1, status=status, updated_at=utcnow(),
+                        updated_by_id=user.id)
+                .execution_options(synchronize_session=False)
+            ))
+            if res.rowcount != 1:  # another process saved first (PostgreSQL row lock)
+                raise _Raced()
+            s.execute(sa.delete(InstanceAnnotationRow)
+                      .where(InstanceAnnotationRow.sample_id == sample.id))
+            s.flush()
+            for i, f in enumerate(fits):
+                s.add(InstanceAnnotationRow(sample_id=sample.id, position=i,
+                                            version=version + 1, created_by_id=user.id,
+                                            **_row_values(f)))
+            s.flush()
+            s.refresh(sample)
+            after = self._state(s, sample)
+            audit.record(s, action="annotation.save", user_id=user.id, user_name=user.name,
+                         sample=sample, before=_audit_form(before), after=_audit_form(after))
+        return after
+
+    def _check_editable(self, s: Session, sample: Sample, version: int, user: UserInfo) -> None:
+        if sample.version != version:
+            raise Conflict(
+                f"stale version {version}: {sample.stem!r} is at version {sample.version}; "
+                "reload it and apply your changes again",
+                current_version=sample.version,
+                status=sample.status,
+                current=self._state(s, sample),
+            )
+        if sample.status == "accepted" and user.role != "admin":
+            raise Conflict(
+                f"{sample.stem!r} is accepted; only an admin can change it",
+                current_version=sample.version,
+                status=sample.status,
+            )
+
+    def _write_files(self, stem: str, version: int, annotation: Annotation, gt: Any) -> None:
+        root = self.store.root
+        write_annotation(self.store.paths(stem).annotation, annotation)
+        write_ground_truth(root, stem, gt)
+        with self.db.write() as s:
+            s.execute(
+                sa.update(Sample)
+                .where(Sample.stem == stem, Sample.version == version)
+                .values(files_version=version)
+                .execution_options(synchronize_session=False)
+            )
+
+    def reconcile_files(self) -> list[str]:
+        """Rewrite annotation and GT files of samples whose files lag their database
+        version (after a crash between commit and file write). Returns the stems fixed."""
+        with self.db.read() as s:
+            stems = list(s.scalars(
+                sa.select(Sample.stem).where(
+                    Sample.present.is_(True), Sample.files_version != Sample.version,
+                    Sample.version > 0,
+                )
+            ))
+        fixed = []
+        for stem in stems:
+            try:
+                with self.locks.hold(stem):
+                    with self.db.read() as s:
+                        sample = get_sample_row(s, stem)
+                        version = sample.version
+                        ann = _annotation_of_rows(self._rows(s, sample))
+                    smp = self.store.load(stem).sample
+                    gt = build_ground_truth(smp.depth_m, smp.mask, smp.intrinsics, ann)
+                    self._write_files(stem, version, ann, gt)
+                fixed.append(stem)
+            except Exception as exc:  # one broken sample must not stop the server
+                log.warning("could not rewrite the files of %s: %s", stem, exc)
+        if fixed:
+            log.info("rewrote annotation/GT files of %d sample(s) after a restart", len(fixed))
+        return fixed
+
+
+class _Raced(Exception):
+    """The conditional version update matched no row: someone saved first."""
+
+
+def gt_annotation(fits: Sequence[dict[str, Any]]) -> Annotation:
+    """The annotation to write to ``annotations/<stem>.json``: the clicks with each
+    instance's resolved mask id (hull matches made explicit)."""
+    return Annotation(instances=tuple(
+        InstanceAnnotation(mask_id=f["mask_id"], points=np.asarray(f["points"], dtype=np.float64))
+        for f in fits
+    ))
+
+
+def _audit_form(state: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "version": state["version"],
+        "status": state["status"],
+        "instances": [{"mask_id": i["mask_id"], "points": i["points"]} for i in state["instances"]],
+    }

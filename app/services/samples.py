@@ -1,0 +1,287 @@
+"""Samples: the index of the dataset folder in the database, and decoded samples in memory.
+
+:class:`SampleIndex` keeps the ``samples`` table in step with ``DATASET/images`` (new files
+become new rows, vanished ones are marked ``present = False``) and imports annotations
+that already exist on disk (``annotations/<stem>.json``: status ``labeled``, version 1).
+It rescans when the images/ or annotations/ folder changed, at most every
+``reindex_interval_s``. :class:`SampleStore` loads samples through
+:func:`glassrecon_core.dataset.load_sample` and keeps the last few decoded (LRU), keyed
+by the files' mtimes and sizes, so a fit does not decode PNGs again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sqlalchemy as sa
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from app.db import Database
+from app.errors import InvalidInput, NotFound
+from app.models import Instance, InstanceAnnotationRow, Sample, utcnow
+from app.services import audit
+from glassrecon_core import dataset
+from glassrecon_core.annotation import load_annotation
+from glassrecon_core.errors import DatasetError
+
+__all__ = [
+    "FileSignature",
+    "SampleIndex",
+    "SampleStore",
+    "StemLocks",
+    "check_stem",
+    "file_signature",
+    "get_sample_row",
+    "instance_summary",
+]
+
+log = logging.getLogger("glassrecon.app")
+
+FileSignature = tuple[str, int, int]
+
+
+def file_signature(path: Path) -> FileSignature:
+    """(name, mtime_ns, size) of a file, or (name, 0, -1) if it does not exist."""
+    try:
+        st = path.stat()
+    except OSError:
+        return (path.name, 0, -1)
+    return (path.name, st.st_mtime_ns, st.st_size)
+
+
+def check_stem(stem: str) -> str:
+    """``stem`` if it is a safe sample name, else InvalidInput naming the ``stem`` field."""
+    try:
+        return dataset.validate_stem(stem)
+    except DatasetError as exc:
+        raise InvalidInput("stem", str(exc)) from None
+
+
+def get_sample_row(session: Session, stem: str, *, for_update: bool = False) -> Sample:
+    """The samples row of ``stem`` (present on disk), or NotFound."""
+    check_stem(stem)
+    q = sa.select(Sample).where(Sample.stem == stem)
+    if for_update:
+        q = q.with_for_update()
+    row = session.scalar(q)
+    if row is None or not row.present:
+        raise NotFound(f"no sample named {stem!r}")
+    return row
+
+
+class StemLocks:
+    """One in-process lock per sample: saves of one sample run one at a time, so the
+    files on disk always follow the newest committed version."""
+
+    def __init__(self) -> None:
+        self._guard = threading.Lock()
+        self._locks: dict[str, threading.Lock] = {}
+
+    @contextmanager
+    def hold(self, stem: str) -> Iterator[None]:
+        with self._guard:
+            lock = self._locks.setdefault(stem, threading.Lock())
+        with lock:
+            yield
+
+
+@dataclass(frozen=True)
+class LoadedSample:
+    """A decoded sample and the signature of the files it came from."""
+
+    sample: dataset.Sample
+    signature: tuple[FileSignature, ...]
+
+
+class SampleStore:
+    """Decoded samples of one dataset, LRU-cached by file signature (thread-safe)."""
+
+    def __init__(
+        self,
+        root: Path,
+        *,
+        depth_scale: float | None = None,
+        default_depth_scale: float = dataset.DEFAULT_DEPTH_SCALE,
+        size: int = 8,
+    ) -> None:
+        self.root = Path(root)
+        self.depth_scale = depth_scale
+        self.default_depth_scale = default_depth_scale
+        self.size = size
+        self._lock = threading.Lock()
+        self._cache: OrderedDict[str, LoadedSample] = OrderedDict()
+
+    def paths(self, stem: str) -> dataset.SamplePaths:
+        return dataset.sample_paths(self.root, check_stem(stem))
+
+    def signature(self, stem: str) -> tuple[FileSignature, ...]:
+        p = self.paths(stem)
+        return tuple(file_signature(f) for f in (p.rgb, p.sensor_depth, p.mask, p.intrinsics))
+
+    def load(self, stem: str) -> LoadedSample:
+        """The decoded sample (RGB, sensor depth, instance mask, intrinsics).
+
+        NotFound when its RGB image is gone; DatasetError (422) when a file is broken."""
+        sig = self.signature(stem)
+        if sig[0][2] < 0:
+            raise NotFound(f"no sample named {stem!r}")
+        with self._lock:
+            hit = self._cache.get(stem)
+            if hit is not None and hit.signature == sig:
+                self._cache.move_to_end(stem)
+                return hit
+        sample = dataset.load_sample(
+            self.root,
+            stem,
+            depth_scale=self.depth_scale,
+            default_depth_scale=self.default_depth_scale,
+        )
+        loaded = LoadedSample(sample=sample, signature=sig)
+        with self._lock:
+            self._cache[stem] = loaded
+            self._cache.move_to_end(stem)
+            while len(self._cache) > self.size:
+                self._cache.popitem(last=False)
+        return loaded
+
+    def forget(self, stem: str) -> None:
+        with self._lock:
+            self._cache.pop(stem, None)
+
+
+def instance_summary(mask: Any) -> list[dict[str, Any]]:
+    """Per instance id of an (H, W) int mask: ``{"mask_id", "pixel_count", "bbox"}`` with
+    bbox = [x0, y0, x1, y1] pixels (x1, y1 exclusive). Bookkeeping for the index only."""
+    ids, counts = np.unique(mask, return_counts=True)
+    out = []
+    for mid, count in zip(ids.tolist(), counts.tolist(), strict=True):
+        if mid == 0:
+            continue
+        rows, cols = np.nonzero(mask == mid)
+        out.append({
+            "mask_id": int(mid),
+            "pixel_count": int(count),
+            "bbox": [int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1],
+        })
+    return out
+
+
+def _signature_text(sig: tuple[FileSignature, ...]) -> str:
+    return hashlib.sha1(repr(sig).encode()).hexdigest()
+
+
+class SampleIndex:
+    """Keeps the samples table in step with the dataset folder (see module docstring)."""
+
+    def __init__(self, db: Database, store: SampleStore, *, interval_s: float = 2.0) -> None:
+        self.db = db
+        self.store = store
+        self.root = store.root
+        self.interval_s = interval_s
+        self._lock = threading.Lock()
+        self._last_check = 0.0
+        self._last_sig: tuple[FileSignature, ...] | None = None
+
+    def _folder_signature(self) -> tuple[FileSignature, ...]:
+        return tuple(
+            file_signature(self.root / d) for d in (dataset.IMAGES, dataset.ANNOTATIONS)
+        )
+
+    def maybe_refresh(self) -> int:
+        """Rescan if the interval passed and a folder changed; returns samples added."""
+        now = time.monotonic()
+        if now - self._last_check < self.interval_s:
+            return 0
+        self._last_check = now
+        if self._folder_signature() == self._last_sig:
+            return 0
+        return self.refresh()
+
+    def refresh(self) -> int:
+        """Rescan the dataset folder now; returns the number of samples added."""
+        with self._lock:
+            sig = self._folder_signature()
+            for attempt in range(3):
+                try:
+                    added = self._refresh_once()
+                    break
+                except IntegrityError:  # another process indexed the same stem
+                    if attempt == 2:
+                        raise
+            self._last_sig = sig
+            self._last_check = time.monotonic()
+            return added
+
+    def _refresh_once(self) -> int:
+        on_disk = set(dataset.list_stems(self.root))
+        added = 0
+        with self.db.write() as s:
+            rows = {r.stem: r for r in s.scalars(sa.select(Sample))}
+            for stem in sorted(on_disk - rows.keys()):
+                row = Sample(stem=stem, status="unlabeled", version=0, files_version=0)
+                s.add(row)
+                s.flush()
+                rows[stem] = row
+                added += 1
+            for stem, row in rows.items():
+                present = stem in on_disk
+                if row.present != present:
+                    row.present = present
+                if present and row.version == 0:
+                    self._import_annotation(s, row)
+        if added:
+            log.info("indexed %d new sample(s) in %s", added, self.root)
+        return added
+
+    def _import_annotation(self, s: Session, row: Sample) -> None:
+        path = self.store.paths(row.stem).annotation
+        if not path.is_file():
+            return
+        try:
+            ann = load_annotation(path)
+        except DatasetError as exc:
+            log.warning("not importing %s: %s", path, exc)
+            return
+        for i, inst in enumerate(ann.instances):
+            s.add(InstanceAnnotationRow(
+                sample_id=row.id, position=i, version=1, mask_id=inst.mask_id,
+                points=inst.points.tolist(),
+            ))
+        row.version = 1
+        row.files_version = 1
+        row.status = "labeled"
+        row.updated_at = utcnow()
+        audit.record(s, action="annotation.import", sample=row,
+                     after={"version": 1, "instances": len(ann.instances), "file": str(path)})
+
+    def ensure_instances(self, stem: str) -> None:
+        """Fill width/height and the instances table from the mask, when the mask file
+        changed since (or was never read)."""
+        p = self.store.paths(stem)
+        sig = _signature_text((file_signature(p.mask), file_signature(p.rgb)))
+        with self.db.read() as s:
+            row = get_sample_row(s, stem)
+            if row.mask_signature == sig:
+                return
+        loaded = self.store.load(stem)
+        summary = instance_summary(loaded.sample.mask)
+        h, w = loaded.sample.shape
+        with self.db.write() as s:
+            row = get_sample_row(s, stem)
+            if row.mask_signature == sig:
+                return
+            s.execute(sa.delete(Instance).where(Instance.sample_id == row.id))
+            for item in summary:
+                s.add(Instance(sample_id=row.id, **item))
+            row.width, row.height, row.mask_signature = w, h, sig

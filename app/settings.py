@@ -1,0 +1,114 @@
+"""The web app's configuration: one pydantic-settings ``Settings`` (env prefix ``GLASSRECON_``).
+
+Every field can come from the environment (``GLASSRECON_DATASET``, ``GLASSRECON_DB_URL``,
+``GLASSRECON_MAX_BODY_BYTES``...) or from keyword arguments (the CLI passes its flags that
+way; they win over the environment). Validated once, at startup: a bad value stops the
+server with a one-line message instead of failing on the first request.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["DB_SUBDIR", "Settings", "default_db_url", "sqlite_url"]
+
+#: Folder inside the dataset that holds the app's database and caches.
+DB_SUBDIR = ".glassrecon"
+
+
+def sqlite_url(path: str | Path) -> str:
+    """SQLAlchemy URL of a SQLite file at ``path`` (absolute)."""
+    return f"sqlite:///{Path(path).resolve()}"
+
+
+def default_db_url(dataset: str | Path) -> str:
+    """``DATASET/.glassrecon/annotations.db`` as a SQLAlchemy URL."""
+    return sqlite_url(Path(dataset) / DB_SUBDIR / "annotations.db")
+
+
+class Settings(BaseSettings):
+    """Configuration of one server process (one dataset, one database)."""
+
+    model_config = SettingsConfigDict(env_prefix="GLASSRECON_", extra="ignore", frozen=True)
+
+    dataset: Path = Field(description="Dataset folder in the design's layout (needs images/).")
+    db_url: str | None = Field(
+        default=None,
+        description="SQLAlchemy URL; default sqlite at DATASET/.glassrecon/annotations.db. "
+        "PostgreSQL: postgresql+psycopg://user:password@host/dbname",
+    )
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    #: Largest accepted request body, bytes (413 beyond).
+    max_body_bytes: int = Field(default=1_048_576, ge=1024, le=256 * 1_048_576)
+    #: Overrides every sample's depth_scale (sensor units per meter) when set.
+    depth_scale: float | None = Field(default=None, gt=0)
+    #: depth_scale of samples whose intrinsics do not state one.
+    default_depth_scale: float = Field(default=4000.0, gt=0)
+    #: Name of the login cookie; Secure flag on it (set when served over https).
+    cookie_name: str = Field(default="glassrecon_token", pattern=r"^[A-Za-z0-9_]{1,64}$")
+    cookie_secure: bool = False
+    cookie_max_age_s: int = Field(default=30 * 24 * 3600, ge=60)
+    #: The dataset folder is re-scanned for new samples at most this often, seconds.
+    reindex_interval_s: float = Field(default=2.0, ge=0)
+    #: Decoded samples kept in memory (LRU) for fits and images.
+    sample_cache_size: int = Field(default=8, ge=1, le=1024)
+    #: Encoded PNGs kept in memory (LRU).
+    image_cache_size: int = Field(default=64, ge=0, le=4096)
+    #: Folder of the browser pages (static/); default: the installed copy or the repo's.
+    static_dir: Path | None = None
+    #: Most points accepted per instance, and instances per annotation.
+    max_points_per_instance: int = Field(default=512, ge=3)
+    max_instances: int = Field(default=255, ge=1)
+
+    @field_validator("dataset")
+    @classmethod
+    def _dataset_exists(cls, value: Path) -> Path:
+        p = Path(value).expanduser()
+        if not p.is_dir():
+            raise ValueError(f"dataset folder not found: {p}")
+        if not (p / "images").is_dir():
+            raise ValueError(f"{p} is not a dataset: it has no images/ folder")
+        return p.resolve()
+
+    @field_validator("db_url")
+    @classmethod
+    def _db_url_known(cls, value: str | None) -> str | None:
+        if value is None or value == "":
+            return None
+        if not value.startswith(("sqlite:", "postgresql:", "postgresql+")):
+            raise ValueError(
+                f"unsupported database URL {value.split(':', 1)[0]!r}: use sqlite:///PATH "
+                "or postgresql+psycopg://USER:PASSWORD@HOST/DB"
+            )
+        return value
+
+    @model_validator(mode="after")
+    def _static_exists(self) -> Settings:
+        if self.static_dir is not None and not Path(self.static_dir).is_dir():
+            raise ValueError(f"static folder not found: {self.static_dir}")
+        return self
+
+    @property
+    def database_url(self) -> str:
+        """The database URL in effect (the default SQLite file unless ``db_url`` is set)."""
+        return self.db_url or default_db_url(self.dataset)
+
+    @property
+    def cache_dir(self) -> Path:
+        """``DATASET/.glassrecon``: the app's own files."""
+        return self.dataset / DB_SUBDIR
+
+    def resolved_static_dir(self) -> Path | None:
+        """The browser pages' folder: ``static_dir``, else the installed copy
+        (``app/static_files``), else the repository's ``static/``; None if none exists."""
+        if self.static_dir is not None:
+            return Path(self.static_dir)
+        here = Path(__file__).resolve().parent
+        for cand in (here / "static_files", here.parent / "static"):
+            if cand.is_dir():
+                return cand
+        return None
