@@ -87,7 +87,7 @@ COVERAGE_BANDS: dict[str, tuple[float, float]] = {
 _COVERAGE_TARGETS: dict[str, tuple[float, float]] = {
     "small": (0.035, 0.11),
     "medium": (0.18, 0.31),
-    "large": (0.42, 0.60),
+    "large": (0.42, 0.64),
 }
 #: The simulated sensor returns nothing beyond this range, meters.
 SENSOR_MAX_RANGE_M = 10.0
@@ -278,11 +278,12 @@ class _WorldNoise:
         amps /= amps.sum()
         return _WorldNoise(dirs * mags[:, None], rng.uniform(0, 2 * math.pi, k), amps)
 
-    def __call__(self, p: _F64) -> _F64:
-        return np.sin(p @ self.freqs.T + self.phases) @ self.amps
+    def __call__(self, p: npt.NDArray[Any]) -> npt.NDArray[Any]:
+        dt = p.dtype
+        return np.sin(p @ self.freqs.T.astype(dt) + self.phases.astype(dt)) @ self.amps.astype(dt)
 
 
-def _hash01(i: _F64) -> _F64:
+def _hash01(i: npt.NDArray[Any]) -> npt.NDArray[Any]:
     x = np.sin(i * 12.9898 + 78.233) * 43758.5453
     return x - np.floor(x)
 
@@ -398,15 +399,20 @@ def _hit_box(box: _Box, o: _F64, d: _F64) -> _F64:
     return np.where((tn <= tf) & (tn > _T_EPS), tn, np.inf)
 
 
-def _box_face(box: _Box, p: _F64) -> tuple[npt.NDArray[np.int64], _F64, _F64]:
-    """Face index 0..5 (-x,+x,-y,+y,-z,+z), world normal (outward) and local point."""
-    rot = box.rot
-    pl = (p - box.center) @ rot.T
-    axis = np.argmax(np.abs(pl) / box.half, axis=1)
+def _box_face(box: _Box, p: npt.NDArray[Any]) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any],
+                                                         npt.NDArray[Any]]:
+    """Face index 0..5 (-x,+x,-y,+y,-z,+z), world normal (outward) and local point, in the
+    dtype of p (N, 3)."""
+    dt = p.dtype
+    rot = box.rot.astype(dt)
+    pl = p - box.center.astype(dt)
+    if box.yaw != 0.0:
+        pl = pl @ rot.T
+    axis = np.argmax(np.abs(pl) / box.half.astype(dt), axis=1)
     comp = np.take_along_axis(pl, axis[:, None], axis=1)[:, 0]
     pos = comp > 0
     face = axis * 2 + pos
-    nrm = rot[axis] * np.where(pos, 1.0, -1.0)[:, None]
+    nrm = rot[axis] * np.where(pos, 1.0, -1.0).astype(dt)[:, None]
     return face.astype(np.int64), nrm, pl
 
 
@@ -542,10 +548,10 @@ def _cast(
 # ---------------------------------------------------------------- shading
 
 
-def _texture(mat: _Material, p: _F64, local: _F64 | None, face_axis: npt.NDArray[np.int64] | None,
-             ) -> _F64:
-    """Albedo (N, 3) of material ``mat`` at world points p (N, 3)."""
-    base = mat.base[None, :]
+def _texture(mat: _Material, p: npt.NDArray[Any], local: npt.NDArray[Any] | None,
+             face_axis: npt.NDArray[np.int64] | None) -> npt.NDArray[Any]:
+    """Albedo (N, 3) of material ``mat`` at world points p (N, 3) (float32 in, float32 out)."""
+    base = mat.base[None, :].astype(p.dtype)
     nse = mat.noise(p)
     if mat.tex == "planks" or mat.tex == "wood":
         q = p if local is None else local
@@ -573,10 +579,11 @@ def _texture(mat: _Material, p: _F64, local: _F64 | None, face_axis: npt.NDArray
         cv_ = v / (mat.scale * 1.1) - np.floor(v / (mat.scale * 1.1))
         win = (cu > 0.22) & (cu < 0.78) & (cv_ > 0.25) & (cv_ < 0.8) & (ax != 1)
         col = base * (1.0 + 0.06 * nse)[:, None]
-        glass = np.array([0.25, 0.32, 0.40])[None, :] * (1.0 + 0.2 * nse)[:, None]
+        glass = np.array([0.25, 0.32, 0.40], dtype=p.dtype)[None, :] * (1.0 + 0.2 * nse)[:, None]
         return np.clip(np.where(win[:, None], glass, col), 0, 1)
     if mat.tex == "foliage":
-        hf = 0.5 + 0.5 * np.sin(p @ np.array([23.0, 31.0, 17.0])) * np.sin(p @ np.array([-19.0, 27.0, 29.0]))
+        hf = 0.5 + 0.5 * np.sin(p @ np.array([23.0, 31.0, 17.0], dtype=p.dtype)) * np.sin(
+            p @ np.array([-19.0, 27.0, 29.0], dtype=p.dtype))
         return np.clip(base * (0.65 + 0.45 * hf + 0.15 * nse)[:, None], 0, 1)
     if mat.tex == "ground":
         return np.clip(base * (0.9 + 0.15 * nse)[:, None], 0, 1)
@@ -589,28 +596,31 @@ def _shade(scene: _Scene, o: _F64, d: _F64, t: _F64, idx: npt.NDArray[np.int64],
     blends what lies behind it (up to two panes deep). behind_hits: the first hits (t from
     o, object index) behind the glass when already known (rays from one origin)."""
     n = d.shape[0]
-    out = np.zeros((n, 3))
+    f32 = np.float32
+    out = np.zeros((n, 3), dtype=f32)
     objects = scene.objects
-    first_pane = scene.first_pane
-    dn = d / np.linalg.norm(d, axis=1, keepdims=True)
-    for i in np.unique(idx):
+    d32 = d.astype(f32)
+    dn = d32 / np.linalg.norm(d32, axis=1, keepdims=True)
+    counts = np.bincount(idx + 1, minlength=len(objects) + 1)
+    for i in np.flatnonzero(counts) - 1:
         sel = np.flatnonzero(idx == i)
         if i < 0:
             out[sel] = 0.5
             continue
         obj = objects[int(i)]
-        p = (o[sel] if o.ndim == 2 else o) + t[sel, None] * d[sel]
+        p64 = (o[sel] if o.ndim == 2 else o) + t[sel, None] * d[sel]
+        p = p64.astype(f32)
         ds = dn[sel]
         if isinstance(obj, _PaneGeom):
-            rel = p - obj.center
+            rel = p64 - obj.center
             x, y = rel @ obj.ex, rel @ obj.ey
             glass = (np.abs(x) < obj.a) & (np.abs(y) < obj.b)
-            col = np.empty((len(sel), 3))
+            col = np.empty((len(sel), 3), dtype=f32)
             fsel = ~glass
             if fsel.any():
                 mat = scene.materials[obj.frame_mat]
                 alb = _texture(mat, p[fsel], None, None)
-                nrm = np.broadcast_to(obj.normal, (int(fsel.sum()), 3))
+                nrm = np.broadcast_to(obj.normal.astype(f32), (int(fsel.sum()), 3))
                 col[fsel] = alb * _light(scene, p[fsel], nrm, ds[fsel], mat.outdoor)[:, None]
             if glass.any():
                 gsel = sel[glass]
@@ -618,48 +628,50 @@ def _shade(scene: _Scene, o: _F64, d: _F64, t: _F64, idx: npt.NDArray[np.int64],
                     behind = _shade(scene, o, d[gsel], behind_hits[0][gsel], behind_hits[1][gsel],
                                     depth + 1)
                 elif depth < 2:
-                    tb, ib = _cast(scene, p[glass], d[gsel], skip=[int(i)])
-                    behind = _shade(scene, p[glass], d[gsel], tb, ib, depth + 1)
+                    tb, ib = _cast(scene, p64[glass], d[gsel], skip=[int(i)])
+                    behind = _shade(scene, p64[glass], d[gsel], tb, ib, depth + 1)
                 else:
-                    behind = np.broadcast_to(np.array([0.5, 0.55, 0.6]), (len(gsel), 3))
-                xs = x[glass] / max(obj.a, 1e-6)
-                ys = y[glass] / max(obj.b, 1e-6)
+                    behind = np.broadcast_to(np.array([0.5, 0.55, 0.6], dtype=f32), (len(gsel), 3))
+                xs = (x[glass] / max(obj.a, 1e-6)).astype(f32)
+                ys = (y[glass] / max(obj.b, 1e-6)).astype(f32)
                 refl = 0.05 + 0.06 * (0.5 + 0.25 * (xs + ys))
                 band = np.exp(-(((xs * 0.8 - ys * 0.6) - 0.35) / 0.12) ** 2) * 0.12
                 a = obj.alpha
                 col[glass] = (
-                    (1 - a) * 0.9 * behind + a * obj.tint[None, :] + (refl + band)[:, None]
+                    (1 - a) * 0.9 * behind + a * obj.tint[None, :].astype(f32) + (refl + band)[:, None]
                 )
             out[sel] = col
             continue
         if isinstance(obj, _Sphere):
-            nrm = (p - obj.center) / obj.radius
+            nrm = (p - obj.center.astype(f32)) / f32(obj.radius)
             mat = scene.materials[obj.mat]
             alb = _texture(mat, p, None, None)
             out[sel] = alb * _light(scene, p, nrm, ds, mat.outdoor)[:, None]
             continue
         face, nrm, local = _box_face(obj, p)
-        for f in np.unique(face):
+        for f in np.flatnonzero(np.bincount(face, minlength=6)):
             fs = face == f
             mat = scene.materials[obj.mats[int(f)]]
             if mat.tex == "sky":
                 up = np.clip(ds[fs, 1], 0, 1)
-                col = (1 - up)[:, None] * np.array([0.85, 0.9, 0.95]) + up[:, None] * mat.base
+                col = ((1 - up)[:, None] * np.array([0.85, 0.9, 0.95], dtype=f32)
+                       + up[:, None] * mat.base.astype(f32))
                 out[sel[fs]] = col
                 continue
             alb = _texture(mat, p[fs], local[fs], face[fs] // 2)
             out[sel[fs]] = alb * _light(scene, p[fs], nrm[fs], ds[fs], mat.outdoor)[:, None]
-    del first_pane
     return np.clip(out, 0.0, 1.0)
 
 
-def _light(scene: _Scene, p: _F64, nrm: _F64, dn: _F64, outdoor: bool) -> _F64:
+def _light(scene: _Scene, p: npt.NDArray[Any], nrm: npt.NDArray[Any], dn: npt.NDArray[Any],
+           outdoor: bool) -> npt.NDArray[Any]:
     """Lambertian shading factor (N,) with the normal flipped to face the viewer."""
+    dt = p.dtype
     nn = np.where((np.einsum("ij,ij->i", nrm, dn) > 0)[:, None], -nrm, nrm)
     if outdoor:
-        lam = np.clip(nn @ scene.sun, 0, 1)
+        lam = np.clip(nn @ scene.sun.astype(dt), 0, 1)
         return 0.55 + 0.55 * lam
-    to_l = scene.light - p
+    to_l = scene.light.astype(dt) - p
     dist = np.linalg.norm(to_l, axis=1)
     lam = np.clip(np.einsum("ij,ij->i", nn, to_l) / np.maximum(dist, 1e-6), 0, 1)
     return 0.38 + 0.85 * lam / (1.0 + (dist / 5.0) ** 2)
@@ -1034,7 +1046,7 @@ def _render_rgb(scene: _Scene, geo: _Render, rng: np.random.Generator, noise: bo
     sigma = 0.5 * intr.width / 640.0
     img = np.asarray(cv2.GaussianBlur(img, (0, 0), sigmaX=max(sigma, 0.3)), dtype=np.float32)
     if noise:
-        img += rng.normal(0.0, 0.012, img.shape).astype(np.float32)
+        img += np.float32(0.012) * rng.standard_normal(img.shape, dtype=np.float32)
     return cast(npt.NDArray[np.uint8], np.clip(np.round(img * 255.0), 0, 255).astype(np.uint8))
 
 
