@@ -1183,7 +1183,7 @@ def _make_prior(true: _F64, behind: _F64, glass: npt.NDArray[np.int64], n_panes:
         k = int(rng.integers(n_panes))
         g = glass == k
         if g.any():
-            strength = rng.uniform(0.2, 0.5) if quality != "poor" else rng.uniform(0.5, 1.0)
+            strength = rng.uniform(0.1, 0.3) if quality != "poor" else rng.uniform(0.5, 1.0)
             wmap = np.clip(0.5 + 0.8 * _smooth_field(rng, (h, w), 3), 0, 1) * strength
             z = np.where(g, (1 - wmap) * z + wmap * np.minimum(behind, 80.0), z)
     x = z if space == "depth" else 1.0 / np.maximum(z, 1e-3)
@@ -1198,8 +1198,8 @@ def _make_prior(true: _F64, behind: _F64, glass: npt.NDArray[np.int64], n_panes:
     beta = rng.uniform(0, 0.3) * prm["gamma"] / 0.3
     bent = (1 - min(beta, 0.6)) * bent + min(beta, 0.6) * np.log1p(xn) / math.log(2.0)
     # low-frequency multiplicative distortion and local bumps (textureless / thin parts)
-    bent *= 1.0 + prm["lowfreq"] * _smooth_field(rng, (h, w), 3)
-    bent *= 1.0 + prm["bumps"] * _smooth_field(rng, (h, w), 7)
+    bent *= 1.0 + prm["lowfreq"] * _smooth_field(rng, (h, w), 2)
+    bent *= 1.0 + prm["bumps"] * _smooth_field(rng, (h, w), 5)
     # pixel noise (slightly correlated)
     nz = np.asarray(cv2.GaussianBlur(rng.standard_normal((h, w)).astype(np.float32), (0, 0),
                                      sigmaX=0.7), dtype=np.float64)
