@@ -497,7 +497,7 @@ def _candidates(o: _F64, d: _F64, dd: _F64, obj: _Box | _Sphere | _PaneGeom,
     return np.flatnonzero(ok)
 
 
-def _cast(
+def _cast_block(
     scene: _Scene, o: _F64, d: _F64, *, skip: Sequence[int] = ()
 ) -> tuple[_F64, npt.NDArray[np.int64]]:
     """First hit distance t (N,) (z-depth when d has camera z = 1) and object index (N,).
@@ -545,6 +545,41 @@ def _cast(
     return best, idx
 
 
+#: Rays are processed in blocks of this many, so the working set stays in cache.
+_BLOCK = 1 << 16
+
+
+def _cast(
+    scene: _Scene, o: _F64, d: _F64, *, skip: Sequence[int] = ()
+) -> tuple[_F64, npt.NDArray[np.int64]]:
+    """:func:`_cast_block` over blocks of rays (same result, less memory traffic)."""
+    n = d.shape[0]
+    if n <= _BLOCK:
+        return _cast_block(scene, o, d, skip=skip)
+    t = np.empty(n)
+    idx = np.empty(n, dtype=np.int64)
+    for a in range(0, n, _BLOCK):
+        b = min(n, a + _BLOCK)
+        t[a:b], idx[a:b] = _cast_block(scene, o[a:b] if o.ndim == 2 else o, d[a:b], skip=skip)
+    return t, idx
+
+
+def _shade(scene: _Scene, o: _F64, d: _F64, t: _F64, idx: npt.NDArray[np.int64],
+           depth: int = 0, behind_hits: tuple[_F64, npt.NDArray[np.int64]] | None = None,
+           ) -> npt.NDArray[np.float32]:
+    """:func:`_shade_block` over blocks of rays."""
+    n = d.shape[0]
+    if n <= _BLOCK:
+        return _shade_block(scene, o, d, t, idx, depth, behind_hits)
+    out = np.empty((n, 3), dtype=np.float32)
+    for a in range(0, n, _BLOCK):
+        b = min(n, a + _BLOCK)
+        bh = None if behind_hits is None else (behind_hits[0][a:b], behind_hits[1][a:b])
+        out[a:b] = _shade_block(scene, o[a:b] if o.ndim == 2 else o, d[a:b], t[a:b], idx[a:b],
+                                depth, bh)
+    return out
+
+
 # ---------------------------------------------------------------- shading
 
 
@@ -590,8 +625,9 @@ def _texture(mat: _Material, p: npt.NDArray[Any], local: npt.NDArray[Any] | None
     return np.clip(base * (1.0 + 0.04 * nse)[:, None], 0, 1)
 
 
-def _shade(scene: _Scene, o: _F64, d: _F64, t: _F64, idx: npt.NDArray[np.int64],
-           depth: int = 0, behind_hits: tuple[_F64, npt.NDArray[np.int64]] | None = None) -> _F64:
+def _shade_block(scene: _Scene, o: _F64, d: _F64, t: _F64, idx: npt.NDArray[np.int64],
+                 depth: int = 0, behind_hits: tuple[_F64, npt.NDArray[np.int64]] | None = None,
+                 ) -> npt.NDArray[np.float32]:
     """Linear RGB (N, 3) in [0, 1] of the hits (t, idx) of rays (o, d); glass recursively
     blends what lies behind it (up to two panes deep). behind_hits: the first hits (t from
     o, object index) behind the glass when already known (rays from one origin)."""
