@@ -21,6 +21,7 @@ __all__ = [
     "ALIGN_DIAG_INLIER_REL",
     "ALIGN_SCORE_REL_EPS",
     "PRIOR_CONSTANT_REL",
+    "ALIGN_IRLS_FLOOR",
 ]
 
 #: Sensor depth counts as valid in the open interval (min, max), meters (authors' release).
@@ -56,3 +57,5 @@ PRIOR_CONSTANT_REL = 1e-9
 ALIGN_SCORE_REL_EPS = 1e-8
 #: Alignment diagnostics: |relative residual| at or below this counts as an inlier.
 ALIGN_DIAG_INLIER_REL = 0.05
+#: Alignment (robust): |relative residual| floor of the L1 reweighting (1 / max(|e|, floor)).
+ALIGN_IRLS_FLOOR = 1e-3
