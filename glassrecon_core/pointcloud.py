@@ -15,7 +15,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from .camera import Intrinsics, pixel_rays
+from . import tolerances as tol
+from .camera import Intrinsics, backproject, pixel_rays
 from .colormap import colorize
 from .errors import GlassReconError
 from .planes import Plane
@@ -23,11 +24,14 @@ from .rays import ray_plane_depth_pixels
 
 __all__ = [
     "NO_REFERENCE_RGB",
+    "Cloud",
     "PanePolygon",
     "budget_stride",
+    "depth_cloud",
     "error_colors",
     "grid_select",
     "pane_polygon",
+    "robust_bounds",
 ]
 
 #: Colour (uint8 RGB) of points that have no reference to compute an error against.
@@ -105,6 +109,87 @@ def error_colors(
     rgb = colorize(e[None, :], vmin=vmin_m, vmax=vmax_m, valid=ok[None, :])[0]
     rgb[~ok] = NO_REFERENCE_RGB
     return np.ascontiguousarray(rgb)
+
+
+@dataclass(frozen=True)
+class Cloud:
+    """Points of selected pixels of a depth map.
+
+    points_m: (N, 3) float32, camera frame, meters. rgb: (N, 3) uint8 colours of the
+    pixels. error_m: (N,) float32 |depth - reference|, meters; NaN where the reference has
+    no valid depth (or none was given). pixels: (N, 2) int32 (u, v) of each point.
+    """
+
+    points_m: npt.NDArray[np.float32]
+    rgb: npt.NDArray[np.uint8]
+    error_m: npt.NDArray[np.float32]
+    pixels: npt.NDArray[np.int32]
+
+    @property
+    def size(self) -> int:
+        """Number of points N."""
+        return int(self.points_m.shape[0])
+
+
+def depth_cloud(
+    depth_m: npt.NDArray[np.floating[Any]],
+    intrinsics: Intrinsics,
+    *,
+    select: npt.NDArray[np.bool_],
+    rgb: npt.NDArray[np.uint8] | None = None,
+    reference_m: npt.NDArray[np.floating[Any]] | None = None,
+) -> Cloud:
+    """The points of the ``select`` pixels of a depth map, with colours and errors.
+
+    depth_m: (H, W) float, meters (z-depth). select: (H, W) bool, pixels to keep; those
+    with depth <= 0 or non-finite are dropped as well. rgb: (H, W, 3) uint8, or None
+    (grey). reference_m: (H, W) float, meters, e.g. the ground truth; valid where finite
+    and > ``GT_VALID_MIN_M``. Points are in raster order.
+    """
+    d = np.asarray(depth_m)
+    sel = _check_mask("depth_cloud: select", select)
+    if d.shape != intrinsics.shape or sel.shape != intrinsics.shape:
+        raise GlassReconError(
+            f"depth_cloud: depth {d.shape}, select {sel.shape} and intrinsics "
+            f"{intrinsics.shape} must have the same (H, W)"
+        )
+    points, valid = backproject(d, intrinsics)
+    keep = sel & valid
+    vv, uu = np.nonzero(keep)
+    if rgb is None:
+        colours = np.full((vv.size, 3), 180, dtype=np.uint8)
+    else:
+        img = np.asarray(rgb)
+        if img.shape[:2] != d.shape:
+            raise GlassReconError(f"depth_cloud: rgb {img.shape} and depth {d.shape} differ in size")
+        colours = np.ascontiguousarray(img[vv, uu, :3], dtype=np.uint8)
+    error = np.full(vv.size, np.nan, dtype=np.float32)
+    if reference_m is not None:
+        ref = np.asarray(reference_m, dtype=np.float32)
+        if ref.shape != d.shape:
+            raise GlassReconError(f"depth_cloud: reference {ref.shape} and depth {d.shape} differ")
+        r = ref[vv, uu]
+        ok = np.isfinite(r) & (r > tol.GT_VALID_MIN_M)
+        error[ok] = np.abs(d[vv, uu][ok].astype(np.float32) - r[ok])
+    return Cloud(
+        points_m=np.ascontiguousarray(points[vv, uu]),
+        rgb=colours,
+        error_m=error,
+        pixels=np.stack([uu, vv], axis=1).astype(np.int32),
+    )
+
+
+def robust_bounds(
+    points_m: npt.NDArray[np.floating[Any]], *, percentiles: tuple[float, float] = (2.0, 98.0)
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Per-axis (lo, hi) percentiles of points (N, 3), meters: a box that ignores stray
+    points. (0, 0, 0), (0, 0, 0) for no points."""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    p = p[np.isfinite(p).all(axis=1)]
+    if p.shape[0] == 0:
+        return np.zeros(3), np.zeros(3)
+    lo, hi = np.percentile(p, list(percentiles), axis=0)
+    return lo, hi
 
 
 @dataclass(frozen=True)

@@ -123,3 +123,32 @@ def test_pane_polygon_degenerate_cases_are_empty() -> None:
     assert pane_polygon(behind, mask, INTR).empty
     with pytest.raises(GlassReconError, match="intrinsics"):
         pane_polygon(_tilted_plane(), np.ones((10, 10), bool), INTR)
+
+
+def test_depth_cloud_points_colours_and_errors() -> None:
+    from glassrecon_core.camera import backproject
+    from glassrecon_core.pointcloud import depth_cloud, robust_bounds
+
+    rng = np.random.default_rng(1)
+    depth = rng.uniform(1.0, 4.0, (120, 160)).astype(np.float32)
+    depth[5, 7] = 0.0  # no reading
+    depth[6, 8] = np.nan
+    rgb = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    ref = depth + np.float32(0.25)
+    ref[10, 10] = 0.0  # excluded from the reference
+    select = grid_select(np.ones((120, 160), bool), stride=1)
+    cloud = depth_cloud(depth, INTR, select=select, rgb=rgb, reference_m=ref)
+    assert cloud.size == 120 * 160 - 2
+    assert cloud.points_m.dtype == np.float32
+    pts, _ = backproject(depth, INTR)
+    u, v = cloud.pixels[:, 0], cloud.pixels[:, 1]
+    np.testing.assert_array_equal(cloud.points_m, pts[v, u])
+    np.testing.assert_array_equal(cloud.rgb, rgb[v, u])
+    no_ref = (u == 10) & (v == 10)
+    assert np.isnan(cloud.error_m[no_ref]).all()
+    np.testing.assert_allclose(cloud.error_m[~no_ref], 0.25, atol=1e-5)
+    lo, hi = robust_bounds(cloud.points_m)
+    assert (lo < hi).all()
+    grey = depth_cloud(depth, INTR, select=np.zeros((120, 160), bool))
+    assert grey.size == 0 and grey.rgb.shape == (0, 3)
+    assert np.all(robust_bounds(grey.points_m)[0] == 0)

@@ -1,0 +1,328 @@
+"""The 3D view on the app's own port: viser's client page and an authenticated
+websocket relay at ``/viser``.
+
+Flow (one public port; viser listens on 127.0.0.1 only, see :mod:`app.viewer.server`):
+
+1. ``GET /viser/?token=T`` (or ``/viser/sample/<stem>/?token=T``): the token in the query
+   is checked like a Bearer token, stored in the app's login cookie (HttpOnly,
+   SameSite=Strict, as ``POST /api/login`` does) and the browser is redirected to the
+   same URL without it. With the cookie (or a Bearer header) the page is viser's own
+   client, ``viser/client/build/index.html`` (self-contained: scripts, styles and
+   WebAssembly are inlined; it loads nothing else).
+2. The client derives its websocket URL from the page URL (``ws(s)://HOST/viser`` or
+   ``.../viser/sample/<stem>``: query dropped, trailing slash removed) and offers the
+   subprotocol ``viser-v<VERSION>``. The browser sends the login cookie with it.
+3. ``WS /viser[/sample/<stem>]``: the app's auth middleware closes connections without a
+   valid token (cookie, Bearer header or ``?token=``) before they are accepted; the relay
+   checks the user again, refuses foreign ``Origin`` headers (cross-site websocket
+   hijacking) and anything but viser's subprotocol, then gets a one-time ticket for
+   (user, sample), connects upstream to ``ws://127.0.0.1:PORT/ticket/<ticket>`` with the
+   same subprotocol and only then accepts the browser with the subprotocol viser chose.
+   Not a byte is relayed before all of this has passed.
+4. Messages are copied both ways unchanged and one at a time (viser's window of messages
+   is one websocket message, several MB for a large point cloud; no size limit upstream,
+   so large scenes pass; back-pressure is end to end). Browser -> viser share requests are
+   dropped. Either side closing closes the other with the same code.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import gzip
+import logging
+from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping
+from contextlib import asynccontextmanager
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qsl, urlencode, urlsplit
+
+from fastapi import APIRouter, FastAPI, Request, WebSocket
+from fastapi.responses import RedirectResponse, Response
+from starlette.websockets import WebSocketDisconnect, WebSocketState
+
+from app.services.users import UserInfo
+from glassrecon_core.dataset import validate_stem
+from glassrecon_core.errors import DatasetError
+
+from .protocol import BLOCKED_CLIENT_MESSAGES, client_message_type
+from .scene import DEFAULT_BUDGET
+from .server import ViewerServer
+
+__all__ = [
+    "PREFIX",
+    "TokenQueryMiddleware",
+    "mount_viewer",
+    "router",
+    "viewer_of",
+    "viewer_url",
+]
+
+log = logging.getLogger("glassrecon.viewer")
+
+PREFIX = "/viser"
+_TICKET_TIMEOUT_S = 15.0
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+ASGIApp = Callable[[Scope, Callable[[], Awaitable[Message]], Callable[[Message], Awaitable[None]]],
+                   Awaitable[None]]
+
+router = APIRouter(include_in_schema=False)
+
+
+def viewer_url(stem: str | None = None) -> str:
+    """The page of the 3D view (of ``stem``), relative to the app's root."""
+    return f"{PREFIX}/" if stem is None else f"{PREFIX}/sample/{validate_stem(stem)}/"
+
+
+def _is_viewer_path(path: str) -> bool:
+    return path == PREFIX or path.startswith(PREFIX + "/")
+
+
+class TokenQueryMiddleware:
+    """ASGI middleware, outside the app's auth middleware: on ``/viser`` paths, a
+    ``?token=`` in the query counts as ``Authorization: Bearer`` (the viser client
+    cannot set headers, and its websocket URL drops the query, so the page turns the
+    token into the login cookie; scripts may pass it on the websocket URL)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Any, send: Any) -> None:
+        if scope["type"] in ("http", "websocket") and _is_viewer_path(scope.get("path", "")):
+            token = _query_token(scope)
+            headers = list(scope.get("headers", []))
+            if token and not any(k == b"authorization" for k, _ in headers):
+                scope = dict(scope)
+                scope["headers"] = [*headers, (b"authorization", b"Bearer " + token.encode("latin-1"))]
+                scope["viewer_token_in_query"] = True
+        await self.app(scope, receive, send)
+
+
+def _query_token(scope: Scope) -> str | None:
+    qs = scope.get("query_string", b"").decode("latin-1")
+    for k, v in parse_qsl(qs, keep_blank_values=False):
+        if k == "token" and v.strip() and len(v) <= 256 and v.isascii():
+            return v.strip()
+    return None
+
+
+def viewer_of(app: Any) -> ViewerServer:
+    """The app's :class:`ViewerServer` (made by :func:`mount_viewer`)."""
+    viewer = getattr(app.state, "viewer", None)
+    if not isinstance(viewer, ViewerServer):
+        raise RuntimeError("the 3D view is not mounted: call app.viewer.mount_viewer(app)")
+    return viewer
+
+
+def mount_viewer(app: FastAPI, *, budget: int = DEFAULT_BUDGET) -> ViewerServer:
+    """Add the 3D view to an app made by ``app.main.create_app``: the ``/viser`` routes,
+    the ``?token=`` middleware, a :class:`ViewerServer` over the app's services
+    (``app.state.viewer``, also ``services.extra["viewer"]``) started on first use and
+    stopped when the app shuts down. Call before the app starts serving."""
+    from .backend import ServicesBackend
+
+    services = app.state.services
+    viewer = ViewerServer(ServicesBackend(services), budget=budget)
+    app.state.viewer = viewer
+    services.extra["viewer"] = viewer
+    app.include_router(router)
+    app.add_middleware(TokenQueryMiddleware)
+
+    inner = app.router.lifespan_context
+
+    @asynccontextmanager
+    async def lifespan(a: Any) -> AsyncIterator[Any]:
+        async with inner(a) as state:
+            try:
+                yield state
+            finally:
+                await asyncio.to_thread(viewer.stop)
+
+    app.router.lifespan_context = lifespan
+    return viewer
+
+
+# ---------------------------------------------------------------------- the page
+
+
+@lru_cache(maxsize=1)
+def _client_page() -> tuple[bytes, bytes]:
+    """viser's client page, plain and gzipped."""
+    import viser
+
+    path = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
+    data = path.read_bytes()
+    return data, gzip.compress(data, compresslevel=6)
+
+
+def _page_response(request: Request) -> Response:
+    if request.scope.get("viewer_token_in_query"):
+        # The token worked (the auth middleware let us through): keep it in the login
+        # cookie and take it out of the address bar.
+        return _cookie_redirect(request)
+    plain, packed = _client_page()
+    use_gzip = "gzip" in request.headers.get("accept-encoding", "")
+    headers = {"Cache-Control": "private, no-cache", "Vary": "Accept-Encoding"}
+    if use_gzip:
+        headers["Content-Encoding"] = "gzip"
+    return Response(packed if use_gzip else plain, media_type="text/html; charset=utf-8",
+                    headers=headers)
+
+
+def _cookie_redirect(request: Request) -> Response:
+    st = request.app.state.services.settings
+    token = _query_token(request.scope) or ""
+    rest = [(k, v) for k, v in parse_qsl(request.url.query, keep_blank_values=True) if k != "token"]
+    target = request.url.path + (f"?{urlencode(rest)}" if rest else "")
+    resp = RedirectResponse(target, status_code=303)
+    resp.set_cookie(st.cookie_name, token, max_age=st.cookie_max_age_s, httponly=True,
+                    samesite="strict", secure=st.cookie_secure, path="/")
+    return resp
+
+
+def _user(scope: Scope) -> UserInfo | None:
+    user = scope.get("state", {}).get("user")
+    return user if isinstance(user, UserInfo) else None
+
+
+def _checked_stem(stem: str) -> str | None:
+    try:
+        return validate_stem(stem)
+    except DatasetError:
+        return None
+
+
+@router.get(PREFIX)
+def viewer_root(request: Request) -> Response:
+    query = request.url.query
+    return RedirectResponse(f"{PREFIX}/" + (f"?{query}" if query else ""), status_code=307)
+
+
+@router.get(PREFIX + "/")
+def viewer_page(request: Request) -> Response:
+    """viser's client page (the first sample)."""
+    return _page_response(request)
+
+
+@router.get(PREFIX + "/sample/{stem}")
+@router.get(PREFIX + "/sample/{stem}/")
+def viewer_sample_page(request: Request, stem: str) -> Response:
+    """viser's client page opening sample ``stem``."""
+    ok = _checked_stem(stem)
+    if ok is None or viewer_of(request.app).backend.sample_info(ok) is None:
+        return Response(f"no sample named {stem!r}", status_code=404, media_type="text/plain")
+    return _page_response(request)
+
+
+# ------------------------------------------------------------------------- relay
+
+
+def _origin_ok(websocket: WebSocket) -> bool:
+    """No Origin (not a browser), or the Origin's host:port is the Host we answer on."""
+    origin = websocket.headers.get("origin")
+    if origin is None:
+        return True
+    host = websocket.headers.get("host", "")
+    try:
+        parts = urlsplit(origin)
+    except ValueError:
+        return False
+    return parts.scheme in ("http", "https") and parts.netloc.lower() == host.lower()
+
+
+@router.websocket(PREFIX)
+async def relay_root(websocket: WebSocket) -> None:
+    await relay(websocket, None)
+
+
+@router.websocket(PREFIX + "/sample/{stem}")
+async def relay_sample(websocket: WebSocket, stem: str) -> None:
+    ok = _checked_stem(stem)
+    if ok is None:
+        await websocket.close(code=1008, reason="invalid sample name")
+        return
+    await relay(websocket, ok)
+
+
+async def relay(websocket: WebSocket, stem: str | None) -> None:
+    """Relay one browser websocket to viser (module docstring, steps 3 and 4)."""
+    user = _user(websocket.scope)
+    if user is None:  # the auth middleware closes these first; never relay without a user
+        await websocket.close(code=1008, reason="not signed in")
+        return
+    if not _origin_ok(websocket):
+        log.warning("3D view: refused websocket of %s from origin %s", user.name,
+                    websocket.headers.get("origin"))
+        await websocket.close(code=1008, reason="cross-origin websocket refused")
+        return
+    offered = [p for p in websocket.scope.get("subprotocols", []) if p.startswith("viser-v")]
+    if not offered:
+        await websocket.close(code=1002, reason="viser subprotocol required")
+        return
+    viewer = viewer_of(websocket.app)
+    await asyncio.to_thread(viewer.start)
+    ticket = viewer.issue_ticket(user, stem)
+
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import ConnectionClosed, InvalidHandshake
+
+    try:
+        upstream = await connect(
+            viewer.upstream_url(ticket), subprotocols=[offered[0]],  # type: ignore[list-item]
+            max_size=None, compression=None, open_timeout=_TICKET_TIMEOUT_S,
+            ping_interval=None, proxy=None,
+        )
+    except (OSError, InvalidHandshake, TimeoutError) as exc:
+        log.error("3D view: viser is not reachable: %s", exc)
+        await websocket.close(code=1011, reason="3D view unavailable")
+        return
+    try:
+        await websocket.accept(subprotocol=upstream.subprotocol)
+        await _pump(websocket, upstream, ConnectionClosed)
+    finally:
+        await upstream.close()
+        if (websocket.client_state == WebSocketState.CONNECTED
+                and websocket.application_state == WebSocketState.CONNECTED):
+            with contextlib.suppress(Exception):
+                code = upstream.close_code or 1000
+                await websocket.close(code=code if code != 1006 else 1011,
+                                      reason=(upstream.close_reason or "")[:120])
+
+
+async def _pump(websocket: WebSocket, upstream: Any, closed: type[Exception]) -> None:
+    async def down_to_up() -> None:
+        while True:
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            data = message.get("bytes")
+            if data is not None:
+                if client_message_type(data) in BLOCKED_CLIENT_MESSAGES:
+                    log.warning("3D view: dropped a share request (sharing is off)")
+                    continue
+                await upstream.send(data)
+            elif message.get("text") is not None:
+                await upstream.send(message["text"])
+
+    async def up_to_down() -> None:
+        with contextlib.suppress(closed):
+            async for data in upstream:
+                if isinstance(data, bytes):
+                    await websocket.send_bytes(data)
+                else:
+                    await websocket.send_text(data)
+
+    tasks = [asyncio.create_task(down_to_up()), asyncio.create_task(up_to_down())]
+    try:
+        done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        for t in done:
+            exc = t.exception()
+            if exc is not None and not isinstance(exc, WebSocketDisconnect | closed):
+                raise exc
+    finally:
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)

@@ -1,0 +1,402 @@
+"""What the 3D view shows for one sample, and how it is put into a viser scene.
+
+:func:`build_sample_scene` composes core functions into a :class:`SampleScene` (no
+viser): the point clouds of the raw sensor depth, of the ground truth and of an aligned
+prior (one shared pixel-grid stride keeps each within the point budget), each fitted
+pane as a polygon on its plane, the clicked points in 3D, and what the camera frustum
+needs. :class:`SceneView` puts a SampleScene into a viser ``SceneApi`` (a client's own
+``client.scene``) and applies :class:`ViewOptions` (layer toggles, colours, point size,
+layout) without resending what did not change.
+
+Frames: everything is in the sample's camera frame (x right, y down, z forward,
+meters); the viewer's up direction is -y. Node names (stable, tests rely on them)::
+
+    /raw/points  /gt/points  /prior/points            point clouds (float32 positions)
+    /panes/pane_<id>/plane                            semi-transparent pane polygon
+    /panes/pane_<id>/clicks/<k>                       clicked point k (small sphere)
+    /camera                                           the sensor's frustum with its image
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal, get_args
+
+import numpy as np
+import numpy.typing as npt
+
+from glassrecon_core import tolerances as tol
+from glassrecon_core.align import Method, align
+from glassrecon_core.camera import Intrinsics, backproject_pixels
+from glassrecon_core.colormap import instance_colors
+from glassrecon_core.dataset import Sample
+from glassrecon_core.errors import GlassReconError
+from glassrecon_core.groundtruth import build_ground_truth, sensor_valid
+from glassrecon_core.planes import Plane
+from glassrecon_core.pointcloud import (
+    Cloud,
+    PanePolygon,
+    budget_stride,
+    depth_cloud,
+    error_colors,
+    grid_select,
+    pane_polygon,
+    robust_bounds,
+)
+
+if TYPE_CHECKING:
+    from viser import SceneApi
+
+__all__ = [
+    "CAMERA_NODE",
+    "DEFAULT_BUDGET",
+    "LAYERS",
+    "CloudLayer",
+    "ColorMode",
+    "LayerName",
+    "Layout",
+    "PaneOverlay",
+    "PriorInput",
+    "SampleScene",
+    "SceneView",
+    "ViewOptions",
+    "build_sample_scene",
+    "click_node",
+    "cloud_node",
+    "plane_node",
+]
+
+LayerName = Literal["raw", "gt", "prior"]
+ColorMode = Literal["rgb", "error"]
+Layout = Literal["overlay", "side_by_side"]
+LAYERS: tuple[LayerName, ...] = get_args(LayerName)
+COLOR_MODES: tuple[str, ...] = get_args(ColorMode)
+LAYOUTS: tuple[str, ...] = get_args(Layout)
+
+#: Default most points per cloud.
+DEFAULT_BUDGET = 500_000
+CAMERA_NODE = "/camera"
+_LABELS = {"raw": "raw sensor depth", "gt": "ground truth", "prior": "aligned prior"}
+_PLANE_OPACITY = 0.35
+_THUMB_WIDTH = 160
+
+
+def cloud_node(layer: str) -> str:
+    """Scene node of a point cloud layer: ``/raw/points``, ``/gt/points``, ``/prior/points``."""
+    return f"/{layer}/points"
+
+
+def plane_node(mask_id: int) -> str:
+    """Scene node of pane ``mask_id``'s polygon."""
+    return f"/panes/pane_{mask_id}/plane"
+
+
+def click_node(mask_id: int, k: int) -> str:
+    """Scene node of the ``k``-th clicked point of pane ``mask_id``."""
+    return f"/panes/pane_{mask_id}/clicks/{k}"
+
+
+@dataclass(frozen=True)
+class PriorInput:
+    """A precomputed prior to align and show. values: (H, W) float32 relative depth or
+    disparity (see ``space``); metric priors are shown unaligned (method ``none``)."""
+
+    name: str
+    values: npt.NDArray[np.float32]
+    space: Literal["depth", "disparity"]
+    metric: bool = False
+
+
+@dataclass(frozen=True)
+class CloudLayer:
+    """One point cloud: ``cloud`` (float32 points, RGB, error vs GT in meters) and a label."""
+
+    name: LayerName
+    label: str
+    cloud: Cloud
+
+
+@dataclass(frozen=True)
+class PaneOverlay:
+    """A fitted pane: its plane, its polygon on the plane and the clicked points lifted to
+    3D (clicks_m: (K, 3) float32 meters; clicks without sensor depth are left out)."""
+
+    mask_id: int
+    plane: Plane
+    polygon: PanePolygon
+    clicks_m: npt.NDArray[np.float32]
+    rms_m: float | None
+    color: tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class SampleScene:
+    """Everything the 3D view draws for one sample (see the module docstring).
+
+    stride: the pixel-grid stride of every cloud (1 = all pixels). median_depth_m: median
+    z of the shown points (camera placement, sizes). notes: what could not be shown and why.
+    """
+
+    stem: str
+    intrinsics: Intrinsics
+    stride: int
+    budget: int
+    clouds: tuple[CloudLayer, ...]
+    panes: tuple[PaneOverlay, ...]
+    thumbnail: npt.NDArray[np.uint8]
+    median_depth_m: float
+    extent_x_m: float
+    notes: tuple[str, ...] = ()
+
+    def layer(self, name: str) -> CloudLayer | None:
+        """The cloud layer ``name`` or None when the sample has none."""
+        for c in self.clouds:
+            if c.name == name:
+                return c
+        return None
+
+
+def _prior_depth(sample: Sample, prior: PriorInput, method: Method) -> npt.NDArray[np.float32]:
+    if prior.metric:
+        method = "none"
+    result = align(prior.values, sample.depth_m, method, space=prior.space, mask=sample.mask, seed=0)
+    return result.depth
+
+
+def build_sample_scene(
+    sample: Sample,
+    *,
+    budget: int = DEFAULT_BUDGET,
+    prior: PriorInput | None = None,
+    prior_method: Method = "robust",
+) -> SampleScene:
+    """The 3D view of ``sample``.
+
+    GT: from the sample's annotation (``build_ground_truth``: the same planes as the
+    panes drawn), else the sample's GT file, else none. budget: most points per cloud
+    (>= 1); one stride for all clouds (the smallest that fits the fullest layer). prior:
+    aligned to the raw depth with ``prior_method`` (a failed alignment becomes a note).
+    """
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
+        raise GlassReconError(f"point budget must be an integer >= 1, got {budget!r}")
+    intr = sample.intrinsics
+    notes: list[str] = []
+    depths: dict[LayerName, tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]] = {}
+    raw = np.asarray(sample.depth_m, dtype=np.float32)
+    depths["raw"] = (raw, sensor_valid(raw))
+
+    panes: list[PaneOverlay] = []
+    gt: npt.NDArray[np.float32] | None = None
+    if sample.annotation is not None and sample.annotation.instances:
+        built = build_ground_truth(raw, sample.mask, intr, sample.annotation)
+        gt = built.gt_depth_m
+        colours = instance_colors(max(sample.instance_ids + [1]) + 1)
+        for fit in built.instances:
+            if not fit.ok or fit.plane is None or fit.mask_id is None:
+                continue
+            has = fit.point_depths_m > 0
+            clicks = backproject_pixels(
+                intr, fit.points_uv[has, 0], fit.points_uv[has, 1], fit.point_depths_m[has]
+            ).astype(np.float32)
+            c = colours[fit.mask_id % len(colours)]
+            panes.append(PaneOverlay(
+                mask_id=fit.mask_id, plane=fit.plane,
+                polygon=pane_polygon(fit.plane, sample.mask == fit.mask_id, intr),
+                clicks_m=clicks, rms_m=fit.rms_m, color=(int(c[0]), int(c[1]), int(c[2])),
+            ))
+    elif sample.gt_depth_m is not None:
+        gt = np.asarray(sample.gt_depth_m, dtype=np.float32)
+    if gt is not None:
+        depths["gt"] = (gt, np.isfinite(gt) & (gt > tol.GT_VALID_MIN_M))
+    else:
+        notes.append("no ground truth: the sample has no annotation and no GT file")
+
+    if prior is not None:
+        try:
+            pd = _prior_depth(sample, prior, prior_method)
+            depths["prior"] = (pd, np.isfinite(pd) & (pd > 0))
+        except GlassReconError as exc:
+            notes.append(f"prior {prior.name}: {exc}")
+
+    fullest = max(depths.values(), key=lambda dv: int(np.count_nonzero(dv[1])))[1]
+    stride = budget_stride(fullest, budget=budget)
+    raw_clean = np.where(depths["raw"][1], raw, np.float32(0.0))
+    clouds = []
+    for name in LAYERS:
+        if name not in depths:
+            continue
+        d, valid = depths[name]
+        # Error against the GT; the GT layer's error is |raw - GT| (where the sensor is off).
+        cloud = depth_cloud(d, intr, select=grid_select(valid, stride=stride), rgb=sample.rgb,
+                            reference_m=raw_clean if name == "gt" else gt)
+        label = _LABELS[name] if name != "prior" or prior is None else f"prior {prior.name}"
+        clouds.append(CloudLayer(name=name, label=label, cloud=cloud))
+
+    all_pts = np.concatenate([c.cloud.points_m for c in clouds]) if clouds else np.zeros((0, 3))
+    lo, hi = robust_bounds(all_pts)
+    median_z = float(np.median(all_pts[:, 2])) if all_pts.shape[0] else 1.0
+    step = max(1, math.ceil(sample.rgb.shape[1] / _THUMB_WIDTH))
+    return SampleScene(
+        stem=sample.stem, intrinsics=intr, stride=stride, budget=budget, clouds=tuple(clouds),
+        panes=tuple(panes), thumbnail=np.ascontiguousarray(sample.rgb[::step, ::step]),
+        median_depth_m=median_z if median_z > 0 else 1.0,
+        extent_x_m=float(max(hi[0] - lo[0], 0.5)), notes=tuple(notes),
+    )
+
+
+# ------------------------------------------------------------------------------ viser
+
+
+@dataclass(frozen=True)
+class ViewOptions:
+    """How a SampleScene is shown. point_size_m: None = from the sample (about 1.5 point
+    spacings at the median depth). error_max_m: the red end of the error colours."""
+
+    layers: Mapping[str, bool] = field(default_factory=lambda: dict.fromkeys(LAYERS, True))
+    show_planes: bool = True
+    show_clicks: bool = True
+    show_camera: bool = True
+    color_mode: ColorMode = "rgb"
+    error_max_m: float = 0.10
+    point_size_m: float | None = None
+    layout: Layout = "overlay"
+
+    def __post_init__(self) -> None:
+        if self.color_mode not in COLOR_MODES:
+            raise GlassReconError(
+                f"colour mode must be one of {', '.join(COLOR_MODES)}, got {self.color_mode!r}"
+            )
+        if self.layout not in LAYOUTS:
+            raise GlassReconError(f"layout must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
+        if not (math.isfinite(self.error_max_m) and self.error_max_m > 0):
+            raise GlassReconError(f"error colour range must be > 0 m, got {self.error_max_m!r}")
+        if self.point_size_m is not None and not (math.isfinite(self.point_size_m) and self.point_size_m > 0):
+            raise GlassReconError(f"point size must be > 0 m, got {self.point_size_m!r}")
+
+
+def default_point_size(scene: SampleScene) -> float:
+    """About 1.5 point spacings at the median depth, meters."""
+    return 1.5 * scene.stride * scene.median_depth_m / scene.intrinsics.fx
+
+
+def _colours(layer: CloudLayer, opts: ViewOptions) -> npt.NDArray[np.uint8]:
+    if opts.color_mode == "error":
+        return error_colors(layer.cloud.error_m, vmax_m=opts.error_max_m)
+    return layer.cloud.rgb
+
+
+class SceneView:
+    """A SampleScene in one viser scene (``client.scene``); call from one thread at a time."""
+
+    def __init__(self, scene: SceneApi) -> None:
+        self.scene = scene
+        self.current: SampleScene | None = None
+        self.options = ViewOptions()
+        self._clouds: dict[str, Any] = {}
+        self._groups: dict[str, Any] = {}
+        self._nodes: list[Any] = []
+
+    @property
+    def node_names(self) -> list[str]:
+        """Names of the nodes this view added (for tests and diagnostics)."""
+        return [h.name for h in self._nodes]
+
+    def clear(self) -> None:
+        for h in reversed(self._nodes):
+            h.remove()
+        self._nodes.clear()
+        self._clouds.clear()
+        self._groups.clear()
+        self.current = None
+
+    def show(self, sample_scene: SampleScene, options: ViewOptions | None = None) -> None:
+        """Replace what is shown by ``sample_scene``."""
+        opts = options or self.options
+        self.clear()
+        self.current = sample_scene
+        self.options = opts
+        s = self.scene
+        size = opts.point_size_m or default_point_size(sample_scene)
+        for layer in sample_scene.clouds:
+            group = s.add_frame(f"/{layer.name}", show_axes=False)
+            self._groups[layer.name] = group
+            self._nodes.append(group)
+            h = s.add_point_cloud(
+                cloud_node(layer.name), layer.cloud.points_m, _colours(layer, opts),
+                point_size=size, point_shape="square", precision="float32",
+                point_shading="flat", visible=bool(opts.layers.get(layer.name, True)),
+            )
+            self._clouds[layer.name] = h
+            self._nodes.append(h)
+        panes = s.add_frame("/panes", show_axes=False)
+        self._groups["panes"] = panes
+        self._nodes.append(panes)
+        r = max(0.004, 0.008 * sample_scene.median_depth_m)
+        for pane in sample_scene.panes:
+            if not pane.polygon.empty:
+                self._nodes.append(s.add_mesh_simple(
+                    plane_node(pane.mask_id), pane.polygon.vertices_m, pane.polygon.faces,
+                    color=pane.color, opacity=_PLANE_OPACITY, side="double",
+                    cast_shadow=False, receive_shadow=False, visible=opts.show_planes,
+                ))
+            for k, p in enumerate(pane.clicks_m):
+                self._nodes.append(s.add_icosphere(
+                    click_node(pane.mask_id, k), radius=r, color=(255, 60, 200), subdivisions=2,
+                    position=p.astype(np.float64), cast_shadow=False,
+                    receive_shadow=False, visible=opts.show_clicks,
+                ))
+        intr = sample_scene.intrinsics
+        fov = 2.0 * math.atan(intr.height / (2.0 * intr.fy))
+        self._nodes.append(s.add_camera_frustum(
+            CAMERA_NODE, fov=fov, aspect=intr.width / intr.height,
+            scale=0.15 * sample_scene.median_depth_m, image=sample_scene.thumbnail,
+            format="jpeg", color=(240, 160, 20), thickness=0.003 * sample_scene.median_depth_m,
+            cast_shadow=False, receive_shadow=False, visible=opts.show_camera,
+        ))
+        self._apply_layout(opts)
+
+    def set_options(self, options: ViewOptions) -> None:
+        """Apply changed options to what is shown (only the changed properties are sent)."""
+        old, self.options = self.options, options
+        sc = self.current
+        if sc is None:
+            return
+        for layer in sc.clouds:
+            h = self._clouds[layer.name]
+            visible = bool(options.layers.get(layer.name, True))
+            if h.visible != visible:
+                h.visible = visible
+            if (old.color_mode, old.error_max_m) != (options.color_mode, options.error_max_m) and (
+                options.color_mode == "error" or old.color_mode == "error"
+            ):
+                h.colors = _colours(layer, options)
+        size = options.point_size_m or default_point_size(sc)
+        for h in self._clouds.values():
+            if abs(h.point_size - size) > 1e-12:
+                h.point_size = size
+        for h in self._nodes:
+            name = h.name
+            if name.startswith("/panes/") and "/clicks/" in name:
+                want = options.show_clicks
+            elif name.startswith("/panes/") and name.endswith("/plane"):
+                want = options.show_planes
+            elif name == CAMERA_NODE:
+                want = options.show_camera
+            else:
+                continue
+            if h.visible != want:
+                h.visible = want
+        if old.layout != options.layout:
+            self._apply_layout(options)
+
+    def _apply_layout(self, opts: ViewOptions) -> None:
+        sc = self.current
+        if sc is None:
+            return
+        gap = 1.15 * sc.extent_x_m
+        offsets = {"raw": -gap, "gt": 0.0, "prior": gap, "panes": 0.0}
+        for name, group in self._groups.items():
+            x = offsets.get(name, 0.0) if opts.layout == "side_by_side" else 0.0
+            group.position = (x, 0.0, 0.0)
