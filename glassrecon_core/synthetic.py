@@ -112,12 +112,13 @@ _F32 = npt.NDArray[np.float32]
 class SceneConfig:
     """How to generate a scene.
 
-    width, height: image size, pixels. n_panes: exact number of panes or an inclusive
-    (min, max) range drawn per sample. coverage: target fraction of the image covered by
-    visible glass (see :data:`COVERAGE_BANDS`; ``None`` = drawn per sample). failure:
-    sensor behaviour on glass (``None`` = drawn per pane). noise: sensor noise, holes and
-    edge dropouts on/off. prior_quality: how badly the synthetic priors err.
-    depth_scale: uint16 units per meter of the sensor depth PNG.
+    width, height: image size, pixels, 48..8192 (frames must stay visible).
+    n_panes: exact number of panes or an inclusive (min, max) range drawn per sample.
+    coverage: target fraction of the image covered by visible glass (see
+    :data:`COVERAGE_BANDS`; ``None`` = drawn per sample). failure: sensor behaviour on
+    glass (``None`` = drawn per pane). noise: sensor noise, holes and edge dropouts on/off.
+    prior_quality: how badly the synthetic priors err. depth_scale: uint16 units per meter
+    of the sensor depth PNG.
     """
 
     width: int = 640
@@ -132,8 +133,8 @@ class SceneConfig:
     def __post_init__(self) -> None:
         for name in ("width", "height"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not 32 <= v <= 8192:
-                raise GlassReconError(f"SceneConfig.{name} must be an integer in [32, 8192], got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int) or not 48 <= v <= 8192:
+                raise GlassReconError(f"SceneConfig.{name} must be an integer in [48, 8192], got {v!r}")
         lo, hi = _pane_range(self.n_panes)
         if not 1 <= lo <= hi <= 8:
             raise GlassReconError(

@@ -289,6 +289,11 @@ def test_exact_pane_count_and_failure() -> None:
     assert {p.failure for p in s.panes} == {"see_through"}
 
 
+def test_tiny_image_works() -> None:
+    s = generate_sample(1, config=SceneConfig(width=48, height=48, n_panes=3))
+    assert len(s.panes) == 3 and s.sample.rgb.shape == (48, 48, 3)
+
+
 def test_large_image_works() -> None:
     s = generate_sample(2, config=SceneConfig(width=1280, height=1024, n_panes=1))
     assert s.sample.rgb.shape == (1024, 1280, 3)
@@ -297,8 +302,9 @@ def test_large_image_works() -> None:
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"width": 10}, {"n_panes": 0}, {"n_panes": (3, 1)}, {"coverage": "huge"},
-     {"failure": "foo"}, {"prior_quality": "bad"}, {"depth_scale": 0.0}, {"depth_scale": 1e5}],
+    [{"width": 10}, {"height": 47}, {"width": 9000}, {"n_panes": 0}, {"n_panes": 9},
+     {"n_panes": (3, 1)}, {"coverage": "huge"}, {"failure": "foo"}, {"prior_quality": "bad"},
+     {"depth_scale": 0.0}, {"depth_scale": 1e5}],
 )
 def test_config_validation(kwargs: dict[str, object]) -> None:
     with pytest.raises(GlassReconError):
