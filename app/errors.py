@@ -111,6 +111,8 @@ def _validation_response(exc: RequestValidationError) -> JSONResponse:
             field = format_loc(loc)
             if err.get("type") == "missing":
                 msg = "required"
+            elif field == "body" and err.get("type") == "model_attributes_type":
+                msg = "expected a JSON object (send Content-Type: application/json)"
         errors.append({"field": field, "message": msg, "type": err.get("type")})
     first = errors[0] if errors else {"field": "body", "message": "invalid request"}
     detail = f"{first['field']}: {first['message']}"
@@ -140,6 +142,10 @@ def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(StarletteHTTPException)
     async def _http(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
         detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        if exc.status_code == 400 and detail == "There was an error parsing the body":
+            # FastAPI's answer to a body that is not UTF-8: malformed JSON, like any other
+            return JSONResponse(status_code=422, content={
+                "detail": "body: invalid JSON (not UTF-8 text)", "field": "body"})
         return JSONResponse(
             status_code=exc.status_code, content={"detail": detail}, headers=exc.headers
         )

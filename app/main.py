@@ -8,6 +8,8 @@ handling. Nothing is global: tests make as many apps as they like.
 from __future__ import annotations
 
 import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import FastAPI
@@ -70,7 +72,13 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     services.index.refresh()
     services.annotations.reconcile_files()
 
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        yield
+        services.db.dispose()
+
     app = FastAPI(
+        lifespan=lifespan,
         title="GlassRecon",
         version=__version__,
         description=API_DESCRIPTION,
@@ -92,9 +100,5 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     app.add_middleware(
         AuthMiddleware, authenticator=services.auth, max_body_bytes=st.max_body_bytes
     )
-
-    @app.on_event("shutdown")
-    def _close() -> None:  # pragma: no cover - exercised by the server process
-        services.db.dispose()
 
     return app

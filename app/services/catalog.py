@@ -20,7 +20,7 @@ __all__ = ["audit_page", "list_samples", "sample_detail", "sample_urls"]
 def _names(s: Session, ids: set[int]) -> dict[int, str]:
     if not ids:
         return {}
-    return dict(s.execute(sa.select(User.id, User.name).where(User.id.in_(ids))).tuples().all())
+    return {int(i): str(n) for i, n in s.execute(sa.select(User.id, User.name).where(User.id.in_(ids)))}
 
 
 def _summary(row: Sample, names: dict[int, str], counts: dict[int, int],
@@ -43,7 +43,7 @@ def _instance_counts(s: Session, ids: list[int]) -> dict[int, int]:
         return {}
     q = (sa.select(Instance.sample_id, sa.func.count(Instance.id))
          .where(Instance.sample_id.in_(ids)).group_by(Instance.sample_id))
-    return dict(s.execute(q).tuples().all())
+    return {int(i): int(n) for i, n in s.execute(q)}
 
 
 def list_samples(
@@ -69,10 +69,10 @@ def list_samples(
         rows = list(s.scalars(
             sa.select(Sample).where(*where).order_by(Sample.stem).offset(offset).limit(limit)
         ))
-        per_status = dict(s.execute(
+        per_status = {str(st): int(n) for st, n in s.execute(
             sa.select(Sample.status, sa.func.count(Sample.id))
             .where(Sample.present.is_(True)).group_by(Sample.status)
-        ).tuples().all())
+        )}
         ids = [r.id for r in rows]
         names = _names(s, {r.updated_by_id for r in rows if r.updated_by_id})
         counts = _instance_counts(s, ids)

@@ -130,9 +130,13 @@ def export_to_folder(items: Sequence[ExportItem], root: Path, out: Path) -> int:
 
 def export_to_zip(items: Sequence[ExportItem], root: Path, fileobj: IO[bytes]) -> int:
     """Write ``items`` as a zip into ``fileobj`` (PNG/JPEG stored, the rest deflated)."""
+    written: set[str] = set()
     with zipfile.ZipFile(fileobj, "w") as zf:
         for item in items:
             for rel, src in item.files.items():
+                if rel in written:  # e.g. a prior's prior.json, shared by its samples
+                    continue
+                written.add(rel)
                 comp = zipfile.ZIP_STORED if src.suffix.lower() in (".png", ".jpg", ".jpeg") \
                     else zipfile.ZIP_DEFLATED
                 zf.write(src, rel, compress_type=comp, compresslevel=1)

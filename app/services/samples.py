@@ -98,10 +98,13 @@ class StemLocks:
 
 @dataclass(frozen=True)
 class LoadedSample:
-    """A decoded sample and the signature of the files it came from."""
+    """A decoded sample, the signature of the files it came from, and its instance ids."""
 
     sample: dataset.Sample
     signature: tuple[FileSignature, ...]
+    instance_ids: frozenset[int]
+    #: mask id -> bounding box [x0, y0, x1, y1] pixels (x1, y1 exclusive)
+    boxes: dict[int, tuple[int, int, int, int]]
 
 
 class SampleStore:
@@ -147,7 +150,12 @@ class SampleStore:
             depth_scale=self.depth_scale,
             default_depth_scale=self.default_depth_scale,
         )
-        loaded = LoadedSample(sample=sample, signature=sig)
+        summary = instance_summary(sample.mask)
+        loaded = LoadedSample(
+            sample=sample, signature=sig,
+            instance_ids=frozenset(int(i["mask_id"]) for i in summary),
+            boxes={int(i["mask_id"]): tuple(i["bbox"]) for i in summary},
+        )
         with self._lock:
             self._cache[stem] = loaded
             self._cache.move_to_end(stem)

@@ -24,8 +24,7 @@ PG_ENV = "GLASSRECON_TEST_PG_URL"
 
 def pytest_configure(config: pytest.Config) -> None:
     # Starlette warns that its TestClient's httpx backend is deprecated; not our concern.
-    config.addinivalue_line("filterwarnings", "ignore::DeprecationWarning:fastapi.testclient")
-    config.addinivalue_line("filterwarnings", "ignore:Using `httpx` with:DeprecationWarning")
+    config.addinivalue_line("filterwarnings", "ignore:Using `httpx` with `starlette.testclient`")
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,105 @@
+"""rgb.png, mask.png, depth/{kind}.png, colorbar.png: content, ETag/304, 404/422."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from glassrecon_core.dataset import load_sample
+
+from .conftest import STEMS, Env, H, W
+
+STEM = STEMS[0]
+BASE = f"/api/samples/{STEM}"
+
+
+def _png(content: bytes) -> np.ndarray:
+    img = cv2.imdecode(np.frombuffer(content, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert img is not None
+    return img
+
+
+def test_rgb_is_the_stored_file_with_etag(env: Env) -> None:
+    r = env.client.get(f"{BASE}/rgb.png", headers=env.h("annotator"))
+    assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+    assert r.content == (env.root / "images" / f"{STEM}.png").read_bytes()
+    etag = r.headers["etag"]
+    r2 = env.client.get(f"{BASE}/rgb.png", headers={**env.h("annotator"), "If-None-Match": etag})
+    assert r2.status_code == 304 and r2.headers["etag"] == etag and not r2.content
+    r3 = env.client.get(f"{BASE}/rgb.png", headers={**env.h("annotator"),
+                                                   "If-None-Match": '"other"'})
+    assert r3.status_code == 200
+
+
+def test_mask_ids_and_overlay(env: Env) -> None:
+    mask = load_sample(env.root, STEM).mask
+    ids = _png(env.client.get(f"{BASE}/mask.png", headers=env.h("annotator")).content)
+    assert ids.shape == (H, W) and (ids == mask).all()
+    ov = _png(env.client.get(f"{BASE}/mask.png?style=overlay&alpha=200",
+                             headers=env.h("annotator")).content)
+    assert ov.shape == (H, W, 4)
+    assert (ov[..., 3][mask > 0] == 200).all() and (ov[..., 3][mask == 0] == 0).all()
+    for q, field in (("style=rainbow", "style"), ("alpha=300", "alpha")):
+        r = env.client.get(f"{BASE}/mask.png?{q}", headers=env.h("annotator"))
+        assert r.status_code == 422 and r.json()["field"] == field
+
+
+@pytest.mark.parametrize("kind", ["raw", "gt", "prior-synthetic-depth", "prior-synthetic-disparity"])
+def test_depth_kinds(env: Env, kind: str) -> None:
+    r = env.client.get(f"{BASE}/depth/{kind}.png", headers=env.h("reviewer"))
+    assert r.status_code == 200, r.text
+    img = _png(r.content)
+    assert img.shape == (H, W, 3)
+    lo, hi = float(r.headers["x-value-min"]), float(r.headers["x-value-max"])
+    assert hi > lo
+    assert r.headers["x-value-unit"] in ("m", "depth", "disparity")
+    r2 = env.client.get(f"{BASE}/depth/{kind}.png",
+                        headers={**env.h("reviewer"), "If-None-Match": r.headers["etag"]})
+    assert r2.status_code == 304
+
+
+def test_depth_black_where_invalid_and_range_param(env: Env) -> None:
+    s = load_sample(env.root, STEM)
+    img = _png(env.client.get(f"{BASE}/depth/raw.png?min=1&max=3",
+                              headers=env.h("reviewer")).content)
+    assert (img[s.depth_m == 0] == 0).all()
+    r = env.client.get(f"{BASE}/depth/raw.png?min=1&max=3", headers=env.h("reviewer"))
+    assert r.headers["x-value-min"] == "1" and r.headers["x-value-max"] == "3"
+    assert r.headers["etag"] != env.client.get(f"{BASE}/depth/raw.png",
+                                               headers=env.h("reviewer")).headers["etag"]
+
+
+def test_gt_etag_changes_when_the_annotation_is_saved(env: Env) -> None:
+    before = env.client.get(f"{BASE}/depth/gt.png", headers=env.h("annotator")).headers["etag"]
+    env.client.put(f"{BASE}/annotation", json={"version": 1, "instances": []},
+                   headers=env.h("annotator"))
+    r = env.client.get(f"{BASE}/depth/gt.png",
+                       headers={**env.h("annotator"), "If-None-Match": before})
+    assert r.status_code == 200 and r.headers["etag"] != before
+    assert env.client.get(f"{BASE}/depth/completed.png",
+                          headers=env.h("annotator")).status_code == 200
+
+
+def test_depth_errors(env: Env) -> None:
+    c, h = env.client, env.h("annotator")
+    assert c.get(f"{BASE}/depth/completed.png", headers=h).status_code == 404  # not made yet
+    assert c.get(f"{BASE}/depth/prior-nope.png", headers=h).status_code == 404
+    assert c.get("/api/samples/zz/depth/raw.png", headers=h).status_code == 404
+    assert c.get("/api/samples/zz/rgb.png", headers=h).status_code == 404
+    assert c.get("/api/samples/zz/mask.png", headers=h).status_code == 404
+    for q, field in (("/depth/heat.png", "kind"), ("/depth/prior-.png", "kind"),
+                     ("/depth/raw.png?min=2", "max"), ("/depth/raw.png?min=3&max=1", "max"),
+                     ("/depth/raw.png?min=nan&max=1", "min"), ("/depth/raw.png?min=a&max=1", "min")):
+        r = c.get(f"{BASE}{q}", headers=h)
+        assert r.status_code == 422 and r.json()["field"] == field, (q, r.text)
+
+
+def test_colorbar(env: Env) -> None:
+    r = env.client.get("/api/colorbar.png?length=100&thickness=8", headers=env.h("annotator"))
+    assert r.status_code == 200 and _png(r.content).shape == (8, 100, 3)
+    r = env.client.get("/api/colorbar.png?orientation=vertical&length=50",
+                       headers=env.h("annotator"))
+    assert _png(r.content).shape == (50, 16, 3)
+    assert env.client.get("/api/colorbar.png?length=0",
+                          headers=env.h("annotator")).status_code == 422

@@ -1,0 +1,62 @@
+"""GET /api/export (zip) and ``glassrecon export`` (folder): accepted samples, design layout."""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from app.cli import main
+from glassrecon_core.annotation import load_annotation
+from glassrecon_core.dataset import load_sample
+
+from .conftest import STEMS, Env
+
+
+def _accept(env: Env, stem: str) -> None:
+    r = env.client.post(f"/api/samples/{stem}/review", json={"decision": "accept"},
+                        headers=env.h("reviewer"))
+    assert r.status_code == 200
+
+
+def test_export_zip_holds_only_accepted_samples(env: Env) -> None:
+    _accept(env, STEMS[0])
+    _accept(env, STEMS[2])
+    r = env.client.get("/api/export", headers=env.h("annotator"))
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    assert r.headers["x-sample-count"] == "2" and "attachment" in r.headers["content-disposition"]
+    zf = zipfile.ZipFile(io.BytesIO(r.content))
+    names = set(zf.namelist())
+    for stem in (STEMS[0], STEMS[2]):
+        for rel in (f"images/{stem}.png", f"sensor_depths/{stem}.png", f"masks/{stem}.png",
+                    f"intrinsics/{stem}.json", f"annotations/{stem}.json",
+                    f"evaluation_depths/depths_npy/{stem}.npy"):
+            assert rel in names, rel
+    assert not any(STEMS[1] in n for n in names)
+    assert not any(n.startswith("priors/") for n in names)
+    manifest = json.loads(zf.read("export.json"))
+    assert [s["stem"] for s in manifest["samples"]] == [STEMS[0], STEMS[2]]
+    assert manifest["samples"][0]["accepted_by"] == "reviewer"
+    with_priors = zipfile.ZipFile(io.BytesIO(
+        env.client.get("/api/export?priors=true", headers=env.h("admin")).content))
+    assert f"priors/synthetic-depth/{STEMS[0]}.npy" in with_priors.namelist()
+    assert "priors/synthetic-depth/prior.json" in with_priors.namelist()
+    r = env.client.get("/api/export?status=labeled", headers=env.h("admin"))
+    assert r.headers["x-sample-count"] == "1"
+    assert env.client.get("/api/export?status=nope", headers=env.h("admin")).status_code == 422
+
+
+def test_cli_export_writes_a_loadable_dataset(env: Env, tmp_path: Path) -> None:
+    _accept(env, STEMS[1])
+    out = tmp_path / "out"
+    assert main(["export", str(env.root), str(out)]) == 0
+    sample = load_sample(out, STEMS[1])
+    orig = load_sample(env.root, STEMS[1])
+    assert np.array_equal(sample.depth_m, orig.depth_m) and sample.gt_depth_m is not None
+    ann = load_annotation(out / "annotations" / f"{STEMS[1]}.json")
+    assert len(ann.instances) == len(orig.annotation.instances if orig.annotation else [])
+    assert sorted(p.stem for p in (out / "images").iterdir()) == [STEMS[1]]
+    assert json.loads((out / "export.json").read_text())["samples"][0]["stem"] == STEMS[1]
