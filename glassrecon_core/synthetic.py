@@ -48,7 +48,15 @@ import numpy.typing as npt
 
 from .annotation import Annotation, InstanceAnnotation
 from .camera import Intrinsics, pixel_rays
-from .dataset import PriorInfo, Sample, atomic_write, write_prior, write_prior_info, write_sample
+from .dataset import (
+    PriorInfo,
+    Sample,
+    atomic_write,
+    validate_stem,
+    write_prior,
+    write_prior_info,
+    write_sample,
+)
 from .errors import DatasetError, GlassReconError
 
 __all__ = [
@@ -56,6 +64,7 @@ __all__ = [
     "DEPTH_PRIOR_NAME",
     "DISPARITY_PRIOR_NAME",
     "SENSOR_MAX_RANGE_M",
+    "TRUTH_DIR",
     "Coverage",
     "Failure",
     "Pane",
@@ -94,6 +103,7 @@ SENSOR_MAX_RANGE_M = 10.0
 #: Names of the two priors written by :func:`write_synthetic_dataset`.
 DEPTH_PRIOR_NAME = "synthetic-depth"
 DISPARITY_PRIOR_NAME = "synthetic-disparity"
+#: Folder (under the dataset root) of the generator's truth archives.
 TRUTH_DIR = "truth"
 
 _FAILURES: tuple[Failure, ...] = ("see_through", "no_return", "mixed")
@@ -945,7 +955,7 @@ def _sample_panes(rng: np.random.Generator, config: SceneConfig, scene: _Scene, 
             gw = area_px * (z_cam / f) ** 2 / gh / max(0.5, math.cos(theta))
             gw = float(np.clip(gw, 0.3, 4.0 if kind == "partition" else 1.8))
             c[1] = bottom + fw + gh / 2
-            beta = yaw_of(scene) + theta
+            beta = _yaw_of(scene) + theta
             ex = np.array([math.cos(beta), 0.0, -math.sin(beta)])
             ey = np.array([0.0, 1.0, 0.0])
             if float(np.cross(ex, ey) @ (scene.cam_pos - c)) < 0:
@@ -957,7 +967,8 @@ def _sample_panes(rng: np.random.Generator, config: SceneConfig, scene: _Scene, 
     return panes
 
 
-def yaw_of(scene: _Scene) -> float:
+def _yaw_of(scene: _Scene) -> float:
+    """Heading (radians, about world up) of the camera's optical axis."""
     z = scene.r_wc[:, 2]
     return math.atan2(float(z[0]), float(z[2]))
 
@@ -1396,8 +1407,8 @@ def _finish(scene: _Scene, config: SceneConfig, rng: np.random.Generator, stem: 
 
 
 def truth_path(root: str | Path, stem: str) -> Path:
-    """``root/truth/<stem>.npz``."""
-    return Path(root) / TRUTH_DIR / f"{stem}.npz"
+    """``root/truth/<stem>.npz`` (stem validated)."""
+    return Path(root) / TRUTH_DIR / f"{validate_stem(stem)}.npz"
 
 
 def _npz_bytes(arrays: dict[str, npt.NDArray[Any]]) -> bytes:
