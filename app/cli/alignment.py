@@ -1,9 +1,220 @@
-"""Placeholder: filled by its owner."""
+"""Alignment commands: ``align`` (one prior to one sensor depth) and ``eval`` (every
+method on a dataset, the paper's Table I). Parsing and printing only: the work is in
+:mod:`glassrecon_core.align` and :mod:`glassrecon_core.evaluate`."""
 
 from __future__ import annotations
 
 import argparse
+import csv
+import functools
+import io
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from glassrecon_core import dataset as ds
+from glassrecon_core.align import METHODS, align
+from glassrecon_core.errors import GlassReconError
+from glassrecon_core.evaluate import (
+    CSV_FIELDS,
+    SampleResult,
+    SkippedSample,
+    csv_rows,
+    eligible_stems,
+    evaluate_sample_safe,
+    format_table,
+    parse_methods,
+    report_json,
+    resolve_space,
+    summarize,
+)
+
+from .common import CliError, existing_dir, progress
+
+__all__ = ["register", "run_align", "run_eval"]
 
 
-def register(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
-    return None
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    a = sub.add_parser(
+        "align",
+        help="align a relative depth prior to a sensor depth image (scale and shift)",
+        description=(
+            "Fit s * prior + t to the sensor depth (or, with --space disparity, to 1 / depth) "
+            "and write the aligned metric depth. Prints scale and shift."
+        ),
+    )
+    a.add_argument("--raw", required=True, help="sensor depth: uint16 PNG (units of "
+                   "--depth-scale) or .npy in meters")
+    a.add_argument("--prior", required=True, help="prior .npy (H, W)")
+    a.add_argument("--out", required=True, help="output .npy (float32 meters) or .png (uint16, "
+                   "same units as the input PNG)")
+    a.add_argument("--depth-scale", type=float, default=ds.DEFAULT_DEPTH_SCALE,
+                   help="sensor units per meter of PNG depth (default 4000)")
+    a.add_argument("--space", choices=("depth", "disparity"), default="depth",
+                   help="what the prior is (default depth)")
+    a.add_argument("--method", choices=METHODS, default="robust",
+                   help="alignment method (default robust)")
+    a.add_argument("--mask", help="optional glass mask PNG (0 = not glass): excluded from the fit")
+    a.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
+    a.set_defaults(func=run_align)
+
+    e = sub.add_parser(
+        "eval",
+        help="evaluate alignment methods on a dataset (AbsRel / delta1, easy / hard, glass)",
+        description=(
+            "Align prior NAME to the sensor depth of every sample that has ground truth and "
+            "that prior, with each method; print AbsRel and delta1 over All / Easy / Hard "
+            "samples (easy: sensor AbsRel <= 0.03) and over glass pixels only."
+        ),
+    )
+    e.add_argument("dataset", help="dataset folder (design layout)")
+    e.add_argument("--prior", required=True, metavar="NAME", help="prior name (priors/NAME)")
+    e.add_argument("--methods", default=None,
+                   help="comma-separated methods (default global,local,robust; plus none for "
+                   "a metric prior)")
+    e.add_argument("--space", choices=("auto", "depth", "disparity"), default="auto",
+                   help="prior space (default auto: priors/NAME/prior.json)")
+    e.add_argument("--json", dest="json_out", help="write the full report as JSON here")
+    e.add_argument("--csv", dest="csv_out", help="write per-sample rows as CSV here")
+    e.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    e.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
+    e.add_argument("--depth-scale", type=float, default=None,
+                   help="sensor units per meter (default: per-sample JSON, else 4000)")
+    e.add_argument("--use-mask", action="store_true",
+                   help="give the glass masks to the aligners (default: blind, as published)")
+    e.add_argument("--stems", nargs="*", help="only these samples")
+    e.set_defaults(func=run_eval)
+
+
+# ----------------------------------------------------------------------------- align
+
+
+def _load_array(path: Path, what: str) -> np.ndarray:
+    if not path.exists():
+        raise CliError(f"{what} not found: {path}")
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise CliError(f"{path}: unreadable .npy ({exc})") from None
+    arr = np.squeeze(arr)
+    if arr.ndim != 2 or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise CliError(f"{path}: {what} must be a 2-D numeric array, got {arr.dtype} {arr.shape}")
+    return arr
+
+
+def _load_raw(path: Path, depth_scale: float) -> np.ndarray:
+    if not depth_scale > 0:
+        raise CliError(f"--depth-scale must be positive, got {depth_scale}")
+    if path.suffix.lower() == ".npy":
+        return _load_array(path, "sensor depth").astype(np.float32)
+    if path.suffix.lower() != ".png":
+        raise CliError(f"{path}: sensor depth must be a .png or .npy file")
+    if not path.exists():
+        raise CliError(f"sensor depth not found: {path}")
+    return ds.read_depth_png(path, depth_scale)
+
+
+def run_align(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if out.suffix.lower() not in (".npy", ".png"):
+        raise CliError(f"--out must end in .npy or .png, got {out}")
+    raw = _load_raw(Path(args.raw), args.depth_scale)
+    prior = _load_array(Path(args.prior), "prior")
+    if prior.shape != raw.shape:
+        raise CliError(f"prior {args.prior} is {prior.shape[1]}x{prior.shape[0]} but sensor depth "
+                       f"{args.raw} is {raw.shape[1]}x{raw.shape[0]}")
+    mask = None
+    if args.mask:
+        mask = ds.read_mask(args.mask)
+        if mask.shape != raw.shape:
+            raise CliError(f"mask {args.mask} is {mask.shape[1]}x{mask.shape[0]} but sensor depth "
+                           f"is {raw.shape[1]}x{raw.shape[0]}")
+    a = align(prior, raw, args.method, space=args.space, mask=mask, seed=args.seed)
+    if out.suffix.lower() == ".npy":
+        ds.write_npy(out, a.depth)
+    else:
+        ds.write_depth_png(out, a.depth, args.depth_scale)
+    d = a.diagnostics
+    print(f"scale {a.scale:.9g} shift {a.shift:.9g}")  # noqa: T201
+    inl = "-" if not np.isfinite(d.inlier_fraction) else f"{d.inlier_fraction:.3f}"
+    print(  # noqa: T201
+        f"method {a.method} space {a.space}: {d.n_valid} valid pixels, {d.n_candidates} "
+        f"candidates, inliers {inl}, {d.seconds * 1e3:.1f} ms"
+        + (f", fallback {d.fallback}" if d.fallback else "") + f"; wrote {out}"
+    )
+    return 0
+
+
+# ----------------------------------------------------------------------------- eval
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    root = existing_dir(args.dataset)
+    if args.workers < 1:
+        raise CliError(f"--workers must be at least 1, got {args.workers}")
+    space, metric = resolve_space(root, args.prior, args.space)
+    default = "global,local,robust" + (",none" if metric else "")
+    methods = parse_methods(args.methods or default, metric=metric)
+    stems, lacking = eligible_stems(root, args.prior)
+    if args.stems:
+        wanted = set(args.stems)
+        unknown = sorted(wanted - set(stems) - set(lacking))
+        if unknown:
+            raise CliError(f"unknown sample(s): {', '.join(unknown)}")
+        stems = [s for s in stems if s in wanted]
+    if not stems:
+        raise CliError(f"{root}: no sample has both ground truth and prior '{args.prior}'")
+    work = functools.partial(evaluate_sample_safe, root, args.prior, methods=methods,
+                             space=space, seed=args.seed, depth_scale=args.depth_scale,
+                             use_mask=args.use_mask)
+    results: list[SampleResult] = []
+    skipped: list[SkippedSample] = []
+
+    def collect(r: SampleResult | SkippedSample) -> None:
+        if isinstance(r, SkippedSample):
+            skipped.append(r)
+            print(f"skipped {r.stem}: {r.reason}", file=sys.stderr)  # noqa: T201
+        else:
+            results.append(r)
+
+    if args.workers == 1:
+        for stem in progress(stems, desc="eval", total=len(stems)):
+            collect(work(stem))
+    else:
+        with ProcessPoolExecutor(max_workers=min(args.workers, len(stems))) as pool:
+            futures = {pool.submit(work, stem): stem for stem in stems}
+            for fut in progress(as_completed(futures), desc="eval", total=len(futures)):
+                try:
+                    collect(fut.result())
+                except Exception as exc:  # a worker died (memory, signal): report, go on
+                    collect(SkippedSample(futures[fut], f"worker failed: {type(exc).__name__}: {exc}"))
+    results.sort(key=lambda r: r.stem)
+    skipped.sort(key=lambda s: s.stem)
+    summary = summarize(results, methods)
+    title = (f"prior {args.prior} ({space}{', metric' if metric else ''}): {len(results)} samples "
+             f"(easy {summary.n_easy}, hard {summary.n_hard}), {len(skipped)} skipped"
+             + (f", {len(lacking)} without GT or prior" if lacking else ""))
+    print(format_table(summary, title=title))  # noqa: T201
+    if args.json_out:
+        ds.write_json(args.json_out, report_json(summary, results, skipped))
+    if args.csv_out:
+        _write_csv(Path(args.csv_out), csv_rows(results))
+    if not results:
+        raise CliError("every sample was skipped")
+    return 0
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(CSV_FIELDS), lineterminator="\n")
+    w.writeheader()
+    for row in rows:
+        w.writerow({k: ("" if v is None else v) for k, v in row.items()})
+    try:
+        with ds.atomic_write(path, "w") as f:
+            f.write(buf.getvalue())
+    except OSError as exc:
+        raise GlassReconError(f"{path}: cannot write CSV ({exc})") from None

@@ -1,0 +1,325 @@
+"""Evaluation of alignment methods on a dataset, as in the paper's Tables I and II.
+
+Per sample (:func:`evaluate_arrays`, :func:`evaluate_sample`): align the prior to the
+sensor depth with each method, then AbsRel / delta1 against the ground truth over the
+whole image and over glass pixels (mask > 0); the sample is *easy* or *hard* by the
+sensor's own AbsRel (<= 0.03 easy, :func:`~glassrecon_core.metrics.split_of`).
+Aggregation (:func:`summarize`): per-image metrics averaged over images, for All / Easy /
+Hard and Glass. :func:`report_json`, :func:`format_table` and :func:`csv_rows` render
+the result. Everything here is pure (paths in, dataclasses out); the CLI and the web app
+only orchestrate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from .align import METHODS, AlignDiagnostics, Method, Space, align
+from .dataset import list_stems, load_sample, prior_path, read_prior, read_prior_info, sample_paths
+from .errors import AlignmentError, DatasetError, GlassReconError
+from .metrics import DepthMetrics, Split, depth_metrics, mean_metrics, sensor_absrel, split_of
+
+__all__ = [
+    "GROUPS",
+    "EvalSummary",
+    "MethodResult",
+    "SampleResult",
+    "SkippedSample",
+    "csv_rows",
+    "eligible_stems",
+    "evaluate_arrays",
+    "evaluate_sample",
+    "evaluate_sample_safe",
+    "format_table",
+    "parse_methods",
+    "report_json",
+    "resolve_space",
+    "summarize",
+]
+
+Group = Literal["all", "easy", "hard", "glass"]
+GROUPS: tuple[Group, ...] = ("all", "easy", "hard", "glass")
+CSV_FIELDS = ("stem", "split", "sensor_absrel", "method", "absrel", "delta1", "glass_absrel",
+              "glass_delta1", "scale", "shift", "seconds", "inlier_fraction", "fallback")
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    """One method on one sample. all_m / glass: metrics over the image / over glass pixels
+    (n = 0 when the sample has no glass with GT). scale, shift: the alignment; seconds:
+    its wall time."""
+
+    method: Method
+    scale: float
+    shift: float
+    seconds: float
+    all_m: DepthMetrics
+    glass: DepthMetrics
+    diagnostics: AlignDiagnostics
+
+
+@dataclass(frozen=True)
+class SampleResult:
+    """Every method on one sample. split by the sensor's AbsRel (``sensor_absrel``)."""
+
+    stem: str
+    split: Split
+    sensor_absrel: float
+    methods: Mapping[str, MethodResult] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SkippedSample:
+    """A sample that could not be evaluated, and why (one line)."""
+
+    stem: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class EvalSummary:
+    """methods[METHOD][GROUP] = metrics averaged over the images of GROUP (all, easy,
+    hard; glass: over images with glass GT); n = number of images averaged."""
+
+    methods: Mapping[str, Mapping[str, DepthMetrics]]
+    n_samples: int
+    n_easy: int
+    n_hard: int
+
+
+# ----------------------------------------------------------------------------- inputs
+
+
+def parse_methods(text: str | Sequence[str], *, metric: bool = False) -> tuple[Method, ...]:
+    """Methods from ``"global,local,robust"`` (or a sequence), validated, duplicates removed.
+    ``none`` (evaluate the prior as metric depth) only when ``metric``."""
+    items = [m.strip() for m in (text.split(",") if isinstance(text, str) else text)]
+    out: list[Method] = []
+    for m in items:
+        if not m:
+            continue
+        if m not in METHODS:
+            raise GlassReconError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")
+        if m == "none" and not metric:
+            raise GlassReconError(
+                "method 'none' evaluates the prior as metric depth: the prior must be marked "
+                '"metric": true in its prior.json'
+            )
+        if m not in out:
+            out.append(m)  # type: ignore[arg-type]
+    if not out:
+        raise GlassReconError("no method given")
+    return tuple(out)
+
+
+def resolve_space(root: str | Path, prior_name: str, space: str = "auto") -> tuple[Space, bool]:
+    """(space, metric) of prior ``prior_name``: ``auto`` reads ``priors/NAME/prior.json``;
+    an explicit space wins, metric still comes from prior.json when it exists."""
+    if space not in ("auto", "depth", "disparity"):
+        raise GlassReconError(f"unknown space {space!r}; choose auto, depth or disparity")
+    info_file = Path(root) / "priors" / prior_name / "prior.json"
+    if space == "auto":
+        info = read_prior_info(root, prior_name)
+        return info.space, info.metric
+    metric = read_prior_info(root, prior_name).metric if info_file.exists() else False
+    return space, metric  # type: ignore[return-value]
+
+
+def eligible_stems(root: str | Path, prior_name: str) -> tuple[list[str], list[str]]:
+    """(stems with ground truth and prior ``prior_name``, stems lacking either), sorted."""
+    ok: list[str] = []
+    lacking: list[str] = []
+    for stem in list_stems(root):
+        has = sample_paths(root, stem).gt.exists() and prior_path(root, prior_name, stem).exists()
+        (ok if has else lacking).append(stem)
+    return ok, lacking
+
+
+# ----------------------------------------------------------------------------- per sample
+
+
+def evaluate_arrays(
+    prior: npt.NDArray[np.floating[Any]],
+    raw_m: npt.NDArray[np.floating[Any]],
+    gt_m: npt.NDArray[np.floating[Any]],
+    glass_mask: npt.NDArray[Any] | None,
+    *,
+    methods: Sequence[Method],
+    space: Space,
+    stem: str = "",
+    seed: int = 0,
+    use_mask: bool = False,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+) -> SampleResult:
+    """Evaluate ``methods`` on one sample.
+
+    prior: (H, W) float prior; raw_m: (H, W) float32 sensor depth, meters, 0 = none;
+    gt_m: (H, W) float32 GT depth, meters, 0 = excluded; glass_mask: (H, W) ids, 0 = not
+    glass (glass metrics; given to the aligners only when ``use_mask``). options:
+    per-method keyword options for :func:`~glassrecon_core.align.align`. Raises
+    AlignmentError (naming the method and stem) when a method cannot align.
+    """
+    glass = None if glass_mask is None else np.asarray(glass_mask) > 0
+    results: dict[str, MethodResult] = {}
+    for method in methods:
+        opts = dict((options or {}).get(method, {}))
+        try:
+            a = align(prior, raw_m, method, space=space, seed=seed,
+                      mask=glass_mask if use_mask and method != "none" else None, **opts)
+        except AlignmentError as exc:
+            raise AlignmentError(f"{stem}: {method}: {exc}") from None
+        m_all = depth_metrics(a.depth, gt_m)
+        m_glass = (depth_metrics(a.depth, gt_m, region=glass) if glass is not None
+                   else DepthMetrics(float("nan"), float("nan"), 0))
+        results[method] = MethodResult(method=method, scale=a.scale, shift=a.shift,
+                                       seconds=a.diagnostics.seconds, all_m=m_all,
+                                       glass=m_glass, diagnostics=a.diagnostics)
+    return SampleResult(stem=stem, split=split_of(raw_m, gt_m),
+                        sensor_absrel=sensor_absrel(raw_m, gt_m), methods=results)
+
+
+def evaluate_sample(
+    root: str | Path,
+    prior_name: str,
+    stem: str,
+    *,
+    methods: Sequence[Method],
+    space: Space,
+    seed: int = 0,
+    depth_scale: float | None = None,
+    use_mask: bool = False,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+) -> SampleResult:
+    """Load sample ``stem`` of dataset ``root`` and its prior, then :func:`evaluate_arrays`.
+    Raises DatasetError when the sample has no GT or its files are unreadable."""
+    sample = load_sample(root, stem, depth_scale=depth_scale, require_mask=False)
+    if sample.gt_depth_m is None:
+        raise DatasetError(f"{sample_paths(root, stem).gt}: no ground truth for '{stem}'")
+    prior = read_prior(root, prior_name, stem, shape=sample.shape)
+    return evaluate_arrays(prior, sample.depth_m, sample.gt_depth_m, sample.mask,
+                           methods=methods, space=space, stem=stem, seed=seed,
+                           use_mask=use_mask, options=options)
+
+
+def evaluate_sample_safe(
+    root: str | Path, prior_name: str, stem: str, **kwargs: Any
+) -> SampleResult | SkippedSample:
+    """:func:`evaluate_sample` that never raises on a bad sample: returns a
+    :class:`SkippedSample` with a one-line reason instead (for worker processes)."""
+    try:
+        return evaluate_sample(root, prior_name, stem, **kwargs)
+    except GlassReconError as exc:
+        return SkippedSample(stem, str(exc))
+    except Exception as exc:  # a corrupt file can fail anywhere; never kill the run
+        return SkippedSample(stem, f"{type(exc).__name__}: {exc}".splitlines()[0])
+
+
+# ----------------------------------------------------------------------------- aggregate
+
+
+def summarize(results: Iterable[SampleResult], methods: Sequence[str]) -> EvalSummary:
+    """Average per-image metrics over images: All, Easy, Hard (by the sensor split) and
+    Glass (images with glass GT), per method."""
+    res = list(results)
+    table: dict[str, dict[str, DepthMetrics]] = {}
+    for m in methods:
+        rows = [r for r in res if m in r.methods]
+        table[m] = {
+            "all": mean_metrics(r.methods[m].all_m for r in rows),
+            "easy": mean_metrics(r.methods[m].all_m for r in rows if r.split == "easy"),
+            "hard": mean_metrics(r.methods[m].all_m for r in rows if r.split == "hard"),
+            "glass": mean_metrics(r.methods[m].glass for r in rows),
+        }
+    return EvalSummary(methods=table, n_samples=len(res),
+                       n_easy=sum(r.split == "easy" for r in res),
+                       n_hard=sum(r.split == "hard" for r in res))
+
+
+def _num(v: float) -> float | None:
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def report_json(summary: EvalSummary, results: Iterable[SampleResult],
+                skipped: Iterable[SkippedSample]) -> dict[str, Any]:
+    """``{"methods": {M: {"all"|"easy"|"hard"|"glass": {"absrel", "delta1", "n"}}},
+    "samples": [{"stem", "split", M: {"absrel", "delta1", "scale", "shift", "seconds"}}],
+    "skipped": [{"stem", "reason"}]}``; NaN is written as null."""
+    samples = []
+    for r in results:
+        row: dict[str, Any] = {"stem": r.stem, "split": r.split}
+        for m, mr in r.methods.items():
+            row[m] = {"absrel": _num(mr.all_m.absrel), "delta1": _num(mr.all_m.delta1),
+                      "scale": _num(mr.scale), "shift": _num(mr.shift),
+                      "seconds": _num(mr.seconds)}
+        samples.append(row)
+    return {
+        "methods": {m: {g: groups[g].to_json() for g in GROUPS}
+                    for m, groups in summary.methods.items()},
+        "samples": samples,
+        "skipped": [{"stem": s.stem, "reason": s.reason} for s in skipped],
+    }
+
+
+def _fmt(v: float) -> str:
+    return "-" if not math.isfinite(v) else f"{v:.3f}"
+
+
+def format_table(summary: EvalSummary, *, title: str = "") -> str:
+    """Markdown table like the paper's Table I: All / Easy / Hard x AbsRel / delta1 per
+    method (image counts in the header), plus glass-only metrics. The best value of each
+    column is in bold when there are several methods."""
+    cols = [("all", summary.n_samples), ("easy", summary.n_easy), ("hard", summary.n_hard)]
+    n_glass = max((g["glass"].n for g in summary.methods.values()), default=0)
+    cols.append(("glass", n_glass))
+    head = ["Method"]
+    for g, n in cols:
+        name = {"all": "All", "easy": "Easy", "hard": "Hard", "glass": "Glass only"}[g]
+        head += [f"{name} (n={n}) AbsRel", "δ1"]
+    best: dict[tuple[str, str], float] = {}
+    for g, _ in cols:
+        a = [v[g].absrel for v in summary.methods.values() if math.isfinite(v[g].absrel)]
+        d = [v[g].delta1 for v in summary.methods.values() if math.isfinite(v[g].delta1)]
+        if a:
+            best[(g, "absrel")] = min(a)
+        if d:
+            best[(g, "delta1")] = max(d)
+    multi = len(summary.methods) > 1
+    lines = []
+    if title:
+        lines += [title, ""]
+    lines.append("| " + " | ".join(head) + " |")
+    lines.append("|" + "---|" + "---:|" * (len(head) - 1))
+    for m, groups in summary.methods.items():
+        cells = [m]
+        for g, _ in cols:
+            for k in ("absrel", "delta1"):
+                v = getattr(groups[g], k)
+                s = _fmt(v)
+                if multi and math.isfinite(v) and best.get((g, k)) == v:
+                    s = f"**{s}**"
+                cells.append(s)
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def csv_rows(results: Iterable[SampleResult]) -> list[dict[str, Any]]:
+    """One row per sample and method, columns :data:`CSV_FIELDS`."""
+    rows = []
+    for r in results:
+        for m, mr in r.methods.items():
+            rows.append({
+                "stem": r.stem, "split": r.split, "sensor_absrel": _num(r.sensor_absrel),
+                "method": m, "absrel": _num(mr.all_m.absrel), "delta1": _num(mr.all_m.delta1),
+                "glass_absrel": _num(mr.glass.absrel), "glass_delta1": _num(mr.glass.delta1),
+                "scale": mr.scale, "shift": mr.shift, "seconds": mr.seconds,
+                "inlier_fraction": _num(mr.diagnostics.inlier_fraction),
+                "fallback": mr.diagnostics.fallback or "",
+            })
+    return rows
