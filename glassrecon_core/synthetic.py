@@ -1233,7 +1233,9 @@ def _make_prior(true: _F64, behind: _F64, glass: npt.NDArray[np.int64], n_panes:
         if g.any():
             strength = rng.uniform(0.1, 0.3) if quality != "poor" else rng.uniform(0.5, 1.0)
             wmap = np.clip(0.5 + 0.8 * _smooth_field(rng, (h, w), 3), 0, 1) * strength
-            z = np.where(g, (1 - wmap) * z + wmap * np.minimum(behind, 80.0), z)
+            # blended in disparity: a far background pulls the depth less than linearly
+            mix = 1.0 / ((1 - wmap) / np.maximum(z, 1e-3) + wmap / np.maximum(np.minimum(behind, 80.0), 1e-3))
+            z = np.where(g, mix, z)
     x = z if space == "depth" else 1.0 / np.maximum(z, 1e-3)
     # edges: the prior blurs across depth discontinuities
     sigma = prm["blur"] * rng.uniform(0.6, 1.2) * w / 640.0
