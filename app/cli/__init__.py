@@ -24,6 +24,7 @@ _COMMAND_MODULES = (
     "app.cli.alignment",
     "app.cli.prior",
     "app.cli.server",
+    "app.cli.nav",
 )
 
 
