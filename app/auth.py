@@ -13,11 +13,13 @@ relay). It also enforces the request body size limit and adds security headers.
 
 from __future__ import annotations
 
+import html
 import json
 import threading
 import time
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Annotated, Any
+from urllib.parse import quote
 
 import anyio
 from fastapi import Depends, Request
@@ -130,7 +132,7 @@ def _header(headers: list[tuple[bytes, bytes]], name: bytes) -> str | None:
 
 _LOGIN_PAGE_401 = (
     "<!doctype html><meta charset=utf-8><title>GlassRecon: sign in</title>"
-    "<p>Please <a href=\"/login\">sign in</a> with your token.</p>"
+    "<p>Please <a href=\"/login?next={next}\">sign in</a> with your token.</p>"
 )
 
 
@@ -177,7 +179,10 @@ class AuthMiddleware:
         if user is None and not is_public(path):
             accept = _header(headers, b"accept") or ""
             if not path.startswith("/api/") and "text/html" in accept:
-                await _respond_html(send, 401, _LOGIN_PAGE_401)
+                query = scope.get("query_string", b"").decode("latin-1")
+                target = path + (f"?{query}" if query else "")
+                await _respond_html(send, 401, _LOGIN_PAGE_401.format(
+                    next=html.escape(quote(target, safe="/"))))
             else:
                 await _respond(send, 401, {"detail": "not signed in: send a valid token"},
                                extra=[(b"www-authenticate", b"Bearer")])

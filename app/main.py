@@ -8,6 +8,7 @@ handling. Nothing is global: tests make as many apps as they like.
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -74,7 +75,16 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        stop = threading.Event()
+        worker = None
+        if st.index_masks_at_startup:  # sizes and instance counts for the sample list
+            worker = threading.Thread(target=services.index.fill_instances, args=(stop,),
+                                      name="glassrecon-index", daemon=True)
+            worker.start()
         yield
+        stop.set()
+        if worker is not None:
+            worker.join(timeout=5)
         services.db.dispose()
 
     app = FastAPI(

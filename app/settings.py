@@ -54,6 +54,9 @@ class Settings(BaseSettings):
     cookie_max_age_s: int = Field(default=30 * 24 * 3600, ge=60)
     #: The dataset folder is re-scanned for new samples at most this often, seconds.
     reindex_interval_s: float = Field(default=2.0, ge=0)
+    #: Read every sample's mask in the background after startup (sizes and instance counts
+    #: in the sample list); otherwise each is read when first opened.
+    index_masks_at_startup: bool = True
     #: Decoded samples kept in memory (LRU) for fits and images.
     sample_cache_size: int = Field(default=8, ge=1, le=1024)
     #: Encoded PNGs kept in memory (LRU).

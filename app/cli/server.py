@@ -171,16 +171,21 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _users_add(args: argparse.Namespace) -> int:
-    from app.services import users
-
+def _with_db(args: argparse.Namespace, action: Any) -> Any:
+    """Run ``action(db)`` on the command's database; app errors become one-line CLI errors."""
     db = _open(args)
     try:
-        info, token = users.add_user(db, args.name, args.role)
+        return action(db)
     except AppError as exc:
         raise CliError(exc.detail) from None
     finally:
         db.dispose()
+
+
+def _users_add(args: argparse.Namespace) -> int:
+    from app.services import users
+
+    info, token = _with_db(args, lambda db: users.add_user(db, args.name, args.role))
     print(f"created {info.role} {info.name!r}; their token (shown only now):")  # noqa: T201
     print(token)  # noqa: T201
     return 0
@@ -189,13 +194,7 @@ def _users_add(args: argparse.Namespace) -> int:
 def _users_token(args: argparse.Namespace) -> int:
     from app.services import users
 
-    db = _open(args)
-    try:
-        info, token = users.rotate_token(db, args.name)
-    except AppError as exc:
-        raise CliError(exc.detail) from None
-    finally:
-        db.dispose()
+    info, token = _with_db(args, lambda db: users.rotate_token(db, args.name))
     print(f"new token for {info.role} {info.name!r} (the old one no longer works):")  # noqa: T201
     print(token)  # noqa: T201
     return 0
@@ -204,13 +203,7 @@ def _users_token(args: argparse.Namespace) -> int:
 def _users_set_active(args: argparse.Namespace) -> int:
     from app.services import users
 
-    db = _open(args)
-    try:
-        info = users.update_user(db, args.name, active=args.active)
-    except AppError as exc:
-        raise CliError(exc.detail) from None
-    finally:
-        db.dispose()
+    info = _with_db(args, lambda db: users.update_user(db, args.name, active=args.active))
     print(f"{info.name}: {'enabled' if info.active else 'disabled'}")  # noqa: T201
     return 0
 
@@ -218,12 +211,8 @@ def _users_set_active(args: argparse.Namespace) -> int:
 def _users_list(args: argparse.Namespace) -> int:
     from app.services import users
 
-    db = _open(args)
-    try:
-        for u in users.list_users(db):
-            print(f"{u.name}\t{u.role}\t{'active' if u.active else 'disabled'}")  # noqa: T201
-    finally:
-        db.dispose()
+    for u in _with_db(args, users.list_users):
+        print(f"{u.name}\t{u.role}\t{'active' if u.active else 'disabled'}")  # noqa: T201
     return 0
 
 

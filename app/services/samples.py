@@ -282,9 +282,9 @@ class SampleIndex:
             row = get_sample_row(s, stem)
             if row.mask_signature == sig:
                 return
-        loaded = self.store.load(stem)
-        summary = instance_summary(loaded.sample.mask)
-        h, w = loaded.sample.shape
+        mask = dataset.read_mask(p.mask)
+        summary = instance_summary(mask)
+        h, w = int(mask.shape[0]), int(mask.shape[1])
         with self.db.write() as s:
             row = get_sample_row(s, stem)
             if row.mask_signature == sig:
@@ -293,3 +293,20 @@ class SampleIndex:
             for item in summary:
                 s.add(Instance(sample_id=row.id, **item))
             row.width, row.height, row.mask_signature = w, h, sig
+
+    def fill_instances(self, stop: threading.Event | None = None) -> int:
+        """Read the masks of every sample not read yet (sizes and instances for the list);
+        returns how many were filled. Broken samples are skipped (logged)."""
+        with self.db.read() as s:
+            stems = list(s.scalars(sa.select(Sample.stem).where(
+                Sample.present.is_(True), Sample.mask_signature.is_(None)).order_by(Sample.stem)))
+        done = 0
+        for stem in stems:
+            if stop is not None and stop.is_set():
+                break
+            try:
+                self.ensure_instances(stem)
+                done += 1
+            except Exception as exc:  # a broken sample must not stop the others
+                log.warning("cannot read the mask of %s: %s", stem, exc)
+        return done

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import shutil
+import time
+from pathlib import Path
 
 from .conftest import STEMS, Env, H, W
 
@@ -80,3 +82,22 @@ def test_meta(env: Env) -> None:
     m = env.client.get("/api/meta", headers=env.h("annotator")).json()
     assert m["statuses"][0] == "unlabeled" and "prior-synthetic-depth" in m["depth_kinds"]
     assert m["limits"]["max_body_bytes"] > 0 and m["reject_reasons"]
+
+
+def test_masks_are_read_in_the_background_at_startup(dataset_dir: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+    from app.services.users import add_user
+
+    app = create_app(dataset=dataset_dir)
+    token = add_user(app.state.services.db, "u", "annotator")[1]
+    with TestClient(app) as client:  # runs the lifespan (startup, shutdown)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            items = client.get("/api/samples", headers={"Authorization": f"Bearer {token}"}
+                               ).json()["items"]
+            if all(i["instance_count"] is not None for i in items):
+                break
+            time.sleep(0.05)
+        assert all(i["width"] == W and i["instance_count"] >= 1 for i in items)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
 import pytest
 
 from app.services.users import update_user
@@ -35,12 +38,22 @@ def test_docs_need_a_token_but_the_login_page_does_not(env: Env) -> None:
     c = env.client
     assert c.get("/openapi.json").status_code == 401
     assert c.get("/docs").status_code == 401
-    for path in ("/", "/login"):
+    for path in ("/", "/login", "/login?next=/queue"):
         r = c.get(path)
-        assert r.status_code == 200 and "/api/login" in r.text
-    r = c.get("/annotate", headers={"Accept": "text/html"})
-    assert r.status_code == 401 and 'href="/login"' in r.text
+        assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    r = c.get("/annotate?stem=x", headers={"Accept": "text/html"})
+    assert r.status_code == 401 and 'href="/login?next=/annotate%3Fstem%3Dx"' in r.text
     assert c.get("/openapi.json", headers=env.h("reviewer")).status_code == 200
+
+
+def test_builtin_login_page_without_static_pages(env_factory: Any, tmp_path: Path) -> None:
+    empty = tmp_path / "no_pages"
+    empty.mkdir()
+    e = env_factory(static_dir=empty)
+    for path in ("/", "/login"):
+        r = e.client.get(path)
+        assert r.status_code == 200 and "/api/login" in r.text
+    assert e.client.get("/queue", headers=e.h("admin")).status_code == 404
 
 
 def test_login_sets_an_httponly_cookie_that_authenticates(env: Env) -> None:
