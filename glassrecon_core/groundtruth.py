@@ -14,6 +14,8 @@ the sensor returned (it is the corrected depth a robot would use; GT excludes it
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -156,6 +158,8 @@ def fit_instance(
     mask_id: int | None = None,
     window_px: int = tol.POINT_DEPTH_WINDOW_PX,
     ring_px: int = tol.BORDER_RING_PX,
+    boxes: Mapping[int, tuple[int, int, int, int]] | None = None,
+    max_window_fraction: float = 0.6,
 ) -> InstanceFit:
     """Fit the plane of one instance from its clicks; never raises on bad clicks.
 
@@ -163,7 +167,28 @@ def fit_instance(
     glass). points_uv: (N, 2) clicked pixels. mask_id: the instance the clicks are for
     (None: the best hull match). Problems are reported as ``warnings``; without a usable
     plane, ``plane`` is None.
+
+    boxes: optional bounding boxes ``{id: (x0, y0, x1, y1)}`` of every instance (see
+    :func:`~glassrecon_core.matching.instance_stats`). With them the fit runs on the only
+    window that can matter (the clicks' box, every instance box meeting it and
+    ``mask_id``'s, plus a margin wider than the depth window and the ring) with shifted
+    intrinsics: the same result, several times faster for live feedback. A window larger
+    than ``max_window_fraction`` of the image is not worth it and the whole image is used.
     """
+    if boxes is not None:
+        window = _fit_window(points_uv, boxes, np.shape(instances), mask_id=mask_id,
+                             margin=max(window_px, ring_px) + 2, max_fraction=max_window_fraction)
+        if window is not None:
+            x0, y0, x1, y1 = window
+            intr = intrinsics
+            sub = Intrinsics(fx=intr.fx, fy=intr.fy, cx=intr.cx - x0, cy=intr.cy - y0,
+                             width=x1 - x0, height=y1 - y0, depth_scale=intr.depth_scale)
+            offset = np.array([x0, y0], dtype=np.float64)
+            cropped = fit_instance(
+                np.asarray(depth_m)[y0:y1, x0:x1], np.asarray(instances)[y0:y1, x0:x1], sub,
+                np.asarray(points_uv, dtype=np.float64).reshape(-1, 2) - offset,
+                mask_id=mask_id, window_px=window_px, ring_px=ring_px)
+            return dataclasses.replace(cropped, points_uv=cropped.points_uv + offset)
     ids = np.asarray(instances)
     h, w = ids.shape
     pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
@@ -228,14 +253,14 @@ def fit_instance(
         p3 = backproject_pixels(intrinsics, np.round(pts[idx, 0]), np.round(pts[idx, 1]),
                                 depths[idx])
         try:
-            fit = fit_plane(p3)
+            pfit = fit_plane(p3)
         except DegenerateGeometryError as exc:
             warnings.append(FitWarning("collinear", str(exc).split(": ", 1)[-1]))
         else:
-            plane, rms = fit.plane, fit.rms_m
-            residuals[idx] = fit.residuals_m
+            plane, rms = pfit.plane, pfit.rms_m
+            residuals[idx] = pfit.residuals_m
             if target is not None:
-                border = _border_jump(depth_m, ids, intrinsics, plane, target, ring_px)
+                border = _border_jump(depth_m, ids, intrinsics, pfit.plane, target, ring_px)
     return InstanceFit(
         mask_id=target,
         matched_id=matched_id,
@@ -248,6 +273,34 @@ def fit_instance(
         border_jump_m=border,
         warnings=tuple(warnings),
     )
+
+
+def _fit_window(
+    points_uv: npt.ArrayLike,
+    boxes: Mapping[int, tuple[int, int, int, int]],
+    shape: tuple[int, ...],
+    *,
+    mask_id: int | None,
+    margin: int,
+    max_fraction: float,
+) -> tuple[int, int, int, int] | None:
+    """(x0, y0, x1, y1) of the part of the image a fit reads, or None for the whole image."""
+    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    h, w = int(shape[0]), int(shape[1])
+    if pts.shape[0] == 0 or not np.isfinite(pts).all():
+        return None
+    ru, rv = np.round(pts[:, 0]), np.round(pts[:, 1])
+    box = [int(ru.min()), int(rv.min()), int(ru.max()) + 1, int(rv.max()) + 1]
+    grow = list(box)
+    for mid, (bx0, by0, bx1, by1) in boxes.items():
+        meets = bx0 < box[2] and box[0] < bx1 and by0 < box[3] and box[1] < by1
+        if meets or mid == mask_id:
+            grow = [min(grow[0], bx0), min(grow[1], by0), max(grow[2], bx1), max(grow[3], by1)]
+    x0, y0 = max(grow[0] - margin, 0), max(grow[1] - margin, 0)
+    x1, y1 = min(grow[2] + margin, w), min(grow[3] + margin, h)
+    if x1 <= x0 or y1 <= y0 or (x1 - x0) * (y1 - y0) > max_fraction * w * h:
+        return None
+    return x0, y0, x1, y1
 
 
 def _border_jump(
@@ -334,7 +387,7 @@ def build_ground_truth(
 
 
 def _with_warning(fit: InstanceFit, warning: FitWarning) -> InstanceFit:
-    return InstanceFit(**{**fit.__dict__, "warnings": (*fit.warnings, warning)})
+    return dataclasses.replace(fit, warnings=(*fit.warnings, warning))
 
 
 def write_ground_truth(root: str | Path, stem: str, gt: GroundTruth) -> tuple[Path, Path]:

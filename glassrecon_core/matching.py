@@ -14,7 +14,15 @@ import numpy.typing as npt
 from . import tolerances as tol
 from .errors import MatchError
 
-__all__ = ["HullMatch", "hull_mask", "instance_ids", "match_instance", "ring_mask"]
+__all__ = [
+    "HullMatch",
+    "InstanceStats",
+    "hull_mask",
+    "instance_ids",
+    "instance_stats",
+    "match_instance",
+    "ring_mask",
+]
 
 
 def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
@@ -44,6 +52,36 @@ def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
     remap = np.zeros(n, dtype=np.int32)
     remap[order] = np.arange(1, n, dtype=np.int32)
     return remap[labels]
+
+
+@dataclass(frozen=True)
+class InstanceStats:
+    """One instance of an id mask: its id, pixel count and bounding box
+    ``(x0, y0, x1, y1)`` in pixels (x1, y1 exclusive)."""
+
+    mask_id: int
+    pixel_count: int
+    bbox: tuple[int, int, int, int]
+
+
+def instance_stats(instances: npt.NDArray[np.integer[Any]]) -> list[InstanceStats]:
+    """Pixel count and bounding box of every instance (id != 0) of an (H, W) id mask,
+    sorted by id."""
+    ids = np.asarray(instances)
+    if ids.ndim != 2:
+        raise ValueError(f"instance_stats: mask must be (H, W), got shape {ids.shape}")
+    rows = np.nonzero(ids.any(axis=1))[0]
+    out: list[InstanceStats] = []
+    if rows.size == 0:
+        return out
+    present, counts = np.unique(ids, return_counts=True)
+    for mid, count in zip(present.tolist(), counts.tolist(), strict=True):
+        if mid == 0:
+            continue
+        r, c = np.nonzero(ids == mid)
+        out.append(InstanceStats(int(mid), int(count),
+                                 (int(c.min()), int(r.min()), int(c.max()) + 1, int(r.max()) + 1)))
+    return out
 
 
 def hull_mask(points_uv: npt.ArrayLike, shape: tuple[int, int]) -> npt.NDArray[np.bool_]:

@@ -16,7 +16,6 @@ Save protocol (one sample at a time, :class:`~app.services.samples.StemLocks`):
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 from collections.abc import Sequence
@@ -33,9 +32,7 @@ from app.models import InstanceAnnotationRow, Sample, User, utcnow
 from app.services import audit
 from app.services.samples import LoadedSample, SampleStore, StemLocks, get_sample_row
 from app.services.users import UserInfo
-from glassrecon_core import tolerances as tol
 from glassrecon_core.annotation import Annotation, InstanceAnnotation
-from glassrecon_core.camera import Intrinsics
 from glassrecon_core.dataset import write_annotation
 from glassrecon_core.groundtruth import (
     InstanceFit,
@@ -381,39 +378,11 @@ class AnnotationService:
 def fit_in_window(
     loaded: LoadedSample, points_uv: Any, *, mask_id: int | None, max_fraction: float = 0.6
 ) -> InstanceFit:
-    """:func:`~glassrecon_core.groundtruth.fit_instance` on the part of the image that can
-    matter, for speed (a fit reads only the clicks' depth windows, the clicks' hull, and the
-    instance with the ring around it). The window holds the clicks' bounding box, every
-    instance box meeting it (the hull match lies among those) and ``mask_id``'s box, plus a
-    margin wider than the depth window and the ring; the intrinsics are shifted with it, so
-    rays, planes and residuals are the full image's. Points come back in image pixels.
-    A window larger than ``max_fraction`` of the image is not worth it: the full image is used.
-
-    Bookkeeping only; a natural candidate to move into the core's fit_instance."""
+    """:func:`~glassrecon_core.groundtruth.fit_instance` on the sample, given the cached
+    instance boxes so the core fits on the window that can matter (same result, faster)."""
     s = loaded.sample
-    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
-    h, w = s.shape
-    if pts.shape[0] == 0:
-        return fit_instance(s.depth_m, s.mask, s.intrinsics, pts, mask_id=mask_id)
-    ru, rv = np.round(pts[:, 0]), np.round(pts[:, 1])
-    box = [int(ru.min()), int(rv.min()), int(ru.max()) + 1, int(rv.max()) + 1]
-    grow = list(box)
-    for mid, (bx0, by0, bx1, by1) in loaded.boxes.items():
-        meets = bx0 < box[2] and box[0] < bx1 and by0 < box[3] and box[1] < by1
-        if meets or mid == mask_id:
-            grow = [min(grow[0], bx0), min(grow[1], by0), max(grow[2], bx1), max(grow[3], by1)]
-    m = max(tol.POINT_DEPTH_WINDOW_PX, tol.BORDER_RING_PX) + 2
-    x0, y0 = max(grow[0] - m, 0), max(grow[1] - m, 0)
-    x1, y1 = min(grow[2] + m, w), min(grow[3] + m, h)
-    if (x1 - x0) * (y1 - y0) > max_fraction * w * h:
-        return fit_instance(s.depth_m, s.mask, s.intrinsics, pts, mask_id=mask_id)
-    intr = s.intrinsics
-    window = Intrinsics(fx=intr.fx, fy=intr.fy, cx=intr.cx - x0, cy=intr.cy - y0,
-                        width=x1 - x0, height=y1 - y0, depth_scale=intr.depth_scale)
-    offset = np.array([x0, y0], dtype=np.float64)
-    fit = fit_instance(s.depth_m[y0:y1, x0:x1], s.mask[y0:y1, x0:x1], window, pts - offset,
-                       mask_id=mask_id)
-    return dataclasses.replace(fit, points_uv=fit.points_uv + offset)
+    return fit_instance(s.depth_m, s.mask, s.intrinsics, points_uv, mask_id=mask_id,
+                        boxes=loaded.boxes, max_window_fraction=max_fraction)
 
 
 class _Raced(Exception):

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import sqlalchemy as sa
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
@@ -34,6 +33,7 @@ from app.services import audit
 from glassrecon_core import dataset
 from glassrecon_core.annotation import load_annotation
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.matching import instance_stats
 
 __all__ = [
     "FileSignature",
@@ -170,19 +170,11 @@ class SampleStore:
 
 def instance_summary(mask: Any) -> list[dict[str, Any]]:
     """Per instance id of an (H, W) int mask: ``{"mask_id", "pixel_count", "bbox"}`` with
-    bbox = [x0, y0, x1, y1] pixels (x1, y1 exclusive). Bookkeeping for the index only."""
-    ids, counts = np.unique(mask, return_counts=True)
-    out = []
-    for mid, count in zip(ids.tolist(), counts.tolist(), strict=True):
-        if mid == 0:
-            continue
-        rows, cols = np.nonzero(mask == mid)
-        out.append({
-            "mask_id": int(mid),
-            "pixel_count": int(count),
-            "bbox": [int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1],
-        })
-    return out
+    bbox = [x0, y0, x1, y1] pixels (x1, y1 exclusive)."""
+    return [
+        {"mask_id": st.mask_id, "pixel_count": st.pixel_count, "bbox": list(st.bbox)}
+        for st in instance_stats(mask)
+    ]
 
 
 def _signature_text(sig: tuple[FileSignature, ...]) -> str:

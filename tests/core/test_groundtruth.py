@@ -111,3 +111,22 @@ def test_ground_truth_from_a_synthetic_scenes_own_frame_clicks(seed: int) -> Non
     assert glass.any()
     assert all(f.ok for f in gt.instances)
     assert _absrel_on(glass, gt.gt_depth_m, syn.true_depth_m) < 0.005
+
+
+def test_windowed_fit_equals_the_full_image_fit() -> None:
+    from glassrecon_core.matching import instance_stats
+
+    sc = make_scene(seed=2)
+    ids = instance_ids(sc.mask)
+    boxes = {st.mask_id: st.bbox for st in instance_stats(ids)}
+    d = sc.sensor_m.astype(np.float32)
+    for mid, clicks in ((1, sc.clicks[0]), (2, sc.clicks[1]), (None, sc.clicks[1])):
+        full = fit_instance(d, ids, K, clicks, mask_id=mid)
+        win = fit_instance(d, ids, K, clicks, mask_id=mid, boxes=boxes, max_window_fraction=1.0)
+        assert win.mask_id == full.mask_id and win.matched_id == full.matched_id
+        assert win.plane is not None and full.plane is not None
+        np.testing.assert_allclose(win.plane.normal, full.plane.normal, atol=1e-9)
+        np.testing.assert_allclose(win.residuals_m, full.residuals_m, atol=1e-9)
+        np.testing.assert_array_equal(win.points_uv, full.points_uv)
+        assert win.hull_ratio == pytest.approx(full.hull_ratio)
+        assert win.border_jump_m == pytest.approx(full.border_jump_m)

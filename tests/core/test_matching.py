@@ -67,3 +67,14 @@ def test_ring_is_outside_and_thin() -> None:
     r = ring_mask(m, width_px=2)
     assert not (r & m).any()
     assert r[3, 3] and r[16, 16] and not r[2, 10]
+
+
+def test_instance_stats_counts_and_boxes() -> None:
+    from glassrecon_core.matching import instance_stats
+
+    ids = np.zeros((10, 12), np.int32)
+    ids[2:5, 3:7] = 1
+    ids[6, 10] = 4
+    st = instance_stats(ids)
+    assert [(s.mask_id, s.pixel_count, s.bbox) for s in st] == [(1, 12, (3, 2, 7, 5)), (4, 1, (10, 6, 11, 7))]
+    assert instance_stats(np.zeros((3, 3), np.int32)) == []
