@@ -16,6 +16,9 @@ Run:  .venv/bin/python benchmarks/bench_align.py            (defaults: ~2-3 min,
    large mixed (see-through + missing), several panes (3-5, medium coverage); both priors
    (depth-space and disparity-space). AbsRel / delta1 over the image and over glass, and
    all suites pooled, split easy / hard by the sensor's AbsRel (<= 0.03 easy).
+4. ``--ablation``: variants of ``robust`` on the same suites at 320x240 (16 samples).
+5. ``--breakdown``: a hand-made affine scene with a growing see-through pane (random
+   or coherent background behind it), mean relative depth error per method.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import numpy as np
 
 from glassrecon_core.align import Method, Space, align, plain_local_loop
 from glassrecon_core.evaluate import SampleResult, evaluate_arrays, summarize
+from glassrecon_core.metrics import depth_metrics
 from glassrecon_core.synthetic import SceneConfig, generate_sample
 
 METHODS: tuple[Method, ...] = ("global", "local", "robust")
@@ -168,6 +172,77 @@ def accuracy(args: argparse.Namespace) -> list[str]:
     return lines
 
 
+ABLATION: dict[str, tuple[Method, dict[str, Any], bool]] = {
+    "local (published)": ("local", {}, False),
+    "**robust (ours)**": ("robust", {}, False),
+    "symmetric truncation (front_weight=0, plain MSAC)": ("robust", {"front_weight": 0.0}, False),
+    "no refit, no polish": ("robust", {"refine_iterations": 0, "polish_iterations": 0}, False),
+    "polish = ls": ("robust", {"polish": "ls"}, False),
+    "tau = 0.03": ("robust", {"inlier_threshold": 0.03}, False),
+    "tau = 0.10": ("robust", {"inlier_threshold": 0.10}, False),
+    "published draws (4x4 x 100 x 10)": ("robust", {"rows": 4, "cols": 4, "iterations": 100,
+                                                    "sample_size": 10}, False),
+    "oracle: global LS with the true glass mask removed": ("global", {}, True),
+}
+
+
+def ablation(args: argparse.Namespace) -> list[str]:
+    n, w, h = args.ablation_samples, 320, 240
+    cases = {name: [make_case(args.seed + 1000 * (k + 1) + i, SceneConfig(width=w, height=h, **kw))
+                    for i in range(n)] for k, (name, kw) in enumerate(SUITES.items())}
+    print(f"  ablation: {n} samples per suite generated", file=sys.stderr)
+    lines: list[str] = []
+    for space in SPACES:
+        lines += ["", f"## Ablation of robust, {space}-space prior ({w}x{h}, {n} samples per "
+                  "suite, mean AbsRel over the image)", "",
+                  "| variant | " + " | ".join(SUITES) + " |", "|---|" + "---:|" * len(SUITES)]
+        for vname, (method, opts, use_mask) in ABLATION.items():
+            cells = []
+            for name in SUITES:
+                ab = []
+                for i, c in enumerate(cases[name]):
+                    prior = c.prior_depth if space == "depth" else c.prior_disp
+                    a = align(prior, c.raw, method, space=space, seed=i,
+                              mask=c.mask if use_mask else None, **opts)
+                    ab.append(depth_metrics(a.depth, c.gt).absrel)
+                cells.append(f"{statistics.mean(ab):.3f}")
+            lines.append(f"| {vname} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _affine_room(h: int, w: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    v, u = np.mgrid[0:h, 0:w] / np.array([h, w])[:, None, None]
+    a = rng.uniform(0.5, 1.5, 4)
+    return np.asarray(2.0 + a[0] * u + a[1] * v + 0.4 * np.sin(6 * a[2] * u) * np.cos(4 * a[3] * v))
+
+
+def breakdown(args: argparse.Namespace) -> list[str]:
+    h, w, s_true, t_true = 120, 160, 0.8, 0.3
+    lines: list[str] = []
+    for kind, fracs in (("0.5-3 m behind, random", (0.1, 0.3, 0.4, 0.6, 0.8)),
+                        ("a wall 1.5 m behind the pane", (0.3, 0.5, 0.7, 0.8, 0.9))):
+        lines += ["", f"| see-through fraction ({kind}) | " + " | ".join(METHODS) + " |",
+                  "|---:|" + "---:|" * len(METHODS)]
+        for frac in fracs:
+            errs: dict[str, list[float]] = {m: [] for m in METHODS}
+            for seed in range(5):
+                rng = np.random.default_rng(seed)
+                true = _affine_room(h, w, seed)
+                prior = (true - t_true) / s_true
+                raw = true * (1 + 0.003 * rng.standard_normal(true.shape))
+                cols = slice(w - int(round(w * frac)), w)
+                behind = (0.5 + 2.5 * rng.random(true.shape)) if kind.startswith("0.5") else 1.5
+                raw[:, cols] = (true + behind)[:, cols]
+                for m in METHODS:
+                    a = align(prior, raw, m, seed=seed)
+                    errs[m].append(float(np.mean(np.abs(a.depth - true) / true)))
+            lines.append(f"| {frac:.0%} | " + " | ".join(f"{statistics.mean(v):.3f}"
+                                                        for v in errs.values()) + " |")
+    return ["", "## Breakdown (120x160 affine scene, exact prior, 0.3 % noise, 5 seeds; "
+            "mean relative depth error)", *lines]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=10, help="samples per accuracy suite (10)")
@@ -179,6 +254,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="suite seed (0)")
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-accuracy", action="store_true")
+    ap.add_argument("--ablation", action="store_true", help="also the ablation of robust")
+    ap.add_argument("--ablation-samples", type=int, default=16, help="per suite (16)")
+    ap.add_argument("--breakdown", action="store_true", help="also the breakdown sweep")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     cmd = " ".join(sys.argv[1:] if argv is None else argv)
@@ -187,6 +265,10 @@ def main(argv: list[str] | None = None) -> int:
         out += speed(args)
     if not args.skip_accuracy:
         out += accuracy(args)
+    if args.ablation:
+        out += ablation(args)
+    if args.breakdown:
+        out += breakdown(args)
     out += ["", f"total {time.perf_counter() - t0:.0f} s"]
     print("\n".join(out))
     return 0

@@ -227,6 +227,14 @@ class RobustOptions:
             raise AlignmentError(f"align: front_cap must be >= 1, got {self.front_cap!r}")
         if not 0 <= self.mask_min_valid <= 1:
             raise AlignmentError(f"align: mask_min_valid must be in [0, 1], got {self.mask_min_valid!r}")
+        if self.polish not in ("ls", "l1"):
+            raise AlignmentError(f"align: polish must be 'ls' or 'l1', got {self.polish!r}")
+        for name in ("polish_band", "polish_sigma"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 1):
+                raise AlignmentError(f"align: {name} must be a number >= 1, got {v!r}")
+        if not 0 <= self.polish_keep <= 1:
+            raise AlignmentError(f"align: polish_keep must be in [0, 1], got {self.polish_keep!r}")
 
 
 def _check_int(name: str, value: Any, minimum: int) -> None:

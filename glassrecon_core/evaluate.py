@@ -274,7 +274,7 @@ def _fmt(v: float) -> str:
 def format_table(summary: EvalSummary, *, title: str = "") -> str:
     """Markdown table like the paper's Table I: All / Easy / Hard x AbsRel / delta1 per
     method (image counts in the header), plus glass-only metrics. The best value of each
-    column is in bold when there are several methods."""
+    column (as printed, 3 decimals) is in bold when there are several methods."""
     cols = [("all", summary.n_samples), ("easy", summary.n_easy), ("hard", summary.n_hard)]
     n_glass = max((g["glass"].n for g in summary.methods.values()), default=0)
     cols.append(("glass", n_glass))
@@ -284,8 +284,8 @@ def format_table(summary: EvalSummary, *, title: str = "") -> str:
         head += [f"{name} (n={n}) AbsRel", "δ1"]
     best: dict[tuple[str, str], float] = {}
     for g, _ in cols:
-        a = [v[g].absrel for v in summary.methods.values() if math.isfinite(v[g].absrel)]
-        d = [v[g].delta1 for v in summary.methods.values() if math.isfinite(v[g].delta1)]
+        a = [round(v[g].absrel, 3) for v in summary.methods.values() if math.isfinite(v[g].absrel)]
+        d = [round(v[g].delta1, 3) for v in summary.methods.values() if math.isfinite(v[g].delta1)]
         if a:
             best[(g, "absrel")] = min(a)
         if d:
@@ -302,7 +302,7 @@ def format_table(summary: EvalSummary, *, title: str = "") -> str:
             for k in ("absrel", "delta1"):
                 v = getattr(groups[g], k)
                 s = _fmt(v)
-                if multi and math.isfinite(v) and best.get((g, k)) == v:
+                if multi and math.isfinite(v) and best.get((g, k)) == round(v, 3):
                     s = f"**{s}**"
                 cells.append(s)
         lines.append("| " + " | ".join(cells) + " |")

@@ -167,6 +167,10 @@ def test_robust_options_are_validated_and_documented() -> None:
         RobustOptions(inlier_threshold=0.0)
     with pytest.raises(AlignmentError, match="front_cap"):
         RobustOptions(front_cap=0.5)
+    with pytest.raises(AlignmentError, match="polish must be"):
+        RobustOptions(polish="l2")  # type: ignore[arg-type]
+    with pytest.raises(AlignmentError, match="polish_keep"):
+        RobustOptions(polish_keep=2.0)
     with pytest.raises(AlignmentError, match="sample_size"):
         align(_prior_of(_room()), _room(), "local", sample_size=1)
     with pytest.raises(AlignmentError, match="takes no options"):
