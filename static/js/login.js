@@ -1,0 +1,62 @@
+// Sign in: POST /api/login {"token"} sets the HttpOnly cookie; then go to ?next= or the
+// queue. A token in ?token= or #token= (the demo's ready-to-click links) signs in at once
+// and is removed from the address bar.
+
+import { api, ApiError } from "./api.js";
+
+const $ = (id) => document.getElementById(id);
+
+function nextUrl() {
+  const next = new URLSearchParams(location.search).get("next") || "";
+  // only same-origin paths
+  return next.startsWith("/") && !next.startsWith("//") && !next.startsWith("/\\") ? next : "/queue";
+}
+
+function say(text, error = false) {
+  const m = $("message");
+  m.textContent = text;
+  m.classList.toggle("error", error);
+}
+
+async function signIn(token) {
+  say("Signing in…");
+  $("sign-in").disabled = true;
+  try {
+    const user = await api("/api/login", { method: "POST", body: { token }, noRedirect: true });
+    say(`Signed in as ${user.name} (${user.role}).`);
+    location.replace(nextUrl());
+  } catch (err) {
+    say(err instanceof ApiError && err.status === 401
+      ? "That token is unknown or disabled." : err.message, true);
+    $("sign-in").disabled = false;
+    $("token").focus();
+  }
+}
+
+async function main() {
+  const url = new URL(location.href);
+  const token = url.searchParams.get("token") || new URLSearchParams(url.hash.slice(1)).get("token");
+  if (token) {
+    url.searchParams.delete("token");
+    history.replaceState(null, "", url.pathname + url.search);
+    await signIn(token);
+    return;
+  }
+  try {
+    const user = await api("/api/me", { noRedirect: true });
+    say(`Already signed in as ${user.name} (${user.role}). `);
+    const a = document.createElement("a");
+    a.href = nextUrl();
+    a.textContent = "Continue";
+    $("message").append(a);
+  } catch { /* not signed in */ }
+  $("token").focus();
+}
+
+$("login-form").addEventListener("submit", (e) => {
+  e.preventDefault();
+  const token = $("token").value.trim();
+  if (token) signIn(token);
+});
+$("show-token").addEventListener("change", (e) => { $("token").type = e.target.checked ? "text" : "password"; });
+main();

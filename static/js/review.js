@@ -1,0 +1,338 @@
+// The review page: RGB with the annotation and the depth (GT by default) side by side,
+// per-instance plane diagnostics flagged against thresholds, accept / reject.
+
+import {
+  api, ApiError, formatTime, initHeader, meta, pageUrl, ROLE_CAN, sampleUrl, showError,
+  statusBadge, stemFromLocation, toast,
+} from "./api.js";
+import { CanvasView } from "./canvas_view.js";
+import { cssColor, overlayLayers } from "./colors.js";
+import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
+import { loadMaskIds, loadSensorDepth } from "./depth.js";
+
+/** Flag thresholds when the server gives none (GET /api/meta `review_thresholds`). */
+export const DEFAULT_THRESHOLDS = { rms_mm: 10, border_jump_mm: 30, hull_ratio_min: 0.5 };
+
+const $ = (id) => document.getElementById(id);
+
+const state = {
+  stem: null, detail: null, annotation: null, user: null, meta: null,
+  thresholds: { ...DEFAULT_THRESHOLDS },
+  rgb: null, depthImages: new Map(), depthKind: "gt", layers: null, depth: null,
+  opacity: 0.3, cursor: null,
+  statusFilter: new URLSearchParams(location.search).get("status") || "",
+};
+
+let rgbView = null, depthView = null;
+
+async function loadBitmap(url) {
+  const resp = await api(url, { raw: true });
+  return { bitmap: await createImageBitmap(await resp.blob()), range: rangeFromHeaders(resp) };
+}
+
+function drawPoints(ctx, view) {
+  for (const inst of state.annotation?.instances || []) {
+    const id = inst.mask_id;
+    const worst = worstIndex(inst);
+    inst.points.forEach((p, i) => {
+      const s = view.toScreen(p[0], p[1]);
+      if (i === worst) {
+        ctx.beginPath();
+        ctx.arc(s.x, s.y, 10, 0, 2 * Math.PI);
+        ctx.strokeStyle = "#ff3b3b";
+        ctx.lineWidth = 2.5;
+        ctx.stroke();
+      }
+      ctx.beginPath();
+      ctx.arc(s.x, s.y, 5, 0, 2 * Math.PI);
+      ctx.fillStyle = id ? cssColor(id) : "#ffffff";
+      ctx.fill();
+      ctx.lineWidth = 1.5;
+      ctx.strokeStyle = "rgba(0,0,0,0.85)";
+      ctx.stroke();
+    });
+  }
+}
+
+function drawCursor(ctx, view) {
+  if (!state.cursor) return;
+  const s = view.toScreen(state.cursor.u, state.cursor.v);
+  view.cursor = { x: s.x, y: s.y };
+  view.drawCrosshair(ctx);
+}
+
+function makeDelegate(kind) {
+  return {
+    drawImage(ctx) {
+      if (kind === "rgb") {
+        if (state.rgb) ctx.drawImage(state.rgb.bitmap, 0, 0);
+        if (state.layers && state.opacity > 0) {
+          ctx.globalAlpha = state.opacity;
+          ctx.drawImage(state.layers.fill, 0, 0);
+          ctx.globalAlpha = 1;
+        }
+      } else {
+        const img = state.depthImages.get(state.depthKind);
+        if (img) ctx.drawImage(img.bitmap, 0, 0);
+      }
+    },
+    draw(ctx, view) {
+      drawPoints(ctx, view);
+      drawCursor(ctx, view);
+    },
+    hover(u, v) {
+      state.cursor = u === null ? null : { u, v };
+      $("cursor-pos").textContent = u === null ? "u —, v —" : `u ${u}, v ${v}`;
+      $("cursor-depth").textContent = u === null || !state.depth ? "sensor depth —"
+        : `sensor depth ${state.depth.describe(u, v)}`;
+      rgbView.invalidate();
+      depthView.invalidate();
+    },
+    viewChanged(v) { $("zoom-level").textContent = `${Math.round(v.scale * 100)}%`; },
+  };
+}
+
+function worstIndex(inst) {
+  let worst = -1, value = -1;
+  (inst.residuals_mm || []).forEach((r, i) => {
+    if (r !== null && Math.abs(r) > value) { value = Math.abs(r); worst = i; }
+  });
+  return (inst.residuals_mm || []).filter((r) => r !== null).length >= 4 ? worst : -1;
+}
+
+const DEPTH_LABELS = { gt: "GT depth", raw: "Raw sensor depth", completed: "Completed depth" };
+
+async function showDepth(kind) {
+  state.depthKind = kind;
+  $("depth-kind").value = kind;
+  let img = state.depthImages.get(kind);
+  const missing = $("depth-missing");
+  if (!img) {
+    try {
+      img = await loadBitmap(sampleUrl(state.stem, `/depth/${encodeURIComponent(kind)}.png`));
+      state.depthImages.set(kind, img);
+      missing.hidden = true;
+    } catch (err) {
+      if (err instanceof ApiError && err.status === 404) {
+        missing.textContent = err.detail;
+        missing.hidden = false;
+        depthView.invalidate();
+        return;
+      }
+      throw err;
+    }
+  } else {
+    missing.hidden = true;
+  }
+  $("colorbar").hidden = $("colorbar-unit").hidden = !img.range;
+  if (img.range) {
+    await drawColorbar($("colorbar"), img.range, { invert: img.range.unit === "disparity" });
+    $("colorbar-unit").textContent = img.range.unit;
+  }
+  depthView.invalidate();
+}
+
+function fmt(x, digits = 1) { return x === null || x === undefined ? "—" : x.toFixed(digits); }
+
+function renderFacts() {
+  const d = state.detail, a = state.annotation;
+  const facts = [
+    ["Status", null],
+    ["Version", String(a.version)],
+    ["Saved", a.updated_at ? `${formatTime(a.updated_at)}${a.updated_by ? " by " + a.updated_by : ""}` : "never"],
+    ["Size", `${d.width} × ${d.height} px`],
+    ["Instances", `${d.instances.length} in the mask, ${a.instances.filter((i) => i.points.length).length} annotated`],
+  ];
+  const dl = $("facts");
+  dl.replaceChildren();
+  for (const [k, v] of facts) {
+    const dt = document.createElement("dt");
+    dt.textContent = k;
+    const dd = document.createElement("dd");
+    if (v === null) dd.append(statusBadge(a.status)); else dd.textContent = v;
+    dl.append(dt, dd);
+  }
+  $("sample-status").replaceChildren(statusBadge(a.status));
+}
+
+/** Per-instance diagnostics; returns the number of flagged instances. */
+function renderDiagnostics() {
+  const t = state.thresholds;
+  $("th-rms").textContent = "RMS";
+  $("th-rms").title = `Root-mean-square residual of the points to the plane, mm (flag > ${t.rms_mm} mm)`;
+  $("th-border").textContent = "Border";
+  $("th-border").title = `Median |plane − sensor depth| just outside the pane, mm (flag > ${t.border_jump_mm} mm)`;
+  $("th-hull").textContent = "Hull";
+  $("th-hull").title = `Share of the points' hull on the matched instance (flag < ${t.hull_ratio_min})`;
+  const body = $("diagnostics").querySelector("tbody");
+  body.replaceChildren();
+  const byId = new Map(state.annotation.instances.filter((i) => i.mask_id).map((i) => [i.mask_id, i]));
+  let flagged = 0;
+  const warnings = [];
+  for (const info of state.detail.instances) {
+    const inst = byId.get(info.mask_id);
+    const tr = document.createElement("tr");
+    tr.dataset.maskId = String(info.mask_id);
+    const name = `<span class="swatch-inline" style="color:${cssColor(info.mask_id)}">■</span> ${info.mask_id}`;
+    if (!inst || !inst.points.length) {
+      tr.innerHTML = `<td>${name}</td><td colspan="5" class="muted" style="text-align:left">not annotated (excluded from GT)</td>`;
+      body.append(tr);
+      continue;
+    }
+    const res = (inst.residuals_mm || []).filter((r) => r !== null).map(Math.abs);
+    const max = res.length ? Math.max(...res) : null;
+    const rmsBad = inst.rms_mm === null || inst.rms_mm > t.rms_mm;
+    const borderBad = inst.border_jump_mm !== null && inst.border_jump_mm > t.border_jump_mm;
+    const hullBad = inst.hull_ratio === null || inst.hull_ratio < t.hull_ratio_min
+      || (inst.matched_id !== null && inst.matched_id !== inst.mask_id);
+    const bad = rmsBad || borderBad || hullBad || !inst.ok || (inst.warnings || []).length > 0;
+    if (bad) { flagged += 1; tr.className = "flagged"; }
+    const hull = inst.hull_ratio === null ? "—"
+      : `${inst.hull_ratio.toFixed(2)}${inst.matched_id !== inst.mask_id ? ` → ${inst.matched_id ?? "none"}` : ""}`;
+    tr.innerHTML = `<td>${name}</td><td>${inst.points.length}</td>`
+      + `<td class="${rmsBad ? "flag" : ""}">${fmt(inst.rms_mm)}</td>`
+      + `<td>${fmt(max)}</td>`
+      + `<td class="${borderBad ? "flag" : ""}">${fmt(inst.border_jump_mm)}</td>`
+      + `<td class="${hullBad ? "flag" : ""}">${hull}</td>`;
+    tr.title = bad ? "Suspicious plane: check the flagged values" : "Plane looks consistent";
+    body.append(tr);
+    for (const w of inst.warnings || []) warnings.push(`Instance ${info.mask_id}: ${w.message}`);
+  }
+  const summary = $("flag-summary");
+  const annotated = state.annotation.instances.filter((i) => i.points.length).length;
+  summary.textContent = !annotated ? "Nothing is annotated yet."
+    : flagged ? `${flagged} suspicious plane${flagged === 1 ? "" : "s"} (flagged ⚑). Values in mm.`
+      : "All planes within the thresholds. Values in mm.";
+  summary.className = "flag-summary " + (flagged || !annotated ? "bad" : "good");
+  const ul = $("warn-list");
+  ul.replaceChildren(...warnings.map((w) => { const li = document.createElement("li"); li.textContent = w; return li; }));
+  return flagged;
+}
+
+async function renderReviews() {
+  const list = await api(sampleUrl(state.stem, "/reviews"));
+  const ul = $("reviews");
+  ul.replaceChildren();
+  if (!list.length) { ul.innerHTML = '<li class="muted">none</li>'; return; }
+  for (const r of list) {
+    const li = document.createElement("li");
+    li.textContent = `${r.decision === "accept" ? "✓ accepted" : "✗ rejected"} v${r.version}`
+      + ` by ${r.reviewer || "?"}, ${formatTime(r.created_at)}`
+      + `${r.reason ? " — " + r.reason : ""}${r.comment ? ": " + r.comment : ""}`;
+    ul.append(li);
+  }
+}
+
+function renderDecision() {
+  const role = state.user.role;
+  const note = $("decision-note");
+  const controls = $("decision-controls");
+  if (!ROLE_CAN.review(role)) {
+    controls.hidden = true;
+    note.hidden = false;
+    note.textContent = `Your role (${role}) cannot accept or reject; reviewers and admins can.`;
+    $("next-review").hidden = true;
+    return;
+  }
+  const status = state.annotation.status;
+  const open = status === "labeled";
+  controls.hidden = !open;
+  note.hidden = open;
+  note.textContent = open ? "" : `This sample is ${status.replace("_", " ")}: only labeled samples can be reviewed.`;
+}
+
+async function decide(decision) {
+  const reason = $("reason").value;
+  const comment = $("comment").value.trim();
+  if (decision === "reject" && !reason) {
+    toast("Choose a reason to reject.", "info", 4000);
+    $("reason").focus();
+    return;
+  }
+  $("accept").disabled = $("reject").disabled = true;
+  try {
+    const res = await api(sampleUrl(state.stem, "/review"), {
+      method: "POST",
+      body: { decision, reason: decision === "reject" ? reason : null, comment: comment || null,
+              version: state.annotation.version },
+    });
+    state.annotation.status = res.status;
+    toast(`${state.stem} ${res.status}.`, "ok", 3000);
+    renderFacts();
+    renderDecision();
+    await renderReviews();
+  } catch (err) {
+    showError(err);
+  } finally {
+    $("accept").disabled = $("reject").disabled = false;
+  }
+}
+
+async function nextInQueue() {
+  try {
+    const list = await api("/api/samples?status=labeled&limit=2");
+    const next = list.items.find((s) => s.stem !== state.stem);
+    if (!next) { toast("No other sample is waiting for review.", "info", 3000); return; }
+    location.assign(pageUrl("review", next.stem, { status: "labeled" }));
+  } catch (err) { showError(err); }
+}
+
+async function main() {
+  state.stem = stemFromLocation("review");
+  if (!state.stem) { location.replace("/queue"); return; }
+  $("sample-stem").textContent = state.stem;
+  document.title = `GlassRecon · review ${state.stem}`;
+  $("annotate-link").href = pageUrl("annotate", state.stem, {});
+  $("viser-link").href = `/viser?stem=${encodeURIComponent(state.stem)}`;
+  if (state.statusFilter) $("queue-link").href = `/queue?status=${encodeURIComponent(state.statusFilter)}`;
+
+  rgbView = new CanvasView($("view-rgb"), makeDelegate("rgb"));
+  depthView = new CanvasView($("view-depth"), makeDelegate("depth"));
+  rgbView.link(depthView);
+
+  const [user, info, detail, annotation] = await Promise.all([
+    initHeader(), meta(), api(sampleUrl(state.stem)), api(sampleUrl(state.stem, "/annotation")),
+  ]);
+  Object.assign(state, { user, meta: info, detail, annotation });
+  if (info.review_thresholds) Object.assign(state.thresholds, info.review_thresholds);
+  for (const r of info.reject_reasons || []) {
+    const opt = document.createElement("option");
+    opt.value = r; opt.textContent = r;
+    $("reason").append(opt);
+  }
+  const kinds = ["gt", "raw", ...(detail.has_completed ? ["completed"] : []),
+                 ...(detail.priors || []).map((p) => `prior-${p}`)];
+  for (const k of kinds) {
+    const opt = document.createElement("option");
+    opt.value = k;
+    opt.textContent = DEPTH_LABELS[k] || `Prior: ${k.slice(6)}`;
+    $("depth-kind").append(opt);
+  }
+  rgbView.setImageSize(detail.width, detail.height);
+  depthView.setImageSize(detail.width, detail.height);
+  renderFacts();
+  renderDiagnostics();
+  renderDecision();
+
+  $("opacity").addEventListener("input", (e) => { state.opacity = Number(e.target.value) / 100; rgbView.invalidate(); });
+  $("depth-kind").addEventListener("change", (e) => showDepth(e.target.value).catch(showError));
+  $("accept").addEventListener("click", () => decide("accept"));
+  $("reject").addEventListener("click", () => decide("reject"));
+  $("next-review").addEventListener("click", nextInQueue);
+  window.addEventListener("keydown", (ev) => {
+    if (ev.key === "0" && !(ev.target instanceof HTMLInputElement || ev.target instanceof HTMLTextAreaElement)) rgbView.fit();
+  });
+
+  await Promise.all([
+    loadBitmap(detail.urls?.rgb || sampleUrl(state.stem, "/rgb.png")).then((b) => { state.rgb = b; rgbView.invalidate(); }),
+    loadMaskIds(detail).then((m) => { state.layers = overlayLayers(m); rgbView.invalidate(); }),
+    showDepth(detail.has_gt || annotation.version > 0 ? "gt" : "raw"),
+    loadSensorDepth(detail).then((d) => { state.depth = d; }).catch(() => {}),
+    renderReviews(),
+  ]);
+  document.body.dataset.ready = "true";
+}
+
+window.glassrecon = { state, get views() { return [rgbView, depthView]; } };
+
+main().catch(showError);

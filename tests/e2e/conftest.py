@@ -1,0 +1,213 @@
+"""Browser tests: the real app (uvicorn in a thread, 127.0.0.1, ephemeral port) on a small
+synthetic dataset, driven by Debian's headless Chromium through Playwright.
+
+Nothing is downloaded: the browser is ``/usr/bin/chromium`` (the tests skip, saying so,
+when it is missing). Screenshots go to ``artifacts/screenshots/`` (git-ignored).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+CHROMIUM = os.environ.get("GLASSRECON_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--no-first-run",
+    "--disable-sync",
+]
+SCREENSHOTS = REPO / "artifacts" / "screenshots"
+VIEWPORT = {"width": 1280, "height": 800}
+#: The sample the tests annotate from scratch (its annotation and GT files are removed).
+FRESH = "synth_0000"
+
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if "tests/e2e/" in str(item.fspath).replace(os.sep, "/"):
+            item.add_marker(pytest.mark.e2e)
+
+
+@dataclass
+class LiveServer:
+    url: str
+    dataset: Path
+    tokens: dict[str, str]
+    #: the generator's frame clicks of FRESH: [{"mask_id", "points"}]
+    fresh_points: list[dict[str, Any]]
+    app: Any = field(repr=False)
+
+    def api(self, method: str, path: str, *, user: str, body: Any = None) -> tuple[int, Any]:
+        """A plain HTTP call with the user's Bearer token: (status, JSON body)."""
+        import urllib.error
+        import urllib.request
+
+        data = None if body is None else json.dumps(body).encode()
+        req = urllib.request.Request(self.url + path, data=data, method=method, headers={
+            "Authorization": f"Bearer {self.tokens[user]}", "Content-Type": "application/json",
+        })
+        try:
+            with urllib.request.urlopen(req, timeout=30) as resp:
+                return resp.status, json.loads(resp.read() or b"null")
+        except urllib.error.HTTPError as exc:
+            return exc.code, json.loads(exc.read() or b"null")
+
+
+def _free_socket() -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind(("127.0.0.1", 0))
+    sock.listen(128)
+    return sock
+
+
+@pytest.fixture(scope="session")
+def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    pytest.importorskip("playwright.sync_api", reason="playwright (Python) is not installed")
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM} (apt-get install chromium); "
+                    "no browser is ever downloaded")
+    import uvicorn
+
+    from app.main import create_app
+    from app.services.users import add_user
+    from app.settings import Settings
+    from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
+
+    root = tmp_path_factory.mktemp("e2e") / "dataset"
+    write_synthetic_dataset(root, count=3, seed=0, config=SceneConfig(width=640, height=480))
+    ann_file = root / "annotations" / f"{FRESH}.json"
+    fresh = json.loads(ann_file.read_text())["instances"]
+    ann_file.unlink()
+    (root / "evaluation_depths" / "depths_npy" / f"{FRESH}.npy").unlink(missing_ok=True)
+
+    app = create_app(Settings(dataset=root, static_dir=REPO / "static"))
+    _ensure_pages(app)
+    db = app.state.services.db
+    tokens = {}
+    for name, role in [("ann", "annotator"), ("ann2", "annotator"), ("rev", "reviewer"),
+                       ("boss", "admin")]:
+        tokens[name] = add_user(db, name, role)[1]
+
+    sock = _free_socket()
+    port = sock.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            raise RuntimeError("the app did not start")
+        time.sleep(0.05)
+    try:
+        yield LiveServer(url=f"http://127.0.0.1:{port}", dataset=root, tokens=tokens,
+                         fresh_points=fresh, app=app)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+        sock.close()
+
+
+def _ensure_pages(app: Any) -> None:
+    """Include the page routes when the app factory does not (yet)."""
+    paths = {getattr(r, "path", "") for r in app.routes}
+    if "/queue" in paths or "/{page}" in paths:
+        return
+    from app.routes.pages import router
+
+    app.include_router(router)
+
+
+@pytest.fixture(scope="session")
+def browser(live_server: LiveServer) -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+@pytest.fixture(scope="session")
+def screenshot_dir() -> Path:
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    return SCREENSHOTS
+
+
+class Session:
+    """A signed-in browser context (its own cookies) with one page; JS errors collected."""
+
+    def __init__(self, browser: Any, server: LiveServer, user: str | None) -> None:
+        self.server = server
+        self.context = browser.new_context(viewport=VIEWPORT, base_url=server.url,
+                                           device_scale_factor=1)
+        self.context.set_default_timeout(15_000)
+        if user is not None:
+            resp = self.context.request.post(f"{server.url}/api/login",
+                                             data={"token": server.tokens[user]})
+            assert resp.ok, resp.text()
+        self.page = self.context.new_page()
+        self.errors: list[str] = []
+        self.page.on("pageerror", lambda exc: self.errors.append(f"pageerror: {exc}"))
+        self.page.on("console", lambda msg: self.errors.append(f"console.{msg.type}: {msg.text}")
+                     if msg.type == "error" else None)
+
+    def close(self) -> None:
+        self.context.close()
+
+    def js_errors(self, *, allow: tuple[str, ...] = ()) -> list[str]:
+        """Uncaught exceptions and console errors, except failed requests (the tests
+        provoke 401, 403, 404 and 409 answers on purpose) and ``allow``ed texts."""
+        allowed = ("Failed to load resource", *allow)
+        return [e for e in self.errors if not any(a in e for a in allowed)]
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: Any) -> Iterator[Any]:
+    outcome: Any = yield
+    report = outcome.get_result()
+    setattr(item, f"rep_{report.when}", report)
+
+
+@pytest.fixture
+def session(browser: Any, live_server: LiveServer, request: pytest.FixtureRequest
+            ) -> Iterator[Callable[[str | None], Session]]:
+    """make(user) -> a signed-in :class:`Session` (None: signed out). On failure each
+    page is saved as ``artifacts/screenshots/FAILED-<test>-<n>.png`` with its JS log."""
+    made: list[Session] = []
+    for old in SCREENSHOTS.glob(f"FAILED-{request.node.name}-*"):
+        old.unlink(missing_ok=True)
+
+    def make(user: str | None) -> Session:
+        s = Session(browser, live_server, user)
+        made.append(s)
+        return s
+
+    yield make
+    rep = getattr(request.node, "rep_call", None)
+    for n, s in enumerate(made):
+        if rep is not None and rep.failed:
+            SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+            stem = f"FAILED-{request.node.name}-{n}"
+            try:
+                s.page.screenshot(path=str(SCREENSHOTS / f"{stem}.png"))
+            except Exception:  # noqa: BLE001 - best effort
+                pass
+            (SCREENSHOTS / f"{stem}.log").write_text("\n".join(s.errors))
+        s.close()
