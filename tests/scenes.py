@@ -48,9 +48,7 @@ def make_scene(seed: int = 0, noise_m: float = 0.002) -> ForeignScene:
     mask = np.zeros((H, W), np.uint8)
     boxes = [(40, 110, 30, 120), (90, 200, 190, 290)]
     clicks = []
-    for k, ((v0, v1, u0, u1), surf, behind) in enumerate(
-        [(boxes[0], wall, outside), (boxes[1], part, wall)]
-    ):
+    for k, ((v0, v1, u0, u1), surf, behind) in enumerate([(boxes[0], wall, outside), (boxes[1], part, wall)]):
         f = 6  # frame width, pixels, coplanar with the pane
         true[v0 - f : v1 + f, u0 - f : u1 + f] = surf[v0 - f : v1 + f, u0 - f : u1 + f]
         sensor[v0 - f : v1 + f, u0 - f : u1 + f] = surf[v0 - f : v1 + f, u0 - f : u1 + f]
@@ -61,10 +59,16 @@ def make_scene(seed: int = 0, noise_m: float = 0.002) -> ForeignScene:
             sensor[v0:v1, u0:u1] = 0.0  # no return
         mask[v0:v1, u0:u1] = 255
         m = f // 2
-        clicks.append([
-            [u0 - m, v0 - m], [u1 + m - 1, v0 - m], [u1 + m - 1, v1 + m - 1],
-            [u0 - m, v1 + m - 1], [(u0 + u1) // 2, v0 - m], [u0 - m, (v0 + v1) // 2],
-        ])
+        clicks.append(
+            [
+                [u0 - m, v0 - m],
+                [u1 + m - 1, v0 - m],
+                [u1 + m - 1, v1 + m - 1],
+                [u0 - m, v1 + m - 1],
+                [(u0 + u1) // 2, v0 - m],
+                [u0 - m, (v0 + v1) // 2],
+            ]
+        )
     noisy = sensor + rng.normal(0, noise_m, sensor.shape) * (sensor > 0)
     rgb = np.clip(rng.normal(120, 20, (H, W, 3)), 0, 255).astype(np.uint8)
     rgb[mask > 0] = (rgb[mask > 0] * 0.5 + np.array([40, 90, 110])).astype(np.uint8)
@@ -72,7 +76,9 @@ def make_scene(seed: int = 0, noise_m: float = 0.002) -> ForeignScene:
     return ForeignScene(rgb, noisy, mask, glass, clicks, boxes)
 
 
-def write_foreign_dataset(root: Path, stems: tuple[str, ...] = ("room_a", "room_b")) -> dict[str, ForeignScene]:
+def write_foreign_dataset(
+    root: Path, stems: tuple[str, ...] = ("room_a", "room_b")
+) -> dict[str, ForeignScene]:
     """Write scenes with cv2/json only: JPG RGB, 255-binary masks, K as a nested matrix
     without width/height or depth_scale (defaults apply: 4000 units per meter)."""
     scenes = {}
@@ -89,9 +95,7 @@ def write_foreign_dataset(root: Path, stems: tuple[str, ...] = ("room_a", "room_
             json.dumps({"K": [[FX, 0, CX], [0, FY, CY], [0, 0, 1]]})
         )
         # instances listed without mask_id in the second sample: matched by hull
-        inst = [
-            {"mask_id": (j + 1) if i == 0 else None, "points": c} for j, c in enumerate(sc.clicks)
-        ]
+        inst = [{"mask_id": (j + 1) if i == 0 else None, "points": c} for j, c in enumerate(sc.clicks)]
         if i == 1:
             inst = [{"points": c} for c in sc.clicks]
         (root / "annotations" / f"{stem}.json").write_text(json.dumps({"instances": inst}))

@@ -14,7 +14,9 @@ from glassrecon_core import dataset as ds
 from tests.scenes import write_foreign_dataset
 
 
-def test_groundtruth_on_a_dataset_written_by_another_tool(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_groundtruth_on_a_dataset_written_by_another_tool(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     scenes = write_foreign_dataset(tmp_path)
     assert main(["groundtruth", str(tmp_path)]) == 0
     out = capsys.readouterr().out
@@ -33,7 +35,9 @@ def test_groundtruth_on_a_dataset_written_by_another_tool(tmp_path: Path, capsys
     assert all(i["rms_m"] < 0.01 for i in inst)
 
 
-def test_groundtruth_out_dir_and_bad_sample_is_skipped(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_groundtruth_out_dir_and_bad_sample_is_skipped(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     data = tmp_path / "data"
     write_foreign_dataset(data)
     (data / "sensor_depths" / "room_b.png").write_bytes(b"garbage")
@@ -50,19 +54,27 @@ def test_groundtruth_out_dir_and_bad_sample_is_skipped(tmp_path: Path, capsys: p
 def test_errors_are_one_line_without_traceback(tmp_path: Path) -> None:
     r = subprocess.run(
         [sys.executable, "-m", "app", "groundtruth", str(tmp_path / "nope")],
-        capture_output=True, text=True,
+        capture_output=True,
+        text=True,
     )
     assert r.returncode == 2
-    assert r.stderr.strip().splitlines() == [f"glassrecon groundtruth: error: dataset folder not found: {tmp_path / 'nope'}"]
+    assert r.stderr.strip().splitlines() == [
+        f"glassrecon groundtruth: error: dataset folder not found: {tmp_path / 'nope'}"
+    ]
     (tmp_path / "images").mkdir()
-    r = subprocess.run([sys.executable, "-m", "app", "groundtruth", str(tmp_path)], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "app", "groundtruth", str(tmp_path)], capture_output=True, text=True
+    )
     assert r.returncode == 2 and "no sample" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_export_ply(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     write_foreign_dataset(tmp_path)
     out = tmp_path / "raw.ply"
-    assert main(["export-ply", str(tmp_path), "room_a", "--depth", "raw", "--out", str(out), "--stride", "2"]) == 0
+    assert (
+        main(["export-ply", str(tmp_path), "room_a", "--depth", "raw", "--out", str(out), "--stride", "2"])
+        == 0
+    )
     cloud = trimesh.load(out)
     assert 0 < len(cloud.vertices) <= 160 * 120
     assert main(["export-ply", str(tmp_path), "room_a", "--depth", "gt", "--out", str(out)]) == 2

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from glassrecon_core import dataset as ds
-from glassrecon_core.annotation import Annotation, InstanceAnnotation, annotation_from_json, annotation_to_json
+from glassrecon_core.annotation import (
+    Annotation,
+    InstanceAnnotation,
+    annotation_from_json,
+    annotation_to_json,
+)
 from glassrecon_core.camera import Intrinsics
 from glassrecon_core.errors import DatasetError
 from tests.scenes import write_foreign_dataset
@@ -52,7 +57,7 @@ def test_reads_a_dataset_written_by_another_tool(tmp_path: Path) -> None:
     assert s.rgb.shape == (240, 320, 3) and s.depth_scale == ds.DEFAULT_DEPTH_SCALE
     assert s.instance_ids == [1, 2]  # binary 255 mask split into two panes
     sc = scenes["room_a"]
-    np.testing.assert_allclose(s.depth_m, np.round(np.clip(sc.sensor_m, 0, 16)*4000)/4000, atol=1e-6)
+    np.testing.assert_allclose(s.depth_m, np.round(np.clip(sc.sensor_m, 0, 16) * 4000) / 4000, atol=1e-6)
 
 
 def test_depth_scale_override_and_default(tmp_path: Path) -> None:
@@ -163,8 +168,10 @@ def test_priors_storage(tmp_path: Path) -> None:
 def test_annotation_json_round_trip_keeps_extra_keys() -> None:
     data = {"instances": [{"mask_id": 2, "points": [[1, 2], [3.5, 4]], "label": "door"}], "author": "ann"}
     a = annotation_from_json(data)
-    assert annotation_to_json(a) == {"author": "ann", "instances": [
-        {"label": "door", "mask_id": 2, "points": [[1, 2], [3.5, 4]]}]}
+    assert annotation_to_json(a) == {
+        "author": "ann",
+        "instances": [{"label": "door", "mask_id": 2, "points": [[1, 2], [3.5, 4]]}],
+    }
 
 
 @pytest.mark.parametrize(

@@ -53,7 +53,8 @@ def test_unannotated_glass_is_excluded_but_completed_keeps_the_sensor() -> None:
     gt = build_ground_truth(sc.sensor_m.astype(np.float32), ids, K, ann)
     assert np.all(gt.gt_depth_m[ids == 2] == 0)
     np.testing.assert_array_equal(
-        gt.completed_depth_m[ids == 2], np.where(sc.sensor_m > 0.01, sc.sensor_m, 0).astype(np.float32)[ids == 2]
+        gt.completed_depth_m[ids == 2],
+        np.where(sc.sensor_m > 0.01, sc.sensor_m, 0).astype(np.float32)[ids == 2],
     )
     assert np.all(gt.gt_depth_m[ids == 1] > 0)
 
