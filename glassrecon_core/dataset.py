@@ -48,6 +48,7 @@ __all__ = [
     "read_prior",
     "read_prior_info",
     "load_sample",
+    "read_array_2d",
     "read_depth_png",
     "read_gt",
     "read_mask",
@@ -471,17 +472,29 @@ def read_prior(
     p = prior_path(root, name, stem)
     if not p.exists():
         raise DatasetError(f"{p}: prior '{name}' has no values for sample '{stem}'")
+    arr = read_array_2d(p, "prior")
+    if shape is not None and tuple(arr.shape) != tuple(shape):
+        raise DatasetError(
+            f"{p}: prior is {arr.shape[1]}x{arr.shape[0]} but the sample is {shape[1]}x{shape[0]}"
+        )
+    return arr.astype(np.float32)
+
+
+def read_array_2d(path: str | Path, what: str = "array") -> npt.NDArray[np.float32]:
+    """A 2-D numeric ``.npy`` (singleton axes squeezed) as (H, W) float32; errors name the
+    file and ``what`` it should hold. Non-finite values are kept."""
+    p = Path(path)
+    if not p.exists():
+        raise DatasetError(f"{p}: {what} not found")
     try:
         arr = np.load(p, allow_pickle=False)
     except (OSError, ValueError) as exc:
         raise DatasetError(f"{p}: unreadable .npy ({exc})") from exc
     arr = np.squeeze(arr)
-    if arr.ndim != 2 or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        raise DatasetError(f"{p}: prior must be a 2-D numeric array, got {arr.dtype} {arr.shape}")
-    if shape is not None and tuple(arr.shape) != tuple(shape):
-        raise DatasetError(
-            f"{p}: prior is {arr.shape[1]}x{arr.shape[0]} but the sample is {shape[1]}x{shape[0]}"
-        )
+    if arr.ndim != 2 or not (
+        np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)
+    ):
+        raise DatasetError(f"{p}: {what} must be a 2-D numeric array, got {arr.dtype} {arr.shape}")
     return arr.astype(np.float32)
 
 

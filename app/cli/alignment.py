@@ -95,14 +95,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def _load_array(path: Path, what: str) -> np.ndarray:
     if not path.exists():
         raise CliError(f"{what} not found: {path}")
-    try:
-        arr = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise CliError(f"{path}: unreadable .npy ({exc})") from None
-    arr = np.squeeze(arr)
-    if arr.ndim != 2 or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        raise CliError(f"{path}: {what} must be a 2-D numeric array, got {arr.dtype} {arr.shape}")
-    return arr
+    return ds.read_array_2d(path, what)
 
 
 def _load_raw(path: Path, depth_scale: float) -> np.ndarray:
