@@ -39,6 +39,7 @@ const state = {
   hover: null, // {u, v, snap}
   flash: null, // {from, to, until}
   fits: new Map(), // mask_id -> fit
+  unmatched: [], // saved instances without a mask id: not editable here, saved unchanged
   fitSeq: 0,
   backgrounds: new Map(), // kind -> {bitmap, range}
   background: "rgb",
@@ -481,8 +482,13 @@ function scheduleFit() {
   state.fitTimer = setTimeout(runFit, FIT_DELAY_MS);
 }
 
+/** Request body instances: the edited ones, plus saved ones without a mask id (kept as is). */
+function bodyInstances() {
+  return [...state.model.toJSON(), ...state.unmatched];
+}
+
 async function runFit() {
-  const instances = state.model.toJSON();
+  const instances = bodyInstances();
   const seq = ++state.fitSeq;
   if (!instances.length) {
     state.fits.clear();
@@ -494,7 +500,7 @@ async function runFit() {
     const resp = await api(sampleUrl(state.stem, "/fit"), { method: "POST", body: { instances } });
     if (seq !== state.fitSeq) return; // a newer fit is on its way
     state.fits.clear();
-    resp.instances.forEach((fit, i) => state.fits.set(instances[i].mask_id, fit));
+    resp.instances.forEach((fit, i) => { if (instances[i].mask_id) state.fits.set(instances[i].mask_id, fit); });
     renderInstances();
     view.invalidate();
   } catch (err) {
@@ -547,7 +553,7 @@ async function save({ submit = null } = {}) {
   }
   if (state.saving) { state.savePending = { submit }; return false; }
   const key = state.model.key();
-  const instances = state.model.toJSON();
+  const instances = bodyInstances();
   state.dirtySince = 0;
   const wantSubmit = submit === null ? state.status === "labeled" : submit;
   state.saving = true;
@@ -624,11 +630,22 @@ async function resolveConflict(choice) {
   renderSaveState();
 }
 
+function loadUnmatched(ann) {
+  state.unmatched = ann.instances.filter((i) => !i.mask_id)
+    .map((i) => ({ mask_id: null, points: i.points.map((p) => [p[0], p[1]]) }));
+  if (state.unmatched.length) {
+    const n = state.unmatched.reduce((a, i) => a + i.points.length, 0);
+    toast(`${state.unmatched.length} saved instance(s) match no glass instance (${n} points): `
+      + "they are kept unchanged but cannot be edited here.", "info", 8000);
+  }
+}
+
 async function reloadAnnotation() {
   const ann = await api(sampleUrl(state.stem, "/annotation"));
   state.version = ann.version;
   setStatus(ann.status);
-  state.model.load(ann.instances.map((i) => ({ mask_id: i.mask_id, points: i.points })));
+  loadUnmatched(ann);
+  state.model.load(ann.instances.filter((i) => i.mask_id).map((i) => ({ mask_id: i.mask_id, points: i.points })));
   state.savedKey = state.model.key();
   state.fits.clear();
   ann.instances.forEach((i) => { if (i.mask_id) state.fits.set(i.mask_id, i); });
@@ -798,6 +815,7 @@ async function main() {
 
   const ids = (detail.instances || []).map((i) => i.mask_id);
   state.model = new AnnotationModel(ids);
+  loadUnmatched(ann);
   state.model.load(ann.instances.filter((i) => i.mask_id).map((i) => ({ mask_id: i.mask_id, points: i.points })));
   state.savedKey = state.model.key();
   ann.instances.forEach((i) => { if (i.mask_id) state.fits.set(i.mask_id, i); });

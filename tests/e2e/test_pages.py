@@ -151,8 +151,11 @@ def test_annotate_a_fresh_sample_end_to_end(session: Any, live_server: LiveServe
                 px, py = xy(page, u, v)
                 assert box["x"] < px < box["x"] + box["width"] and box["y"] < py < box["y"] + box["height"]
             page.screenshot(path=str(screenshot_dir / "annotate-zoomed.png"))
-        for u, v in pts:
+        for i, (u, v) in enumerate(pts):
             click_pixel(page, u, v)
+            if pos == 0 and i == 1:  # two points: the fit says, in words, what is missing
+                page.wait_for_selector(f".instance[data-mask-id='{mask_id}'] .warnings li")
+                page.screenshot(path=str(screenshot_dir / "annotate-warnings.png"))
         assert selected_id(page) == mask_id, f"pane {pos}: instance {mask_id} not selected"
         # the residuals appear (debounced POST /fit)
         page.wait_for_function(
@@ -325,11 +328,27 @@ def test_reviewer_accepts_and_queue_counts_change(session: Any, live_server: Liv
 
 def test_reviewer_rejects_with_a_reason(session: Any, live_server: LiveServer,
                                        screenshot_dir: Any) -> None:
+    import numpy as np
+
     stem = "synth_0001"
+    # an annotator adds a point on the far wall to one pane: its plane is suspicious
+    mask, depth, dist = glass_distances(live_server, stem)
+    status, ann = live_server.api("GET", f"/api/samples/{stem}/annotation", user="ann")
+    far = np.where((mask == 0) & (depth > 0) & (dist[1] > 40), depth, 0)
+    v, u = np.unravel_index(int(np.argmax(far)), far.shape)
+    instances = [{"mask_id": i["mask_id"], "points": i["points"]} for i in ann["instances"]]
+    instances[0]["points"].append([int(u), int(v)])
+    status, res = live_server.api("PUT", f"/api/samples/{stem}/annotation", user="ann", body={
+        "version": ann["version"], "instances": instances, "submit": True})
+    assert status == 200 and res["status"] == "labeled", res
+
     s: Session = session("rev")
     page = s.page
     page.goto(f"/review?stem={stem}")
     wait_ready(page)
+    flagged = page.locator(f"#diagnostics tr[data-mask-id='{instances[0]['mask_id']}'] td.flag")
+    assert flagged.count() >= 1
+    assert "suspicious" in page.inner_text("#flag-summary")
     page.click("#reject")  # no reason yet: refused in the page
     page.wait_for_selector(".toast")
     assert page.locator("#sample-status .status-labeled").count() == 1
@@ -434,4 +453,30 @@ def test_reviewer_sees_the_annotation_read_only(session: Any, live_server: LiveS
     resp = page.request.put("/api/samples/synth_0002/annotation",
                             data={"version": 0, "instances": []})
     assert resp.status == 403
+    assert not s.js_errors()
+
+
+def test_saved_points_matching_no_instance_are_kept(session: Any, live_server: LiveServer) -> None:
+    stem = "synth_0002"
+    status, ann = live_server.api("GET", f"/api/samples/{stem}/annotation", user="ann")
+    instances = [{"mask_id": i["mask_id"], "points": i["points"]} for i in ann["instances"]]
+    stray = {"mask_id": None, "points": [[5.0, 5.0], [30.0, 5.0], [5.0, 30.0]]}
+    status, res = live_server.api("PUT", f"/api/samples/{stem}/annotation", user="ann", body={
+        "version": ann["version"], "instances": [*instances, stray]})
+    assert status == 200 and res["instances"][-1]["mask_id"] is None, res
+
+    s: Session = session("ann")
+    page = s.page
+    page.goto(f"/annotate?stem={stem}")
+    wait_ready(page)
+    assert "match no glass instance" in page.inner_text("#toasts")
+    first = model_points(page)
+    mask_id = next(iter(first))
+    click_pixel(page, *first[mask_id][0])
+    page.keyboard.press("ArrowRight")
+    page.keyboard.press("Enter")
+    wait_saved(page)
+    status, after = live_server.api("GET", f"/api/samples/{stem}/annotation", user="ann")
+    assert after["version"] == res["version"] + 1
+    assert [[5.0, 5.0], [30.0, 5.0], [5.0, 30.0]] in [i["points"] for i in after["instances"]]
     assert not s.js_errors()
