@@ -132,8 +132,10 @@ def _ensure_pages(app: Any) -> None:
     app.include_router(router)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser(live_server: LiveServer) -> Iterator[Any]:
+    """Chromium for one test module (module scope: Playwright's sync API allows one
+    running instance per thread, and other modules here start their own)."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:

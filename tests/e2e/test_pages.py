@@ -43,6 +43,14 @@ def test_login_and_queue(session: Any, live_server: LiveServer, screenshot_dir: 
     page.screenshot(path=str(screenshot_dir / "queue.png"))
     assert not s.js_errors()
 
+    # the ready-to-click link of the demo: ?token= signs in and goes to ?next=
+    other: Session = session(None)
+    other.page.goto(f"/login?next=/review%3Fstem%3D{FRESH}&token={live_server.tokens['rev']}")
+    other.page.wait_for_url(re.compile(r"/review\?stem="))
+    wait_ready(other.page)
+    assert other.page.inner_text("#user-box .user-name") == "rev"
+    assert not other.js_errors()
+
 
 # ---------------------------------------------------------------- helpers
 
