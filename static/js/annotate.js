@@ -165,6 +165,7 @@ const delegate = {
   draw(ctx) {
     const model = state.model;
     if (!model) return;
+    view.drawCrosshair(ctx); // under the points and labels
     const now = performance.now();
     // snap flash: where the click was, and where the point went
     if (state.flash && now < state.flash.until) {
@@ -227,7 +228,6 @@ const delegate = {
       ctx.stroke();
       ctx.setLineDash([]);
     }
-    view.drawCrosshair(ctx);
   },
 
   hit(u, v) {
@@ -820,7 +820,12 @@ async function main() {
   state.savedKey = state.model.key();
   ann.instances.forEach((i) => { if (i.mask_id) state.fits.set(i.mask_id, i); });
   state.selectedId = ids.length ? ids[0] : null;
-  state.model.onChange(() => {
+  state.model.onChange((kind) => {
+    if (kind === "undo" || kind === "redo") {
+      setSnapInfo(kind === "undo" ? "undone" : "redone");
+      const sp = state.selectedPoint;
+      if (sp && sp.index >= state.model.count(sp.id)) state.selectedPoint = null;
+    }
     renderInstances();
     renderSaveState();
     view.invalidate();

@@ -77,8 +77,8 @@ function makeDelegate(kind) {
       }
     },
     draw(ctx, view) {
+      drawCursor(ctx, view); // under the points
       drawPoints(ctx, view);
-      drawCursor(ctx, view);
     },
     hover(u, v) {
       state.cursor = u === null ? null : { u, v };
