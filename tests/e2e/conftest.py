@@ -35,7 +35,6 @@ VIEWPORT = {"width": 1280, "height": 800}
 FRESH = "synth_0000"
 
 
-
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if "tests/e2e/" in str(item.fspath).replace(os.sep, "/"):
@@ -120,6 +119,7 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
         server.should_exit = True
         thread.join(timeout=10)
         sock.close()
+        db.dispose()
 
 
 def _ensure_pages(app: Any) -> None:
