@@ -244,4 +244,5 @@ class MetaOut(BaseModel):
     priors: list[str]
     reject_reasons: list[str]
     limits: dict[str, int]
+    review_thresholds: dict[str, float]
     version: str

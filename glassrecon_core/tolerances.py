@@ -18,6 +18,9 @@ __all__ = [
     "MIN_PLANE_POINTS",
     "PARALLEL_EPS",
     "POINT_DEPTH_WINDOW_PX",
+    "REVIEW_BORDER_JUMP_MM",
+    "REVIEW_HULL_RATIO_MIN",
+    "REVIEW_RMS_MM",
     "ALIGN_DIAG_INLIER_REL",
     "ALIGN_SCORE_REL_EPS",
     "PRIOR_CONSTANT_REL",
@@ -59,3 +62,22 @@ ALIGN_SCORE_REL_EPS = 1e-8
 ALIGN_DIAG_INLIER_REL = 0.05
 #: Alignment (robust): |relative residual| floor of the L1 reweighting (1 / max(|e|, floor)).
 ALIGN_IRLS_FLOOR = 1e-3
+
+# ---- navigation (sequence.py, mapping.py, planning.py)
+__all__ += ["KEEP_RAW_BEHIND_REL", "POSE_ORTHONORMAL_TOL", "PLAN_CLEARANCE_EPS_M"]
+#: Poses: largest |R^T R - I| entry (and |bottom row - [0 0 0 1]|) accepted before the
+#: rotation is re-orthonormalised; text files with 6-7 digits stay well inside it.
+POSE_ORTHONORMAL_TOL = 1e-3
+#: Corrected depth with keep_raw: the sensor depth is kept unless it lies behind the
+#: aligned prior by more than this fraction (glass reads too far, real surfaces do not).
+KEEP_RAW_BEHIND_REL = 0.15
+#: Planning: a cell is blocked when its centre is closer than radius + this to an obstacle
+#: cell's boundary, meters (guards the rounding of the distance transform).
+PLAN_CLEARANCE_EPS_M = 1e-6
+
+#: Review flags: a pane is suspicious when its plane RMS exceeds this (mm) ...
+REVIEW_RMS_MM = 10.0
+#: ... or its border depth jump exceeds this (mm) ...
+REVIEW_BORDER_JUMP_MM = 30.0
+#: ... or its clicks' intersection-over-hull with the pane is below this.
+REVIEW_HULL_RATIO_MIN = 0.5

@@ -50,6 +50,14 @@ def mask(
                                           if_none_match=if_none_match))
 
 
+@router.get("/samples/{stem}/sensor_depth.png", responses=_PNG, response_class=Response)
+def sensor_depth(stem: StemPath, services: ServicesDep, _user: CurrentUser,
+                 if_none_match: IfNoneMatch = None) -> Response:
+    """The sensor depth as a 16-bit grey PNG: meters = value / ``X-Depth-Scale`` (1000,
+    i.e. millimetres; 0 = no reading). For reading exact depth under the cursor."""
+    return _response(services.images.sensor_depth(stem, if_none_match=if_none_match))
+
+
 @router.get("/samples/{stem}/depth/{kind}.png", responses=_PNG, response_class=Response)
 def depth(
     stem: StemPath,

@@ -13,6 +13,7 @@ from app.schemas import MetaOut
 from app.services.images import DEPTH_KINDS
 from app.services.reviews import REJECT_REASONS
 from glassrecon_core import __version__, dataset
+from glassrecon_core import tolerances as tol
 
 __all__ = ["router"]
 
@@ -33,5 +34,8 @@ def meta(services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
         "limits": {"max_body_bytes": st.max_body_bytes,
                    "max_points_per_instance": st.max_points_per_instance,
                    "max_instances": st.max_instances},
+        "review_thresholds": {"rms_mm": tol.REVIEW_RMS_MM,
+                              "border_jump_mm": tol.REVIEW_BORDER_JUMP_MM,
+                              "hull_ratio_min": tol.REVIEW_HULL_RATIO_MIN},
         "version": __version__,
     }

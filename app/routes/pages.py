@@ -18,11 +18,13 @@ from fastapi.responses import FileResponse, HTMLResponse, Response
 
 from app.deps import ServicesDep
 from app.errors import NotFound
+from glassrecon_core.dataset import validate_stem
 
 __all__ = ["LOGIN_PLACEHOLDER", "router"]
 
 router = APIRouter(include_in_schema=False)
 _PAGE_RE = re.compile(r"^[a-z][a-z0-9_-]{0,40}$")
+_SAMPLE_PAGES = ("annotate", "review", "compare")
 
 LOGIN_PLACEHOLDER = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>GlassRecon: sign in</title>
@@ -82,6 +84,21 @@ def index(request: Request, services: ServicesDep) -> Response:
 @router.get("/login")
 def login_page(services: ServicesDep) -> Response:
     return _login(services)
+
+
+@router.get("/{page}/{stem}")
+def sample_page(
+    page: Annotated[str, Path(max_length=64)],
+    stem: Annotated[str, Path(max_length=200)],
+    services: ServicesDep,
+) -> Response:
+    """``/annotate/STEM``, ``/review/STEM``, ``/compare/STEM``: the page for one sample (the
+    page script reads the stem from its URL; signed-in users only)."""
+    p = _page(services, page) if page in _SAMPLE_PAGES else None
+    if p is None:
+        raise NotFound(f"no page {page!r}")
+    validate_stem(stem)
+    return FileResponse(p, media_type="text/html")
 
 
 @router.get("/{page}")

@@ -93,6 +93,7 @@ def sample_urls(stem: str, priors: list[str], *, has_gt: bool, has_completed: bo
         "rgb": f"{base}/rgb.png",
         "mask": f"{base}/mask.png",
         "depth_raw": f"{base}/depth/raw.png",
+        "sensor_depth": f"{base}/sensor_depth.png",
         "annotation": f"{base}/annotation",
         "fit": f"{base}/fit",
         "review": f"{base}/review",

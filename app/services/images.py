@@ -133,6 +133,23 @@ class ImageService:
         return self._serve(_etag("mask", stem, sig, style, alpha), if_none_match,
                            "image/png", make)
 
+    def sensor_depth(self, stem: str, *, if_none_match: str | None = None) -> ImageResult:
+        """The sensor depth as a 16-bit grey PNG in millimetres (0 = no reading), for exact
+        values under the cursor: meters = value / 1000 (``X-Depth-Scale: 1000``)."""
+        sig = self.store.signature(stem)
+
+        def make() -> tuple[bytes, dict[str, str]]:
+            depth = self.store.load(stem).sample.depth_m
+            mm = np.where(np.isfinite(depth) & (depth > 0), np.round(depth * 1000.0), 0.0)
+            mm = np.where(mm > 65535, 0.0, mm).astype(np.uint16)
+            ok, buf = cv2.imencode(".png", mm, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+            if not ok:  # pragma: no cover - cv2 failure
+                raise RuntimeError("could not encode PNG")
+            return buf.tobytes(), {"X-Depth-Scale": "1000", "X-Value-Unit": "mm"}
+
+        return self._serve(_etag("sensor-depth", stem, sig), if_none_match, "image/png", make,
+                           {"X-Depth-Scale": "1000", "X-Value-Unit": "mm"})
+
     # ------------------------------------------------------------------ depth
 
     def depth(

@@ -104,11 +104,12 @@ async function showBackground(kind, { reload = false } = {}) {
   if (state.background !== kind) return; // switched meanwhile
   const box = $("colorbar-box");
   if (kind !== "rgb" && entry.range) {
-    box.hidden = false;
     const invert = entry.range.unit === "disparity";
-    await drawColorbar($("colorbar"), entry.range, { invert });
     const name = BACKGROUND_LABELS[kind] || `Prior ${kind.slice(6)}`;
+    // label first, then show: the box never appears with a stale label
     $("colorbar-unit").textContent = `${name}, ${entry.range.unit === "m" ? "m" : entry.range.unit}`;
+    box.hidden = false;
+    await drawColorbar($("colorbar"), entry.range, { invert });
   } else {
     box.hidden = true;
   }

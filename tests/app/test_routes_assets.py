@@ -103,3 +103,34 @@ def test_colorbar(env: Env) -> None:
     assert _png(r.content).shape == (50, 16, 3)
     assert env.client.get("/api/colorbar.png?length=0",
                           headers=env.h("annotator")).status_code == 422
+
+
+def test_sensor_depth_png_is_exact_millimetres(env: Env) -> None:
+    depth = load_sample(env.root, STEM).depth_m
+    r = env.client.get(f"{BASE}/sensor_depth.png", headers=env.h("annotator"))
+    assert r.status_code == 200 and r.headers["x-depth-scale"] == "1000"
+    mm = _png(r.content)
+    assert mm.dtype == np.uint16 and mm.shape == (H, W)
+    np.testing.assert_allclose(mm / 1000.0, np.where(depth > 0, depth, 0), atol=0.0005 + 1e-7)
+    assert ((mm == 0) == (depth <= 0)).all()
+    r2 = env.client.get(f"{BASE}/sensor_depth.png",
+                        headers={**env.h("annotator"), "If-None-Match": r.headers["etag"]})
+    assert r2.status_code == 304
+    assert env.client.get(f"{BASE}/sensor_depth.png").status_code == 401
+    assert env.client.get("/api/samples/nope/sensor_depth.png", headers=env.h("annotator")).status_code == 404
+    detail = env.client.get(BASE, headers=env.h("annotator")).json()
+    assert detail["urls"]["sensor_depth"] == f"{BASE}/sensor_depth.png"
+
+
+def test_meta_has_review_thresholds(env: Env) -> None:
+    meta = env.client.get("/api/meta", headers=env.h("reviewer")).json()
+    assert meta["review_thresholds"] == {"rms_mm": 10.0, "border_jump_mm": 30.0, "hull_ratio_min": 0.5}
+
+
+def test_sample_page_routes(env: Env) -> None:
+    for page in ("annotate", "review"):
+        r = env.client.get(f"/{page}/{STEM}", headers=env.h("annotator"))
+        assert r.status_code == 200 and "text/html" in r.headers["content-type"]
+        assert env.client.get(f"/{page}/{STEM}").status_code in (401, 303, 307)
+    assert env.client.get(f"/nosuchpage/{STEM}", headers=env.h("annotator")).status_code == 404
+    assert env.client.get("/annotate/..%2Fetc", headers=env.h("annotator")).status_code in (404, 422)
