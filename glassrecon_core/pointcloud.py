@@ -210,6 +210,12 @@ class PanePolygon:
         """True when there is no polygon to draw."""
         return self.faces.shape[0] == 0
 
+    @property
+    def edges_m(self) -> npt.NDArray[np.float32]:
+        """(K, 2, 3) float32 meters: the outline, vertex k to vertex k + 1 (and back to 0)."""
+        v = self.vertices_m
+        return np.ascontiguousarray(np.stack([v, np.roll(v, -1, axis=0)], axis=1))
+
 
 def _empty_polygon() -> PanePolygon:
     return PanePolygon(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32))

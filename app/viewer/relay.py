@@ -128,7 +128,13 @@ def mount_viewer(app: FastAPI, *, budget: int = DEFAULT_BUDGET) -> ViewerServer:
     viewer = ViewerServer(ServicesBackend(services), budget=budget)
     app.state.viewer = viewer
     services.extra["viewer"] = viewer
+    # First in line: the app's pages router has a catch-all ``/{name}`` that would
+    # answer ``/viser`` itself.
+    n = len(app.router.routes)
     app.include_router(router)
+    mine = app.router.routes[n:]
+    del app.router.routes[n:]
+    app.router.routes[0:0] = mine
     app.add_middleware(TokenQueryMiddleware)
 
     inner = app.router.lifespan_context

@@ -13,8 +13,14 @@ meters); the viewer's up direction is -y. Node names (stable, tests rely on them
 
     /raw/points  /gt/points  /prior/points            point clouds (float32 positions)
     /panes/pane_<id>/plane                            semi-transparent pane polygon
-    /panes/pane_<id>/clicks/<k>                       clicked point k (small sphere)
+    /panes/pane_<id>/outline                          its outline
+    /clicks/pane_<id>/<k>                             clicked point k (small sphere)
     /camera                                           the sensor's frustum with its image
+
+The polygon and outline vertices sent are exactly on the fitted plane; both nodes are
+drawn scaled by ``1 - PANE_LIFT`` about the camera centre (their node scale), which moves
+the pane ``PANE_LIFT`` of its depth towards the camera without changing where it falls in
+the image, so it shows in front of the GT points that lie on it.
 """
 
 from __future__ import annotations
@@ -53,6 +59,7 @@ __all__ = [
     "CAMERA_NODE",
     "DEFAULT_BUDGET",
     "LAYERS",
+    "PANE_LIFT",
     "CloudLayer",
     "ColorMode",
     "LayerName",
@@ -65,6 +72,8 @@ __all__ = [
     "build_sample_scene",
     "click_node",
     "cloud_node",
+    "default_point_size",
+    "outline_node",
     "plane_node",
 ]
 
@@ -79,7 +88,9 @@ LAYOUTS: tuple[str, ...] = get_args(Layout)
 DEFAULT_BUDGET = 500_000
 CAMERA_NODE = "/camera"
 _LABELS = {"raw": "raw sensor depth", "gt": "ground truth", "prior": "aligned prior"}
-_PLANE_OPACITY = 0.35
+_PLANE_OPACITY = 0.45
+#: Panes are drawn this fraction of their depth nearer the camera (module docstring).
+PANE_LIFT = 0.003
 _THUMB_WIDTH = 160
 
 
@@ -93,9 +104,14 @@ def plane_node(mask_id: int) -> str:
     return f"/panes/pane_{mask_id}/plane"
 
 
+def outline_node(mask_id: int) -> str:
+    """Scene node of pane ``mask_id``'s outline."""
+    return f"/panes/pane_{mask_id}/outline"
+
+
 def click_node(mask_id: int, k: int) -> str:
     """Scene node of the ``k``-th clicked point of pane ``mask_id``."""
-    return f"/panes/pane_{mask_id}/clicks/{k}"
+    return f"/clicks/pane_{mask_id}/{k}"
 
 
 @dataclass(frozen=True)
@@ -251,7 +267,7 @@ def build_sample_scene(
 
 @dataclass(frozen=True)
 class ViewOptions:
-    """How a SampleScene is shown. point_size_m: None = from the sample (about 1.5 point
+    """How a SampleScene is shown. point_size_m: None = from the sample (about 1.2 point
     spacings at the median depth). error_max_m: the red end of the error colours."""
 
     layers: Mapping[str, bool] = field(default_factory=lambda: dict.fromkeys(LAYERS, True))
@@ -277,8 +293,8 @@ class ViewOptions:
 
 
 def default_point_size(scene: SampleScene) -> float:
-    """About 1.5 point spacings at the median depth, meters."""
-    return 1.5 * scene.stride * scene.median_depth_m / scene.intrinsics.fx
+    """About 1.2 point spacings at the median depth, meters."""
+    return 1.2 * scene.stride * scene.median_depth_m / scene.intrinsics.fx
 
 
 def _colours(layer: CloudLayer, opts: ViewOptions) -> npt.NDArray[np.uint8]:
@@ -330,16 +346,22 @@ class SceneView:
             )
             self._clouds[layer.name] = h
             self._nodes.append(h)
-        panes = s.add_frame("/panes", show_axes=False)
-        self._groups["panes"] = panes
-        self._nodes.append(panes)
+        for key in ("panes", "clicks"):
+            self._groups[key] = s.add_frame(f"/{key}", show_axes=False)
+            self._nodes.append(self._groups[key])
         r = max(0.004, 0.008 * sample_scene.median_depth_m)
         for pane in sample_scene.panes:
             if not pane.polygon.empty:
                 self._nodes.append(s.add_mesh_simple(
                     plane_node(pane.mask_id), pane.polygon.vertices_m, pane.polygon.faces,
-                    color=pane.color, opacity=_PLANE_OPACITY, side="double",
+                    color=pane.color, opacity=_PLANE_OPACITY, side="double", scale=1.0 - PANE_LIFT,
+                    material="toon3", flat_shading=True,
                     cast_shadow=False, receive_shadow=False, visible=opts.show_planes,
+                ))
+                self._nodes.append(s.add_line_segments(
+                    outline_node(pane.mask_id), pane.polygon.edges_m, pane.color,
+                    thickness=4.0, thickness_units="screen", scale=1.0 - PANE_LIFT,
+                    visible=opts.show_planes,
                 ))
             for k, p in enumerate(pane.clicks_m):
                 self._nodes.append(s.add_icosphere(
@@ -351,7 +373,7 @@ class SceneView:
         fov = 2.0 * math.atan(intr.height / (2.0 * intr.fy))
         self._nodes.append(s.add_camera_frustum(
             CAMERA_NODE, fov=fov, aspect=intr.width / intr.height,
-            scale=0.15 * sample_scene.median_depth_m, image=sample_scene.thumbnail,
+            scale=0.08 * sample_scene.median_depth_m, image=sample_scene.thumbnail,
             format="jpeg", color=(240, 160, 20), thickness=0.003 * sample_scene.median_depth_m,
             cast_shadow=False, receive_shadow=False, visible=opts.show_camera,
         ))
@@ -378,9 +400,9 @@ class SceneView:
                 h.point_size = size
         for h in self._nodes:
             name = h.name
-            if name.startswith("/panes/") and "/clicks/" in name:
+            if name.startswith("/clicks/"):
                 want = options.show_clicks
-            elif name.startswith("/panes/") and name.endswith("/plane"):
+            elif name.startswith("/panes/") and name.endswith(("/plane", "/outline")):
                 want = options.show_planes
             elif name == CAMERA_NODE:
                 want = options.show_camera
@@ -391,12 +413,25 @@ class SceneView:
         if old.layout != options.layout:
             self._apply_layout(options)
 
-    def _apply_layout(self, opts: ViewOptions) -> None:
+    def layout_offsets(self, opts: ViewOptions | None = None) -> dict[str, float]:
+        """x offset (meters) of each group under ``opts`` (default: the current options):
+        all 0 when overlaid; side by side, raw left of the GT (with the panes and clicks)
+        and the prior right of it."""
+        o = opts or self.options
         sc = self.current
-        if sc is None:
-            return
+        if sc is None or o.layout != "side_by_side":
+            return dict.fromkeys(self._groups, 0.0)
         gap = 1.15 * sc.extent_x_m
-        offsets = {"raw": -gap, "gt": 0.0, "prior": gap, "panes": 0.0}
-        for name, group in self._groups.items():
-            x = offsets.get(name, 0.0) if opts.layout == "side_by_side" else 0.0
-            group.position = (x, 0.0, 0.0)
+        side = {"raw": -gap, "prior": gap}
+        return {name: side.get(name, 0.0) for name in self._groups}
+
+    def view_span(self) -> tuple[float, int]:
+        """(x centre in meters, number of clouds side by side) of the visible clouds."""
+        offsets = self.layout_offsets()
+        shown = [offsets[n] for n in self._clouds if self.options.layers.get(n, True)] or [0.0]
+        distinct = sorted(set(shown))
+        return (min(distinct) + max(distinct)) / 2.0, len(distinct)
+
+    def _apply_layout(self, opts: ViewOptions) -> None:
+        for name, x in self.layout_offsets(opts).items():
+            self._groups[name].position = (x, 0.0, 0.0)

@@ -127,6 +127,9 @@ class ViewerServer:
             srv.gui.configure_theme(show_share_button=False, show_logo=False,
                                     control_width="medium", dark_mode=False)
             srv.scene.set_up_direction("-y")
+            # Points are flat-shaded: the default environment map only costs the browser
+            # a slow start (its canvas stays faded until the map is processed).
+            srv.scene.configure_environment_map(hdri=None)
             srv._websock_server.on_client_connect(self._admit)
             srv.on_client_connect(self._on_connect)
             srv.on_client_disconnect(self._on_disconnect)
@@ -304,6 +307,16 @@ class ClientSession:
         g["sample"] = gui.add_dropdown("Sample", stems or ["(no samples)"],
                                        initial_value=stem or (stems[0] if stems else "(no samples)"))
         g["status"] = gui.add_markdown("")
+        g["note"] = gui.add_markdown("")
+        if self.may_review:
+            with gui.add_folder("Review"):
+                g["reason"] = gui.add_dropdown("Reject reason", list(review_reasons()),
+                                               initial_value=review_reasons()[0])
+                g["comment"] = gui.add_text("Comment", "")
+                g["accept"] = gui.add_button("Accept", color="green")
+                g["reject"] = gui.add_button("Reject", color="red")
+                g["accept"].on_click(lambda _e: self.review("accept"))
+                g["reject"].on_click(lambda _e: self.review("reject"))
         with gui.add_folder("Layers"):
             g["raw"] = gui.add_checkbox("Raw sensor", True)
             g["gt"] = gui.add_checkbox("Ground truth", True)
@@ -321,20 +334,10 @@ class ClientSession:
             g["budget"] = gui.add_slider("Point budget", min=MIN_BUDGET, max=MAX_BUDGET,
                                          step=10_000, initial_value=min(max(self.budget, MIN_BUDGET),
                                                                         MAX_BUDGET))
-        with gui.add_folder("Prior", expand_by_default=bool(priors)):
+        with gui.add_folder("Prior", expand_by_default=False):
             g["prior"] = gui.add_dropdown("Prior", [_NO_PRIOR, *priors],
                                           initial_value=self.prior or _NO_PRIOR)
             g["method"] = gui.add_dropdown("Alignment", list(_ALIGN_METHODS), initial_value="robust")
-        if self.may_review:
-            with gui.add_folder("Review"):
-                g["reason"] = gui.add_dropdown("Reject reason", list(review_reasons()),
-                                               initial_value=review_reasons()[0])
-                g["comment"] = gui.add_text("Comment", "")
-                g["accept"] = gui.add_button("Accept", color="green")
-                g["reject"] = gui.add_button("Reject", color="red")
-                g["accept"].on_click(lambda _e: self.review("accept"))
-                g["reject"].on_click(lambda _e: self.review("reject"))
-        g["note"] = gui.add_markdown("")
 
         g["sample"].on_update(lambda _e: self._guarded(lambda: self.show(str(g["sample"].value))))
         for key in ("raw", "gt", "prior_on", "planes", "clicks", "camera", "layout", "color",
@@ -401,7 +404,13 @@ class ClientSession:
 
     def apply_options(self) -> None:
         with self._lock:
+            old = self.view.options
             self.view.set_options(self.options())
+            new = self.view.options
+            if self.scene is not None and (old.layout, old.layers) != (new.layout, new.layers) and (
+                "side_by_side" in (old.layout, new.layout)
+            ):
+                self._place_camera(self.scene)
 
     def review(self, decision: Literal["accept", "reject"]) -> bool:
         """Accept or reject the shown sample, if the user's current role allows it.
@@ -472,10 +481,15 @@ class ClientSession:
             self.client.add_notification(title, text, auto_close_seconds=8.0, color=color)
 
     def _place_camera(self, scene: SampleScene) -> None:
+        """Look at the shown clouds from above, behind and right of the sensor (a little to
+        the right of their centre: the GUI panel covers the right of the view)."""
         z = scene.median_depth_m
+        cx, n = self.view.view_span()
+        back = 1.0 + 0.55 * (n - 1)
+        look = (cx + 0.12 * z + 0.25 * z * (n - 1), 0.0, 0.8 * z)
         cam = self.client.camera
         with self.client.atomic():
             cam.up_direction = (0.0, -1.0, 0.0)
-            cam.position = (0.45 * z, -0.35 * z, -0.55 * z)
-            cam.look_at = (0.0, 0.0, z)
+            cam.position = (look[0] + 0.13 * z * back, -0.25 * z * back, look[2] - 1.1 * z * back)
+            cam.look_at = look
 

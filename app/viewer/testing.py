@@ -141,7 +141,9 @@ class ViserProbe:
             if left <= 0:
                 return False
             try:
-                data = self.ws.recv(timeout=min(left, quiet_s) if until is None and quiet_s else left)
+                # poll: ``until`` may wait on something other than frames
+                data = self.ws.recv(timeout=min(left, quiet_s) if until is None and quiet_s
+                                    else min(left, 0.1))
             except TimeoutError:
                 if until is None:
                     return True

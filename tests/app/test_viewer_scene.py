@@ -168,4 +168,4 @@ def test_options_and_budget_are_validated(sample: dataset.Sample) -> None:
     with pytest.raises(GlassReconError, match="point size"):
         ViewOptions(point_size_m=float("nan"))
     sc = build_sample_scene(sample, budget=10_000)
-    assert default_point_size(sc) == pytest.approx(1.5 * sc.stride * sc.median_depth_m / sample.intrinsics.fx)
+    assert default_point_size(sc) == pytest.approx(1.2 * sc.stride * sc.median_depth_m / sample.intrinsics.fx)

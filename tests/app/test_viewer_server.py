@@ -17,7 +17,15 @@ import pytest
 
 from app.services.users import UserInfo
 from app.viewer.backend import SampleInfo
-from app.viewer.scene import CAMERA_NODE, PriorInput, build_sample_scene, click_node, cloud_node, plane_node
+from app.viewer.scene import (
+    CAMERA_NODE,
+    PriorInput,
+    build_sample_scene,
+    click_node,
+    cloud_node,
+    outline_node,
+    plane_node,
+)
 from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe
 from glassrecon_core import dataset
@@ -111,7 +119,7 @@ def test_a_sample_produces_its_clouds_panes_clicks_and_frustum(
         fits = {f.mask_id: f for f in gt.instances if f.ok}
         names = set(p.nodes)
         want = {cloud_node(x) for x in ("raw", "gt", "prior")} | {CAMERA_NODE}
-        want |= {plane_node(m) for m in fits}
+        want |= {plane_node(m) for m in fits} | {outline_node(m) for m in fits}
         want |= {click_node(pane.mask_id, k) for pane in expected.panes for k in range(len(pane.clicks_m))}
         assert want <= names
         assert p.nodes[CAMERA_NODE]["type"] == "CameraFrustumMessage"
@@ -129,6 +137,8 @@ def test_a_sample_produces_its_clouds_panes_clicks_and_frustum(
             assert fit.plane is not None
             np.testing.assert_allclose(fit.plane.signed_distance(vertices), 0.0, atol=1e-5)
             assert 0.0 < mesh["props"]["opacity"] < 1.0  # semi-transparent
+            outline = p.nodes[outline_node(mask_id)]["props"]["points"].reshape(-1, 3)
+            np.testing.assert_allclose(fit.plane.signed_distance(outline), 0.0, atol=1e-5)
         # the prior layer starts hidden; raw and GT are shown
         vis = {m["name"]: m["visible"] for f in p.frames for m in f.of_type("SetSceneNodeVisibilityMessage")}
         assert vis[cloud_node("prior")] is False and vis[cloud_node("raw")] is True
@@ -142,7 +152,8 @@ def test_point_budget_slider_and_layer_toggle(viewer: ViewerServer) -> None:
         p.set_value("Point budget", 10_000)
         assert p.pump(lambda q: all(
             (n := q.node(cloud_node(x))) is not None and _points(n).shape[0] <= 10_000
-            for x in ("raw", "gt")))
+            for x in ("raw", "gt", "prior")))
+        p.pump(quiet_s=0.3, timeout_s=3.0)  # the rest of the rebuilt scene
         seen = len(p.frames)
         p.set_value("Raw sensor", False)
 

@@ -95,6 +95,9 @@ def test_pane_polygon_lies_on_the_plane_and_covers_the_pane() -> None:
     k = poly.vertices_m.shape[0]
     assert k >= 4 and poly.faces.shape == (k - 2, 3)
     np.testing.assert_allclose(plane.signed_distance(poly.vertices_m), 0.0, atol=1e-5)
+    edges = poly.edges_m
+    assert edges.shape == (k, 2, 3)
+    np.testing.assert_array_equal(edges[:, 1], np.roll(edges[:, 0], -1, axis=0))  # closed loop
     # projected back to the image, the polygon is the mask's outer box (pixel edges)
     v = poly.vertices_m.astype(np.float64)
     u_img = INTR.fx * v[:, 0] / v[:, 2] + INTR.cx
@@ -116,7 +119,7 @@ def test_pane_polygon_of_a_convex_blob_is_convex_and_fan_triangulated() -> None:
 
 def test_pane_polygon_degenerate_cases_are_empty() -> None:
     empty = pane_polygon(_tilted_plane(), np.zeros((120, 160), bool), INTR)
-    assert empty.empty and empty.vertices_m.shape == (0, 3)
+    assert empty.empty and empty.vertices_m.shape == (0, 3) and empty.edges_m.shape == (0, 2, 3)
     behind = Plane(normal=np.array([0.0, 0.0, 1.0]), offset=2.0)  # z = -2: behind the camera
     mask = np.zeros((120, 160), bool)
     mask[10:20, 10:20] = True

@@ -1,0 +1,220 @@
+"""The 3D view in headless Chromium (SwiftShader WebGL): loaded through /viser with a
+token, rendered, refused without a token, and a reviewer-only button refused on the
+server for an annotator.
+
+The app runs in a thread (uvicorn, 127.0.0.1, ephemeral port) with the 3D view mounted;
+viser runs inside it on its own 127.0.0.1 port, never opened by the browser. Screenshots go
+to ``artifacts/screenshots/viewer-*.png`` (git-ignored).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.e2e
+
+REPO = Path(__file__).resolve().parents[2]
+SCREENSHOTS = REPO / "artifacts" / "screenshots"
+CHROMIUM = os.environ.get("GLASSRECON_CHROMIUM", "/usr/bin/chromium")
+#: SwiftShader gives WebGL without a GPU; nothing else may reach the network.
+GL_ARGS = [
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--no-first-run",
+    "--disable-sync",
+]
+VIEWPORT = {"width": 1280, "height": 800}
+USERS = {"rev": "reviewer", "ann": "annotator", "rev2": "reviewer"}
+#: Points per cloud: a quarter of the 320x240 pixels (stride 2) keeps SwiftShader quick.
+BUDGET = 20_000
+
+
+@dataclass
+class Site:
+    url: str
+    app: Any
+    tokens: dict[str, str]
+
+    def status(self, stem: str) -> str:
+        from app.services.catalog import list_samples
+
+        items = list_samples(self.app.state.services.db)["items"]
+        return str(next(i["status"] for i in items if i["stem"] == stem))
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
+    pytest.importorskip("playwright.sync_api", reason="playwright (Python) is not installed")
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is downloaded")
+    from app.main import create_app
+    from app.services.users import add_user
+    from app.viewer import mount_viewer
+    from app.viewer.testing import serve_in_thread
+    from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
+
+    root = tmp_path_factory.mktemp("viewer_e2e") / "ds"
+    write_synthetic_dataset(root, count=2, seed=0, config=SceneConfig(width=320, height=240))
+    app = create_app(dataset=root, reindex_interval_s=0)
+    mount_viewer(app, budget=BUDGET)
+    db = app.state.services.db
+    tokens = {name: add_user(db, name, role)[1] for name, role in USERS.items()}
+    with serve_in_thread(app) as url:
+        yield Site(url=url, app=app, tokens=tokens)
+    db.dispose()
+
+
+@pytest.fixture(scope="module")
+def gl_browser(site: Site) -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=GL_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+@pytest.fixture
+def context(gl_browser: Any, site: Site) -> Iterator[Any]:
+    """A fresh browser context (no cookies) whose requests may only go to the app."""
+    ctx = gl_browser.new_context(viewport=VIEWPORT, device_scale_factor=1)
+    ctx.set_default_timeout(30_000)
+    foreign: list[str] = []
+
+    def guard(route: Any) -> None:
+        url = route.request.url
+        if url.startswith((site.url, "blob:", "data:")):
+            route.continue_()
+        else:
+            foreign.append(url)
+            route.abort()
+
+    ctx.route("**/*", guard)
+    ctx.foreign = foreign  # type: ignore[attr-defined]
+    yield ctx
+    ctx.close()
+    assert foreign == [], f"the 3D view tried to reach the network: {foreign}"
+
+
+def open_view(ctx: Any, site: Site, who: str, stem: str) -> Any:
+    page = ctx.new_page()
+    sockets: list[str] = []
+    page.on("websocket", lambda ws: sockets.append(ws.url))
+    page.sockets = sockets
+    page.goto(f"{site.url}/viser/sample/{stem}/?token={site.tokens[who]}")
+    page.get_by_text("Signed in as").wait_for()
+    page.get_by_text(f"{stem}: ").first.wait_for()  # the status line: the scene was built
+    return page
+
+
+def hide_notifications(page: Any) -> None:
+    """Hide viser's notices (e.g. 'Software WebGL rendering detected') for screenshots."""
+    page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
+
+
+def view_pixels(page: Any, path: Path) -> np.ndarray:
+    """Screenshot of the page saved at ``path``; returns the 3D area left of the GUI panel
+    as (H, W, 3) uint8 RGB."""
+    import cv2
+
+    page.screenshot(path=str(path))
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    assert img is not None
+    return np.asarray(img[:, :900, ::-1])
+
+
+def drawn_fraction(img: np.ndarray) -> float:
+    """Fraction of the 3D area that is not the (near-white) background."""
+    return float((img.astype(np.int16).min(axis=2) < 200).mean())
+
+
+def test_view_loads_through_viser_with_a_token_and_renders(context: Any, site: Site) -> None:
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    page = open_view(context, site, "rev", "synth_0000")
+    # the token left the address bar (viser itself adds ?websocket=<its URL>)
+    assert page.url.startswith(f"{site.url}/viser/sample/synth_0000/") and "token" not in page.url
+    ws_url = site.url.replace("http://", "ws://") + "/viser/sample/synth_0000"
+    assert page.sockets == [ws_url]  # the app's port, never viser's own
+    page.get_by_text("(stride 2)").first.wait_for()  # the point budget was applied
+    page.get_by_role("button", name="Accept").wait_for()
+    hide_notifications(page)
+    deadline = time.monotonic() + 30
+    while True:  # SwiftShader needs a moment for the first frames (and viser fades in)
+        time.sleep(1.0)
+        img = view_pixels(page, SCREENSHOTS / "viewer-rgb.png")
+        if drawn_fraction(img) > 0.15 or time.monotonic() > deadline:
+            break
+    assert drawn_fraction(img) > 0.15, "the point clouds were not rendered"
+    assert len(np.unique(img.reshape(-1, 3) // 16, axis=0)) > 50  # RGB colours, not one flat blob
+    # colour by error, side by side, through the GUI: the view changes and stays connected
+    page.get_by_label("Colour by").first.click()
+    page.get_by_role("option", name="error vs GT").click()
+    page.get_by_label("Layout").first.click()
+    page.get_by_role("option", name="side by side").click()
+    time.sleep(1.5)
+    after = view_pixels(page, SCREENSHOTS / "viewer-error-side-by-side.png")
+    assert drawn_fraction(after) > 0.08
+    assert np.abs(after.astype(np.int16) - img.astype(np.int16)).mean() > 5
+
+
+def test_without_a_token_nothing_is_served_or_relayed(context: Any, site: Site) -> None:
+    page = context.new_page()
+    resp = page.goto(f"{site.url}/viser/sample/synth_0000/")
+    assert resp is not None and resp.status == 401
+    result = page.evaluate(
+        """([url, proto]) => new Promise((resolve) => {
+            const ws = new WebSocket(url, [proto]);
+            let opened = false;
+            ws.onopen = () => { opened = true; };
+            ws.onclose = (e) => resolve({opened, code: e.code});
+        })""",
+        [site.url.replace("http://", "ws://") + "/viser", _subprotocol()],
+    )
+    assert result == {"opened": False, "code": 1006}  # the handshake was refused
+
+
+def test_annotator_has_no_review_buttons_and_a_press_without_the_role_is_refused(
+    context: Any, gl_browser: Any, site: Site
+) -> None:
+    from app.services.users import update_user
+
+    page = open_view(context, site, "ann", "synth_0001")
+    assert page.get_by_text("Signed in as ann (annotator)").count() == 1
+    assert page.get_by_role("button", name="Accept").count() == 0
+    assert page.get_by_role("button", name="Reject").count() == 0
+    page.close()  # two SwiftShader pages at once crawl on a small machine
+    # a reviewer's tab is open; the account is made an annotator; the press is refused
+    other = gl_browser.new_context(viewport={"width": 960, "height": 640})
+    other.set_default_timeout(30_000)
+    try:
+        rev = open_view(other, site, "rev2", "synth_0001")
+        accept = rev.get_by_role("button", name="Accept")
+        accept.wait_for()
+        update_user(site.app.state.services.db, "rev2", role="annotator")
+        # a real mouse click; force: SwiftShader frames are too slow for the "stable" check
+        accept.click(force=True)
+        rev.get_by_text("refused: your role (annotator) may not review").first.wait_for()
+        rev.get_by_text("Refused", exact=True).wait_for()  # the notification
+        rev.screenshot(path=str(SCREENSHOTS / "viewer-refused.png"))
+        assert site.status("synth_0001") == "labeled"
+    finally:
+        other.close()
+
+
+def _subprotocol() -> str:
+    from app.viewer.protocol import subprotocol
+
+    return subprotocol()
