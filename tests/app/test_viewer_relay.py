@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -138,6 +139,11 @@ def test_relay_passes_a_500k_point_cloud_and_keeps_the_connection(site: Site) ->
                                     for f in q.frames[seen:]
                                     for m in f.of_type("SetSceneNodeVisibilityMessage")))
         assert p.closed_code is None
+    # the browser left: the relay closed its upstream and viser dropped the session
+    deadline = time.monotonic() + 10
+    while session.client.client_id in site.viewer.sessions() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert session.client.client_id not in site.viewer.sessions()
 
 
 def test_relay_drops_share_requests(site: Site, monkeypatch: pytest.MonkeyPatch,
