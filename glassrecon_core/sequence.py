@@ -1,0 +1,546 @@
+"""RGB-D sequences: a folder of frames in the dataset layout, plus camera poses.
+
+```
+<sequence>/images/<stem>.png, sensor_depths/, intrinsics/, masks/ ...   as a dataset (design.md)
+<sequence>/poses/<stem>.txt | .json     one T_world_camera per frame (4x4; wins when present)
+<sequence>/groundtruth.txt              or TUM RGB-D: "timestamp tx ty tz qx qy qz qw" per line
+<sequence>/rgb.txt                      TUM RGB-D: "timestamp images/<stem>.png" per line
+<sequence>/priors/<name>/<stem>.npy     relative priors (as a dataset)
+<sequence>/corrected_depths/<stem>.png  corrected depth (uint16, the frame's depth_scale)
+```
+
+Poses are ``T_world_camera`` (4, 4) float64: camera-frame points (x right, y down,
+z forward, meters) to world. TUM quaternions are Hamilton ``(qx, qy, qz, qw)``; a frame
+gets the ground-truth pose nearest its timestamp, if within ``max_dt_s`` (0.02 s, as
+TUM's ``associate.py``). A frame's timestamp comes from ``rgb.txt``, else from its stem
+when that is a number (TUM's own file names). ``poses/<stem>.txt`` holds 16 (or 12: the
+top 3x4) whitespace-separated numbers in row-major order; ``poses/<stem>.json`` holds
+``{"T_world_camera": [[...], ...]}`` or the bare 4x4 list.
+
+Correction (:func:`correct_sequence`) aligns a prior to each frame's sensor depth with
+:func:`glassrecon_core.align.align` and writes the aligned depth in the same uint16 units
+as the sensor depth, so any RGB-D SLAM or mapping system can read it in its place.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from . import tolerances as tol
+from .align import Alignment, Method, Space, align
+from .dataset import (
+    atomic_write,
+    list_stems,
+    load_sample,
+    read_depth_png,
+    read_prior,
+    read_prior_info,
+    sample_paths,
+    validate_stem,
+    write_depth_png,
+    write_json,
+)
+from .errors import DatasetError, GlassReconError
+
+__all__ = [
+    "CORRECTED_DIR",
+    "NAV_DIR",
+    "POSES_DIR",
+    "TUM_GROUNDTRUTH",
+    "TUM_RGB",
+    "CorrectedFrame",
+    "LoadedFrame",
+    "CorrectionReport",
+    "DepthSource",
+    "PoseFormat",
+    "SequenceInfo",
+    "correct_frame",
+    "correct_sequence",
+    "corrected_depth_path",
+    "format_tum_trajectory",
+    "load_frame",
+    "load_sequence",
+    "matrix_to_quaternion",
+    "parse_tum_trajectory",
+    "quaternion_to_matrix",
+    "read_poses",
+    "write_poses",
+]
+
+POSES_DIR = "poses"
+TUM_GROUNDTRUTH = "groundtruth.txt"
+TUM_RGB = "rgb.txt"
+CORRECTED_DIR = "corrected_depths"
+#: Default folder (under the sequence) of the navigation outputs: nav/<name>/map.yaml ...
+NAV_DIR = "nav"
+#: Per-sequence record of a correction run (under the corrected depth folder).
+CORRECTION_FILE = "correction.json"
+
+DepthSource = Literal["raw", "corrected"]
+PoseFormat = Literal["tum", "txt", "json"]
+
+_F64 = npt.NDArray[np.float64]
+_F32 = npt.NDArray[np.float32]
+_NUM = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+
+
+# ---------------------------------------------------------------- rotations
+
+
+def quaternion_to_matrix(q_xyzw: npt.ArrayLike) -> _F64:
+    """Rotation matrix (3, 3) float64 of a Hamilton quaternion ``(qx, qy, qz, qw)``
+    (normalised first). Raises GlassReconError for a zero or non-finite quaternion."""
+    q = np.asarray(q_xyzw, dtype=np.float64).reshape(-1)
+    n = float(np.linalg.norm(q)) if q.size == 4 else 0.0
+    if q.size != 4 or not math.isfinite(n) or n < 1e-12:
+        raise GlassReconError(f"quaternion must be 4 finite numbers, not all 0, got {q.tolist()}")
+    x, y, z, w = q / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quaternion(r: npt.ArrayLike) -> _F64:
+    """Hamilton quaternion ``(qx, qy, qz, qw)`` (4,) float64, unit, qw >= 0, of a rotation
+    matrix (3, 3) (Shepperd's method: stable for every rotation)."""
+    m = np.asarray(r, dtype=np.float64)
+    tr = float(np.trace(m))
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s])
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
+        q = np.array([0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s])
+    elif m[1, 1] > m[2, 2]:
+        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
+        q = np.array([(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s])
+    else:
+        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
+        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 else q
+
+
+def _checked_pose(t: npt.ArrayLike, where: str) -> _F64:
+    """A valid T_world_camera (4, 4): finite, bottom row 0 0 0 1, rotation orthonormal
+    (within POSE_ORTHONORMAL_TOL) with det +1; the rotation is re-orthonormalised."""
+    m = np.asarray(t, dtype=np.float64)
+    if m.shape == (3, 4):
+        m = np.vstack([m, [0.0, 0.0, 0.0, 1.0]])
+    if m.shape != (4, 4):
+        raise DatasetError(f"{where}: a pose must be 4x4 (or 3x4), got shape {m.shape}")
+    if not np.isfinite(m).all():
+        raise DatasetError(f"{where}: pose has non-finite values")
+    if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=tol.POSE_ORTHONORMAL_TOL):
+        raise DatasetError(f"{where}: pose bottom row must be 0 0 0 1, got {m[3].tolist()}")
+    r = m[:3, :3]
+    err = float(np.abs(r.T @ r - np.eye(3)).max())
+    if err > tol.POSE_ORTHONORMAL_TOL or np.linalg.det(r) <= 0:
+        raise DatasetError(
+            f"{where}: pose rotation is not a rotation "
+            f"(|R^T R - I| = {err:.2g}, det = {np.linalg.det(r):.3g})")
+    u, _, vt = np.linalg.svd(r)
+    out = np.eye(4)
+    out[:3, :3] = u @ vt
+    out[:3, 3] = m[:3, 3]
+    return out
+
+
+# ---------------------------------------------------------------- TUM trajectories
+
+
+def parse_tum_trajectory(text: str, *, where: str = TUM_GROUNDTRUTH) -> tuple[_F64, _F64]:
+    """Parse TUM ``timestamp tx ty tz qx qy qz qw`` lines ('#' comments, blank lines ok).
+
+    Returns timestamps (N,) float64 seconds, sorted, and T_world_camera (N, 4, 4) float64.
+    DatasetError names the file and line of a malformed entry."""
+    stamps: list[float] = []
+    poses: list[_F64] = []
+    for no, line in enumerate(text.splitlines(), start=1):
+        s = line.split("#", 1)[0].strip()
+        if not s:
+            continue
+        parts = s.replace(",", " ").split()
+        if len(parts) != 8:
+            raise DatasetError(f"{where}:{no}: expected 8 numbers (timestamp tx ty tz qx qy qz qw), "
+                               f"got {len(parts)}")
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            raise DatasetError(f"{where}:{no}: not numbers: {s!r}") from None
+        if not all(math.isfinite(v) for v in vals):
+            raise DatasetError(f"{where}:{no}: non-finite value")
+        t = np.eye(4)
+        try:
+            t[:3, :3] = quaternion_to_matrix(vals[4:8])
+        except GlassReconError as exc:
+            raise DatasetError(f"{where}:{no}: {exc}") from None
+        t[:3, 3] = vals[1:4]
+        stamps.append(vals[0])
+        poses.append(t)
+    if not stamps:
+        return np.zeros(0), np.zeros((0, 4, 4))
+    ts = np.asarray(stamps)
+    order = np.argsort(ts, kind="stable")
+    return ts[order], np.stack(poses)[order]
+
+
+def format_tum_trajectory(timestamps_s: npt.ArrayLike, T_world_camera: npt.ArrayLike) -> str:  # noqa: N803
+    """TUM ``groundtruth.txt`` text of timestamps (N,) seconds and poses (N, 4, 4)."""
+    ts = np.asarray(timestamps_s, dtype=np.float64).reshape(-1)
+    tt = np.asarray(T_world_camera, dtype=np.float64).reshape(-1, 4, 4)
+    if ts.shape[0] != tt.shape[0]:
+        raise GlassReconError(f"format_tum_trajectory: {ts.shape[0]} timestamps but {tt.shape[0]} poses")
+    lines = ["# ground truth trajectory (T_world_camera)", "# timestamp tx ty tz qx qy qz qw"]
+    for t, m in zip(ts, tt, strict=True):
+        q = matrix_to_quaternion(m[:3, :3])
+        x, y, z = m[:3, 3]
+        lines.append(f"{t:.6f} {x:.6f} {y:.6f} {z:.6f} {q[0]:.7f} {q[1]:.7f} {q[2]:.7f} {q[3]:.7f}")
+    return "\n".join(lines) + "\n"
+
+
+def _frame_timestamps(root: Path, stems: Sequence[str]) -> dict[str, float]:
+    """Timestamps of the frames from rgb.txt, else from numeric stems."""
+    out: dict[str, float] = {}
+    p = root / TUM_RGB
+    if p.exists():
+        for no, line in enumerate(p.read_text(encoding="utf-8").splitlines(), start=1):
+            s = line.split("#", 1)[0].strip()
+            if not s:
+                continue
+            parts = s.split()
+            if len(parts) < 2:
+                raise DatasetError(f"{p}:{no}: expected 'timestamp filename'")
+            try:
+                out[Path(parts[1]).stem] = float(parts[0])
+            except ValueError:
+                raise DatasetError(f"{p}:{no}: timestamp is not a number: {parts[0]!r}") from None
+        return out
+    for stem in stems:
+        if _NUM.match(stem):
+            out[stem] = float(stem)
+    return out
+
+
+# ---------------------------------------------------------------- poses
+
+
+def _read_pose_file(path: Path) -> _F64:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DatasetError(f"{path}: cannot read pose ({exc.strerror})") from None
+    if path.suffix == ".json":
+        try:
+            data: Any = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise DatasetError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+        if isinstance(data, dict):
+            if "T_world_camera" not in data:
+                raise DatasetError(f"{path}: needs a 'T_world_camera' 4x4 matrix")
+            data = data["T_world_camera"]
+        try:
+            arr = np.asarray(data, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise DatasetError(f"{path}: T_world_camera must be numbers") from None
+    else:
+        try:
+            arr = np.asarray([float(v) for v in text.replace(",", " ").split()], dtype=np.float64)
+        except ValueError:
+            raise DatasetError(f"{path}: a pose file holds 16 (or 12) numbers") from None
+    if arr.size in (12, 16):
+        arr = arr.reshape(-1, 4)
+    return _checked_pose(arr, str(path))
+
+
+def read_poses(
+    root: str | Path, stems: Sequence[str] | None = None, *, max_dt_s: float = 0.02
+) -> dict[str, _F64]:
+    """T_world_camera (4, 4) float64 of each frame that has one, by stem.
+
+    stems: the frames (default: every image in ``root/images``). Per-frame files
+    ``poses/<stem>.txt|.json`` win; frames without one get the TUM ``groundtruth.txt`` pose
+    nearest their timestamp within ``max_dt_s`` seconds. Frames with no pose are absent."""
+    r = Path(root)
+    names = list(stems) if stems is not None else list_stems(r)
+    out: dict[str, _F64] = {}
+    pdir = r / POSES_DIR
+    for stem in names:
+        validate_stem(stem)
+        for ext in (".txt", ".json"):
+            f = pdir / f"{stem}{ext}"
+            if f.exists():
+                out[stem] = _read_pose_file(f)
+                break
+    rest = [s for s in names if s not in out]
+    gt = r / TUM_GROUNDTRUTH
+    if rest and gt.exists():
+        ts, tt = parse_tum_trajectory(gt.read_text(encoding="utf-8"), where=str(gt))
+        if ts.size:
+            stamps = _frame_timestamps(r, rest)
+            if not stamps:
+                raise DatasetError(
+                    f"{gt}: frames need timestamps to match poses: add {TUM_RGB} ('timestamp "
+                    f"images/<stem>.png' lines) or name the frames by their timestamps")
+            for stem in rest:
+                if stem not in stamps:
+                    continue
+                t = stamps[stem]
+                i = int(np.searchsorted(ts, t))
+                cand = [j for j in (i - 1, i) if 0 <= j < ts.size]
+                j = min(cand, key=lambda k: abs(ts[k] - t))
+                if abs(ts[j] - t) <= max_dt_s:
+                    out[stem] = _checked_pose(tt[j], f"{gt} (t = {ts[j]:.6f})")
+    return out
+
+
+def write_poses(
+    root: str | Path,
+    stems: Sequence[str],
+    T_world_camera: npt.ArrayLike,  # noqa: N803
+    *,
+    timestamps: Sequence[float] | None = None,
+    fmt: PoseFormat = "tum",
+) -> list[Path]:
+    """Write poses (N, 4, 4) of frames ``stems``: ``tum`` (groundtruth.txt + rgb.txt; needs
+    ``timestamps``, seconds), ``txt`` or ``json`` (poses/<stem>.txt|.json). Returns the files."""
+    r = Path(root)
+    tt = np.asarray(T_world_camera, dtype=np.float64).reshape(-1, 4, 4)
+    if len(stems) != tt.shape[0]:
+        raise GlassReconError(f"write_poses: {len(stems)} stems but {tt.shape[0]} poses")
+    for stem, m in zip(stems, tt, strict=True):
+        validate_stem(stem)
+        _checked_pose(m, f"pose of {stem}")
+    if fmt == "tum":
+        if timestamps is None or len(timestamps) != len(stems):
+            raise GlassReconError("write_poses: the TUM format needs one timestamp per frame")
+        gt, rgb = r / TUM_GROUNDTRUTH, r / TUM_RGB
+        with atomic_write(gt, "w") as f:
+            f.write(format_tum_trajectory(timestamps, tt))
+        lines = ["# color images", "# timestamp filename"]
+        for stem, t in zip(stems, timestamps, strict=True):
+            img = sample_paths(r, stem).rgb
+            lines.append(f"{float(t):.6f} {img.relative_to(r).as_posix()}")
+        with atomic_write(rgb, "w") as f:
+            f.write("\n".join(lines) + "\n")
+        return [gt, rgb]
+    if fmt not in ("txt", "json"):
+        raise GlassReconError(f"write_poses: unknown format {fmt!r}; choose tum, txt or json")
+    paths = []
+    for stem, m in zip(stems, tt, strict=True):
+        p = r / POSES_DIR / f"{stem}.{fmt}"
+        if fmt == "json":
+            write_json(p, {"T_world_camera": m.tolist()})
+        else:
+            with atomic_write(p, "w") as f:
+                f.write("\n".join(" ".join(f"{v:.9g}" for v in row) for row in m) + "\n")
+        paths.append(p)
+    return paths
+
+
+@dataclass(frozen=True)
+class SequenceInfo:
+    """A sequence's frames that have poses, in stem order.
+
+    root: the folder. stems: (N,) frame names. T_world_camera: (N, 4, 4) float64.
+    unposed: frames (images) without a pose, skipped."""
+
+    root: Path
+    stems: tuple[str, ...]
+    T_world_camera: _F64  # noqa: N815
+    unposed: tuple[str, ...] = ()
+
+    def __len__(self) -> int:
+        return len(self.stems)
+
+
+def load_sequence(root: str | Path, *, max_dt_s: float = 0.02) -> SequenceInfo:
+    """The frames of sequence ``root`` with their poses. DatasetError when the folder has
+    no images or no frame has a pose."""
+    r = Path(root)
+    stems = list_stems(r)
+    if not stems:
+        raise DatasetError(f"{r}: no frames in {r / 'images'}")
+    poses = read_poses(r, stems, max_dt_s=max_dt_s)
+    posed = [s for s in stems if s in poses]
+    if not posed:
+        raise DatasetError(
+            f"{r}: no frame has a pose (need {POSES_DIR}/<stem>.txt|.json, or {TUM_GROUNDTRUTH} "
+            f"with {TUM_RGB} / timestamp-named frames)")
+    return SequenceInfo(root=r, stems=tuple(posed),
+                        T_world_camera=np.stack([poses[s] for s in posed]),
+                        unposed=tuple(s for s in stems if s not in poses))
+
+
+def corrected_depth_path(root: str | Path, stem: str, *, out_dir: str | Path | None = None) -> Path:
+    """``root/corrected_depths/<stem>.png`` (or ``out_dir/<stem>.png``)."""
+    d = Path(out_dir) if out_dir is not None else Path(root) / CORRECTED_DIR
+    return d / f"{validate_stem(stem)}.png"
+
+
+@dataclass(frozen=True)
+class LoadedFrame:
+    """One frame ready for mapping: depth_m (H, W) float32 meters, 0 = none; rgb (H, W, 3)
+    uint8; the sample's intrinsics and depth_scale."""
+
+    stem: str
+    depth_m: _F32
+    rgb: npt.NDArray[np.uint8]
+    intrinsics: Any
+    depth_scale: float
+
+
+def load_frame(
+    root: str | Path,
+    stem: str,
+    *,
+    depth: DepthSource = "raw",
+    depth_scale: float | None = None,
+    corrected_dir: str | Path | None = None,
+) -> LoadedFrame:
+    """Read frame ``stem`` with its sensor depth (``raw``) or its corrected depth
+    (``corrected``: ``corrected_depths/<stem>.png`` in the frame's depth_scale)."""
+    s = load_sample(root, stem, depth_scale=depth_scale, require_mask=False)
+    d = s.depth_m
+    if depth == "corrected":
+        p = corrected_depth_path(root, stem, out_dir=corrected_dir)
+        if not p.exists():
+            raise DatasetError(f"{p}: no corrected depth for frame '{stem}' (run glassrecon correct)")
+        d = read_depth_png(p, s.depth_scale)
+        if d.shape != s.shape:
+            raise DatasetError(f"{p}: corrected depth is {d.shape[1]}x{d.shape[0]} but the frame is "
+                               f"{s.shape[1]}x{s.shape[0]}")
+    elif depth != "raw":
+        raise GlassReconError(f"load_frame: depth must be raw or corrected, got {depth!r}")
+    return LoadedFrame(stem, d, s.rgb, s.intrinsics, s.depth_scale)
+
+
+# ---------------------------------------------------------------- correction
+
+
+@dataclass(frozen=True)
+class CorrectedFrame:
+    """depth_m: (H, W) float32 corrected depth, meters, 0 = none. alignment: the fit
+    (scale, shift, diagnostics). kept_raw: (H, W) bool, pixels where the sensor depth was
+    kept (all False unless ``keep_raw``)."""
+
+    depth_m: _F32
+    alignment: Alignment
+    kept_raw: npt.NDArray[np.bool_]
+
+
+def correct_frame(
+    prior: npt.NDArray[np.floating[Any]],
+    raw_m: npt.NDArray[np.floating[Any]],
+    *,
+    method: Method = "robust",
+    space: Space = "depth",
+    mask: npt.NDArray[Any] | None = None,
+    keep_raw: bool = False,
+    seed: int = 0,
+) -> CorrectedFrame:
+    """Correct one frame: align ``prior`` (H, W) to sensor depth ``raw_m`` (H, W) float32
+    meters (0 = none) and return the aligned depth.
+
+    keep_raw: keep the sensor depth where it is valid and not behind the aligned prior by
+    more than ``tolerances.KEEP_RAW_BEHIND_REL`` (relative): glass only ever reads missing
+    or too far, so what is kept is real surface, at the sensor's precision. mask: glass
+    mask given to the aligner (excluded from the fit)."""
+    a = align(prior, raw_m, method, space=space, mask=mask, seed=seed)
+    d = a.depth
+    kept = np.zeros(d.shape, dtype=bool)
+    if keep_raw:
+        raw = np.asarray(raw_m, dtype=np.float32)
+        valid = np.isfinite(raw) & (raw > tol.DEPTH_VALID_MIN_M) & (raw < tol.DEPTH_VALID_MAX_M)
+        kept = valid & ((d <= 0) | (raw <= d * np.float32(1.0 + tol.KEEP_RAW_BEHIND_REL)))
+        d = np.where(kept, raw, d).astype(np.float32)
+    return CorrectedFrame(depth_m=d, alignment=a, kept_raw=kept)
+
+
+@dataclass(frozen=True)
+class CorrectionReport:
+    """What :func:`correct_sequence` did: out_dir; written: stems written; failed:
+    (stem, reason) of frames that could not be aligned; per-frame fits (stem -> scale,
+    shift, inlier fraction); prior, method, space; seconds per frame (align + write)."""
+
+    out_dir: Path
+    written: tuple[str, ...]
+    failed: tuple[tuple[str, str], ...]
+    fits: dict[str, dict[str, float | None]]
+    prior: str
+    method: str
+    space: str
+    seconds: tuple[float, ...]
+
+
+def correct_sequence(
+    root: str | Path,
+    *,
+    prior: str,
+    method: Method = "robust",
+    space: Space | Literal["auto"] = "auto",
+    out_dir: str | Path | None = None,
+    stems: Sequence[str] | None = None,
+    use_mask: bool = False,
+    keep_raw: bool = False,
+    depth_scale: float | None = None,
+    seed: int = 0,
+    on_progress: Callable[[int, int], None] | None = None,
+) -> CorrectionReport:
+    """Correct every frame of ``root`` (or ``stems``) with precomputed prior ``prior``
+    (``priors/<prior>/<stem>.npy``); write ``out_dir/<stem>.png`` (default
+    ``root/corrected_depths``) in each frame's sensor units, and ``correction.json``.
+
+    space ``auto``: from ``priors/<prior>/prior.json``. use_mask: give the glass masks to
+    the aligner (default blind, as published). Frames whose alignment fails are listed in
+    ``failed`` and written nowhere."""
+    import time
+
+    r = Path(root)
+    info = read_prior_info(r, prior)
+    sp: Space = info.space if space == "auto" else space
+    if sp not in ("depth", "disparity"):
+        raise GlassReconError(f"correct: space must be auto, depth or disparity, got {space!r}")
+    names = list(stems) if stems is not None else list_stems(r)
+    out = Path(out_dir) if out_dir is not None else r / CORRECTED_DIR
+    written: list[str] = []
+    failed: list[tuple[str, str]] = []
+    fits: dict[str, dict[str, float | None]] = {}
+    secs: list[float] = []
+    for i, stem in enumerate(names):
+        t0 = time.perf_counter()
+        s = load_sample(r, stem, depth_scale=depth_scale, require_mask=use_mask)
+        p = read_prior(r, prior, stem, shape=s.shape)
+        try:
+            c = correct_frame(p, s.depth_m, method=method, space=sp,
+                              mask=s.mask if use_mask else None, keep_raw=keep_raw, seed=seed)
+        except GlassReconError as exc:
+            failed.append((stem, str(exc)))
+        else:
+            write_depth_png(corrected_depth_path(r, stem, out_dir=out), c.depth_m, s.depth_scale)
+            d = c.alignment.diagnostics
+            fits[stem] = {"scale": c.alignment.scale, "shift": c.alignment.shift,
+                          "inlier_fraction": d.inlier_fraction if math.isfinite(d.inlier_fraction) else None,
+                          "kept_raw_fraction": float(c.kept_raw.mean())}
+            written.append(stem)
+        secs.append(time.perf_counter() - t0)
+        if on_progress is not None:
+            on_progress(i + 1, len(names))
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / CORRECTION_FILE, {
+        "prior": prior, "method": method, "space": sp, "use_mask": use_mask, "keep_raw": keep_raw,
+        "seed": seed, "frames": fits, "failed": [{"stem": s, "error": e} for s, e in failed],
+    })
+    return CorrectionReport(out_dir=out, written=tuple(written), failed=tuple(failed), fits=fits,
+                            prior=prior, method=method, space=sp, seconds=tuple(secs))
