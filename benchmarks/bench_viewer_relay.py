@@ -84,7 +84,8 @@ def main() -> None:
         t0 = time.perf_counter()
         build_sample_scene(sample, prior=prior)
         build.append(time.perf_counter() - t0)
-    print(f"scene build 640x480 (GT planes, 3 clouds, robust prior): {statistics.median(build) * 1000:.1f} ms")
+    ms = statistics.median(build) * 1000
+    print(f"scene build 640x480 (GT planes, 3 clouds, robust prior): {ms:.1f} ms")
 
 
 if __name__ == "__main__":

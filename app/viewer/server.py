@@ -298,7 +298,7 @@ class ClientSession:
             self.prior = priors[0] if priors else None
             self._build_gui(stems, priors, stem)
             if stem is not None:
-                self.show(stem)
+                self._guarded(lambda: self.show(stem))
 
     def _build_gui(self, stems: list[str], priors: list[str], stem: str | None) -> None:
         gui = self.client.gui

@@ -236,3 +236,19 @@ def test_sharing_is_off(viewer: ViewerServer, monkeypatch: pytest.MonkeyPatch) -
         p.pump(quiet_s=0.5, timeout_s=2.0)
     assert made == []
     assert viewer.viser.request_share_url() is None
+
+
+def test_a_broken_sample_is_a_note_not_a_dead_tab(viewer: ViewerServer, backend: FakeBackend,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    from glassrecon_core.errors import DatasetError
+
+    def broken(stem: str) -> dataset.Sample:
+        raise DatasetError(f"{stem}: sensor depth unreadable")
+
+    monkeypatch.setattr(backend, "load", broken)
+    with connect(viewer, ANNOTATOR) as p:
+        assert p.pump(lambda q: any("sensor depth unreadable" in m for m in q.markdown()))
+        assert "Sample" in p.labels() and p.node(CAMERA_NODE) is None
+        monkeypatch.undo()
+        p.set_value("Sample", "synth_0001")  # the tab still works
+        assert p.pump(_scene_shown)
