@@ -19,6 +19,7 @@ ROUTERS = (
     "app.routes.export",
     "app.routes.meta",
     "app.routes.pages",
+    "app.routes.compare",
 )
 
 

@@ -1,0 +1,491 @@
+"""Background benchmark jobs: ``glassrecon eval`` over the dataset, one job per prior.
+
+A job evaluates every sample that has ground truth and the prior with each method
+(:func:`glassrecon_core.evaluate.evaluate_sample_safe`, in worker processes, as the CLI's
+``--workers``), then aggregates them (:func:`~glassrecon_core.evaluate.summarize`,
+:func:`~glassrecon_core.evaluate.report_json`, :func:`~glassrecon_core.evaluate.csv_rows`):
+the same numbers as ``glassrecon eval DATASET --prior NAME``.
+
+State lives on disk under ``DATASET/.glassrecon/benchmark/<prior>/``:
+
+``job.json``
+    the current or last job: id, parameters, status (``queued``, ``running``, ``done``,
+    ``failed``, ``cancelled``, ``interrupted``), total / done / skipped samples, times, a
+    heartbeat. Rewritten (atomically) as the job advances, so a page reload or another
+    app instance sees the progress. A ``running`` job whose heartbeat is older than
+    ``stale_after_s`` (its server died) reads as ``interrupted``.
+``result.json`` / ``result.csv``
+    the last completed job's report and per-sample rows; kept until a newer job
+    completes, so a restarted server shows the last result at once.
+
+One job per prior at a time (409 otherwise); jobs of different priors run side by side.
+At most ``workers`` samples are in flight per job, so cancelling (or stopping the server)
+waits for at most that many samples.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import io
+import json
+import logging
+import math
+import multiprocessing
+import os
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    BrokenExecutor,
+    Executor,
+    Future,
+    ProcessPoolExecutor,
+    ThreadPoolExecutor,
+    wait,
+)
+from pathlib import Path
+from typing import Any, Literal
+
+from app.errors import Conflict, InvalidInput, NotFound
+from app.services.compare import check_methods, check_prior
+from glassrecon_core import dataset
+from glassrecon_core.errors import GlassReconError
+from glassrecon_core.evaluate import (
+    CSV_FIELDS,
+    GROUPS,
+    SampleResult,
+    SkippedSample,
+    csv_rows,
+    eligible_stems,
+    evaluate_sample_safe,
+    format_table,
+    report_json,
+    resolve_space,
+    summarize,
+)
+
+__all__ = [
+    "ACTIVE",
+    "BENCHMARK_SUBDIR",
+    "BenchmarkJobs",
+    "JobStatus",
+    "benchmark_jobs",
+    "csv_text",
+]
+
+log = logging.getLogger("glassrecon.app")
+
+JobStatus = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
+ACTIVE: tuple[JobStatus, ...] = ("queued", "running")
+#: Folder under ``DATASET/.glassrecon`` holding the jobs' state and results.
+BENCHMARK_SUBDIR = "benchmark"
+_STATE_WRITE_INTERVAL_S = 0.25
+
+
+def csv_text(rows: list[dict[str, Any]]) -> str:
+    """The per-sample rows (:func:`~glassrecon_core.evaluate.csv_rows`) as CSV text,
+    columns :data:`~glassrecon_core.evaluate.CSV_FIELDS` (as ``glassrecon eval --csv``)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(CSV_FIELDS), lineterminator="\n")
+    w.writeheader()
+    for row in rows:
+        w.writerow({k: ("" if v is None else v) for k, v in row.items()})
+    return buf.getvalue()
+
+
+def _now_iso() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+
+
+class _Run:
+    """A job running in this process: its stop flag and thread."""
+
+    def __init__(self, job_id: str) -> None:
+        self.job_id = job_id
+        self.stop = threading.Event()
+        self.thread: threading.Thread | None = None
+
+
+class BenchmarkJobs:
+    """Benchmark jobs of one dataset (see module docstring). Thread-safe.
+
+    root: the dataset. state_root: ``DATASET/.glassrecon``. workers: samples evaluated
+    at once per job. executor: ``"process"`` (spawned worker processes; the server stays
+    responsive) or ``"thread"`` (in this process; tests). depth_scale: as the server's
+    (None: per-sample JSON, else 4000). heartbeat_s: how often a running job touches its
+    state; stale_after_s: a running job silent for longer is ``interrupted``.
+    """
+
+    def __init__(
+        self,
+        root: Path,
+        state_root: Path,
+        *,
+        workers: int = 1,
+        executor: Literal["process", "thread"] = "process",
+        depth_scale: float | None = None,
+        heartbeat_s: float = 1.0,
+        stale_after_s: float = 15.0,
+    ) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.root = Path(root)
+        self.state_root = Path(state_root) / BENCHMARK_SUBDIR
+        self.workers = workers
+        self.executor = executor
+        self.depth_scale = depth_scale
+        self.heartbeat_s = heartbeat_s
+        self.stale_after_s = stale_after_s
+        self._lock = threading.Lock()
+        self._runs: dict[str, _Run] = {}
+        self._closed = False
+
+    # ------------------------------------------------------------------ files
+
+    def _dir(self, prior: str) -> Path:
+        return self.state_root / prior
+
+    def _read_state(self, prior: str) -> dict[str, Any] | None:
+        p = self._dir(prior) / "job.json"
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as exc:
+            log.warning("ignoring unreadable benchmark state %s: %s", p, exc)
+            return None
+        return data if isinstance(data, dict) else None
+
+    def _write_state(self, state: dict[str, Any]) -> None:
+        state["updated_at"] = _now_iso()
+        dataset.write_json(self._dir(state["prior"]) / "job.json", state)
+
+    def _check_prior(self, prior: str) -> None:
+        check_prior(self.root, prior)
+
+    # ------------------------------------------------------------------ status
+
+    def _live(self, prior: str, state: dict[str, Any] | None) -> dict[str, Any] | None:
+        """``state`` with a dead job (no runner here, stale heartbeat) marked interrupted."""
+        if state is None or state.get("status") not in ACTIVE:
+            return state
+        run = self._runs.get(prior)
+        if run is not None and run.job_id == state.get("id"):
+            return state
+        beat = state.get("heartbeat")
+        if isinstance(beat, int | float) and time.time() - beat <= self.stale_after_s:
+            return state  # another process is running it
+        state = {**state, "status": "interrupted", "finished_at": state.get("finished_at"),
+                 "message": "the server stopped while this job was running; start it again"}
+        try:
+            self._write_state(state)
+        except OSError:  # pragma: no cover - read-only dataset
+            pass
+        return state
+
+    def status(self, prior: str) -> dict[str, Any]:
+        """The current or last job of ``prior`` (``job``: null when none ever ran) and
+        the last completed result's job id and time (``result``: null when none)."""
+        self._check_prior(prior)
+        with self._lock:
+            state = self._live(prior, self._read_state(prior))
+        return self._status_of(prior, state)
+
+    def _status_of(self, prior: str, state: dict[str, Any] | None) -> dict[str, Any]:
+        try:
+            space, metric = resolve_space(self.root, prior, "auto")
+        except GlassReconError:  # a broken prior.json: say so in the page, not as a 500
+            space, metric = None, False
+        return {"prior": prior, "space": space, "metric": metric, "job": _public(state),
+                "result": self._result_info(prior)}
+
+    def _result_info(self, prior: str) -> dict[str, Any] | None:
+        p = self._dir(prior) / "result.json"
+        if not p.is_file():
+            return None
+        try:
+            job = json.loads(p.read_text(encoding="utf-8")).get("job", {})
+        except (OSError, ValueError, AttributeError):
+            return None
+        return {"job_id": job.get("id"), "finished_at": job.get("finished_at"),
+                "methods": job.get("methods"), "samples": job.get("done"),
+                "urls": {"json": f"/api/benchmark/{prior}/result.json",
+                         "csv": f"/api/benchmark/{prior}/result.csv"}}
+
+    # ------------------------------------------------------------------ start / cancel
+
+    def start(
+        self,
+        prior: str,
+        *,
+        methods: list[str] | None = None,
+        seed: int = 0,
+        use_mask: bool = False,
+        user: str = "",
+    ) -> dict[str, Any]:
+        """Start a job for ``prior`` (default methods: global, local, robust, plus none
+        for a metric prior). Conflict (409) while one runs; NotFound for an unknown
+        prior; InvalidInput for a bad method or when no sample has GT and the prior."""
+        self._check_prior(prior)
+        space, metric = resolve_space(self.root, prior, "auto")
+        chosen = check_methods(methods, metric=metric)
+        stems, lacking = eligible_stems(self.root, prior)
+        if not stems:
+            raise InvalidInput("prior", f"no sample has both ground truth and prior {prior!r}")
+        with self._lock:
+            if self._closed:
+                raise Conflict("the server is shutting down")
+            current = self._live(prior, self._read_state(prior))
+            if current is not None and current.get("status") in ACTIVE:
+                raise Conflict(
+                    f"a benchmark of prior {prior!r} is already running "
+                    f"({current.get('done', 0)} of {current.get('total', '?')} samples)",
+                    job=_public(current))
+            state: dict[str, Any] = {
+                "id": uuid.uuid4().hex[:12], "prior": prior, "methods": list(chosen),
+                "space": space, "metric": metric, "seed": seed, "use_mask": use_mask,
+                "status": "queued", "total": len(stems), "done": 0, "skipped": 0,
+                "lacking": len(lacking), "current": None, "user": user,
+                "started_at": _now_iso(), "finished_at": None, "elapsed_s": 0.0,
+                "eta_s": None, "heartbeat": time.time(), "pid": os.getpid(),
+                "error": None, "message": None,
+            }
+            self._write_state(state)
+            run = _Run(state["id"])
+            self._runs[prior] = run
+            run.thread = threading.Thread(target=self._run, args=(state, stems, run),
+                                          name=f"glassrecon-benchmark-{prior}", daemon=True)
+            run.thread.start()
+        return self._status_of(prior, state)
+
+    def cancel(self, prior: str) -> dict[str, Any]:
+        """Ask the running job of ``prior`` to stop (the samples in flight finish first).
+        Conflict when none runs in this server."""
+        self._check_prior(prior)
+        with self._lock:
+            run = self._runs.get(prior)
+            state = self._live(prior, self._read_state(prior))
+            if run is None or state is None or state.get("status") not in ACTIVE:
+                raise Conflict(f"no benchmark of prior {prior!r} is running")
+            run.stop.set()
+        return self.status(prior)
+
+    def wait(self, prior: str, timeout: float | None = None) -> dict[str, Any]:
+        """Block until this server's job of ``prior`` ends (or ``timeout`` s); its status."""
+        run = self._runs.get(prior)
+        if run is not None and run.thread is not None:
+            run.thread.join(timeout)
+        return self.status(prior)
+
+    def shutdown(self, timeout: float = 10.0) -> None:
+        """Stop every running job (state ``cancelled``) and wait for them."""
+        with self._lock:
+            self._closed = True
+            runs = list(self._runs.values())
+        for run in runs:
+            run.stop.set()
+        for run in runs:
+            if run.thread is not None:
+                run.thread.join(timeout)
+
+    # ------------------------------------------------------------------ results
+
+    def result(self, prior: str) -> dict[str, Any]:
+        """The last completed job's report (``result.json``); NotFound when none."""
+        self._check_prior(prior)
+        p = self._dir(prior) / "result.json"
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise NotFound(f"no benchmark result for prior {prior!r} yet: start one") from None
+        except (OSError, ValueError) as exc:
+            raise NotFound(f"the benchmark result of prior {prior!r} is unreadable ({exc})") from None
+        assert isinstance(data, dict)
+        return data
+
+    def result_csv(self, prior: str) -> str:
+        """The last completed job's per-sample rows as CSV; NotFound when none."""
+        self._check_prior(prior)
+        p = self._dir(prior) / "result.csv"
+        try:
+            return p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise NotFound(f"no benchmark result for prior {prior!r} yet: start one") from None
+
+    # ------------------------------------------------------------------ the runner
+
+    def _executor(self, n: int) -> Executor:
+        if self.executor == "thread":
+            return ThreadPoolExecutor(max_workers=n, thread_name_prefix="glassrecon-eval")
+        # spawn: forking a multi-threaded server is unsafe
+        return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+
+    def _run(self, state: dict[str, Any], stems: list[str], run: _Run) -> None:
+        prior = state["prior"]
+        t0 = time.monotonic()
+        results: list[SampleResult] = []
+        skipped: list[SkippedSample] = []
+        last_write = 0.0
+
+        def save(force: bool = False) -> None:
+            nonlocal last_write
+            now = time.monotonic()
+            if not force and now - last_write < _STATE_WRITE_INTERVAL_S:
+                return
+            done = len(results) + len(skipped)
+            state["done"], state["skipped"] = done, len(skipped)
+            state["elapsed_s"] = round(now - t0, 3)
+            state["eta_s"] = (round((now - t0) / done * (state["total"] - done), 1)
+                              if done else None)
+            state["heartbeat"] = time.time()
+            try:
+                self._write_state(state)
+            except OSError as exc:  # pragma: no cover - disk full
+                log.warning("cannot write benchmark state of %s: %s", prior, exc)
+            last_write = now
+
+        work = functools.partial(evaluate_sample_safe, str(self.root), prior,
+                                 methods=state["methods"], space=state["space"],
+                                 seed=state["seed"], depth_scale=self.depth_scale,
+                                 use_mask=state["use_mask"])
+        try:
+            state["status"] = "running"
+            save(force=True)
+            self._evaluate_all(stems, work, run, state, results, skipped, save)
+            state["current"] = None
+            if run.stop.is_set():
+                state.update(status="cancelled", finished_at=_now_iso(),
+                             message=f"cancelled after {len(results) + len(skipped)} of "
+                                     f"{state['total']} samples")
+            else:
+                self._write_result(state, results, skipped, time.monotonic() - t0)
+                state.update(status="done", finished_at=_now_iso(),
+                             message=None if results else "every sample was skipped")
+        except Exception as exc:  # the job must end with a status, never hang "running"
+            log.exception("benchmark of prior %s failed", prior)
+            state.update(status="failed", finished_at=_now_iso(), current=None,
+                         error=f"{type(exc).__name__}: {exc}".splitlines()[0])
+        finally:
+            save(force=True)
+            with self._lock:
+                if self._runs.get(prior) is run:
+                    del self._runs[prior]
+
+    def _evaluate_all(self, stems: list[str], work: Callable[[str], Any], run: _Run,
+                      state: dict[str, Any], results: list[SampleResult],
+                      skipped: list[SkippedSample], save: Callable[..., None]) -> None:
+        """Evaluate ``stems`` with at most ``workers`` in flight until done or stopped.
+        A worker process that dies (memory, signal) skips its samples and the pool is
+        made anew; three deaths in a row without a result fail the job."""
+        n = min(self.workers, len(stems))
+        todo = stems[::-1]
+        pending: dict[Future[Any], str] = {}
+        breaks = 0
+        pool = self._executor(n)
+        try:
+            while todo or pending:
+                broken = False
+                while todo and len(pending) < n and not run.stop.is_set():
+                    try:
+                        fut = pool.submit(work, todo[-1])
+                    except BrokenExecutor:
+                        broken = True
+                        break
+                    pending[fut] = todo.pop()
+                if not pending and not broken:
+                    break
+                state["current"] = sorted(pending.values())
+                finished, _ = wait(list(pending), timeout=self.heartbeat_s,
+                                   return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    stem = pending.pop(fut)
+                    try:
+                        r = fut.result()
+                    except BrokenExecutor as exc:
+                        broken = True
+                        r = SkippedSample(stem, f"worker process died ({exc})")
+                    except Exception as exc:  # the work itself never raises; be safe
+                        r = SkippedSample(stem, f"worker failed: {type(exc).__name__}: {exc}")
+                    else:
+                        breaks = 0
+                    (skipped if isinstance(r, SkippedSample) else results).append(r)
+                if broken:
+                    for stem in pending.values():
+                        skipped.append(SkippedSample(stem, "worker process died"))
+                    pending.clear()
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    breaks += 1
+                    if breaks >= 3:
+                        raise RuntimeError("the evaluation worker processes keep dying "
+                                           "(out of memory?)")
+                    log.warning("a benchmark worker died; starting a new pool")
+                    pool = self._executor(n)
+                save(force=not pending and not todo)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def _write_result(self, state: dict[str, Any], results: list[SampleResult],
+                      skipped: list[SkippedSample], seconds: float) -> None:
+        results.sort(key=lambda r: r.stem)
+        skipped.sort(key=lambda s: s.stem)
+        summary = summarize(results, state["methods"])
+        title = (f"prior {state['prior']} ({state['space']}{', metric' if state['metric'] else ''}): "
+                 f"{len(results)} samples (easy {summary.n_easy}, hard {summary.n_hard}), "
+                 f"{len(skipped)} skipped"
+                 + (f", {state['lacking']} without GT or prior" if state["lacking"] else ""))
+        rows = csv_rows(results)
+        report = report_json(summary, results, skipped)
+        job = {k: state[k] for k in ("id", "prior", "methods", "space", "metric", "seed",
+                                     "use_mask", "total", "lacking", "user", "started_at")}
+        job.update(done=len(results) + len(skipped), skipped=len(skipped),
+                   finished_at=_now_iso(), seconds=round(seconds, 3))
+        out = {
+            "job": job,
+            "title": title,
+            "groups": list(GROUPS),
+            "counts": {"all": summary.n_samples, "easy": summary.n_easy, "hard": summary.n_hard,
+                       "glass": max((g["glass"].n for g in summary.methods.values()), default=0),
+                       "skipped": len(skipped), "lacking": state["lacking"]},
+            **report,
+            "rows": [{k: _clean(v) for k, v in row.items()} for row in rows],
+            "table_markdown": format_table(summary, title=title),
+        }
+        d = self._dir(state["prior"])
+        dataset.write_json(d / "result.json", out)
+        with dataset.atomic_write(d / "result.csv", "w") as f:
+            f.write(csv_text(rows))
+
+
+def _clean(v: Any) -> Any:
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def _public(state: dict[str, Any] | None) -> dict[str, Any] | None:
+    if state is None:
+        return None
+    out = {k: v for k, v in state.items() if k not in ("heartbeat", "pid")}
+    total, done = state.get("total") or 0, state.get("done") or 0
+    out["fraction"] = round(done / total, 4) if total else 0.0
+    return out
+
+
+_MAKE_LOCK = threading.Lock()
+
+
+def benchmark_jobs(services: Any) -> BenchmarkJobs:
+    """The app's :class:`BenchmarkJobs`, made on first use and kept in
+    ``services.extra["jobs"]`` (state under ``DATASET/.glassrecon/benchmark``)."""
+    svc = services.extra.get("jobs")
+    if svc is None:
+        with _MAKE_LOCK:
+            svc = services.extra.get("jobs")
+            if svc is None:
+                st = services.settings
+                svc = BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale)
+                services.extra["jobs"] = svc
+    assert isinstance(svc, BenchmarkJobs)
+    return svc
+

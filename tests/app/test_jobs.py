@@ -1,0 +1,213 @@
+"""Benchmark jobs: start, progress, one at a time, result, CSV, restart of the server."""
+
+from __future__ import annotations
+
+import csv
+import functools
+import io
+import json
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from app.services import jobs as jobs_mod
+from app.services.jobs import BenchmarkJobs
+from glassrecon_core.evaluate import evaluate_sample, summarize
+from tests.app.conftest import STEMS, Env
+
+PRIOR = "synthetic-depth"
+BASE = f"/api/benchmark/{PRIOR}"
+
+
+def _wait_done(env: Env, prior: str = PRIOR, timeout: float = 60) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while True:
+        st = env.client.get(f"/api/benchmark/{prior}", headers=env.h("annotator")).json()
+        if st["job"] and st["job"]["status"] not in ("queued", "running"):
+            return st
+        assert time.monotonic() < deadline, st
+        time.sleep(0.1)
+
+
+class Gate:
+    """Stands in for evaluate_sample_safe (thread executor): each sample waits until
+    released, then runs the real evaluation."""
+
+    def __init__(self) -> None:
+        self.started = threading.Semaphore(0)
+        self.release = threading.Semaphore(0)
+        self.real = jobs_mod.evaluate_sample_safe
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        self.started.release()
+        assert self.release.acquire(timeout=30), "the test never released the sample"
+        return self.real(*args, **kwargs)
+
+
+@pytest.fixture
+def gated(env: Env, monkeypatch: pytest.MonkeyPatch) -> Iterator[Gate]:
+    gate = Gate()
+    monkeypatch.setattr(jobs_mod, "evaluate_sample_safe", gate)
+    env.services.extra["jobs"] = BenchmarkJobs(env.root, env.services.settings.cache_dir,
+                                               executor="thread", heartbeat_s=0.05)
+    yield gate
+    for _ in range(10):
+        gate.release.release()
+    env.services.extra["jobs"].shutdown()
+
+
+def test_job_runs_in_worker_processes_and_matches_eval(env: Env) -> None:
+    r = env.client.post(BASE, json={"methods": ["global", "local", "robust"]}, headers=env.h("annotator"))
+    assert r.status_code == 202, r.text
+    job = r.json()["job"]
+    assert job["status"] in ("queued", "running") and job["total"] == len(STEMS)
+    assert job["user"] == "annotator" and job["done"] == 0
+    st = _wait_done(env)
+    assert st["job"]["status"] == "done", st
+    assert st["job"]["done"] == len(STEMS) and st["job"]["fraction"] == 1.0
+    assert st["result"]["job_id"] == job["id"]
+    res = env.client.get(f"{BASE}/result.json", headers=env.h("reviewer")).json()
+    # the same numbers as glassrecon eval (the core's evaluation, in this process)
+    ref = [evaluate_sample(env.root, PRIOR, s, methods=["global", "local", "robust"], space="depth")
+           for s in STEMS]
+    summary = summarize(ref, ["global", "local", "robust"])
+    for m in ("global", "local", "robust"):
+        for g in ("all", "easy", "hard", "glass"):
+            want = summary.methods[m][g].to_json()
+            assert res["methods"][m][g] == want, (m, g)
+    assert res["counts"]["all"] == len(STEMS)
+    assert res["counts"]["easy"] + res["counts"]["hard"] == len(STEMS)
+    assert [s["stem"] for s in res["samples"]] == STEMS
+    assert len(res["rows"]) == 3 * len(STEMS) and "| robust |" in res["table_markdown"]
+    r = env.client.get(f"{BASE}/result.csv", headers=env.h("annotator"))
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    assert "attachment" in r.headers["content-disposition"]
+    rows = list(csv.DictReader(io.StringIO(r.text)))
+    assert len(rows) == 3 * len(STEMS)
+    assert {(row["stem"], row["method"]) for row in rows} == {(s, m) for s in STEMS
+                                                              for m in ("global", "local", "robust")}
+    got = next(row for row in rows if row["stem"] == STEMS[0] and row["method"] == "local")
+    assert float(got["absrel"]) == ref[0].methods["local"].all_m.absrel
+    dl = env.client.get(f"{BASE}/result.json?download=1", headers=env.h("annotator"))
+    assert "attachment" in dl.headers["content-disposition"] and json.loads(dl.content) == res
+
+
+def _poll(env: Env, check: Callable[[dict[str, Any]], bool], timeout: float = 10) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while True:
+        job = env.client.get(BASE, headers=env.h("annotator")).json()["job"]
+        if check(job):
+            return job
+        assert time.monotonic() < deadline, job
+        time.sleep(0.02)
+
+
+def test_progress_and_one_job_at_a_time(env: Env, gated: Gate) -> None:
+    h = env.h("annotator")
+    assert env.client.post(BASE, json={"methods": ["global"]}, headers=h).status_code == 202
+    assert gated.started.acquire(timeout=10)  # the first sample is in flight
+    job = _poll(env, lambda j: j["current"] == [STEMS[0]])
+    assert job["status"] == "running" and job["done"] == 0 and job["fraction"] == 0.0
+    r = env.client.post(BASE, json={"methods": ["local"]}, headers=h)
+    assert r.status_code == 409, r.text
+    assert "already running" in r.json()["detail"] and r.json()["job"]["status"] == "running"
+    for k in range(1, len(STEMS) + 1):  # one sample at a time
+        gated.release.release()
+        job = _poll(env, functools.partial(lambda j, n: j["done"] == n, n=k))
+        assert job["fraction"] == pytest.approx(k / len(STEMS), abs=1e-4)
+        if k < len(STEMS):
+            assert job["status"] == "running" and job["eta_s"] is not None
+            assert gated.started.acquire(timeout=10)
+    assert _wait_done(env)["job"]["status"] == "done"
+    # finished: a new job may start; and a job of another prior may run beside it
+    assert env.client.post(BASE, json={"methods": ["global"]}, headers=h).status_code == 202
+    assert gated.started.acquire(timeout=10)
+    other = env.client.post("/api/benchmark/synthetic-disparity", json={"methods": ["global"]}, headers=h)
+    assert other.status_code == 202
+    for _ in range(2 * len(STEMS)):
+        gated.release.release()
+    assert _wait_done(env)["job"]["status"] == "done"
+    assert _wait_done(env, "synthetic-disparity")["job"]["status"] == "done"
+
+
+def test_cancel(env: Env, gated: Gate) -> None:
+    h = env.h("reviewer")
+    assert env.client.post(f"{BASE}/cancel", headers=h).status_code == 409  # nothing runs
+    env.client.post(BASE, json={"methods": ["global"]}, headers=h)
+    assert gated.started.acquire(timeout=10)
+    r = env.client.post(f"{BASE}/cancel", headers=h)
+    assert r.status_code == 200
+    gated.release.release()
+    st = _wait_done(env)
+    assert st["job"]["status"] == "cancelled" and st["job"]["done"] == 1
+    assert st["result"] is None  # nothing completed
+    assert env.client.get(f"{BASE}/result.json", headers=h).status_code == 404
+
+
+def test_result_survives_a_new_app_instance(env_factory: Callable[..., Env], tmp_path: Path) -> None:
+    e1 = env_factory()
+    assert e1.client.post(BASE, json={"methods": ["global"]}, headers=e1.h("admin")).status_code == 202
+    done = _wait_done(e1)
+    e2 = env_factory(f"sqlite:///{tmp_path / 'other.db'}")  # the server restarted
+    st = e2.client.get(BASE, headers=e2.h("annotator")).json()
+    assert st["job"]["status"] == "done" and st["job"]["id"] == done["job"]["id"]
+    assert st["result"]["job_id"] == done["job"]["id"]
+    res = e2.client.get(f"{BASE}/result.json", headers=e2.h("annotator")).json()
+    assert res["job"]["methods"] == ["global"] and len(res["samples"]) == len(STEMS)
+    assert st["space"] == "depth" and st["metric"] is False
+    other = e2.client.get("/api/benchmark/synthetic-disparity", headers=e2.h("annotator")).json()
+    assert other["job"] is None and other["result"] is None and other["space"] == "disparity"
+
+
+def test_a_job_killed_with_its_server_reads_interrupted(env: Env) -> None:
+    state_dir = env.root / ".glassrecon" / "benchmark" / PRIOR
+    state_dir.mkdir(parents=True)
+    (state_dir / "job.json").write_text(json.dumps({
+        "id": "dead", "prior": PRIOR, "methods": ["global"], "status": "running", "total": 3,
+        "done": 1, "skipped": 0, "heartbeat": time.time() - 3600, "pid": 1}))
+    st = env.client.get(BASE, headers=env.h("annotator")).json()
+    assert st["job"]["status"] == "interrupted" and st["job"]["done"] == 1
+    assert "heartbeat" not in st["job"]
+    assert json.loads((state_dir / "job.json").read_text())["status"] == "interrupted"
+    # a fresh heartbeat: another live server runs it, so this one refuses a second job
+    (state_dir / "job.json").write_text(json.dumps({
+        "id": "alive", "prior": PRIOR, "methods": ["global"], "status": "running", "total": 3,
+        "done": 1, "skipped": 0, "heartbeat": time.time(), "pid": 1}))
+    assert env.client.post(BASE, headers=env.h("annotator")).status_code == 409
+
+
+def test_errors(env: Env) -> None:
+    h = env.h("annotator")
+    assert env.client.post("/api/benchmark/nope", headers=h).status_code == 404
+    assert env.client.get("/api/benchmark/nope", headers=h).status_code == 404
+    assert env.client.get("/api/benchmark/..", headers=h).status_code in (404, 405)
+    r = env.client.post(BASE, json={"methods": ["magic"]}, headers=h)
+    assert r.status_code == 422 and r.json()["field"] == "methods[0]"
+    r = env.client.post(BASE, json={"methods": ["none"]}, headers=h)
+    assert r.status_code == 422 and "metric" in r.json()["detail"]
+    assert env.client.get(BASE, headers=h).json()["job"] is None
+    assert env.client.get(f"{BASE}/result.json", headers=h).status_code == 404
+    assert env.client.get(f"{BASE}/result.csv", headers=h).status_code == 404
+    for p in (env.root / "evaluation_depths" / "depths_npy").glob("*.npy"):
+        p.unlink()
+    r = env.client.post(BASE, headers=h)
+    assert r.status_code == 422 and "ground truth" in r.json()["detail"]
+    for path in (BASE, f"{BASE}/result.json", f"{BASE}/result.csv"):
+        assert env.client.get(path).status_code == 401
+    assert env.client.post(BASE).status_code == 401
+
+
+def test_a_broken_sample_is_skipped(env: Env) -> None:
+    env.services.extra["jobs"] = BenchmarkJobs(env.root, env.services.settings.cache_dir,
+                                               executor="thread")
+    (env.root / "priors" / PRIOR / f"{STEMS[2]}.npy").write_bytes(b"garbage")
+    env.client.post(BASE, json={"methods": ["global"]}, headers=env.h("annotator"))
+    st = _wait_done(env)
+    assert st["job"]["status"] == "done" and st["job"]["skipped"] == 1
+    res = env.client.get(f"{BASE}/result.json", headers=env.h("annotator")).json()
+    assert [s["stem"] for s in res["skipped"]] == [STEMS[2]] and "unreadable" in res["skipped"][0]["reason"]
+    assert res["counts"]["all"] == len(STEMS) - 1

@@ -1,0 +1,231 @@
+"""POST /api/samples/{stem}/align and its PNGs: methods, errors, caching, ETags."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+
+from app.services import compare as compare_mod
+from glassrecon_core import dataset, errormap
+from glassrecon_core.align import Method
+from glassrecon_core.evaluate import evaluate_sample
+from tests.app.conftest import STEMS, Env, H, W
+
+STEM = STEMS[1]
+PRIOR = "synthetic-depth"
+URL = f"/api/samples/{STEM}/align"
+ALL3: list[Method] = ["global", "local", "robust"]
+
+
+def _align(env: Env, body: dict[str, Any], who: str = "annotator", stem: str = STEM) -> Any:
+    return env.client.post(f"/api/samples/{stem}/align", json=body, headers=env.h(who))
+
+
+def _png(content: bytes) -> np.ndarray:
+    img = cv2.imdecode(np.frombuffer(content, np.uint8), cv2.IMREAD_COLOR)
+    assert img is not None
+    return img[..., ::-1]
+
+
+def test_align_every_method_matches_the_evaluation(env: Env) -> None:
+    r = _align(env, {"prior": PRIOR, "methods": ALL3})
+    assert r.status_code == 200, r.text
+    d = r.json()
+    assert d["stem"] == STEM and d["prior"] == PRIOR and d["space"] == "depth" and d["has_gt"]
+    assert (d["width"], d["height"]) == (W, H)
+    assert [m["method"] for m in d["methods"]] == ALL3
+    ref = evaluate_sample(env.root, PRIOR, STEM, methods=ALL3, space="depth")
+    assert d["split"] == ref.split
+    for m in d["methods"]:
+        want = ref.methods[m["method"]]
+        assert m["scale"] == want.scale and m["shift"] == want.shift
+        assert m["image"]["absrel"] == want.all_m.absrel and m["image"]["delta1"] == want.all_m.delta1
+        assert m["glass"]["absrel"] == want.glass.absrel and m["glass"]["n"] == want.glass.n > 0
+        assert m["seconds"] > 0 and m["cached"] is False
+        assert m["urls"]["viewer"] == f"/viser?stem={STEM}&prior={PRIOR}&method={m['method']}"
+        assert m["urls"]["depth"].startswith(f"{URL}/{PRIOR}/{m['method']}/depth.png?")
+        assert f"max={d['error_range']['max']:g}" in m["urls"]["error"]
+    assert 0 < d["error_range"]["max"] <= 1 and d["error_range"]["unit"] == "relative"
+    assert d["depth_range"]["min"] < d["depth_range"]["max"]
+    assert d["sensor"]["image"]["absrel"] > 0 and d["glass_pixels"] > 0
+
+
+def test_align_disparity_prior_and_default_methods(env: Env) -> None:
+    r = _align(env, {"prior": "synthetic-disparity"})
+    assert r.status_code == 200, r.text
+    d = r.json()
+    assert d["space"] == "disparity" and [m["method"] for m in d["methods"]] == ALL3
+    assert all(0 < m["image"]["absrel"] < 0.5 for m in d["methods"])
+
+
+def test_bad_prior_is_404(env: Env) -> None:
+    for name in ("no-such-prior", "../etc", ".hidden"):
+        r = _align(env, {"prior": name, "methods": ["global"]})
+        assert r.status_code == 404, (name, r.text)
+        assert "no prior named" in r.json()["detail"]
+    (env.root / "priors" / PRIOR / f"{STEM}.npy").unlink()
+    r = _align(env, {"prior": PRIOR, "methods": ["global"]})
+    assert r.status_code == 404 and "no values for sample" in r.json()["detail"]
+    r = env.client.get(f"{URL}/nope/global/depth.png", headers=env.h("annotator"))
+    assert r.status_code == 404
+
+
+def test_bad_method_is_422(env: Env) -> None:
+    r = _align(env, {"prior": PRIOR, "methods": ["global", "magic"]})
+    assert r.status_code == 422 and r.json()["field"] == "methods[1]"
+    r = _align(env, {"prior": PRIOR, "methods": ["none"]})  # the prior is not metric
+    assert r.status_code == 422 and r.json()["field"] == "methods" and "metric" in r.json()["detail"]
+    r = _align(env, {"prior": PRIOR, "methods": []})
+    assert r.status_code == 422 and r.json()["field"] == "methods"
+    r = _align(env, {"prior": PRIOR, "methods": ["global"], "extra": 1})
+    assert r.status_code == 422
+    r = env.client.get(f"{URL}/{PRIOR}/magic/error.png", headers=env.h("annotator"))
+    assert r.status_code == 422 and r.json()["field"] == "method"
+
+
+def test_unknown_and_invalid_sample(env: Env) -> None:
+    assert _align(env, {"prior": PRIOR}, stem="synth_9999").status_code == 404
+    assert _align(env, {"prior": PRIOR}, stem="bad name!").status_code == 422
+
+
+def test_second_call_is_a_cache_hit(env: Env) -> None:
+    first = _align(env, {"prior": PRIOR, "methods": ALL3}).json()
+    svc = env.services.extra["compare"]
+    assert (svc.computed, svc.hits) == (3, 0)
+    second = _align(env, {"prior": PRIOR, "methods": ALL3}).json()
+    assert [m["cached"] for m in second["methods"]] == [True, True, True]
+    assert (svc.computed, svc.hits) == (3, 3)
+    for a, b in zip(first["methods"], second["methods"], strict=True):
+        assert {k: v for k, v in a.items() if k != "cached"} == {k: v for k, v in b.items() if k != "cached"}
+    cache = env.root / ".glassrecon" / "align-cache" / PRIOR / STEM
+    assert sorted(p.name.split("-")[0] for p in cache.glob("*.json")) == ALL3
+    meta = json.loads(next(cache.glob("local-*.json")).read_text())
+    assert meta["code_version"] == compare_mod.CODE_VERSION and meta["seed"] == 0
+    # another seed is another entry; the same seed again a hit
+    r = _align(env, {"prior": PRIOR, "methods": ["local"], "seed": 3}).json()
+    assert r["methods"][0]["cached"] is False
+    assert _align(env, {"prior": PRIOR, "methods": ["local"], "seed": 3}).json()["methods"][0]["cached"]
+
+
+def test_cache_survives_a_new_app_and_follows_the_inputs(env_factory: Any, tmp_path: Path) -> None:
+    e1 = env_factory()
+    _align(e1, {"prior": PRIOR, "methods": ["global"]})
+    e2 = env_factory(f"sqlite:///{tmp_path / 'other.db'}")  # a second app on the same folder
+    d = _align(e2, {"prior": PRIOR, "methods": ["global"]}).json()
+    assert d["methods"][0]["cached"] is True
+    # new ground truth (a re-annotation): recomputed, with other metrics
+    gt_path = e2.root / "evaluation_depths" / "depths_npy" / f"{STEM}.npy"
+    gt = np.load(gt_path)
+    dataset.write_npy(gt_path, gt * np.float32(1.01))
+    st = gt_path.stat()
+    os.utime(gt_path, ns=(st.st_atime_ns, st.st_mtime_ns + 10_000_000))
+    d2 = _align(e2, {"prior": PRIOR, "methods": ["global"]}).json()
+    assert d2["methods"][0]["cached"] is False
+    assert d2["methods"][0]["image"]["absrel"] != d["methods"][0]["image"]["absrel"]
+    assert d2["methods"][0]["scale"] == d["methods"][0]["scale"]  # the fit ignores GT
+
+
+def test_code_version_change_invalidates(env: Env, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert _align(env, {"prior": PRIOR, "methods": ["robust"]}).json()["methods"][0]["cached"] is False
+    monkeypatch.setattr(compare_mod, "CODE_VERSION", "9.9.9+other")
+    assert _align(env, {"prior": PRIOR, "methods": ["robust"]}).json()["methods"][0]["cached"] is False
+
+
+def test_metric_prior_allows_none(env: Env) -> None:
+    root = env.root
+    dataset.write_prior_info(root, dataset.PriorInfo(name="metric-gt", space="depth", metric=True))
+    gt = dataset.read_gt(root / "evaluation_depths" / "depths_npy" / f"{STEM}.npy")
+    dataset.write_prior(root, "metric-gt", STEM, gt)
+    d = _align(env, {"prior": "metric-gt", "methods": ["none", "global"]}).json()
+    none = d["methods"][0]
+    assert d["metric"] is True and none["method"] == "none"
+    assert (none["scale"], none["shift"]) == (1.0, 0.0) and none["image"]["absrel"] == 0.0
+
+
+def test_pngs_with_etag(env: Env) -> None:
+    d = _align(env, {"prior": PRIOR, "methods": ALL3}).json()
+    h = env.h("reviewer")
+    for m in d["methods"]:
+        r = env.client.get(m["urls"]["depth"], headers=h)
+        assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+        assert _png(r.content).shape == (H, W, 3)
+        assert r.headers["x-value-unit"] == "m"
+        assert float(r.headers["x-value-max"]) == pytest.approx(d["depth_range"]["max"], rel=1e-5)
+        tag = r.headers["etag"]
+        again = env.client.get(m["urls"]["depth"], headers={**h, "If-None-Match": tag})
+        assert again.status_code == 304 and again.headers["etag"] == tag and not again.content
+        r = env.client.get(m["urls"]["error"], headers=h)
+        assert r.status_code == 200
+        img = _png(r.content)
+        assert img.shape == (H, W, 3)
+        assert r.headers["x-value-unit"] == "relative"
+        assert float(r.headers["x-value-max"]) == d["error_range"]["max"]
+        assert env.client.get(m["urls"]["error"], headers={**h, "If-None-Match": r.headers["etag"]}
+                              ).status_code == 304
+    # the glass outline is white; other tags for other parameters
+    mask = dataset.read_mask(env.root / "masks" / f"{STEM}.png")
+    line = errormap.outline_mask(mask)
+    img = _png(env.client.get(d["methods"][0]["urls"]["error"], headers=h).content)
+    assert (img[line] == 255).all()
+    plain = _png(env.client.get(d["methods"][0]["urls"]["error"] + "&outline=false", headers=h).content)
+    assert not (plain[line] == 255).all(axis=-1).all()
+    u = d["methods"][1]["urls"]["error"]
+    t1 = env.client.get(u, headers=h).headers["etag"]
+    t2 = env.client.get(u.replace(f"max={d['error_range']['max']:g}", "max=0.5"), headers=h).headers["etag"]
+    assert t1 != t2
+
+
+def test_png_before_align_computes_it(env: Env) -> None:
+    r = env.client.get(f"{URL}/{PRIOR}/local/error.png?max=0.1", headers=env.h("annotator"))
+    assert r.status_code == 200 and _png(r.content).shape == (H, W, 3)
+    assert env.services.extra["compare"].computed == 1
+    assert env.client.get(f"{URL}/{PRIOR}/local/error.png?max=0", headers=env.h("annotator")
+                          ).status_code == 422
+    assert env.client.get(f"{URL}/{PRIOR}/local/depth.png?min=3", headers=env.h("annotator")
+                          ).status_code == 422
+
+
+def test_sample_without_gt(env: Env) -> None:
+    (env.root / "evaluation_depths" / "depths_npy" / f"{STEM}.npy").unlink()
+    d = _align(env, {"prior": PRIOR, "methods": ["global", "local"]}).json()
+    assert d["has_gt"] is False and d["split"] is None and "gt" not in d["urls"]
+    for m in d["methods"]:
+        assert m["image"]["absrel"] is None and m["image"]["n"] == 0 and "error" not in m["urls"]
+        assert math.isfinite(m["scale"])
+    r = env.client.get(f"{URL}/{PRIOR}/global/error.png", headers=env.h("annotator"))
+    assert r.status_code == 404 and "ground truth" in r.json()["detail"]
+    assert env.client.get(d["methods"][0]["urls"]["depth"], headers=env.h("annotator")).status_code == 200
+
+
+def test_a_method_that_cannot_align_reports_its_error(env: Env) -> None:
+    # a constant prior: every method's least squares is undetermined
+    dataset.write_prior(env.root, PRIOR, STEM, np.ones((H, W), np.float32))
+    r = _align(env, {"prior": PRIOR, "methods": ["global", "robust"]})
+    assert r.status_code == 200
+    assert all("constant" in m["error"] for m in r.json()["methods"])
+    r = env.client.get(f"{URL}/{PRIOR}/global/depth.png", headers=env.h("annotator"))
+    assert r.status_code == 422 and "constant" in r.json()["detail"]
+
+
+def test_401_without_token(env: Env) -> None:
+    assert env.client.post(URL, json={"prior": PRIOR}).status_code == 401
+    assert env.client.get(f"{URL}/{PRIOR}/global/depth.png").status_code == 401
+    assert env.client.get(f"{URL}/{PRIOR}/global/error.png").status_code == 401
+    r = env.client.post(URL, json={"prior": PRIOR}, headers={"Authorization": "Bearer wrong"})
+    assert r.status_code == 401
+
+
+def test_broken_cache_entry_is_recomputed(env: Env) -> None:
+    _align(env, {"prior": PRIOR, "methods": ["global"]})
+    cache: Path = env.root / ".glassrecon" / "align-cache" / PRIOR / STEM
+    npy = next(cache.glob("global-*.npy"))
+    npy.write_bytes(b"not a numpy file")
+    d = _align(env, {"prior": PRIOR, "methods": ["global"]}).json()
+    assert d["methods"][0]["cached"] is False and d["methods"][0]["image"]["absrel"] > 0
