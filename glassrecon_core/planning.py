@@ -156,10 +156,10 @@ def plan_path(
         if not bool(grid.inside(ri, ci)):
             raise PlanningError(f"{name} ({x:.3f}, {y:.3f}) is outside the map")
         if blocked[ri, ci]:
-            what = ("an obstacle" if grid.occupied[ri, ci]
-                    else "unknown space" if grid.unknown[ri, ci] and unknown == "blocked"
+            what = ("in an obstacle" if grid.occupied[ri, ci]
+                    else "in unknown space" if grid.unknown[ri, ci] and unknown == "blocked"
                     else f"less than {radius_m:g} m from an obstacle")
-            raise PlanningError(f"{name} ({x:.3f}, {y:.3f}) is in {what}")
+            raise PlanningError(f"{name} ({x:.3f}, {y:.3f}) is {what}")
         cells.append((ri, ci))
     base = dict(blocked=blocked, start_xy=(float(start_xy[0]), float(start_xy[1])),
                 goal_xy=(float(goal_xy[0]), float(goal_xy[1])), radius_m=float(radius_m), unknown=unknown)

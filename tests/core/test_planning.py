@@ -104,7 +104,7 @@ def test_bad_start_goal_and_options() -> None:
         plan_path(g, (-1.0, 0.5), (0.5, 0.5))
     with pytest.raises(PlanningError, match="goal .* is in an obstacle"):
         plan_path(g, (0.15, 0.15), _xy(g, 5, 5), radius_m=0.0)
-    with pytest.raises(PlanningError, match="less than 0.2 m from an obstacle"):
+    with pytest.raises(PlanningError, match="is less than 0.2 m from an obstacle"):
         plan_path(g, (0.15, 0.15), _xy(g, 5, 6), radius_m=0.2)
     with pytest.raises(PlanningError, match="radius"):
         inflate(g, radius_m=-1)
