@@ -1,0 +1,401 @@
+// The compare page: one sample and one prior, aligned by several methods side by side.
+// RGB, sensor depth, ground truth and the prior; each method's aligned depth and its
+// relative error map (one colour scale for all, glass outlined); a metrics table with the
+// best value of each column marked; a link per method to the 3D view.
+//
+// URL: /compare?stem=STEM&prior=NAME&methods=global,local,robust
+
+import {
+  api, initHeader, neighbour, pageUrl, sampleUrl, showError, stemFromLocation, toast,
+} from "./api.js";
+import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
+
+const $ = (id) => document.getElementById(id);
+export const METHODS = ["global", "local", "robust", "none"];
+const DEFAULT_METHODS = ["global", "local", "robust"];
+export const METHOD_LABELS = {
+  global: "Global LS", local: "Local RANSAC", robust: "Robust (ours)", none: "None (metric prior)",
+};
+
+const params = new URLSearchParams(location.search);
+const state = {
+  stem: null,
+  prior: params.get("prior") || "",
+  methods: (params.get("methods") || "").split(",").filter((m) => METHODS.includes(m)),
+  detail: null,
+  result: null,
+  metric: null,
+  objectUrls: [],
+  runId: 0,
+};
+if (!state.methods.length) state.methods = [...DEFAULT_METHODS];
+
+// ------------------------------------------------------------------ formatting
+
+export const fmt = {
+  rel: (v) => (v == null ? "—" : v.toFixed(3)),
+  num: (v) => (v == null ? "—" : Math.abs(v) >= 1e4 || (Math.abs(v) < 1e-3 && v !== 0)
+    ? v.toExponential(3) : v.toPrecision(4)),
+  pct: (v) => (v == null ? "—" : `${(100 * v).toFixed(1)} %`),
+  ms: (s) => (s == null ? "—" : s < 1 ? `${(1000 * s).toFixed(1)} ms` : `${s.toFixed(2)} s`),
+};
+
+/**
+ * Best value per column among `rows`: columns are {key, get(row) -> number, lower} (lower
+ * is better for AbsRel, higher for delta1), compared as printed (3 decimals), like the
+ * CLI's table; only when at least two rows have a value. Returns Map(key -> printed best).
+ */
+export function bestValues(rows, columns) {
+  const best = new Map();
+  for (const { key, get, lower } of columns) {
+    const vals = rows.map(get).filter((v) => v != null && Number.isFinite(v)).map((v) => v.toFixed(3));
+    if (vals.length < 2) continue;
+    const nums = vals.map(Number);
+    best.set(key, (lower ? Math.min(...nums) : Math.max(...nums)).toFixed(3));
+  }
+  return best;
+}
+
+const COLUMNS = [
+  { key: "image.absrel", get: (m) => m.image?.absrel, lower: true },
+  { key: "image.delta1", get: (m) => m.image?.delta1, lower: false },
+  { key: "glass.absrel", get: (m) => m.glass?.absrel, lower: true },
+  { key: "glass.delta1", get: (m) => m.glass?.delta1, lower: false },
+];
+
+// ------------------------------------------------------------------ images
+
+function forgetImages() {
+  for (const u of state.objectUrls) URL.revokeObjectURL(u);
+  state.objectUrls = [];
+}
+
+/** Fetch a PNG into a new <img> inside `wrap`; resolves to its value range (headers). */
+async function loadImage(wrap, url, alt) {
+  wrap.replaceChildren();
+  const note = document.createElement("div");
+  note.className = "loading";
+  note.textContent = "loading…";
+  wrap.append(note);
+  try {
+    const resp = await api(url, { raw: true });
+    const objectUrl = URL.createObjectURL(await resp.blob());
+    state.objectUrls.push(objectUrl);
+    const img = new Image();
+    img.alt = alt;
+    img.src = objectUrl;
+    await img.decode();
+    img.dataset.loaded = "true";
+    const link = document.createElement("a");
+    link.href = url;
+    link.target = "_blank";
+    link.rel = "noopener";
+    link.title = `${alt} (full size, new tab)`;
+    link.append(img);
+    wrap.replaceChildren(link);
+    return rangeFromHeaders(resp);
+  } catch (err) {
+    note.textContent = err.message || String(err);
+    note.classList.add("error");
+    return null;
+  }
+}
+
+function tile(container, { title, note = "", kind, method = "", best = false }) {
+  const fig = document.createElement("figure");
+  fig.className = "tile" + (best ? " best" : "");
+  if (best) fig.title = "best AbsRel over the image";
+  fig.dataset.kind = kind;
+  if (method) fig.dataset.method = method;
+  const cap = document.createElement("figcaption");
+  const b = document.createElement("b");
+  b.textContent = title;
+  cap.append(b);
+  if (note) {
+    const n = document.createElement("span");
+    n.className = "num";
+    n.innerHTML = note;
+    cap.append(n);
+  }
+  const wrap = document.createElement("div");
+  wrap.className = "img-wrap";
+  fig.append(cap, wrap);
+  container.append(fig);
+  return { fig, wrap };
+}
+
+function message(container, text) {
+  const p = document.createElement("p");
+  p.className = "muted";
+  p.textContent = text;
+  container.replaceChildren(p);
+}
+
+// ------------------------------------------------------------------ rendering
+
+function renderMetrics(res) {
+  const body = $("metrics-rows");
+  body.replaceChildren();
+  const ok = res.methods.filter((m) => !m.error);
+  const best = bestValues(ok, COLUMNS);
+  const isBest = (key, v) => v != null && best.get(key) === v.toFixed(3);
+  const cell = (tr, text, cls = "", title = "") => {
+    const td = document.createElement("td");
+    td.textContent = text;
+    if (cls) td.className = cls;
+    if (title) td.title = title;
+    tr.append(td);
+    return td;
+  };
+  for (const m of res.methods) {
+    const tr = document.createElement("tr");
+    tr.dataset.method = m.method;
+    const name = cell(tr, METHOD_LABELS[m.method] || m.method);
+    name.title = m.method;
+    if (m.error) {
+      const td = cell(tr, m.error, "err");
+      td.colSpan = 9;
+      body.append(tr);
+      continue;
+    }
+    cell(tr, fmt.num(m.scale), "", String(m.scale));
+    cell(tr, fmt.num(m.shift), "", String(m.shift));
+    for (const col of COLUMNS) {
+      const v = col.get(m);
+      cell(tr, fmt.rel(v), isBest(col.key, v) ? "best" : "",
+        v == null ? "no ground truth" : `${v} over ${col.key.startsWith("glass") ? m.glass.n : m.image.n} pixels`);
+    }
+    const d = m.diagnostics || {};
+    cell(tr, d.inlier_fraction == null ? "—" : fmt.pct(d.inlier_fraction), "",
+      d.fallback ? `fallback: ${d.fallback}` : `${d.n_valid ?? "?"} valid pixels, ${d.n_candidates ?? 0} candidates`);
+    cell(tr, fmt.ms(m.seconds), "", m.cached ? "from the cache (time of the original computation)" : "computed now");
+    const td = document.createElement("td");
+    const a = document.createElement("a");
+    a.className = "button-link viewer-link";
+    a.href = m.urls.viewer;
+    a.target = "_blank";
+    a.rel = "noopener";
+    a.textContent = "Show in 3D ↗";
+    a.title = `Open the 3D view of ${state.stem} with the ${m.method} alignment (new tab)`;
+    td.append(a);
+    tr.append(td);
+    body.append(tr);
+  }
+  if (res.has_gt) {
+    const tr = document.createElement("tr");
+    tr.className = "sensor";
+    cell(tr, "Raw sensor", "", "the sensor depth itself, no prior (missing readings count as misses)");
+    cell(tr, "—");
+    cell(tr, "—");
+    for (const col of COLUMNS) cell(tr, fmt.rel(col.get(res.sensor)));
+    cell(tr, "—");
+    cell(tr, "—");
+    cell(tr, "");
+    body.append(tr);
+  }
+}
+
+function bestMethod(res) {
+  const ok = res.methods.filter((m) => !m.error && m.image?.absrel != null);
+  if (ok.length < 2) return null;
+  return ok.reduce((a, b) => (b.image.absrel < a.image.absrel ? b : a)).method;
+}
+
+async function renderImages(res) {
+  forgetImages();
+  const cols = Math.max(4, res.methods.length);
+  for (const id of ["input-tiles", "aligned-tiles", "error-tiles"]) {
+    $(id).style.setProperty("--cols", String(cols));
+    $(id).style.setProperty("--aspect", `${res.width} / ${res.height}`);
+    $(id).replaceChildren();
+  }
+  const best = bestMethod(res);
+  const jobs = [];
+  const inputs = $("input-tiles");
+  const rgb = tile(inputs, { title: "RGB", kind: "rgb" });
+  jobs.push(loadImage(rgb.wrap, res.urls.rgb, `RGB image of ${res.stem}`));
+  const raw = tile(inputs, {
+    title: "Sensor depth", kind: "raw",
+    note: res.sensor_absrel == null ? "" : `AbsRel vs GT <strong>${fmt.rel(res.sensor_absrel)}</strong>`,
+  });
+  jobs.push(loadImage(raw.wrap, res.urls.raw, "sensor depth, colour-mapped"));
+  const gt = tile(inputs, { title: "Ground truth", kind: "gt" });
+  if (res.urls.gt) jobs.push(loadImage(gt.wrap, res.urls.gt, "ground-truth depth, colour-mapped"));
+  else message(gt.wrap, "no ground truth yet: annotate the glass first");
+  const pr = tile(inputs, { title: "Prior", kind: "prior", note: `${res.space} · ${res.metric ? "metric" : "relative"}` });
+  pr.fig.title = `prior ${res.prior} (priors/${res.prior}), ${res.space} space`;
+  jobs.push(loadImage(pr.wrap, res.urls.prior, `prior ${res.prior}, colour-mapped`).then(async (range) => {
+    if (!range) return;
+    const bar = document.createElement("div");
+    bar.className = "prior-bar";
+    const c = document.createElement("canvas");
+    const unit = document.createElement("span");
+    unit.textContent = range.unit === "m" ? "m" : `${range.unit} (prior units)`;
+    bar.append(c, unit);
+    pr.fig.append(bar);
+    await drawColorbar(c, range, { invert: res.space === "disparity" });
+  }));
+
+  const aligned = $("aligned-tiles");
+  const errors = $("error-tiles");
+  for (const m of res.methods) {
+    const label = METHOD_LABELS[m.method] || m.method;
+    if (m.error) {
+      message(tile(aligned, { title: label, kind: "aligned", method: m.method }).wrap, m.error);
+      message(tile(errors, { title: label, kind: "error", method: m.method }).wrap, m.error);
+      continue;
+    }
+    const a = tile(aligned, {
+      title: label, kind: "aligned", method: m.method, best: m.method === best,
+      note: `s ${fmt.num(m.scale)} · t ${fmt.num(m.shift)}`,
+    });
+    jobs.push(loadImage(a.wrap, m.urls.depth, `${m.method}: aligned depth`));
+    const e = tile(errors, {
+      title: label, kind: "error", method: m.method, best: m.method === best,
+      note: m.image.absrel == null ? "" : `AbsRel <strong>${fmt.rel(m.image.absrel)}</strong> · on glass <strong>${fmt.rel(m.glass.absrel)}</strong>`,
+    });
+    if (m.urls.error) jobs.push(loadImage(e.wrap, m.urls.error, `${m.method}: relative error map`));
+    else message(e.wrap, "no ground truth: no error map");
+  }
+  const dr = res.depth_range;
+  jobs.push(drawColorbar($("depth-bar"), { lo: dr.min, hi: dr.max, unit: "m" }));
+  const er = res.error_range;
+  jobs.push(drawColorbar($("error-bar"), { lo: 0, hi: 100 * er.max, unit: "%" }).then(() => {
+    const c = $("error-bar");
+    c.title = `relative error 0 – ${(100 * er.max).toFixed(0)} % of the ground-truth depth; larger errors are clipped to dark red`;
+    c.setAttribute("aria-label", c.title);
+  }));
+  $("error-bar-label").textContent = `% of the GT depth (0 – ${(100 * er.max).toFixed(0)} %, one scale for all methods)`;
+  await Promise.all(jobs);
+}
+
+// ------------------------------------------------------------------ controls
+
+/**
+ * One checkbox per method inside `box` (a fieldset; its legend is kept), `chosen` ticked.
+ * metric: false disables "none" (it needs a metric prior); null/true leaves it enabled.
+ */
+export function methodBoxes(box, chosen, metric) {
+  for (const el of [...box.querySelectorAll("label")]) el.remove();
+  for (const m of METHODS) {
+    const label = document.createElement("label");
+    const input = document.createElement("input");
+    input.type = "checkbox";
+    input.value = m;
+    input.name = "method";
+    input.checked = chosen.includes(m);
+    if (m === "none" && metric === false) {
+      input.disabled = true;
+      input.checked = false;
+      label.title = "only for a metric prior (prior.json \"metric\": true)";
+    } else {
+      label.title = METHOD_LABELS[m];
+    }
+    label.append(input, ` ${m}`);
+    box.append(label);
+  }
+}
+
+function renderMethodBoxes() {
+  methodBoxes($("methods"), state.methods, state.metric);
+}
+
+function chosenMethods() {
+  return [...$("methods").querySelectorAll("input:checked")].map((i) => i.value);
+}
+
+function syncUrl() {
+  const url = pageUrl("compare", state.stem, { prior: state.prior, methods: state.methods.join(",") });
+  history.replaceState(null, "", url);
+  $("benchmark-link").href = `/benchmark?prior=${encodeURIComponent(state.prior)}`;
+}
+
+async function run() {
+  const methods = chosenMethods();
+  if (!methods.length) { toast("Choose at least one method.", "info"); return; }
+  state.methods = methods;
+  state.prior = $("prior").value;
+  syncUrl();
+  const id = ++state.runId;
+  document.body.dataset.ready = "false";
+  $("run").disabled = true;
+  $("run-info").textContent = "aligning…";
+  const t0 = performance.now();
+  try {
+    const res = await api(sampleUrl(state.stem, "/align"), {
+      method: "POST", body: { prior: state.prior, methods },
+    });
+    if (id !== state.runId) return;
+    state.result = res;
+    if (state.metric !== res.metric) { state.metric = res.metric; renderMethodBoxes(); }
+    const split = $("sample-split");
+    split.hidden = !res.split;
+    split.textContent = res.split ? `${res.split} (sensor AbsRel ${fmt.rel(res.sensor_absrel)})` : "";
+    const cached = res.methods.filter((m) => m.cached).length;
+    $("run-info").textContent = `${res.width}×${res.height} px · ${res.glass_pixels} glass pixels · `
+      + `${cached} of ${res.methods.length} from the cache · ${Math.round(performance.now() - t0)} ms`;
+    renderMetrics(res);
+    await renderImages(res);
+    if (id === state.runId) document.body.dataset.ready = "true";
+  } catch (err) {
+    $("run-info").textContent = err.message || String(err);
+    showError(err);
+    document.body.dataset.ready = "error";
+  } finally {
+    if (id === state.runId) $("run").disabled = false;
+  }
+}
+
+async function go(direction) {
+  try {
+    const next = await neighbour(state.stem, direction);
+    if (!next) { toast(direction > 0 ? "This is the last sample." : "This is the first sample.", "info", 2500); return; }
+    location.assign(pageUrl("compare", next, { prior: state.prior, methods: state.methods.join(",") }));
+  } catch (err) { showError(err); }
+}
+
+async function main() {
+  state.stem = stemFromLocation("compare");
+  if (!state.stem) { location.replace("/benchmark"); return; }
+  $("sample-stem").textContent = state.stem;
+  document.title = `GlassRecon · compare ${state.stem}`;
+  $("annotate-link").href = pageUrl("annotate", state.stem, {});
+  const [, detail] = await Promise.all([initHeader(), api(sampleUrl(state.stem))]);
+  state.detail = detail;
+  const priors = detail.priors || [];
+  const select = $("prior");
+  for (const p of priors) {
+    const opt = document.createElement("option");
+    opt.value = p;
+    opt.textContent = p;
+    select.append(opt);
+  }
+  renderMethodBoxes();
+  $("controls").addEventListener("submit", (e) => { e.preventDefault(); run(); });
+  select.addEventListener("change", () => { state.metric = null; renderMethodBoxes(); run(); });
+  $("prev-sample").addEventListener("click", () => go(-1));
+  $("next-sample").addEventListener("click", () => go(1));
+  window.addEventListener("keydown", (ev) => {
+    if (ev.target instanceof HTMLInputElement || ev.target instanceof HTMLSelectElement) return;
+    if (ev.key === "[") go(-1);
+    if (ev.key === "]") go(1);
+  });
+  if (!priors.length) {
+    $("run").disabled = true;
+    $("run-info").textContent = "This sample has no precomputed prior (priors/NAME/STEM.npy): run `glassrecon prior` first.";
+    document.body.dataset.ready = "true";
+    return;
+  }
+  if (!priors.includes(state.prior)) {
+    if (state.prior) toast(`Prior ${state.prior} has no values for this sample; showing ${priors[0]}.`, "info");
+    state.prior = priors[0];
+  }
+  select.value = state.prior;
+  await run();
+}
+
+// benchmark.js imports the helpers above; only the compare page runs the page
+if (document.body.classList.contains("page-compare")) {
+  window.glassrecon = { state, run };
+  main().catch((err) => { showError(err); document.body.dataset.ready = "error"; });
+}
