@@ -110,5 +110,9 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     app.add_middleware(
         AuthMiddleware, authenticator=services.auth, max_body_bytes=st.max_body_bytes
     )
+    if st.viewer_enabled:
+        from app.viewer import mount_viewer
+
+        mount_viewer(app, budget=st.viewer_point_budget)
 
     return app

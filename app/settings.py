@@ -66,6 +66,10 @@ class Settings(BaseSettings):
     #: Most points accepted per instance, and instances per annotation.
     max_points_per_instance: int = Field(default=512, ge=3)
     max_instances: int = Field(default=255, ge=1)
+    #: The 3D view (viser, reached through /viser); off: no /viser routes.
+    viewer_enabled: bool = True
+    #: Default point budget per cloud in the 3D view (the page has a slider).
+    viewer_point_budget: int = Field(default=500_000, ge=10_000, le=2_000_000)
 
     @field_validator("dataset")
     @classmethod

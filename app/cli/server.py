@@ -160,7 +160,8 @@ def _serve(args: argparse.Namespace) -> int:
     db = app.state.services.db
     print(f"glassrecon serve: {settings.dataset} at http://{shown}:{port}/ "  # noqa: T201
           f"(database {db.url})", flush=True)
-    logging.getLogger("uvicorn.access").addFilter(_RedactTokens())
+    for logger in ("uvicorn.access", "uvicorn.error"):  # the error log records websocket URLs
+        logging.getLogger(logger).addFilter(_RedactTokens())
     config = uvicorn.Config(app, log_level=args.log_level, access_log=True,
                             timeout_graceful_shutdown=5, lifespan="on")
     server = uvicorn.Server(config)

@@ -24,7 +24,6 @@ __all__ = ["LOGIN_PLACEHOLDER", "router"]
 
 router = APIRouter(include_in_schema=False)
 _PAGE_RE = re.compile(r"^[a-z][a-z0-9_-]{0,40}$")
-_SAMPLE_PAGES = ("annotate", "review", "compare")
 
 LOGIN_PLACEHOLDER = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>GlassRecon: sign in</title>
@@ -86,19 +85,33 @@ def login_page(services: ServicesDep) -> Response:
     return _login(services)
 
 
-@router.get("/{page}/{stem}")
-def sample_page(
-    page: Annotated[str, Path(max_length=64)],
-    stem: Annotated[str, Path(max_length=200)],
-    services: ServicesDep,
-) -> Response:
-    """``/annotate/STEM``, ``/review/STEM``, ``/compare/STEM``: the page for one sample (the
-    page script reads the stem from its URL; signed-in users only)."""
-    p = _page(services, page) if page in _SAMPLE_PAGES else None
+def _sample_page(page: str, stem: str, services: ServicesDep) -> Response:
+    p = _page(services, page)
     if p is None:
         raise NotFound(f"no page {page!r}")
     validate_stem(stem)
     return FileResponse(p, media_type="text/html")
+
+
+StemSegment = Annotated[str, Path(max_length=200)]
+
+
+@router.get("/annotate/{stem}")
+def annotate_page(stem: StemSegment, services: ServicesDep) -> Response:
+    """The annotation page of one sample (signed-in users only: the middleware checks)."""
+    return _sample_page("annotate", stem, services)
+
+
+@router.get("/review/{stem}")
+def review_page(stem: StemSegment, services: ServicesDep) -> Response:
+    """The review page of one sample."""
+    return _sample_page("review", stem, services)
+
+
+@router.get("/compare/{stem}")
+def compare_page(stem: StemSegment, services: ServicesDep) -> Response:
+    """The alignment comparison page of one sample."""
+    return _sample_page("compare", stem, services)
 
 
 @router.get("/{page}")

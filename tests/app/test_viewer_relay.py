@@ -17,7 +17,7 @@ from websockets.exceptions import InvalidStatus
 
 from app.main import create_app
 from app.services.users import add_user
-from app.viewer import mount_viewer
+from app.viewer import viewer_of
 from app.viewer.scene import CAMERA_NODE, cloud_node
 from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe, serve_in_thread
@@ -46,7 +46,7 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
     root: Path = tmp_path_factory.mktemp("viewer_relay") / "ds"
     write_synthetic_dataset(root, count=2, seed=0, config=SceneConfig(width=320, height=240))
     app = create_app(dataset=root, reindex_interval_s=0)
-    viewer = mount_viewer(app)
+    viewer = viewer_of(app)  # create_app mounts the 3D view (viewer_enabled defaults to on)
     db = app.state.services.db
     tokens = {name: add_user(db, name, role)[1] for name, role in ROLES.items()}
     with serve_in_thread(app) as base:

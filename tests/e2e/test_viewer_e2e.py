@@ -60,14 +60,12 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
         pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is downloaded")
     from app.main import create_app
     from app.services.users import add_user
-    from app.viewer import mount_viewer
     from app.viewer.testing import serve_in_thread
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
     root = tmp_path_factory.mktemp("viewer_e2e") / "ds"
     write_synthetic_dataset(root, count=2, seed=0, config=SceneConfig(width=320, height=240))
-    app = create_app(dataset=root, reindex_interval_s=0)
-    mount_viewer(app, budget=BUDGET)
+    app = create_app(dataset=root, reindex_interval_s=0, viewer_point_budget=BUDGET)
     db = app.state.services.db
     tokens = {name: add_user(db, name, role)[1] for name, role in USERS.items()}
     with serve_in_thread(app) as url:
