@@ -64,6 +64,7 @@ __all__ = [
     "MapError",
     "OccupancyGrid",
     "UpAxis",
+    "drop_depth_edges",
     "estimate_floor",
     "load_occupancy_map",
     "occupancy_grid",
@@ -138,12 +139,16 @@ class FusedMap:
     4 voxels). max_depth_m: depths beyond this are not integrated, meters (they still
     clear space up to it). device: Open3D device (``CPU:0``, ``CUDA:0``).
     min_weight: surface voxels need an accumulated weight above this (1.0: seen in at
-    least two frames) to count. ray_budget: about this many pixels per frame are kept
-    for free-space carving.
+    least two frames) to count. edge_jump_rel: a pixel whose depth differs from one of
+    its 8 neighbours by more than this fraction of its depth is dropped before fusion
+    (flying pixels: a prior's blurred depth edges, a sensor's mixed returns); None keeps
+    every pixel. ray_budget: about this many pixels per frame are kept for free-space
+    carving.
     """
 
     def __init__(self, *, voxel_m: float = 0.02, trunc_m: float | None = None, max_depth_m: float = 5.0,
-                 device: str = "CPU:0", min_weight: float = 1.0, ray_budget: int = 4800) -> None:
+                 device: str = "CPU:0", min_weight: float = 1.0, edge_jump_rel: float | None = 0.1,
+                 ray_budget: int = 4800) -> None:
         if not (isinstance(voxel_m, int | float) and math.isfinite(voxel_m) and 0.002 <= voxel_m <= 1.0):
             raise MapError(f"voxel size must be in [0.002, 1] m, got {voxel_m!r}")
         trunc = 4.0 * voxel_m if trunc_m is None else trunc_m
@@ -153,6 +158,8 @@ class FusedMap:
             raise MapError(f"max depth must be positive, got {max_depth_m!r}")
         if not (isinstance(min_weight, int | float) and math.isfinite(min_weight) and min_weight >= 0):
             raise MapError(f"min_weight must be >= 0, got {min_weight!r}")
+        if edge_jump_rel is not None and not (math.isfinite(edge_jump_rel) and edge_jump_rel > 0):
+            raise MapError(f"edge_jump_rel must be positive or None, got {edge_jump_rel!r}")
         if isinstance(ray_budget, bool) or not isinstance(ray_budget, int) or ray_budget < 1:
             raise MapError(f"ray budget must be a positive integer, got {ray_budget!r}")
         self.voxel_m = float(voxel_m)
@@ -160,6 +167,7 @@ class FusedMap:
         self.max_depth_m = float(max_depth_m)
         self.device = device
         self.min_weight = float(min_weight)
+        self.edge_jump_rel = edge_jump_rel
         self.ray_budget = ray_budget
         self._o3d = require_open3d()
         self._rays: list[_Rays] = []
@@ -207,6 +215,8 @@ class FusedMap:
         if t.shape != (4, 4) or not np.isfinite(t).all():
             raise MapError(f"T_world_camera must be a finite 4x4 matrix, got shape {t.shape}")
         d = np.where(np.isfinite(d) & (d > 0), d, 0.0).astype(np.float32)
+        if self.edge_jump_rel is not None:
+            d = drop_depth_edges(d, self.edge_jump_rel)
         if rgb is None:
             rgb = np.full((*d.shape, 3), 128, dtype=np.uint8)
         elif rgb.shape != (*d.shape, 3):
@@ -282,6 +292,21 @@ class FusedMap:
             if os.path.exists(tmp):
                 os.unlink(tmp)
         return p
+
+
+def drop_depth_edges(depth_m: npt.NDArray[np.float32], jump_rel: float) -> npt.NDArray[np.float32]:
+    """depth_m (H, W) float32 meters (0 = none) with 0 wherever a valid 8-neighbour's depth
+    differs by more than ``jump_rel`` times the pixel's depth (the pixels on both sides of
+    a depth discontinuity, where smeared depth floats in mid-air)."""
+    d = np.asarray(depth_m, dtype=np.float32)
+    valid = d > 0
+    big = np.where(valid, d, np.float32(0.0))
+    kernel = np.ones((3, 3), np.uint8)
+    hi = cv2.dilate(big, kernel)  # largest valid neighbour (0 where none)
+    lo = -cv2.dilate(np.where(valid, -d, np.float32(-1e9)), kernel)  # smallest valid neighbour
+    thr = np.float32(jump_rel) * d
+    edge = valid & (((hi - d) > thr) | ((d - lo) > thr))
+    return np.where(edge, np.float32(0.0), d).astype(np.float32)
 
 
 # ---------------------------------------------------------------- occupancy grid
@@ -648,14 +673,15 @@ COLOURS: dict[str, tuple[int, int, int]] = {
 def render_occupancy(grid: OccupancyGrid, *, scale: int = 4,
                      inflated: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.uint8]:
     """RGB image (H * scale, W * scale, 3) uint8 of the grid: free white, unknown grey,
-    occupied black; ``inflated`` (H, W) bool cells (not occupied) light red."""
+    occupied black; ``inflated`` (H, W) bool: free cells in it light red (too close to an
+    obstacle for the robot)."""
     if isinstance(scale, bool) or not isinstance(scale, int) or not 1 <= scale <= 32:
         raise MapError(f"scale must be an integer in [1, 32], got {scale!r}")
     img = np.empty((*grid.shape, 3), dtype=np.uint8)
     img[...] = COLOURS["unknown"]
     img[grid.free] = COLOURS["free"]
     if inflated is not None:
-        img[inflated & ~grid.occupied] = COLOURS["inflated"]
+        img[inflated & grid.free] = COLOURS["inflated"]
     img[grid.occupied] = COLOURS["occupied"]
     if scale > 1:
         img = np.repeat(np.repeat(img, scale, axis=0), scale, axis=1)

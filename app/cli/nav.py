@@ -159,6 +159,8 @@ def run_synth_seq(args: argparse.Namespace) -> int:
                                    on_progress=lambda done, total: _tick(bar))
     next(bar, None)
     lay = seq.layout
+    b = lay.bounds_xy
+    ext = f"--extent {b[0] - 0.5:.1f} {b[1] - 0.5:.1f} {b[2] + 0.5:.1f} {b[3] + 0.5:.1f}"
     sx, sy = lay.start_xy
     gx, gy = lay.goal_xy
     _out(f"wrote {len(seq.frames)} frames ({args.width}x{args.height}) with poses to {out}",
@@ -166,7 +168,7 @@ def run_synth_seq(args: argparse.Namespace) -> int:
          f"{lay.openings[0].polygon_xy[:, 0].min():.2f}..{lay.openings[0].polygon_xy[:, 0].max():.2f} m; "
          f"start ({sx:.2f}, {sy:.2f}), goal ({gx:.2f}, {gy:.2f}) (world x east, y north, z up)",
          f"next: glassrecon correct {out} --prior {DEPTH_PRIOR_NAME}",
-         f"      glassrecon map {out} --depth raw; glassrecon map {out} --depth corrected",
+         f"      glassrecon map {out} --depth raw {ext}; glassrecon map {out} --depth corrected {ext}",
          f"      glassrecon plan {out}/{NAV_DIR}/raw/map.yaml {out}/{NAV_DIR}/corrected/map.yaml "
          f"--scene {out}/nav_scene.json --compare {out}/{NAV_DIR}/compare.png")
     return 0

@@ -184,3 +184,17 @@ def test_fusion_validates_inputs(lobby: Path) -> None:
         fm.integrate(f.depth_m, f.intrinsics, np.eye(3))
     with pytest.raises(MapError, match="intrinsics are"):
         fm.integrate(f.depth_m[:10], f.intrinsics, np.eye(4))
+
+
+def test_drop_depth_edges_removes_smeared_edges_only() -> None:
+    from glassrecon_core.mapping import drop_depth_edges
+
+    d = np.full((10, 12), 2.0, dtype=np.float32)
+    d[:, 6:] = 6.0
+    d[:, 5] = 4.0  # a blurred edge pixel floating between the two surfaces
+    d[0, 0] = 0.0
+    d[:, :4] += np.linspace(0, 0.03, 4, dtype=np.float32)  # a gentle slope stays
+    out = drop_depth_edges(d, 0.1)
+    assert (out[:, 4:7] == 0).all()  # both sides of each jump
+    assert np.array_equal(out[:, 1:4], d[:, 1:4]) and np.array_equal(out[:, 8:], d[:, 8:])
+    assert out[0, 0] == 0 and out[1, 0] == d[1, 0]  # a hole is no edge
