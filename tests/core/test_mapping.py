@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -94,11 +95,14 @@ def test_up_rotations_are_proper() -> None:
 
 # ---------------------------------------------------------------- fusion (Open3D)
 
-o3d = pytest.importorskip("open3d")
+@pytest.fixture(scope="module")
+def o3d() -> object:
+    """Open3D, or skip (only these tests need it)."""
+    return pytest.importorskip("open3d")
 
 
 @pytest.fixture(scope="module")
-def lobby(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def lobby(tmp_path_factory: pytest.TempPathFactory, o3d: object) -> Path:
     root = tmp_path_factory.mktemp("lobby") / "seq"
     write_synthetic_sequence(root, frames=22, seed=0, config=SequenceConfig(width=160, height=120))
     rep = correct_sequence(root, prior="synthetic-depth", method="robust")
@@ -151,7 +155,7 @@ def test_glass_door_open_in_raw_map_closed_in_corrected(lobby: Path, tmp_path: P
     assert cor_plan.length_m > raw_plan.length_m + 2.0
 
 
-def test_fused_map_exports_ply_and_finds_the_floor(lobby: Path, tmp_path: Path) -> None:
+def test_fused_map_exports_ply_and_finds_the_floor(lobby: Path, tmp_path: Path, o3d: Any) -> None:
     from glassrecon_core.mapping import estimate_floor, occupancy_grid
 
     fm = _fuse(lobby, "raw")
