@@ -36,7 +36,7 @@ from contextlib import asynccontextmanager
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qsl, urlencode, urlsplit
+from urllib.parse import parse_qsl, quote, urlencode, urlsplit
 
 from fastapi import APIRouter, FastAPI, Request, WebSocket
 from fastapi.responses import RedirectResponse, Response
@@ -48,7 +48,7 @@ from glassrecon_core.errors import DatasetError
 
 from .protocol import BLOCKED_CLIENT_MESSAGES, client_message_type
 from .scene import DEFAULT_BUDGET
-from .server import ViewerServer
+from .server import ALIGN_METHODS, ViewerServer
 
 __all__ = [
     "PREFIX",
@@ -201,6 +201,20 @@ def _checked_stem(stem: str) -> str | None:
         return None
 
 
+def _deep_link(request: Request) -> Response | None:
+    """``/viser/?stem=S[&prior=P&method=M]`` -> the path form ``/viser/sample/S/[P/M/]``
+    (viser's client drops the query when it opens its websocket; the path survives)."""
+    q = dict(parse_qsl(request.url.query, keep_blank_values=True))
+    stem = q.pop("stem", None)
+    if not stem:
+        return None
+    prior, method = q.pop("prior", None), q.pop("method", None)
+    path = f"{PREFIX}/sample/{quote(stem, safe='')}/"
+    if prior:
+        path += f"{quote(prior, safe='')}/{quote(method or 'robust', safe='')}/"
+    return RedirectResponse(path + (f"?{urlencode(q)}" if q else ""), status_code=303)
+
+
 @router.get(PREFIX)
 def viewer_root(request: Request) -> Response:
     query = request.url.query
@@ -209,8 +223,8 @@ def viewer_root(request: Request) -> Response:
 
 @router.get(PREFIX + "/")
 def viewer_page(request: Request) -> Response:
-    """viser's client page (the first sample)."""
-    return _page_response(request)
+    """viser's client page (the first sample); ``?stem=&prior=&method=`` deep links."""
+    return _deep_link(request) or _page_response(request)
 
 
 @router.get(PREFIX + "/sample/{stem}")
@@ -221,6 +235,17 @@ def viewer_sample_page(request: Request, stem: str) -> Response:
     if ok is None or viewer_of(request.app).backend.sample_info(ok) is None:
         return Response(f"no sample named {stem!r}", status_code=404, media_type="text/plain")
     return _page_response(request)
+
+
+@router.get(PREFIX + "/sample/{stem}/{prior}/{method}")
+@router.get(PREFIX + "/sample/{stem}/{prior}/{method}/")
+def viewer_aligned_page(request: Request, stem: str, prior: str, method: str) -> Response:
+    """viser's client page opening sample ``stem`` with prior ``prior`` aligned by
+    ``method`` switched on."""
+    if method not in ALIGN_METHODS:
+        return Response(f"unknown alignment method {method!r}", status_code=404,
+                        media_type="text/plain")
+    return viewer_sample_page(request, stem)
 
 
 # ------------------------------------------------------------------------- relay
@@ -253,7 +278,17 @@ async def relay_sample(websocket: WebSocket, stem: str) -> None:
     await relay(websocket, ok)
 
 
-async def relay(websocket: WebSocket, stem: str | None) -> None:
+@router.websocket(PREFIX + "/sample/{stem}/{prior}/{method}")
+async def relay_aligned(websocket: WebSocket, stem: str, prior: str, method: str) -> None:
+    ok = _checked_stem(stem)
+    if ok is None or method not in ALIGN_METHODS:
+        await websocket.close(code=1008, reason="invalid sample, prior or method")
+        return
+    await relay(websocket, ok, prior=prior, method=method)
+
+
+async def relay(websocket: WebSocket, stem: str | None, *, prior: str | None = None,
+                method: str | None = None) -> None:
     """Relay one browser websocket to viser (module docstring, steps 3 and 4)."""
     user = _user(websocket.scope)
     if user is None:  # the auth middleware closes these first; never relay without a user
@@ -270,7 +305,7 @@ async def relay(websocket: WebSocket, stem: str | None) -> None:
         return
     viewer = viewer_of(websocket.app)
     await asyncio.to_thread(viewer.start)
-    ticket = viewer.issue_ticket(user, stem)
+    ticket = viewer.issue_ticket(user, stem, prior=prior, method=method)
 
     from websockets.asyncio.client import connect
     from websockets.exceptions import ConnectionClosed, InvalidHandshake

@@ -49,14 +49,14 @@ if TYPE_CHECKING:
     import viser
     from viser import ClientHandle
 
-__all__ = ["TICKET_PATH", "ClientSession", "Ticket", "ViewerServer", "review_reasons"]
+__all__ = ["ALIGN_METHODS", "TICKET_PATH", "ClientSession", "Ticket", "ViewerServer", "review_reasons"]
 
 log = logging.getLogger("glassrecon.viewer")
 
 #: Upstream websocket path prefix of the relay's connections: ``/ticket/<ticket>``.
 TICKET_PATH = "/ticket/"
 _NO_PRIOR = "(none)"
-_ALIGN_METHODS: tuple[Method, ...] = ("robust", "local", "global")
+ALIGN_METHODS: tuple[Method, ...] = ("robust", "local", "global")
 _LAYOUT_LABELS = {"overlay": "overlay", "side by side": "side_by_side"}
 _COLOR_LABELS = {"RGB": "rgb", "error vs GT": "error"}
 MAX_BUDGET = 2_000_000
@@ -77,6 +77,8 @@ class Ticket:
     user: UserInfo
     stem: str | None
     expires: float
+    prior: str | None = None
+    method: str | None = None
 
 
 class ViewerServer:
@@ -161,14 +163,19 @@ class ViewerServer:
 
     # ----------------------------------------------------------------- tickets
 
-    def issue_ticket(self, user: UserInfo, stem: str | None) -> str:
-        """A one-time ticket for ``user`` opening ``stem`` (None: the first sample)."""
+    def issue_ticket(
+        self, user: UserInfo, stem: str | None, *, prior: str | None = None,
+        method: str | None = None,
+    ) -> str:
+        """A one-time ticket for ``user`` opening ``stem`` (None: the first sample), with
+        the aligned ``prior`` shown by ``method`` when given."""
         now = time.monotonic()
         ticket = secrets.token_urlsafe(24)
         with self._lock:
             for k in [k for k, t in self._tickets.items() if t.expires < now]:
                 del self._tickets[k]
-            self._tickets[ticket] = Ticket(user=user, stem=stem, expires=now + self.ticket_ttl_s)
+            self._tickets[ticket] = Ticket(user=user, stem=stem, expires=now + self.ticket_ttl_s,
+                                           prior=prior, method=method)
         return ticket
 
     def upstream_url(self, ticket: str) -> str:
@@ -229,7 +236,7 @@ class ViewerServer:
         with self._lock:
             self._sessions[client.client_id] = session
         try:
-            session.open(ticket.stem)
+            session.open(ticket.stem, prior=ticket.prior, method=ticket.method)
         finally:
             if ready is not None:
                 ready.set()
@@ -282,8 +289,10 @@ class ClientSession:
 
     # ------------------------------------------------------------------- build
 
-    def open(self, stem: str | None) -> None:
-        """Build the GUI and show ``stem`` (or the first sample)."""
+    def open(self, stem: str | None, *, prior: str | None = None,
+             method: str | None = None) -> None:
+        """Build the GUI and show ``stem`` (or the first sample); with ``prior`` (and an
+        alignment ``method``), that prior's aligned cloud is switched on."""
         with self._lock:
             samples = self.server.backend.samples()
             stems = [s.stem for s in samples]
@@ -295,8 +304,15 @@ class ClientSession:
                         self._note(f"no sample named {stem!r}")
                     stem = stems[0] if stems else None
             priors = self.server.backend.priors()
-            self.prior = priors[0] if priors else None
+            wanted = prior if prior in priors else None
+            if prior is not None and wanted is None:
+                self._note(f"no prior named {prior!r}")
+            self.prior = wanted or (priors[0] if priors else None)
+            if method in ALIGN_METHODS:
+                self.prior_method = cast(Method, method)
             self._build_gui(stems, priors, stem)
+            if wanted is not None:
+                self._gui["prior_on"].value = True
             if stem is not None:
                 self._guarded(lambda: self.show(stem))
 
@@ -337,7 +353,8 @@ class ClientSession:
         with gui.add_folder("Prior", expand_by_default=False):
             g["prior"] = gui.add_dropdown("Prior", [_NO_PRIOR, *priors],
                                           initial_value=self.prior or _NO_PRIOR)
-            g["method"] = gui.add_dropdown("Alignment", list(_ALIGN_METHODS), initial_value="robust")
+            g["method"] = gui.add_dropdown("Alignment", list(ALIGN_METHODS),
+                                           initial_value=self.prior_method)
 
         g["sample"].on_update(lambda _e: self._guarded(lambda: self.show(str(g["sample"].value))))
         for key in ("raw", "gt", "prior_on", "planes", "clicks", "camera", "layout", "color",

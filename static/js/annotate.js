@@ -796,6 +796,7 @@ async function main() {
   $("sample-stem").textContent = state.stem;
   document.title = `GlassRecon · annotate ${state.stem}`;
   $("review-link").href = pageUrl("review", state.stem, { status: "" });
+  $("viser-link").href = `/viser/?stem=${encodeURIComponent(state.stem)}`;
   if (state.statusFilter) $("queue-link").href = `/queue?status=${encodeURIComponent(state.statusFilter)}`;
   view = new CanvasView($("view"), delegate);
   wireControls();

@@ -179,3 +179,14 @@ def test_accept_in_the_3d_view_goes_through_the_review_service(site: Site) -> No
     with httpx.Client(base_url=site.base) as c:
         reviews = c.get("/api/samples/synth_0001", headers={"Authorization": f"Bearer {site.tokens['rev']}"})
         assert reviews.status_code == 200
+
+
+def test_query_deep_links_become_paths(site: Site) -> None:
+    with httpx.Client(base_url=site.base, follow_redirects=False, cookies=None) as c:
+        h = site.cookie("rev")
+        r = c.get("/viser/?stem=synth_0001&prior=synthetic-depth&method=global", headers=h)
+        assert r.status_code == 303
+        assert r.headers["location"] == "/viser/sample/synth_0001/synthetic-depth/global/"
+        assert c.get(r.headers["location"], headers=h).status_code == 200
+        assert c.get("/viser/?stem=synth_0001", headers=h).headers["location"] == "/viser/sample/synth_0001/"
+        assert c.get("/viser/sample/synth_0001/synthetic-depth/bogus/", headers=h).status_code == 404

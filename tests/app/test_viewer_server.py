@@ -252,3 +252,16 @@ def test_a_broken_sample_is_a_note_not_a_dead_tab(viewer: ViewerServer, backend:
         monkeypatch.undo()
         p.set_value("Sample", "synth_0001")  # the tab still works
         assert p.pump(_scene_shown)
+
+
+def test_a_deep_link_ticket_opens_the_aligned_prior(viewer: ViewerServer) -> None:
+    ticket = viewer.issue_ticket(REVIEWER, "synth_0000", prior="synthetic-depth", method="local")
+    with ViserProbe(viewer.upstream_url(ticket)) as p:
+        p.hello()
+        assert p.pump(_scene_shown)
+        p.pump(quiet_s=0.3, timeout_s=3.0)
+        session = viewer.wait_session(next(iter(viewer.sessions())))
+        assert session is not None
+        assert session.prior == "synthetic-depth" and session.prior_method == "local"
+        vis = {m["name"]: m["visible"] for f in p.frames for m in f.of_type("SetSceneNodeVisibilityMessage")}
+        assert vis[cloud_node("prior")] is True

@@ -111,10 +111,11 @@ def test_annotate_a_fresh_sample_end_to_end(session: Any, live_server: LiveServe
 
     s: Session = session("ann")
     page = s.page
-    page.goto(f"/annotate?stem={stem}")
+    page.goto(f"/annotate/{stem}")  # the path form of the page URL
     wait_ready(page)
     assert total_points(page) == 0
     assert page.inner_text("#save-state") == "Saved"
+    assert page.get_attribute("#viser-link", "href") == f"/viser/?stem={stem}"
     mask, depth, dist = glass_distances(live_server, stem)
     RING = page.evaluate("() => window.glassrecon.RING_PX")
 
