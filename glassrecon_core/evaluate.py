@@ -21,7 +21,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from .align import METHODS, AlignDiagnostics, Method, Space, align
+from .align import METHODS, AlignDiagnostics, Alignment, Method, Space, align
 from .dataset import list_stems, load_sample, prior_path, read_prior, read_prior_info, sample_paths
 from .errors import AlignmentError, DatasetError, GlassReconError
 from .metrics import DepthMetrics, Split, depth_metrics, mean_metrics, sensor_absrel, split_of
@@ -35,6 +35,7 @@ __all__ = [
     "csv_rows",
     "eligible_stems",
     "evaluate_arrays",
+    "evaluate_method",
     "evaluate_sample",
     "evaluate_sample_safe",
     "format_table",
@@ -166,23 +167,47 @@ def evaluate_arrays(
     per-method keyword options for :func:`~glassrecon_core.align.align`. Raises
     AlignmentError (naming the method and stem) when a method cannot align.
     """
-    glass = None if glass_mask is None else np.asarray(glass_mask) > 0
-    results: dict[str, MethodResult] = {}
-    for method in methods:
-        opts = dict((options or {}).get(method, {}))
-        try:
-            a = align(prior, raw_m, method, space=space, seed=seed,
-                      mask=glass_mask if use_mask and method != "none" else None, **opts)
-        except AlignmentError as exc:
-            raise AlignmentError(f"{stem}: {method}: {exc}") from None
-        m_all = depth_metrics(a.depth, gt_m)
-        m_glass = (depth_metrics(a.depth, gt_m, region=glass) if glass is not None
-                   else DepthMetrics(float("nan"), float("nan"), 0))
-        results[method] = MethodResult(method=method, scale=a.scale, shift=a.shift,
-                                       seconds=a.diagnostics.seconds, all_m=m_all,
-                                       glass=m_glass, diagnostics=a.diagnostics)
+    results: dict[str, MethodResult] = {
+        method: evaluate_method(prior, raw_m, gt_m, glass_mask, method=method, space=space,
+                                stem=stem, seed=seed, use_mask=use_mask,
+                                options=(options or {}).get(method))[1]
+        for method in methods
+    }
     return SampleResult(stem=stem, split=split_of(raw_m, gt_m),
                         sensor_absrel=sensor_absrel(raw_m, gt_m), methods=results)
+
+
+def evaluate_method(
+    prior: npt.NDArray[np.floating[Any]],
+    raw_m: npt.NDArray[np.floating[Any]],
+    gt_m: npt.NDArray[np.floating[Any]] | None,
+    glass_mask: npt.NDArray[Any] | None,
+    *,
+    method: Method,
+    space: Space,
+    stem: str = "",
+    seed: int = 0,
+    use_mask: bool = False,
+    options: Mapping[str, Any] | None = None,
+) -> tuple[Alignment, MethodResult]:
+    """Align with one method and score it over the image and over glass.
+
+    Arrays as in :func:`evaluate_arrays`; ``gt_m`` None gives NaN metrics (n = 0). Returns
+    the alignment (its ``depth`` for pictures) and the scored :class:`MethodResult`.
+    Raises AlignmentError naming the method and stem."""
+    try:
+        a = align(prior, raw_m, method, space=space, seed=seed,
+                  mask=glass_mask if use_mask and method != "none" else None, **dict(options or {}))
+    except AlignmentError as exc:
+        raise AlignmentError(f"{stem}: {method}: {exc}") from None
+    none = DepthMetrics(float("nan"), float("nan"), 0)
+    glass = None if glass_mask is None else np.asarray(glass_mask) > 0
+    m_all = depth_metrics(a.depth, gt_m) if gt_m is not None else none
+    m_glass = (depth_metrics(a.depth, gt_m, region=glass)
+               if glass is not None and gt_m is not None else none)
+    return a, MethodResult(method=method, scale=a.scale, shift=a.shift,
+                           seconds=a.diagnostics.seconds, all_m=m_all, glass=m_glass,
+                           diagnostics=a.diagnostics)
 
 
 def evaluate_sample(

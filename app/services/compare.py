@@ -35,12 +35,13 @@ import numpy.typing as npt
 
 import glassrecon_core
 from app.errors import InvalidInput, NotFound
-from app.services.images import ImageResult, encode_png
+from app.services.images import ImageResult, encode_png, etag_matches, etag_of
 from app.services.samples import SampleStore, StemLocks, file_signature
 from glassrecon_core import align as align_mod
 from glassrecon_core import colormap, dataset, errormap, evaluate, metrics
-from glassrecon_core.align import Method, align
+from glassrecon_core.align import Method
 from glassrecon_core.errors import DatasetError, GlassReconError
+from glassrecon_core.evaluate import evaluate_method
 
 __all__ = [
     "CACHE_SUBDIR",
@@ -80,17 +81,6 @@ def _num(v: float | None) -> float | None:
 
 def _metrics_json(m: metrics.DepthMetrics) -> dict[str, Any]:
     return m.to_json()
-
-
-def _etag(*parts: Any) -> str:
-    return '"' + hashlib.sha1(repr(parts).encode()).hexdigest()[:32] + '"'
-
-
-def _etag_matches(if_none_match: str | None, etag: str) -> bool:
-    if not if_none_match:
-        return False
-    tags = [t.strip().removeprefix("W/") for t in if_none_match.split(",")]
-    return etag in tags or "*" in tags
 
 
 @dataclass(frozen=True)
@@ -215,16 +205,12 @@ class CompareService:
         sample = self.store.load(inp.stem).sample
         prior = dataset.read_prior(self.root, inp.prior, inp.stem, shape=sample.shape)
         gt = self._gt(inp.stem, sample.shape)
-        # exactly as glassrecon_core.evaluate.evaluate_arrays aligns
-        a = align(prior, sample.depth_m, method,  # type: ignore[arg-type]
-                  space=inp.space,  # type: ignore[arg-type]
-                  seed=seed, mask=sample.mask if use_mask and method != "none" else None)
-        glass = sample.mask > 0
-        if gt is not None:
-            m_all = metrics.depth_metrics(a.depth, gt)
-            m_glass = metrics.depth_metrics(a.depth, gt, region=glass)
-        else:
-            m_all = m_glass = metrics.DepthMetrics(float("nan"), float("nan"), 0)
+        # the same call as `glassrecon eval` makes for each method
+        a, scored = evaluate_method(prior, sample.depth_m, gt, sample.mask,
+                                    method=method,  # type: ignore[arg-type]
+                                    space=inp.space,  # type: ignore[arg-type]
+                                    stem=inp.stem, seed=seed, use_mask=use_mask)
+        m_all, m_glass = scored.all_m, scored.glass
         meta = {
             "key": key, "code_version": CODE_VERSION, "stem": inp.stem, "prior": inp.prior,
             "method": method, "space": inp.space, "seed": seed, "use_mask": use_mask,
@@ -327,7 +313,7 @@ class CompareService:
             hit = self._png.get(etag)
             if hit is not None:
                 self._png.move_to_end(etag)
-        if _etag_matches(if_none_match, etag):
+        if etag_matches(if_none_match, etag):
             return ImageResult(etag, "image/png", None, hit[1] if hit else {})
         if hit is None:
             hit = make()
@@ -347,7 +333,7 @@ class CompareService:
         inp = self._inputs(stem, prior)
         check_methods([method], metric=inp.metric)
         key = self._key(inp, method, seed, use_mask)
-        etag = _etag("aligned-depth", key, vmin, vmax)
+        etag = etag_of("aligned-depth", key, vmin, vmax)
 
         def make() -> tuple[bytes, dict[str, str]]:
             e = self.entry(stem, prior, method, seed=seed, use_mask=use_mask, inputs=inp)
@@ -372,7 +358,7 @@ class CompareService:
         if not self.store.paths(stem).gt.is_file():
             raise NotFound(f"sample {stem!r} has no ground truth: no error map")
         key = self._key(inp, method, seed, use_mask)
-        etag = _etag("error-map", key, top, outline)
+        etag = etag_of("error-map", key, top, outline)
 
         def make() -> tuple[bytes, dict[str, str]]:
             e = self.entry(stem, prior, method, seed=seed, use_mask=use_mask, inputs=inp)

@@ -25,7 +25,7 @@ from app.services.samples import SampleStore, file_signature
 from glassrecon_core import colormap, dataset
 from glassrecon_core.errors import DatasetError
 
-__all__ = ["DEPTH_KINDS", "ImageResult", "ImageService", "encode_png"]
+__all__ = ["DEPTH_KINDS", "ImageResult", "ImageService", "encode_png", "etag_matches", "etag_of"]
 
 DEPTH_KINDS = ("raw", "gt", "completed")
 _PRIOR_KIND = re.compile(r"^prior-(?P<name>[A-Za-z0-9][A-Za-z0-9._-]{0,63})$")
@@ -52,11 +52,13 @@ class ImageResult:
     headers: dict[str, str] = field(default_factory=dict)
 
 
-def _etag(*parts: Any) -> str:
+def etag_of(*parts: Any) -> str:
+    """A strong ETag (quoted SHA-1 prefix) of ``parts``."""
     return '"' + hashlib.sha1(repr(parts).encode()).hexdigest()[:32] + '"'
 
 
-def _matches(if_none_match: str | None, etag: str) -> bool:
+def etag_matches(if_none_match: str | None, etag: str) -> bool:
+    """Whether an ``If-None-Match`` header value matches ``etag`` (weak tags compare too)."""
     if not if_none_match:
         return False
     tags = [t.strip().removeprefix("W/") for t in if_none_match.split(",")]
@@ -84,7 +86,7 @@ class ImageService:
             hit = self._cache.get(etag)
             if hit is not None:
                 self._cache.move_to_end(etag)
-        if _matches(if_none_match, etag):
+        if etag_matches(if_none_match, etag):
             return ImageResult(etag, media_type, None, hit[1] if hit else (headers or {}))
         if hit is None:
             hit = make()
@@ -104,7 +106,7 @@ class ImageService:
         if sig[2] < 0:
             raise NotFound(f"no sample named {stem!r}")
         media = "image/png" if p.suffix.lower() == ".png" else "image/jpeg"
-        return self._serve(_etag("rgb", stem, sig), if_none_match, media,
+        return self._serve(etag_of("rgb", stem, sig), if_none_match, media,
                            lambda: (p.read_bytes(), {}))
 
     def mask(
@@ -130,7 +132,7 @@ class ImageService:
                 raise InvalidInput("style", "more than 255 instances: use style=overlay")
             return encode_png(mask.astype(np.uint8), rgb=False), {}
 
-        return self._serve(_etag("mask", stem, sig, style, alpha), if_none_match,
+        return self._serve(etag_of("mask", stem, sig, style, alpha), if_none_match,
                            "image/png", make)
 
     def sensor_depth(self, stem: str, *, if_none_match: str | None = None) -> ImageResult:
@@ -147,7 +149,7 @@ class ImageService:
                 raise RuntimeError("could not encode PNG")
             return buf.tobytes(), {"X-Depth-Scale": "1000", "X-Value-Unit": "mm"}
 
-        return self._serve(_etag("sensor-depth", stem, sig), if_none_match, "image/png", make,
+        return self._serve(etag_of("sensor-depth", stem, sig), if_none_match, "image/png", make,
                            {"X-Depth-Scale": "1000", "X-Value-Unit": "mm"})
 
     # ------------------------------------------------------------------ depth
@@ -180,7 +182,7 @@ class ImageService:
             src_sig = file_signature(src)
             if src_sig[2] < 0:
                 raise NotFound(f"sample {stem!r} has no {kind} depth yet")
-            key = _etag("depth", stem, kind, sig, src_sig, vmin, vmax)
+            key = etag_of("depth", stem, kind, sig, src_sig, vmin, vmax)
             return self._serve(key, if_none_match, "image/png",
                                lambda: self._render_depth(stem, kind, src, vmin, vmax))
         if prior is not None:
@@ -193,7 +195,7 @@ class ImageService:
             src_sig = file_signature(p)
             if src_sig[2] < 0 or info_sig[2] < 0:
                 raise NotFound(f"prior {name!r} has no values for sample {stem!r}")
-            key = _etag("prior", stem, name, sig, src_sig, info_sig, vmin, vmax)
+            key = etag_of("prior", stem, name, sig, src_sig, info_sig, vmin, vmax)
             return self._serve(key, if_none_match, "image/png",
                                lambda: self._render_prior(stem, name, vmin, vmax))
         raise InvalidInput(
@@ -241,7 +243,7 @@ class ImageService:
         if_none_match: str | None = None,
     ) -> ImageResult:
         """The colour bar of the depth images (low end left / bottom)."""
-        key = _etag("colorbar", length, thickness, orientation, invert)
+        key = etag_of("colorbar", length, thickness, orientation, invert)
         return self._serve(key, if_none_match, "image/png", lambda: (encode_png(
             colormap.colorbar(length=length, thickness=thickness, orientation=orientation,
                               invert=invert)), {}))
