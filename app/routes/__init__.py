@@ -18,8 +18,9 @@ ROUTERS = (
     "app.routes.admin",
     "app.routes.export",
     "app.routes.meta",
-    "app.routes.pages",
     "app.routes.compare",
+    "app.routes.nav",
+    "app.routes.pages",  # last: its /{page} catch-all must not shadow the API
 )
 
 

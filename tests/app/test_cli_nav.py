@@ -114,19 +114,11 @@ def test_cli_messages_and_errors(pipeline: tuple[Path, dict[str, str]], tmp_path
 
 
 def test_nav_routes(pipeline: tuple[Path, dict[str, str]]) -> None:
-    from app.routes import nav
     from tests.app.conftest import make_env
 
     seq, _ = pipeline
     env = make_env(seq)
     try:
-        if not any(getattr(r, "path", "") == "/api/nav" for r in env.app.routes):
-            # until the app factory includes it; before the pages' catch-all routes
-            n = len(env.app.router.routes)
-            env.app.include_router(nav.router)
-            added = env.app.router.routes[n:]
-            del env.app.router.routes[n:]
-            env.app.router.routes[0:0] = added
         c = env.client
         assert c.get("/api/nav").status_code == 401
         r = c.get("/api/nav", headers=env.h("annotator"))
