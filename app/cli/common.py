@@ -9,7 +9,7 @@ from typing import TypeVar
 
 from tqdm import tqdm
 
-__all__ = ["CliError", "existing_dir", "progress"]
+__all__ = ["CliError", "existing_dir", "output_dir", "progress"]
 
 T = TypeVar("T")
 
@@ -33,3 +33,14 @@ def existing_dir(path: str | Path, what: str = "dataset") -> Path:
     if not p.is_dir():
         raise CliError(f"{what} is not a folder: {p}")
     return p
+
+
+def output_dir(path: str | Path, *, overwrite: bool) -> Path:
+    """``path`` as a Path for a command to write into: it must be a folder or not exist yet,
+    and be empty unless ``overwrite`` (raises CliError otherwise)."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"output is not a folder: {out}")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise CliError(f"output folder is not empty: {out} (use --overwrite to write into it)")
+    return out

@@ -16,7 +16,7 @@ from glassrecon_core.dataset import write_json
 from glassrecon_core.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
-from .common import CliError, existing_dir, progress
+from .common import CliError, existing_dir, output_dir, progress
 
 __all__ = ["register", "run_correct", "run_map", "run_plan", "run_synth_seq"]
 
@@ -143,15 +143,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run_synth_seq(args: argparse.Namespace) -> int:
     from glassrecon_core.synthetic_sequence import SequenceConfig, write_synthetic_sequence
 
-    out = Path(args.out)
     if args.frames < 1:
         raise CliError(f"--frames must be at least 1, got {args.frames}")
     if args.seed < 0:
         raise CliError(f"--seed must be non-negative, got {args.seed}")
-    if out.exists() and not out.is_dir():
-        raise CliError(f"output is not a folder: {out}")
-    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
-        raise CliError(f"output folder is not empty: {out} (use --overwrite to write into it)")
+    out = output_dir(args.out, overwrite=args.overwrite)
     config = SequenceConfig(width=args.width, height=args.height, failure=args.failure,
                             noise=not args.no_noise, prior_quality=args.prior_quality)
     bar = iter(progress(range(args.frames), desc="synth-seq", total=args.frames))

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from glassrecon_core.synthetic import (
     DEPTH_PRIOR_NAME,
@@ -14,7 +13,7 @@ from glassrecon_core.synthetic import (
     write_synthetic_dataset,
 )
 
-from .common import CliError, progress
+from .common import CliError, output_dir, progress
 
 __all__ = ["register", "run_synth"]
 
@@ -49,15 +48,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run_synth(args: argparse.Namespace) -> int:
-    out = Path(args.out)
     if args.count < 1:
         raise CliError(f"--count must be at least 1, got {args.count}")
     if args.seed < 0:
         raise CliError(f"--seed must be non-negative, got {args.seed}")
-    if out.exists() and not out.is_dir():
-        raise CliError(f"output is not a folder: {out}")
-    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
-        raise CliError(f"output folder is not empty: {out} (use --overwrite to write into it)")
+    out = output_dir(args.out, overwrite=args.overwrite)
     config = SceneConfig(
         width=args.width,
         height=args.height,
