@@ -7,7 +7,6 @@ z forward), meters; pixels (u = column, v = row, centres at integers).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -64,8 +63,10 @@ def budget_stride(valid: npt.NDArray[np.bool_], *, budget: int) -> int:
     n = int(np.count_nonzero(v))
     if n <= budget:
         return 1
-    # s^2 * budget >= n is necessary for an even spread; start there and step up.
-    s = max(1, math.floor(math.sqrt(n / budget)))
+    # The kept count is not monotone in s for sparse masks (a larger grid can land on more
+    # valid pixels), so scan up from 2: each count costs O(H W / s^2), the whole scan
+    # O(H W) at most.
+    s = 2
     limit = max(v.shape)
     while s < limit and _grid_count(v, s) > budget:
         s += 1

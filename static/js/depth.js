@@ -91,7 +91,7 @@ async function exactDepth(url, detail) {
   return new DepthField(png.width, png.height, out, { exact: true });
 }
 
-async function depthFromColours(url) {
+export async function depthFromColours(url) {
   const [resp, lut] = await Promise.all([api(url, { raw: true }), turboLut()]);
   const lo = parseFloat(resp.headers.get("X-Value-Min"));
   const hi = parseFloat(resp.headers.get("X-Value-Max"));

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from glassrecon_core.camera import Intrinsics
@@ -30,6 +30,7 @@ INTR = Intrinsics(fx=200.0, fy=200.0, cx=79.5, cy=59.5, width=160, height=120)
     budget=st.integers(1, 4000),
     seed=st.integers(0, 2**16),
 )
+@example(h=6, w=11, fill=0.25, budget=1, seed=0)  # sparse: stride 3 fits, sqrt(n/budget) = 4
 def test_budget_stride_is_the_smallest_stride_within_budget(
     h: int, w: int, fill: float, budget: int, seed: int
 ) -> None:

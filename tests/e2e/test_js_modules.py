@@ -151,8 +151,31 @@ def test_sensor_depth_in_the_browser_matches_the_dataset(session: Any, live_serv
     assert np.array_equal(np.array(out["ids"]).reshape(sample.mask.shape), sample.mask)
     valid = sample.depth_m > 0
     assert np.array_equal(got > 0, valid)
+    # the server serves the sensor depth itself (sensor_depth.png, millimetres): exact
+    assert out["exact"] is True
+    err = np.abs(got[valid] - sample.depth_m[valid])
+    assert err.max() <= 0.0005 + 1e-6, err.max()
+    assert not s.js_errors()
+
+
+def test_depth_recovered_from_the_colour_image_is_within_its_step(session: Any, live_server: LiveServer
+                                                                   ) -> None:
+    """The fallback when no exact sensor depth is served: invert the TURBO colours."""
+    from glassrecon_core.dataset import load_sample
+
+    s: Session = session("ann")
+    s.page.goto("/login")
+    out = s.page.evaluate("""async () => {
+      const { depthFromColours } = await import('/static/js/depth.js');
+      const d = await depthFromColours('/api/samples/synth_0001/depth/raw.png');
+      return { exact: d.exact, step: d.step, lo: d.lo, hi: d.hi, values: Array.from(d.values) };
+    }""")
+    sample = load_sample(live_server.dataset, "synth_0001")
+    got = np.array(out["values"], dtype=np.float32).reshape(sample.depth_m.shape)
+    valid = sample.depth_m > 0
+    assert out["exact"] is False and np.array_equal(got > 0, valid)
     inside = valid & (sample.depth_m > out["lo"]) & (sample.depth_m < out["hi"])
+    assert inside.sum() > 0.5 * valid.sum()
     err = np.abs(got[inside] - sample.depth_m[inside])
-    tol = 1e-4 if out["exact"] else out["step"] * 0.5 + 1e-4
-    assert err.max() <= tol, (err.max(), tol)
+    assert err.max() <= out["step"] * 0.5 + 1e-4, (err.max(), out["step"])
     assert not s.js_errors()
