@@ -10,6 +10,7 @@ Opening a database runs the alembic migrations up to the newest schema version.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -89,6 +90,9 @@ def _configure_sqlite(engine: Engine) -> None:
 
 def _alembic_config(connection: sa.Connection) -> Any:
     from alembic.config import Config
+
+    # alembic chats at INFO about every plugin and step; only its warnings matter here
+    logging.getLogger("alembic").setLevel(logging.WARNING)
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS_DIR))

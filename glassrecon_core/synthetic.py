@@ -1480,8 +1480,12 @@ def write_synthetic_dataset(
     seed: int,
     config: SceneConfig = SceneConfig(),
     on_progress: Callable[[int, int], None] | None = None,
+    unannotated: int = 0,
 ) -> list[str]:
     """Generate ``count`` samples into dataset folder ``out`` (GlassRecon layout).
+
+    unannotated: the last ``unannotated`` samples are written without annotation and GT
+    (work for annotators, e.g. in the demo); their truth and priors are still written.
 
     Sample i is ``generate_sample(sample_seed(seed, i), stem=f"synth_{i:04d}")``. Written:
     images, sensor_depths (uint16, ``config.depth_scale``), masks (ids), intrinsics (with
@@ -1494,6 +1498,9 @@ def write_synthetic_dataset(
         raise GlassReconError(f"write_synthetic_dataset: count must be a non-negative integer, got {count!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise GlassReconError(f"write_synthetic_dataset: seed must be a non-negative integer, got {seed!r}")
+    if isinstance(unannotated, bool) or not isinstance(unannotated, int) or not 0 <= unannotated <= count:
+        raise GlassReconError(
+            f"write_synthetic_dataset: unannotated must be an integer in 0..count, got {unannotated!r}")
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     width = max(4, len(str(max(count - 1, 0))))
@@ -1507,7 +1514,10 @@ def write_synthetic_dataset(
     for i in range(count):
         stem = f"synth_{i:0{width}d}"
         s = generate_sample(sample_seed(seed, i), config=config, stem=stem)
-        write_sample(root, s.sample)
+        if i >= count - unannotated:
+            write_sample(root, replace(s.sample, annotation=None, gt_depth_m=None))
+        else:
+            write_sample(root, s.sample)
         write_prior(root, DEPTH_PRIOR_NAME, stem, s.prior_depth)
         write_prior(root, DISPARITY_PRIOR_NAME, stem, s.prior_disparity)
         _write_truth(root, s)

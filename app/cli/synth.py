@@ -43,6 +43,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--prior-quality", choices=("good", "typical", "poor"), default="typical",
                    help="how badly the synthetic priors err (default typical)")
     p.add_argument("--no-noise", action="store_true", help="no sensor noise, holes or dropouts")
+    p.add_argument("--unannotated", type=int, default=0, metavar="K",
+                   help="write the last K samples without annotation and GT (work for annotators)")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty OUT")
     p.set_defaults(func=run_synth)
 
@@ -67,8 +69,10 @@ def run_synth(args: argparse.Namespace) -> int:
     def tick(done: int, total: int) -> None:
         next(bar, None)
 
+    if not 0 <= args.unannotated <= args.count:
+        raise CliError(f"--unannotated must be between 0 and --count ({args.count}), got {args.unannotated}")
     stems = write_synthetic_dataset(out, count=args.count, seed=args.seed, config=config,
-                                    on_progress=tick)
+                                    on_progress=tick, unannotated=args.unannotated)
     next(bar, None)  # let the bar close
     panes = [p for stem in stems for p in load_truth(out, stem).panes]
     kinds = {k: sum(p.kind == k for p in panes) for k in ("window", "door", "partition")}

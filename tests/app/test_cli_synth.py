@@ -80,3 +80,13 @@ def test_synth_out_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     f.write_text("x")
     assert _run(["synth", str(f), "--count", "1", "--seed", "1"]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_unannotated_samples_have_no_annotation_or_gt(tmp_path: Path) -> None:
+    out = tmp_path / "d"
+    assert main(["synth", str(out), "--count", "3", "--seed", "1", "--width", "64", "--height", "48",
+                 "--unannotated", "2"]) == 0
+    assert sorted(p.name for p in (out / "annotations").iterdir()) == ["synth_0000.json"]
+    assert sorted(p.name for p in (out / "evaluation_depths" / "depths_npy").iterdir()) == ["synth_0000.npy"]
+    assert len(list((out / "priors" / "synthetic-depth").glob("*.npy"))) == 3
+    assert main(["synth", str(tmp_path / "e"), "--count", "2", "--seed", "1", "--unannotated", "3"]) == 2
