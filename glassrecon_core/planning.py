@@ -89,7 +89,10 @@ def inflate(grid: OccupancyGrid, *, radius_m: float,
             unknown: UnknownPolicy = "blocked") -> npt.NDArray[np.bool_]:
     """(H, W) bool: cells a robot of radius ``radius_m`` (meters) centred there would
     touch an obstacle from (obstacles: occupied cells, plus unknown ones when ``unknown``
-    is ``blocked``). radius 0 blocks the obstacle cells only."""
+    is ``blocked``): a cell is blocked when its centre is closer than the radius to the
+    nearest point of an obstacle *square* (not its centre: diagonally a corner is nearer
+    than half a cell). Exact: a dilation of the obstacles by the set of cell offsets whose
+    centre lies within the radius of a unit square. radius 0 blocks the obstacle cells only."""
     if not (isinstance(radius_m, int | float) and math.isfinite(radius_m) and radius_m >= 0):
         raise PlanningError(f"robot radius must be >= 0 m, got {radius_m!r}")
     if unknown not in ("blocked", "free"):
@@ -97,11 +100,13 @@ def inflate(grid: OccupancyGrid, *, radius_m: float,
     obstacle = grid.occupied | (grid.unknown if unknown == "blocked" else np.zeros(grid.shape, dtype=bool))
     if radius_m == 0 or not obstacle.any():
         return obstacle.copy()
-    # distance (cells) from each free cell centre to the nearest obstacle cell centre
-    dist = cv2.distanceTransform((~obstacle).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    # the obstacle cell's boundary is half a cell nearer than its centre (along an axis)
-    clearance = (dist.astype(np.float64) - 0.5) * grid.resolution_m
-    return obstacle | (clearance < radius_m - tol.PLAN_CLEARANCE_EPS_M)
+    r_cells = radius_m / grid.resolution_m
+    k = int(math.ceil(r_cells + 0.5))
+    dy, dx = np.mgrid[-k : k + 1, -k : k + 1].astype(np.float64)
+    gap = np.hypot(np.maximum(np.abs(dx) - 0.5, 0.0), np.maximum(np.abs(dy) - 0.5, 0.0))
+    kernel = (gap * grid.resolution_m < radius_m - tol.PLAN_CLEARANCE_EPS_M).astype(np.uint8)
+    grown = cv2.dilate(obstacle.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return obstacle | (grown > 0)
 
 
 def _line_cells(r0: int, c0: int, r1: int, c1: int) -> tuple[_I64, _I64]:

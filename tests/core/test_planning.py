@@ -33,10 +33,22 @@ def test_inflation_matches_brute_force() -> None:
         got = inflate(g, radius_m=radius)
         occ = np.argwhere(data == OCCUPIED)
         rr, cc = np.mgrid[0:25, 0:30]
-        # distance from a cell centre to the nearest obstacle cell centre, minus half a cell
-        d = np.min(np.hypot(rr[..., None] - occ[:, 0], cc[..., None] - occ[:, 1]), axis=-1)
-        want = (data == OCCUPIED) | ((d - 0.5) * RES < radius - 1e-6)
+        # distance from a cell centre to the nearest point of an obstacle square
+        ddy = np.abs(rr[..., None] - occ[:, 0])
+        ddx = np.abs(cc[..., None] - occ[:, 1])
+        d = np.min(np.hypot(np.maximum(ddx - 0.5, 0), np.maximum(ddy - 0.5, 0)), axis=-1)
+        want = (data == OCCUPIED) | (d * RES < radius - 1e-6)
         assert np.array_equal(got, want), radius
+
+
+def test_a_diagonal_corner_blocks_the_robot() -> None:
+    data = np.full((13, 13), FREE, dtype=np.int8)
+    data[6, 6] = OCCUPIED
+    g = _grid(data)
+    blocked = inflate(g, radius_m=3.6 * RES)
+    # cell (+3, +3): centre 4.24 cells from the obstacle's centre but only 3.54 from its corner
+    assert blocked[9, 9] and blocked[3, 3]
+    assert not blocked[10, 10]
 
 
 def test_path_through_a_gap_and_unknown_policy() -> None:
