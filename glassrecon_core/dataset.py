@@ -17,6 +17,7 @@ leaves a half-written file under its final name.
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import re
@@ -114,6 +115,15 @@ def sample_paths(root: str | Path, stem: str) -> SamplePaths:
         if cand.exists():
             rgb = cand
             break
+    else:  # camera files are often .JPG / .PNG: match the suffix case-insensitively
+        img_dir = r / IMAGES
+        found = sorted(
+            (p for p in img_dir.glob(f"{glob.escape(stem)}.*") if p.stem == stem
+             and p.suffix.lower() in _IMAGE_EXTS),
+            key=lambda p: _IMAGE_EXTS.index(p.suffix.lower()),
+        ) if img_dir.is_dir() else []
+        if found:
+            rgb = found[0]
     intr = r / INTRINSICS / f"{stem}.json"
     if not intr.exists() and (r / INTRINSICS / f"{stem}.conf").exists():
         intr = r / INTRINSICS / f"{stem}.conf"
@@ -179,8 +189,10 @@ def read_depth_png(path: str | Path, depth_scale: float) -> npt.NDArray[np.float
     img = _imread(p, cv2.IMREAD_UNCHANGED, "sensor depth")
     if img.ndim != 2:
         raise DatasetError(f"{p}: sensor depth must be single-channel, got {img.shape[2]} channels")
-    if img.dtype not in (np.uint16, np.uint8):
-        raise DatasetError(f"{p}: sensor depth must be uint16, got {img.dtype}")
+    if img.dtype != np.uint16:
+        raise DatasetError(
+            f"{p}: sensor depth must be a 16-bit PNG (uint16), got {img.dtype}; an 8-bit image "
+            "cannot hold depth in sensor units")
     return (img.astype(np.float32) / np.float32(depth_scale)).astype(np.float32)
 
 
@@ -219,8 +231,8 @@ def read_gt(path: str | Path) -> npt.NDArray[np.float32]:
         raise DatasetError(f"{p}: ground-truth depth not found")
     try:
         arr = np.load(p, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise DatasetError(f"{p}: unreadable .npy ({exc})") from exc
+    except (OSError, ValueError, EOFError) as exc:
+        raise DatasetError(f"{p}: unreadable .npy ({exc or 'empty or truncated'})") from exc
     if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.floating):
         raise DatasetError(f"{p}: depth must be a 2-D float array, got {arr.dtype} {arr.shape}")
     if np.isnan(arr).any():
@@ -481,16 +493,17 @@ def read_prior(
 
 
 def read_array_2d(path: str | Path, what: str = "array") -> npt.NDArray[np.float32]:
-    """A 2-D numeric ``.npy`` (singleton axes squeezed) as (H, W) float32; errors name the
+    """A 2-D numeric ``.npy`` (leading singleton axes dropped) as (H, W) float32; errors name the
     file and ``what`` it should hold. Non-finite values are kept."""
     p = Path(path)
     if not p.exists():
         raise DatasetError(f"{p}: {what} not found")
     try:
         arr = np.load(p, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise DatasetError(f"{p}: unreadable .npy ({exc})") from exc
-    arr = np.squeeze(arr)
+    except (OSError, ValueError, EOFError) as exc:
+        raise DatasetError(f"{p}: unreadable .npy ({exc or 'empty or truncated'})") from exc
+    while arr.ndim > 2 and arr.shape[0] == 1:  # (1, H, W), (1, 1, H, W): leading axes only
+        arr = arr[0]
     if arr.ndim != 2 or not (
         np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)
     ):

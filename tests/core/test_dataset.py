@@ -187,3 +187,32 @@ def test_annotation_json_round_trip_keeps_extra_keys() -> None:
 def test_bad_annotation_json(data: object, match: str) -> None:
     with pytest.raises(DatasetError, match=match):
         annotation_from_json(data)
+
+
+def test_upper_case_image_suffix_is_found(tmp_path: Path) -> None:
+    ds.write_sample(tmp_path, _sample(), rgb_ext=".jpg")
+    (tmp_path / "images" / "s1.jpg").rename(tmp_path / "images" / "s1.JPG")
+    assert ds.list_stems(tmp_path) == ["s1"]
+    assert ds.sample_paths(tmp_path, "s1").rgb.name == "s1.JPG"
+    assert ds.load_sample(tmp_path, "s1").rgb.shape == (12, 16, 3)
+
+
+def test_empty_or_truncated_npy_names_the_file(tmp_path: Path) -> None:
+    (tmp_path / "gt.npy").write_bytes(b"")
+    with pytest.raises(DatasetError, match=r"gt\.npy: unreadable \.npy"):
+        ds.read_gt(tmp_path / "gt.npy")
+    with pytest.raises(DatasetError, match=r"gt\.npy: unreadable \.npy"):
+        ds.read_array_2d(tmp_path / "gt.npy")
+
+
+def test_one_pixel_high_prior_and_leading_axes(tmp_path: Path) -> None:
+    np.save(tmp_path / "a.npy", np.ones((1, 7)))
+    assert ds.read_array_2d(tmp_path / "a.npy").shape == (1, 7)
+    np.save(tmp_path / "b.npy", np.ones((1, 1, 3, 4)))
+    assert ds.read_array_2d(tmp_path / "b.npy").shape == (3, 4)
+
+
+def test_eight_bit_sensor_depth_is_refused(tmp_path: Path) -> None:
+    cv2.imwrite(str(tmp_path / "d.png"), np.full((4, 4), 200, np.uint8))
+    with pytest.raises(DatasetError, match=r"d\.png: sensor depth must be a 16-bit PNG"):
+        ds.read_depth_png(tmp_path / "d.png", 4000)
