@@ -28,20 +28,21 @@ __all__ = [
 def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
     """Instance ids (H, W) int32 from a glass mask (H, W) of any integer dtype.
 
-    A binary mask (values only 0 and one other value, e.g. 255) is split into
-    8-connected components; ids 1..K are given in raster order of each component's
-    first pixel. A mask with several non-zero values is already an instance mask and is
-    returned as is (0 = not glass).
+    A binary mask (only 0 and 255, the design's binary form) is split into 8-connected
+    components; ids 1..K are given in raster order of each component's first pixel. Any
+    other mask is an instance mask and is returned as is (0 = not glass), including one
+    whose only id is, say, 2 after other panes were removed: its annotations keep
+    pointing at the right pane.
     """
     m = np.asarray(mask)
     if m.ndim != 2:
-        raise ValueError(f"instance_ids: mask must be (H, W), got shape {m.shape}")
+        raise MatchError(f"instance_ids: mask must be (H, W), got shape {m.shape}")
     values = np.unique(m)
     nonzero = values[values != 0]
-    if nonzero.size > 1:
-        return m.astype(np.int32)
     if nonzero.size == 0:
         return np.zeros(m.shape, dtype=np.int32)
+    if nonzero.size > 1 or int(nonzero[0]) != 255:
+        return m.astype(np.int32)
     n, labels = cv2.connectedComponents((m != 0).astype(np.uint8), connectivity=8, ltype=cv2.CV_32S)
     if n <= 2:
         return labels.astype(np.int32)
@@ -66,22 +67,27 @@ class InstanceStats:
 
 def instance_stats(instances: npt.NDArray[np.integer[Any]]) -> list[InstanceStats]:
     """Pixel count and bounding box of every instance (id != 0) of an (H, W) id mask,
-    sorted by id."""
+    sorted by id. One pass over the glass pixels, whatever the number of instances."""
     ids = np.asarray(instances)
     if ids.ndim != 2:
-        raise ValueError(f"instance_stats: mask must be (H, W), got shape {ids.shape}")
-    rows = np.nonzero(ids.any(axis=1))[0]
-    out: list[InstanceStats] = []
+        raise MatchError(f"instance_stats: mask must be (H, W), got shape {ids.shape}")
+    rows, cols = np.nonzero(ids)
     if rows.size == 0:
-        return out
-    present, counts = np.unique(ids, return_counts=True)
-    for mid, count in zip(present.tolist(), counts.tolist(), strict=True):
-        if mid == 0:
-            continue
-        r, c = np.nonzero(ids == mid)
-        out.append(InstanceStats(int(mid), int(count),
-                                 (int(c.min()), int(r.min()), int(c.max()) + 1, int(r.max()) + 1)))
-    return out
+        return []
+    present, inverse, counts = np.unique(ids[rows, cols], return_inverse=True, return_counts=True)
+    k = present.size
+    x0 = np.full(k, np.iinfo(np.int64).max)
+    y0 = np.full(k, np.iinfo(np.int64).max)
+    x1 = np.full(k, -1, dtype=np.int64)
+    y1 = np.full(k, -1, dtype=np.int64)
+    np.minimum.at(x0, inverse, cols)
+    np.minimum.at(y0, inverse, rows)
+    np.maximum.at(x1, inverse, cols)
+    np.maximum.at(y1, inverse, rows)
+    return [
+        InstanceStats(int(mid), int(n), (int(a), int(b), int(c) + 1, int(d) + 1))
+        for mid, n, a, b, c, d in zip(present.tolist(), counts.tolist(), x0, y0, x1, y1, strict=True)
+    ]
 
 
 def hull_mask(points_uv: npt.ArrayLike, shape: tuple[int, int]) -> npt.NDArray[np.bool_]:

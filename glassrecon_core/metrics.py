@@ -59,7 +59,7 @@ def depth_metrics(
 ) -> DepthMetrics:
     """Metrics of one image.
 
-    pred_m, gt_m: (H, W) float, meters. region: optional (H, W) bool restricting the
+    pred_m, gt_m: (H, W) float, meters. region: optional (H, W) bool (nonzero = in) restricting the
     evaluation (e.g. glass pixels). Pixels with GT <= 1e-6 or non-finite GT are ignored;
     a non-positive or non-finite prediction at a valid pixel is a miss. Returns NaN
     metrics with n = 0 when no pixel is valid.
@@ -70,9 +70,10 @@ def depth_metrics(
         raise ValueError(f"depth_metrics: prediction {pred.shape} and GT {gt.shape} differ in shape")
     valid = _valid_gt(gt)
     if region is not None:
-        if region.shape != gt.shape:
-            raise ValueError(f"depth_metrics: region {region.shape} and GT {gt.shape} differ")
-        valid &= region
+        reg = np.asarray(region)
+        if reg.shape != gt.shape:
+            raise ValueError(f"depth_metrics: region {reg.shape} and GT {gt.shape} differ")
+        valid &= reg != 0
     n = int(valid.sum())
     if n == 0:
         return DepthMetrics(absrel=float("nan"), delta1=float("nan"), n=0)

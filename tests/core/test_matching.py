@@ -78,3 +78,23 @@ def test_instance_stats_counts_and_boxes() -> None:
     st = instance_stats(ids)
     assert [(s.mask_id, s.pixel_count, s.bbox) for s in st] == [(1, 12, (3, 2, 7, 5)), (4, 1, (10, 6, 11, 7))]
     assert instance_stats(np.zeros((3, 3), np.int32)) == []
+
+
+def test_a_single_id_other_than_255_is_an_instance_mask() -> None:
+    m = np.zeros((6, 10), np.uint8)
+    m[1:3, 1:3] = 2
+    m[1:3, 6:9] = 2  # one pane split by a mullion keeps its id
+    ids = instance_ids(m)
+    assert set(np.unique(ids)) == {0, 2}
+
+
+def test_instance_stats_many_instances_one_pass() -> None:
+    from glassrecon_core.matching import instance_stats
+
+    ids = np.zeros((40, 50), np.int32)
+    for k in range(1, 101):
+        r, c = divmod(k - 1, 10)
+        ids[4 * r : 4 * r + 2, 5 * c : 5 * c + 3] = k
+    st = instance_stats(ids)
+    assert len(st) == 100 and all(s.pixel_count == 6 for s in st)
+    assert st[11].bbox == (5, 4, 8, 6)  # id 12: row 1, column 1

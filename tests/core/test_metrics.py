@@ -56,3 +56,10 @@ def test_mean_over_images_skips_empty() -> None:
     m = mean_metrics(ms)
     assert (m.absrel, m.delta1, m.n) == (pytest.approx(0.2), pytest.approx(0.8), 2)
     assert mean_metrics([]).n == 0
+
+
+def test_region_may_be_an_id_mask() -> None:
+    gt = np.ones((2, 2))
+    pred = np.array([[1.0, 2.0], [1.0, 1.0]])
+    ids = np.array([[0, 3], [0, 0]], np.uint8)
+    assert depth_metrics(pred, gt, region=ids).absrel == pytest.approx(1.0)
