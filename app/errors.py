@@ -25,6 +25,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import DataError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from glassrecon_core.errors import GlassReconError
@@ -149,6 +150,14 @@ def install_error_handlers(app: FastAPI) -> None:
         return JSONResponse(
             status_code=exc.status_code, content={"detail": detail}, headers=exc.headers
         )
+
+    @app.exception_handler(DataError)
+    async def _data(_request: Request, exc: DataError) -> JSONResponse:
+        # the database refused a value the request carried (e.g. a NUL byte in text on
+        # PostgreSQL): bad input, not a server error
+        reason = str(getattr(exc, "orig", exc)).splitlines()[0]
+        return JSONResponse(status_code=422, content={
+            "detail": f"the database cannot store a value of this request: {reason}"})
 
     @app.exception_handler(Exception)
     async def _bug(request: Request, exc: Exception) -> JSONResponse:

@@ -149,6 +149,7 @@ def list_stems(root: str | Path) -> list[str]:
         p.stem
         for p in img_dir.iterdir()
         if p.suffix.lower() in _IMAGE_EXTS and p.is_file() and _STEM_RE.match(p.stem)
+        and ".." not in p.stem  # the same rule as validate_stem
     }
     return sorted(stems)
 
@@ -253,12 +254,27 @@ def atomic_write(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, p)
+        _fsync_dir(p.parent)
     except BaseException:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
         raise
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename in ``folder`` durable (POSIX); a no-op where folders cannot be opened."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_npy(path: str | Path, array: npt.NDArray[Any]) -> None:

@@ -57,7 +57,7 @@ def audit_log(
     stem: Annotated[str | None, Query(max_length=200)] = None,
     action: Annotated[str | None, Query(max_length=32)] = None,
     user: Annotated[str | None, Query(max_length=64)] = None,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
 ) -> dict[str, Any]:
     """Who did what and when, newest first, with before/after."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as dt
 from collections.abc import Iterator
 from typing import IO, Annotated
+from urllib.parse import quote
 
 from fastapi import APIRouter, Query
 from fastapi.responses import StreamingResponse
@@ -39,12 +40,16 @@ def export_zip(
     root = services.settings.dataset
     items = export.collect(services.db, root, statuses=status or ["accepted"],
                            include_priors=priors, annotations=services.annotations)
+    name = f"{root.name}-export-{dt.datetime.now(dt.UTC):%Y%m%d-%H%M%S}.zip"
+    # an ASCII name for old clients, the real one (RFC 5987) for the rest: a folder named
+    # in any script must not break the header
+    ascii_name = name.encode("ascii", "replace").decode().replace("?", "_").replace('"', "_")
+    disposition = f"attachment; filename=\"{ascii_name}\"; filename*=UTF-8''{quote(name)}"
     f = export.zip_to_tempfile(items, root)
     size = f.seek(0, 2)
     f.seek(0)
-    name = f"{root.name}-export-{dt.datetime.now(dt.UTC):%Y%m%d-%H%M%S}.zip"
     return StreamingResponse(
         _chunks(f), media_type="application/zip", background=BackgroundTask(f.close),
-        headers={"Content-Disposition": f'attachment; filename="{name}"',
+        headers={"Content-Disposition": disposition,
                  "Content-Length": str(size), "X-Sample-Count": str(len(items))},
     )

@@ -24,7 +24,7 @@ def list_samples(
     services: ServicesDep,
     _user: CurrentUser,
     status: Annotated[Status | None, Query()] = None,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = 50,
     q: Annotated[str | None, Query(max_length=200, description="stem contains")] = None,
 ) -> dict[str, Any]:
@@ -54,7 +54,7 @@ def sample_history(
     stem: StemPath,
     services: ServicesDep,
     _user: CurrentUser,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
 ) -> dict[str, Any]:
     """The audit log of the sample (saves, reviews), newest first, with before/after."""

@@ -277,6 +277,16 @@ class AnnotationService:
             smp = self.store.load(stem).sample
             gt = build_ground_truth(smp.depth_m, smp.mask, smp.intrinsics, annotation)
             fits = [fit_to_json(f, i) for i, f in enumerate(gt.instances)]
+            resolved: dict[int, int] = {}
+            for i, f in enumerate(fits):  # hull-matched instances may land on one pane
+                mid = f.get("mask_id")
+                if mid is not None and mid in resolved:
+                    raise InvalidInput(
+                        f"instances[{i}].mask_id",
+                        f"these points match instance {mid}, already annotated by "
+                        f"instances[{resolved[mid]}]; give each pane its own points")
+                if mid is not None:
+                    resolved[mid] = i
             new_status = "labeled" if submit else "in_progress"
             try:
                 after = self._commit(stem, fits, version=version, status=new_status, user=user)
@@ -297,7 +307,10 @@ class AnnotationService:
             before = self._state(s, sample)
             res = cast(sa.CursorResult[Any], s.execute(
                 sa.update(Sample)
-                .where(Sample.id == sample.id, Sample.version == version)
+                # the status too: a review that committed after our read (PostgreSQL, read
+                # committed) must make this save fail, not silently un-accept the sample
+                .where(Sample.id == sample.id, Sample.version == version,
+                       Sample.status == sample.status)
                 .values(version=version + 1, status=status, updated_at=utcnow(),
                         updated_by_id=user.id)
                 .execution_options(synchronize_session=False)

@@ -36,12 +36,13 @@ from contextlib import asynccontextmanager
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qsl, quote, urlencode, urlsplit
+from urllib.parse import parse_qsl, quote, unquote_plus, urlencode, urlsplit
 
 from fastapi import APIRouter, FastAPI, Request, WebSocket
 from fastapi.responses import RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
+from app.auth import token_of
 from app.services.users import UserInfo
 from glassrecon_core.dataset import validate_stem
 from glassrecon_core.errors import DatasetError
@@ -70,6 +71,10 @@ ASGIApp = Callable[[Scope, Callable[[], Awaitable[Message]], Callable[[Message],
                    Awaitable[None]]
 
 router = APIRouter(include_in_schema=False)
+
+
+#: How often an open 3D view re-checks its token (seconds).
+REVALIDATE_S = 5.0
 
 
 def viewer_url(stem: str | None = None) -> str:
@@ -103,9 +108,14 @@ class TokenQueryMiddleware:
 
 def _query_token(scope: Scope) -> str | None:
     qs = scope.get("query_string", b"").decode("latin-1")
-    for k, v in parse_qsl(qs, keep_blank_values=False):
-        if k == "token" and v.strip() and len(v) <= 256 and v.isascii():
-            return v.strip()
+    for part in qs.split("&"):
+        # the key must be the literal "token" (not %74oken): what the log filter redacts
+        key, _, raw = part.partition("=")
+        if key != "token":
+            continue
+        v = unquote_plus(raw).strip()
+        if v and len(v) <= 256 and v.isascii():
+            return v
     return None
 
 
@@ -165,6 +175,13 @@ def _client_page() -> tuple[bytes, bytes]:
 
 
 def _page_response(request: Request) -> Response:
+    if request.scope.get("viewer_token_in_query") and (
+        request.headers.get("sec-fetch-site", "none") == "cross-site"
+    ):
+        # a link on another site must not sign this browser into the link's account
+        # (login CSRF); opened directly (typed, pasted, from a terminal) it works
+        return Response("Open this sign-in link directly (paste it into the address bar), "
+                        "not from another site.", status_code=403, media_type="text/plain")
     if request.scope.get("viewer_token_in_query"):
         # The token worked (the auth middleware let us through): keep it in the login
         # cookie and take it out of the address bar.
@@ -320,20 +337,46 @@ async def relay(websocket: WebSocket, stem: str | None, *, prior: str | None = N
         log.error("3D view: viser is not reachable: %s", exc)
         await websocket.close(code=1011, reason="3D view unavailable")
         return
+    auth = websocket.app.state.services.auth
+    token = token_of(list(websocket.scope.get("headers", [])), auth.cookie_name)
+
+    async def still_signed_in() -> bool:
+        """The token still names an active user (disabled users and rotated tokens end
+        an open 3D view within REVALIDATE_S, not at its next review press)."""
+        return token is not None and await asyncio.to_thread(auth.resolve, token) is not None
+
+    revoked = False
     try:
         await websocket.accept(subprotocol=upstream.subprotocol)
-        await _pump(websocket, upstream, ConnectionClosed)
+        revoked = await _pump(websocket, upstream, ConnectionClosed, still_signed_in)
     finally:
         await upstream.close()
         if (websocket.client_state == WebSocketState.CONNECTED
                 and websocket.application_state == WebSocketState.CONNECTED):
             with contextlib.suppress(Exception):
-                code = upstream.close_code or 1000
-                await websocket.close(code=code if code != 1006 else 1011,
-                                      reason=(upstream.close_reason or "")[:120])
+                if revoked:
+                    log.info("3D view: closed the view of %s (signed out or disabled)", user.name)
+                    await websocket.close(code=1008, reason="signed out")
+                else:
+                    code = upstream.close_code or 1000
+                    await websocket.close(code=code if code != 1006 else 1011,
+                                          reason=(upstream.close_reason or "")[:120])
 
 
-async def _pump(websocket: WebSocket, upstream: Any, closed: type[Exception]) -> None:
+async def _pump(websocket: WebSocket, upstream: Any, closed: type[Exception],
+                still_signed_in: Callable[[], Awaitable[bool]] | None = None) -> bool:
+    """Copy messages both ways until either side closes. Returns True when it stopped
+    because ``still_signed_in`` said no (checked every REVALIDATE_S seconds)."""
+    revoked = False
+
+    async def watch() -> None:
+        nonlocal revoked
+        while True:
+            await asyncio.sleep(REVALIDATE_S)
+            if still_signed_in is not None and not await still_signed_in():
+                revoked = True
+                return
+
     async def down_to_up() -> None:
         while True:
             message = await websocket.receive()
@@ -357,6 +400,8 @@ async def _pump(websocket: WebSocket, upstream: Any, closed: type[Exception]) ->
                     await websocket.send_text(data)
 
     tasks = [asyncio.create_task(down_to_up()), asyncio.create_task(up_to_down())]
+    if still_signed_in is not None:
+        tasks.append(asyncio.create_task(watch()))
     try:
         done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         for t in done:
@@ -367,3 +412,4 @@ async def _pump(websocket: WebSocket, upstream: Any, closed: type[Exception]) ->
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
+    return revoked

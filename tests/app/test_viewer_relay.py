@@ -190,3 +190,19 @@ def test_query_deep_links_become_paths(site: Site) -> None:
         assert c.get(r.headers["location"], headers=h).status_code == 200
         assert c.get("/viser/?stem=synth_0001", headers=h).headers["location"] == "/viser/sample/synth_0001/"
         assert c.get("/viser/sample/synth_0001/synthetic-depth/bogus/", headers=h).status_code == 404
+
+
+def test_an_open_view_closes_when_its_user_is_disabled(site: Site, monkeypatch: pytest.MonkeyPatch) -> None:
+    from app.services.users import update_user
+    from app.viewer import relay
+
+    monkeypatch.setattr(relay, "REVALIDATE_S", 0.2)
+    services = site.app.state.services
+    _, token = add_user(services.db, "leaver", "annotator")
+    cookie = {"Cookie": f"{services.settings.cookie_name}={token}"}
+    with ViserProbe(f"{site.ws}/viser/sample/synth_0000", headers=cookie) as p:
+        assert p.hello() and p.pump(_shown)
+        update_user(services.db, "leaver", active=False)
+        services.auth.forget_all()
+        assert p.pump(lambda q: q.closed_code is not None, timeout_s=10)
+        assert p.closed_code == 1008
