@@ -7,6 +7,7 @@ handling. Nothing is global: tests make as many apps as they like.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import threading
 from collections.abc import AsyncIterator
@@ -83,6 +84,9 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
             worker.start()
         yield
         stop.set()
+        jobs = services.extra.get("jobs")
+        if jobs is not None:  # background benchmarks: stop their workers, mark them stopped
+            await asyncio.to_thread(jobs.shutdown)
         if worker is not None:
             worker.join(timeout=5)
         services.db.dispose()

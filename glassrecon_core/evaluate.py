@@ -22,7 +22,15 @@ import numpy as np
 import numpy.typing as npt
 
 from .align import METHODS, AlignDiagnostics, Alignment, Method, Space, align
-from .dataset import list_stems, load_sample, prior_path, read_prior, read_prior_info, sample_paths
+from .dataset import (
+    DEFAULT_DEPTH_SCALE,
+    list_stems,
+    load_sample,
+    prior_path,
+    read_prior,
+    read_prior_info,
+    sample_paths,
+)
 from .errors import AlignmentError, DatasetError, GlassReconError
 from .metrics import DepthMetrics, Split, depth_metrics, mean_metrics, sensor_absrel, split_of
 
@@ -219,12 +227,15 @@ def evaluate_sample(
     space: Space,
     seed: int = 0,
     depth_scale: float | None = None,
+    default_depth_scale: float = DEFAULT_DEPTH_SCALE,
     use_mask: bool = False,
     options: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> SampleResult:
     """Load sample ``stem`` of dataset ``root`` and its prior, then :func:`evaluate_arrays`.
+    depth_scale / default_depth_scale: as :func:`~glassrecon_core.dataset.load_sample`.
     Raises DatasetError when the sample has no GT or its files are unreadable."""
-    sample = load_sample(root, stem, depth_scale=depth_scale, require_mask=False)
+    sample = load_sample(root, stem, depth_scale=depth_scale,
+                         default_depth_scale=default_depth_scale, require_mask=False)
     if sample.gt_depth_m is None:
         raise DatasetError(f"{sample_paths(root, stem).gt}: no ground truth for '{stem}'")
     prior = read_prior(root, prior_name, stem, shape=sample.shape)

@@ -127,6 +127,7 @@ class BenchmarkJobs:
         workers: int = 1,
         executor: Literal["process", "thread"] = "process",
         depth_scale: float | None = None,
+        default_depth_scale: float = 4000.0,
         heartbeat_s: float = 1.0,
         stale_after_s: float = 15.0,
     ) -> None:
@@ -137,6 +138,7 @@ class BenchmarkJobs:
         self.workers = workers
         self.executor = executor
         self.depth_scale = depth_scale
+        self.default_depth_scale = default_depth_scale
         self.heartbeat_s = heartbeat_s
         self.stale_after_s = stale_after_s
         self._lock = threading.Lock()
@@ -350,6 +352,7 @@ class BenchmarkJobs:
         work = functools.partial(evaluate_sample_safe, str(self.root), prior,
                                  methods=state["methods"], space=state["space"],
                                  seed=state["seed"], depth_scale=self.depth_scale,
+                                 default_depth_scale=self.default_depth_scale,
                                  use_mask=state["use_mask"])
         try:
             state["status"] = "running"
@@ -484,7 +487,8 @@ def benchmark_jobs(services: Any) -> BenchmarkJobs:
             svc = services.extra.get("jobs")
             if svc is None:
                 st = services.settings
-                svc = BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale)
+                svc = BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale,
+                                    default_depth_scale=st.default_depth_scale)
                 services.extra["jobs"] = svc
     assert isinstance(svc, BenchmarkJobs)
     return svc

@@ -361,3 +361,17 @@ def test_windowed_fit_equals_the_full_image_fit(synth_template: Any) -> None:
                   fit_instance(s.depth_m, s.mask, s.intrinsics, pts, mask_id=mask_id))
 
     check()
+
+
+def test_two_hull_matched_instances_on_one_pane_are_422(env: Env) -> None:
+    pts = _frame_points(env)[0]["points"]
+    body = {"version": 1, "instances": [{"points": pts}, {"points": pts}]}
+    r = env.client.put(ANN, json=body, headers=env.h("annotator"))
+    assert r.status_code == 422 and r.json()["field"] == "instances[1].mask_id"
+    assert "already annotated by instances[0]" in r.json()["detail"]
+
+
+def test_huge_offsets_are_422_not_500(env: Env) -> None:
+    for url in ("/api/samples", "/api/audit", f"/api/samples/{STEM}/history"):
+        r = env.client.get(url + "?offset=99999999999999999999", headers=env.h("admin"))
+        assert r.status_code == 422, url

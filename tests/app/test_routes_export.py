@@ -60,3 +60,21 @@ def test_cli_export_writes_a_loadable_dataset(env: Env, tmp_path: Path) -> None:
     assert len(ann.instances) == len(orig.annotation.instances if orig.annotation else [])
     assert sorted(p.stem for p in (out / "images").iterdir()) == [STEMS[1]]
     assert json.loads((out / "export.json").read_text())["samples"][0]["stem"] == STEMS[1]
+
+
+def test_export_of_a_dataset_folder_named_in_any_script(tmp_path: Path, synth_template: Path) -> None:
+    import shutil
+
+    from .conftest import make_env
+
+    root = tmp_path / "数据集"
+    shutil.copytree(synth_template, root)
+    env = make_env(root)
+    try:
+        r = env.client.get("/api/export?status=labeled", headers=env.h("annotator"))
+        assert r.status_code == 200
+        cd = r.headers["content-disposition"]
+        assert cd.startswith('attachment; filename="') and "filename*=UTF-8''%E6%95%B0" in cd
+    finally:
+        env.client.close()
+        env.services.db.dispose()
