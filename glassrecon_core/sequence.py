@@ -520,9 +520,9 @@ def correct_sequence(
     secs: list[float] = []
     for i, stem in enumerate(names):
         t0 = time.perf_counter()
-        s = load_sample(r, stem, depth_scale=depth_scale, require_mask=use_mask)
-        p = read_prior(r, prior, stem, shape=s.shape)
-        try:
+        try:  # a bad frame (unreadable depth, missing prior) is reported, never ends the run
+            s = load_sample(r, stem, depth_scale=depth_scale, require_mask=use_mask)
+            p = read_prior(r, prior, stem, shape=s.shape)
             c = correct_frame(p, s.depth_m, method=method, space=sp,
                               mask=s.mask if use_mask else None, keep_raw=keep_raw, seed=seed)
         except GlassReconError as exc:

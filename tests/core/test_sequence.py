@@ -216,3 +216,15 @@ def test_correct_sequence_writes_uint16_in_sensor_units(small_seq: Path, tmp_pat
     assert f.depth_m.shape == (48, 64)
     with pytest.raises(DatasetError, match="no corrected depth"):
         load_frame(small_seq, rep2.written[0], depth="corrected", corrected_dir=tmp_path / "nothing")
+
+
+def test_one_bad_frame_is_reported_and_the_rest_corrected(small_seq: Path, tmp_path: Path) -> None:
+    import shutil
+
+    seq = tmp_path / "seq"
+    shutil.copytree(small_seq, seq)
+    stems = load_sequence(seq).stems
+    (seq / "priors" / "synthetic-depth" / f"{stems[1]}.npy").unlink()
+    rep = correct_sequence(seq, prior="synthetic-depth", out_dir=tmp_path / "corr")
+    assert [s for s, _ in rep.failed] == [stems[1]] and "no values for sample" in rep.failed[0][1]
+    assert len(rep.written) == len(stems) - 1 and (tmp_path / "corr" / "correction.json").exists()
