@@ -39,6 +39,14 @@ async function main() {
   if (token) {
     url.searchParams.delete("token");
     history.replaceState(null, "", url.pathname + url.search);
+    const from = document.referrer ? new URL(document.referrer).origin : location.origin;
+    if (from !== location.origin) {
+      // a link on another site must not silently sign this browser into its account
+      $("token").value = token;
+      say(`This sign-in link came from ${from}. Press "Sign in" to continue with its token.`);
+      $("sign-in").focus();
+      return;
+    }
     await signIn(token);
     return;
   }

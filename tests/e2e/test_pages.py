@@ -51,6 +51,14 @@ def test_login_and_queue(session: Any, live_server: LiveServer, screenshot_dir: 
     assert other.page.inner_text("#user-box .user-name") == "rev"
     assert not other.js_errors()
 
+    # the same link followed from another site only fills the field and asks (no login CSRF)
+    third: Session = session(None)
+    third.page.goto(f"/login?token={live_server.tokens['ann']}", referer="http://evil.example/")
+    third.page.wait_for_selector("#message:has-text('came from http://evil.example')")
+    assert third.page.url.endswith("/login") and third.page.input_value("#token")
+    third.page.click("#sign-in")
+    third.page.wait_for_url(re.compile(r"/queue$"))
+
 
 # ---------------------------------------------------------------- helpers
 
