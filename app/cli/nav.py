@@ -212,9 +212,16 @@ def _floor(value: str) -> float | Literal["auto"]:
 def run_map(args: argparse.Namespace) -> int:
     import time
 
-    from glassrecon_core.mapping import FusedMap, occupancy_grid, render_occupancy, write_occupancy_map
+    from glassrecon_core.mapping import (
+        FusedMap,
+        occupancy_grid,
+        render_occupancy,
+        require_open3d,
+        write_occupancy_map,
+    )
     from glassrecon_core.planning import write_png
 
+    require_open3d()  # first: a missing library (or the nav extra) is named before any work
     root = existing_dir(args.sequence, "sequence")
     floor = _floor(args.floor)
     seq = load_sequence(root)

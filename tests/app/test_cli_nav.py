@@ -19,9 +19,10 @@ from glassrecon_core.mapping import (
     write_occupancy_map,
 )
 from glassrecon_core.synthetic_sequence import load_layout
+from tests.optional import import_or_skip
 
-pytest.importorskip("open3d")
-pytest.importorskip("skimage")
+import_or_skip("open3d")
+import_or_skip("skimage")
 
 
 @pytest.fixture(scope="module")

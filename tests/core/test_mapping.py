@@ -28,6 +28,7 @@ from glassrecon_core.mapping import (
 from glassrecon_core.planning import plan_path
 from glassrecon_core.sequence import correct_sequence, load_frame, load_sequence
 from glassrecon_core.synthetic_sequence import SequenceConfig, load_layout, write_synthetic_sequence
+from tests.optional import import_or_skip
 
 
 def test_map_files_round_trip_and_map_server_format(tmp_path: Path) -> None:
@@ -98,7 +99,7 @@ def test_up_rotations_are_proper() -> None:
 @pytest.fixture(scope="module")
 def o3d() -> object:
     """Open3D, or skip (only these tests need it)."""
-    return pytest.importorskip("open3d")
+    return import_or_skip("open3d")
 
 
 @pytest.fixture(scope="module")

@@ -9,8 +9,9 @@ import pytest
 
 from glassrecon_core.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from glassrecon_core.planning import PlanningError, compose_side_by_side, draw_plan, inflate, plan_path
+from tests.optional import import_or_skip
 
-pytest.importorskip("skimage")
+import_or_skip("skimage")
 
 RES = 0.1
 
@@ -82,7 +83,7 @@ def test_smoothed_path_on_open_grid_is_the_straight_line() -> None:
 
 
 def test_grid_path_length_matches_networkx_dijkstra() -> None:
-    nx = pytest.importorskip("networkx")
+    nx = import_or_skip("networkx")
     rng = np.random.default_rng(3)
     for trial in range(6):
         data = np.where(rng.random((24, 28)) < 0.22, OCCUPIED, FREE).astype(np.int8)

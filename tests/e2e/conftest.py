@@ -19,6 +19,8 @@ from typing import Any
 
 import pytest
 
+from tests.optional import import_or_skip
+
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = os.environ.get("GLASSRECON_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -76,7 +78,7 @@ def _free_socket() -> socket.socket:
 
 @pytest.fixture(scope="session")
 def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    pytest.importorskip("playwright.sync_api", reason="playwright (Python) is not installed")
+    import_or_skip("playwright.sync_api")
     if not Path(CHROMIUM).exists():
         pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM} (apt-get install chromium); "
                     "no browser is ever downloaded")

@@ -18,6 +18,7 @@ from typing import Any
 import pytest
 
 from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, VIEWPORT, _free_socket
+from tests.optional import import_or_skip
 
 pytestmark = pytest.mark.e2e
 
@@ -33,7 +34,7 @@ class Server:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    pytest.importorskip("playwright.sync_api", reason="playwright (Python) is not installed")
+    import_or_skip("playwright.sync_api")
     if not Path(CHROMIUM).exists():
         pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is downloaded")
     import uvicorn
