@@ -1,11 +1,39 @@
-# GlassRecon demo image: the same two commands as the README.
-# Build: docker build -t glassrecon .   Run: docker run -p 8000:8000 glassrecon
+# GlassRecon demo image. Everything is installed at build time; a container start runs only
+# `glassrecon demo` (dataset once, ground truth, one user per role, links, then the server):
+# no venv, no pip, no package registry at run time.
+# Build: docker build -t glassrecon .
+# Run:   docker run --rm -p 8000:8000 glassrecon
+#        (add -v glassrecon-demo:/data to keep the dataset and its annotations between runs)
 FROM python:3.11-slim
-RUN apt-get update && apt-get install -y --no-install-recommends libgl1 libglib2.0-0 \
-    && rm -rf /var/lib/apt/lists/*
+
+ENV PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1
 WORKDIR /opt/glassrecon
-COPY . .
-# Bind to all interfaces inside the container so the published port reaches the app.
-ENV GLASSRECON_HOST=0.0.0.0
+
+# 1. System packages of the nav extra (Open3D's libusb, GL, EGL...), from the project's one list.
+COPY scripts/system-packages scripts/system-packages.txt scripts/
+RUN scripts/system-packages --strict nav && rm -rf /var/lib/apt/lists/*
+
+# 2. Python dependencies, from pyproject.toml alone: this layer is rebuilt only when it changes.
+#    The extras are the demo's (scripts/demo installs the same: DEMO_EXTRAS).
+ARG EXTRAS=postgres,nav
+COPY pyproject.toml ./
+COPY scripts/requirements scripts/
+RUN scripts/requirements "$EXTRAS" > /tmp/requirements.txt \
+    && pip install -r /tmp/requirements.txt && rm /tmp/requirements.txt
+
+# 3. The source: the package itself, without dependencies (they are all in layer 2).
+COPY README.md ./
+COPY glassrecon_core glassrecon_core/
+COPY app app/
+COPY static static/
+RUN pip install --no-deps . && rm -rf build
+
+# 4. Run as a plain user; the demo dataset (and its database) lives in /data.
+RUN useradd --create-home --uid 1000 glassrecon && mkdir /data && chown glassrecon /data
+USER glassrecon
+WORKDIR /data
 EXPOSE 8000
-CMD ["./scripts/demo"]
+CMD ["glassrecon", "demo", "/data", "--host", "0.0.0.0", "--port", "8000"]

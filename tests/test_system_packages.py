@@ -144,6 +144,7 @@ def test_list_and_bad_group() -> None:
 def test_the_scripts_use_the_list() -> None:
     assert "scripts/system-packages nav test" in (ROOT / "scripts" / "test").read_text()
     assert "scripts/system-packages nav" in (ROOT / "scripts" / "demo").read_text()
+    assert "scripts/system-packages --strict nav" in (ROOT / "Dockerfile").read_text()
 
 
 # ------------------------------------------------------------ glassrecon map without Open3D
