@@ -2,10 +2,14 @@
 
 JSON (design layout, ``annotations/<stem>.json``)::
 
-    {"instances": [{"mask_id": 1, "points": [[u, v], ...]}, ...]}
+    {"instances": [{"mask_id": 1, "points": [[u, v], ...], "source": "suggested"}, ...]}
 
-u = column, v = row, pixel centres at integers. Extra keys are kept in ``extra`` and
-written back, so a file written by another tool survives a round trip.
+u = column, v = row, pixel centres at integers. ``source`` (optional) says where an
+instance's points came from: ``suggested`` (a machine suggestion accepted unchanged, see
+:mod:`glassrecon_core.suggest`), ``edited`` (a suggestion the annotator then changed) or
+``manual`` (clicked by hand); absent means ``manual`` (files written before it existed),
+and ``manual`` is not written back. Extra keys are kept in ``extra`` and written back, so a
+file written by another tool survives a round trip.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 import numpy.typing as npt
@@ -25,10 +29,16 @@ from .errors import DatasetError
 __all__ = [
     "Annotation",
     "InstanceAnnotation",
+    "SOURCES",
+    "Source",
     "annotation_from_json",
     "annotation_to_json",
     "load_annotation",
 ]
+
+Source = Literal["suggested", "edited", "manual"]
+#: Where an instance's points came from (see the module docstring).
+SOURCES: tuple[Source, ...] = get_args(Source)
 
 
 @dataclass(frozen=True)
@@ -36,14 +46,20 @@ class InstanceAnnotation:
     """Clicked points of one glass instance.
 
     mask_id: instance id in the instance mask (1..K); 0 or None means "match by hull".
-    points: (N, 2) float64 pixels, columns (u, v).
+    points: (N, 2) float64 pixels, columns (u, v). source: ``suggested``, ``edited`` or
+    ``manual`` (the default).
     """
 
     mask_id: int | None
     points: npt.NDArray[np.float64]
     extra: Mapping[str, Any] = field(default_factory=dict)
+    source: Source = "manual"
 
     def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise DatasetError(
+                f"instance {self.mask_id}: source must be one of {', '.join(SOURCES)}, "
+                f"got {self.source!r}")
         pts = np.asarray(self.points, dtype=np.float64)
         if pts.size == 0:
             pts = pts.reshape(0, 2)
@@ -100,12 +116,17 @@ def annotation_from_json(data: Any, *, where: str = "annotation") -> Annotation:
                 or not all(_finite_number(c) for c in p)
             ):
                 raise DatasetError(f"{loc}.points[{j}] must be [u, v] finite numbers, got {p!r}")
-        extra = {k: v for k, v in item.items() if k not in ("mask_id", "points")}
+        source = item.get("source", "manual")
+        if source not in SOURCES:
+            raise DatasetError(
+                f"{loc}.source must be one of {', '.join(SOURCES)}, got {source!r}")
+        extra = {k: v for k, v in item.items() if k not in ("mask_id", "points", "source")}
         instances.append(
             InstanceAnnotation(
                 mask_id=mask_id or None,
                 points=np.asarray(pts, dtype=np.float64).reshape(-1, 2),
                 extra=extra,
+                source=source,
             )
         )
     extra = {k: v for k, v in data.items() if k != "instances"}
@@ -120,6 +141,7 @@ def annotation_to_json(annotation: Annotation) -> dict[str, Any]:
             **dict(inst.extra),
             "mask_id": inst.mask_id,
             "points": [[_plain(u), _plain(v)] for u, v in inst.points.tolist()],
+            **({"source": inst.source} if inst.source != "manual" else {}),
         }
         for inst in annotation.instances
     ]

@@ -81,3 +81,29 @@ REVIEW_RMS_MM = 10.0
 REVIEW_BORDER_JUMP_MM = 30.0
 #: ... or its clicks' intersection-over-hull with the pane is below this.
 REVIEW_HULL_RATIO_MIN = 0.5
+
+# ---- suggestions (suggest.py) and the planes method (planes_method.py)
+__all__ += [
+    "SUGGEST_RING_PX_640",
+    "SUGGEST_MIN_RING_POINTS",
+    "SUGGEST_INLIER_ABS_M",
+    "SUGGEST_INLIER_REL",
+    "SUGGEST_POINTS_AGREE_ABSREL",
+    "SUGGEST_CONFIDENT",
+]
+#: Width (pixels) of the ring outside a glass mask whose sensor depth suggests the pane's
+#: plane, at 640x480; scaled with the image's diagonal (25 px at 1280x1024), at least 3.
+SUGGEST_RING_PX_640 = 12
+#: Fewer valid ring pixels than this (or fewer plane inliers) give no plane / no confidence.
+SUGGEST_MIN_RING_POINTS = 30
+#: A ring point is on the suggested plane when its point-to-plane distance is at most
+#: SUGGEST_INLIER_ABS_M + SUGGEST_INLIER_REL * z (meters; z its depth): 8 mm at 1 m and
+#: 20 mm at 4 m, about 3 sigma of a Kinect-like sensor plus a frame's relief.
+SUGGEST_INLIER_ABS_M = 0.004
+SUGGEST_INLIER_REL = 0.004
+#: The suggested points are trusted when the GT they produce (ground-truth pipeline: 5x5
+#: window medians, SVD plane) differs from the ring plane by at most this AbsRel on the pane.
+SUGGEST_POINTS_AGREE_ABSREL = 0.003
+#: A suggestion with at least this confidence is "confident": the annotate page offers it
+#: for one-key acceptance without a warning, and the ``planes`` method uses its plane.
+SUGGEST_CONFIDENT = 0.8

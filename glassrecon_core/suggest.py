@@ -1,0 +1,676 @@
+"""Suggested frame points and planes per glass pane (pre-labelling).
+
+The sensor cannot see glass, but it sees the opaque frame (and the wall a pane sits in)
+in a ring just outside the glass mask. Per glass instance (:func:`suggest_instance`):
+
+1. **Ring.** The valid sensor depth (not glass) within ``ring_px`` of the mask
+   (:func:`~glassrecon_core.matching.ring_mask`; default :func:`ring_width_px`: 12 px at
+   640x480, scaled with the image diagonal) is back-projected
+   (:func:`~glassrecon_core.camera.backproject_pixels`). Each ring point gets a proximity
+   weight ``exp(-(d - 1) / (ring_px / 4))`` (d: its distance to the mask, pixels): the
+   frame borders the glass, a background wall lies farther out.
+2. **Robust plane.** MSAC: ``iterations`` three-point planes (half drawn uniformly, half
+   by proximity weight) scored on up to ``max_points`` ring points by the weighted
+   truncated cost ``min((r / tau)^2, 1)``, ``tau = SUGGEST_INLIER_ABS_M +
+   SUGGEST_INLIER_REL * z`` (r: point-to-plane distance, z: depth, meters); the best few
+   are refit on their inliers (LO-RANSAC); the winner is refit by total least squares
+   (:func:`~glassrecon_core.planes.fit_plane`: unit normal, ``offset >= 0``) on its
+   inliers among all ring points, twice. Returns behind the plane (seen through
+   neighbouring glass) and in front of it (occluders) beyond ``tau`` are outliers.
+3. **Points.** 6-8 inlier pixels near the mask whose 5x5 sensor window (the one the
+   ground-truth pipeline reads, :func:`~glassrecon_core.groundtruth.point_depths`) is at
+   least 90 % on the plane: one nearest the middle of every side of the mask's convex hull
+   (simplified to a polygon) that the frame covers, then farthest-point sampling. The
+   points' own ground-truth fit (:func:`~glassrecon_core.groundtruth.fit_instance`, the
+   very pipeline an accepted suggestion goes through) is checked: its hull must match this
+   instance (:func:`~glassrecon_core.matching.match_instance`) and its plane must agree
+   with the ring plane (AbsRel over the pane, ``points_absrel``); a point whose window
+   median lies off the ring plane is swapped for another.
+4. **Confidence** in [0, 1]: the product of ramps of the number of inliers, the
+   (proximity-weighted) inlier fraction, the coverage of the hull's perimeter by the
+   coplanar frame (sides on the image border count as uncovered), the points' agreement
+   with the ring plane, the hull match, and the share of glass returns lying in front of
+   the plane (glass returns lie on or behind it). Each factor that lowers it adds a
+   warning with a code: ``too_few_ring_points``, ``ring_not_coplanar``,
+   ``one_side_only``, ``partial_frame``, ``at_image_border``, ``points_disagree``,
+   ``hull_mismatch``, ``glass_in_front``, ``no_points``.
+
+Everything is deterministic in ``SuggestOptions.seed`` (per instance: seed and mask id).
+The JSON form (:meth:`SampleSuggestions.to_json`) is the annotation format
+(:mod:`glassrecon_core.annotation`, ``source: "suggested"``) plus, per instance, the
+plane, ``rms_mm``, ``confidence``, ``warnings`` and the diagnostics above.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from . import tolerances as tol
+from .annotation import Annotation, InstanceAnnotation
+from .camera import Intrinsics, backproject_pixels
+from .errors import DegenerateGeometryError, GlassReconError
+from .groundtruth import fit_instance, point_depths, sensor_valid
+from .matching import instance_stats, ring_mask
+from .planes import Plane, fit_plane
+from .rays import ray_plane_depth_pixels
+
+__all__ = [
+    "WARNING_CODES",
+    "SampleSuggestions",
+    "SuggestOptions",
+    "SuggestWarning",
+    "Suggestion",
+    "ring_width_px",
+    "suggest_instance",
+    "suggest_sample",
+]
+
+#: Codes of :class:`SuggestWarning` (module docstring).
+WARNING_CODES: tuple[str, ...] = (
+    "too_few_ring_points", "ring_not_coplanar", "one_side_only", "partial_frame",
+    "at_image_border", "points_disagree", "hull_mismatch", "glass_in_front", "no_points",
+)
+_F64 = npt.NDArray[np.float64]
+#: Share of a 5x5 window's valid pixels that must lie on the plane for a candidate point.
+_WINDOW_PURITY = 0.9
+#: Least valid pixels in a candidate's 5x5 window.
+_WINDOW_MIN_VALID = 6
+#: A hull side counts as seen when this share of it has coplanar frame next to it.
+_SIDE_SEEN = 0.25
+
+
+def ring_width_px(width: int, height: int) -> int:
+    """Default ring width, pixels: ``SUGGEST_RING_PX_640`` at 640x480, scaled with the image
+    diagonal (25 at 1280x1024, 3 at 160x120), at least 3."""
+    return max(3, int(round(tol.SUGGEST_RING_PX_640 * math.hypot(width, height) / 800.0)))
+
+
+@dataclass(frozen=True)
+class SuggestOptions:
+    """Parameters of :func:`suggest_instance` (defaults in brackets).
+
+    ring_px [None: :func:`ring_width_px` of the image]: ring width, pixels.
+    iterations [256]: MSAC hypotheses per instance. max_points [4000]: ring points scored
+    per hypothesis (a seeded random subset; the final fit uses all). inlier_abs_m,
+    inlier_rel: the inlier distance ``tau(z)`` (tolerances). n_points [8], min_points [6]:
+    most and fewest suggested points (fewer than ``n_points`` when the candidates run out
+    or the next one would be closer than 2 ring widths to a chosen one).
+    seed [0]: random draws.
+    """
+
+    ring_px: int | None = None
+    iterations: int = 256
+    max_points: int = 4000
+    inlier_abs_m: float = tol.SUGGEST_INLIER_ABS_M
+    inlier_rel: float = tol.SUGGEST_INLIER_REL
+    n_points: int = 8
+    min_points: int = 6
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        def _int(name: str, lo: int) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise GlassReconError(f"suggest: {name} must be an integer >= {lo}, got {v!r}")
+
+        if self.ring_px is not None:
+            _int("ring_px", 1)
+        _int("iterations", 1)
+        _int("max_points", 3)
+        _int("min_points", 3)
+        _int("n_points", self.min_points)
+        _int("seed", 0)
+        for name in ("inlier_abs_m", "inlier_rel"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise GlassReconError(f"suggest: {name} must be a number >= 0, got {v!r}")
+        if self.inlier_abs_m <= 0 and self.inlier_rel <= 0:
+            raise GlassReconError("suggest: inlier_abs_m and inlier_rel cannot both be 0")
+
+
+@dataclass(frozen=True)
+class SuggestWarning:
+    """Why a suggestion's confidence is lowered: ``code`` (:data:`WARNING_CODES`) and words."""
+
+    code: str
+    message: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {"code": self.code, "message": self.message}
+
+
+@dataclass(frozen=True)
+class Suggestion:
+    """The suggested points and plane of one glass instance.
+
+    points_uv: (N, 2) float64 integer pixels (u, v), N = 0 when none could be chosen.
+    plane: the ring plane (unit normal, ``offset >= 0``, camera frame, meters) or None.
+    rms_m: RMS distance of its inliers, meters. inlier_fraction: proximity-weighted share
+    of the ring points on the plane. coverage: share of the mask hull's perimeter with
+    coplanar frame next to it (0..1; image-border sides count as uncovered).
+    sides_seen / sides: hull polygon sides with frame / all. border_fraction: share of the
+    perimeter on the image border. n_ring / n_inliers: valid ring pixels / on the plane.
+    points_absrel: mean |z_points - z_ring| / z_ring over the pane, where z_points is the
+    ground truth the points give through the GT pipeline (None: they give none).
+    matched_id: the instance their hull matches. confidence: 0..1. ring_px: the width used.
+    """
+
+    mask_id: int
+    points_uv: _F64
+    plane: Plane | None
+    rms_m: float | None
+    inlier_fraction: float
+    coverage: float
+    sides_seen: int
+    sides: int
+    border_fraction: float
+    n_ring: int
+    n_inliers: int
+    points_absrel: float | None
+    matched_id: int | None
+    confidence: float
+    warnings: tuple[SuggestWarning, ...]
+    ring_px: int
+
+    @property
+    def ok(self) -> bool:
+        """True when there is a plane and at least 3 points."""
+        return self.plane is not None and self.points_uv.shape[0] >= tol.MIN_PLANE_POINTS
+
+    @property
+    def confident(self) -> bool:
+        """confidence >= ``tolerances.SUGGEST_CONFIDENT``, with a plane."""
+        return self.ok and self.confidence >= tol.SUGGEST_CONFIDENT
+
+    def as_instance(self) -> InstanceAnnotation:
+        """The suggestion as an annotation instance (``source="suggested"``)."""
+        return InstanceAnnotation(mask_id=self.mask_id, points=self.points_uv, source="suggested")
+
+    def to_json(self) -> dict[str, Any]:
+        """Annotation-format instance (mask_id, points, source) plus plane, rms_mm,
+        confidence, warnings and diagnostics; lengths in mm except the plane offset (m)."""
+        return {
+            "mask_id": self.mask_id,
+            "points": [[int(u), int(v)] for u, v in self.points_uv.tolist()],
+            "source": "suggested",
+            "plane": None if self.plane is None else self.plane.to_json(),
+            "rms_mm": None if self.rms_m is None else round(self.rms_m * 1000.0, 3),
+            "confidence": round(self.confidence, 3),
+            "warnings": [w.to_json() for w in self.warnings],
+            "inlier_fraction": round(self.inlier_fraction, 4),
+            "coverage": round(self.coverage, 4),
+            "sides_seen": self.sides_seen,
+            "sides": self.sides,
+            "border_fraction": round(self.border_fraction, 4),
+            "n_ring_points": self.n_ring,
+            "n_inliers": self.n_inliers,
+            "points_absrel": None if self.points_absrel is None else round(self.points_absrel, 6),
+            "matched_id": self.matched_id,
+            "ring_px": self.ring_px,
+        }
+
+
+@dataclass(frozen=True)
+class SampleSuggestions:
+    """Suggestions for every instance of a sample, in mask-id order. reason: why there are
+    none (no glass instance), else None. seconds: wall time."""
+
+    instances: tuple[Suggestion, ...]
+    ring_px: int
+    reason: str | None = None
+    seconds: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def annotation(self, *, min_confidence: float = 0.0) -> Annotation:
+        """The suggestions with points (and ``confidence >= min_confidence``) as an
+        :class:`~glassrecon_core.annotation.Annotation` (source ``suggested``)."""
+        return Annotation(instances=tuple(
+            s.as_instance() for s in self.instances
+            if s.ok and s.confidence >= min_confidence))
+
+    def for_mask(self, mask_id: int) -> Suggestion | None:
+        for s in self.instances:
+            if s.mask_id == mask_id:
+                return s
+        return None
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"instances": [...], "reason", "ring_px", **extra}`` (annotation format)."""
+        return {**self.extra, "instances": [s.to_json() for s in self.instances],
+                "reason": self.reason, "ring_px": self.ring_px}
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def _ramp(x: float, lo: float, hi: float) -> float:
+    return float(min(max((x - lo) / (hi - lo), 0.0), 1.0))
+
+
+def _tls(points: _F64) -> Plane | None:
+    """Plane through (N, 3) points by SVD (no collinearity check), or None."""
+    if points.shape[0] < 3:
+        return None
+    c = points.mean(axis=0)
+    x = points - c
+    evals, evecs = np.linalg.eigh(x.T @ x)  # the 3x3 scatter: same normal as the SVD, cheaper
+    if evals[2] <= 1e-18:
+        return None
+    n = evecs[:, 0]
+    off = -float(n @ c)
+    try:
+        return Plane(normal=n if off >= 0 else -n, offset=abs(off))
+    except DegenerateGeometryError:
+        return None
+
+
+def _msac(pts: _F64, tau: _F64, w: _F64, rng: np.random.Generator, iterations: int,
+          max_points: int) -> Plane | None:
+    """Best plane of weighted MSAC + local optimisation on (N, 3) points."""
+    n = pts.shape[0]
+    if n > max_points:
+        sel = np.sort(rng.choice(n, size=max_points, replace=False))
+        pts, tau, w = pts[sel], tau[sel], w[sel]
+        n = max_points
+    half = iterations // 2
+    prob = w / w.sum()
+    idx = np.concatenate([rng.integers(0, n, size=(half, 3)),
+                          rng.choice(n, size=(iterations - half, 3), p=prob)])
+    a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    ln = np.linalg.norm(nrm, axis=1)
+    good = ln > 1e-12
+    nrm = nrm / np.where(good, ln, 1.0)[:, None]
+    off = -np.einsum("ij,ij->i", nrm, a)
+
+    def cost(r: _F64) -> _F64:
+        return np.asarray((w[:, None] * np.minimum((r / tau[:, None]) ** 2, 1.0)).sum(axis=0))
+
+    costs = cost(pts @ nrm.T + off)
+    costs[~good] = np.inf
+    best: tuple[float, Plane] | None = None
+    for j in np.argsort(costs)[:8]:
+        if not np.isfinite(costs[j]):
+            break
+        nj, oj = nrm[j], float(off[j])
+        for _ in range(3):  # local optimisation: refit on the inliers while it helps
+            r = pts @ nj + oj
+            inl = np.abs(r) <= tau
+            plane = _tls(pts[inl])
+            if plane is None:
+                break
+            nj, oj = plane.normal, plane.offset
+        cj = float(cost((pts @ nj + oj)[:, None])[0])
+        if best is None or cj < best[0]:
+            try:
+                best = (cj, Plane(normal=nj, offset=oj))
+            except DegenerateGeometryError:
+                continue
+    return None if best is None else best[1]
+
+
+def _hull_polygon(m: npt.NDArray[np.bool_]) -> _F64:
+    """(K, 2) float64 vertices (u, v) of the mask's convex hull, simplified."""
+    cnts, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    pts = np.concatenate([c.reshape(-1, 2) for c in cnts]).astype(np.int32)
+    hull = cv2.convexHull(pts.reshape(-1, 1, 2))
+    perim = cv2.arcLength(hull, True)
+    poly = cv2.approxPolyDP(hull, max(1.5, 0.03 * perim), True)
+    if poly.shape[0] < 3:
+        poly = hull
+    return np.asarray(poly.reshape(-1, 2), dtype=np.float64)
+
+
+def _side_samples(poly: _F64) -> tuple[_F64, npt.NDArray[np.int64], _F64]:
+    """Points every ~1 px along the polygon's sides: (S, 2) positions, (S,) side index,
+    (K,) side lengths."""
+    k = poly.shape[0]
+    out, side = [], []
+    lengths = np.zeros(k)
+    for i in range(k):
+        a, b = poly[i], poly[(i + 1) % k]
+        length = float(np.hypot(*(b - a)))
+        lengths[i] = length
+        m = max(1, int(math.ceil(length)))
+        t = (np.arange(m) + 0.5) / m
+        out.append(a + t[:, None] * (b - a))
+        side.append(np.full(m, i))
+    return np.concatenate(out), np.concatenate(side), lengths
+
+
+def _grid_pixels(m: npt.NDArray[np.bool_], most: int = 20000
+                 ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """(rows, cols) of the True pixels of ``m``, thinned to about ``most`` on a regular
+    pixel grid (every pixel when fewer)."""
+    n = int(np.count_nonzero(m))
+    step = max(1, int(math.ceil(math.sqrt(n / most)))) if n > most else 1
+    sub = np.zeros_like(m)
+    sub[::step, ::step] = m[::step, ::step]
+    rows, cols = np.nonzero(sub)
+    return rows, cols
+
+
+@dataclass
+class _Crop:
+    depth: npt.NDArray[np.float32]
+    ids: npt.NDArray[Any]
+    intr: Intrinsics
+    x0: int
+    y0: int
+    width: int  # of the full image
+    height: int
+
+
+def _crop(depth: npt.NDArray[Any], ids: npt.NDArray[Any], intr: Intrinsics,
+          box: tuple[int, int, int, int], pad: int) -> _Crop:
+    h, w = ids.shape
+    x0, y0 = max(box[0] - pad, 0), max(box[1] - pad, 0)
+    x1, y1 = min(box[2] + pad, w), min(box[3] + pad, h)
+    sub = Intrinsics(fx=intr.fx, fy=intr.fy, cx=intr.cx - x0, cy=intr.cy - y0,
+                     width=x1 - x0, height=y1 - y0, depth_scale=intr.depth_scale)
+    return _Crop(np.asarray(depth[y0:y1, x0:x1], dtype=np.float32), ids[y0:y1, x0:x1], sub,
+                 x0, y0, w, h)
+
+
+def _empty(mask_id: int, ring: int, code: str, message: str, *, n_ring: int = 0,
+           plane: Plane | None = None) -> Suggestion:
+    return Suggestion(mask_id=mask_id, points_uv=np.zeros((0, 2)), plane=plane, rms_m=None,
+                      inlier_fraction=0.0, coverage=0.0, sides_seen=0, sides=0,
+                      border_fraction=0.0, n_ring=n_ring, n_inliers=0, points_absrel=None,
+                      matched_id=None, confidence=0.0,
+                      warnings=(SuggestWarning(code, message),), ring_px=ring)
+
+
+# ---------------------------------------------------------------------------- public
+
+
+def suggest_instance(
+    depth_m: npt.NDArray[np.floating[Any]],
+    instances: npt.NDArray[np.integer[Any]],
+    intrinsics: Intrinsics,
+    mask_id: int,
+    *,
+    options: SuggestOptions | None = None,
+    box: tuple[int, int, int, int] | None = None,
+) -> Suggestion:
+    """Suggest the plane and frame points of glass instance ``mask_id`` (module docstring).
+
+    depth_m: (H, W) float sensor depth, meters, 0 = no reading. instances: (H, W) int ids,
+    0 = not glass. box: the instance's bounding box ``(x0, y0, x1, y1)`` pixels (x1, y1
+    exclusive; :func:`~glassrecon_core.matching.instance_stats`), computed when None.
+    Never raises on bad geometry: a suggestion without a plane has confidence 0 and a
+    warning. Raises DegenerateGeometryError when the shapes disagree.
+    """
+    opts = options or SuggestOptions()
+    d_full = np.asarray(depth_m)
+    ids_full = np.asarray(instances)
+    if d_full.shape != ids_full.shape or d_full.shape != intrinsics.shape:
+        raise DegenerateGeometryError(
+            f"suggest: depth {d_full.shape}, mask {ids_full.shape} and intrinsics "
+            f"{intrinsics.shape} must have the same (H, W)")
+    ring = opts.ring_px or ring_width_px(intrinsics.width, intrinsics.height)
+    if box is None:
+        ys, xs = np.nonzero(ids_full == mask_id)
+        if ys.size == 0:
+            return _empty(mask_id, ring, "no_points", f"instance {mask_id} is not in the mask")
+        box = (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
+    win = tol.POINT_DEPTH_WINDOW_PX
+    c = _crop(d_full, ids_full, intrinsics, box, ring + win + 2)
+    m = c.ids == mask_id
+    glass = c.ids != 0
+    valid = sensor_valid(c.depth) & ~glass
+    ring_px_mask = ring_mask(m, width_px=ring) & valid
+    dist = cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, 3)
+    vv, uu = np.nonzero(ring_px_mask)
+    n_ring = int(vv.size)
+    if n_ring < tol.SUGGEST_MIN_RING_POINTS:
+        return _empty(mask_id, ring, "too_few_ring_points",
+                      f"only {n_ring} valid sensor pixels in the {ring}-px ring around the pane "
+                      f"(need {tol.SUGGEST_MIN_RING_POINTS}): the frame is not seen",
+                      n_ring=n_ring)
+    z = c.depth[vv, uu].astype(np.float64)
+    pts = backproject_pixels(c.intr, uu, vv, z)
+    tau = opts.inlier_abs_m + opts.inlier_rel * z
+    lam = max(1.0, ring / 4.0)
+    w = np.exp(-(dist[vv, uu].astype(np.float64) - 1.0) / lam)
+    rng = np.random.default_rng([opts.seed, int(mask_id)])
+    plane = _msac(pts, tau, w, rng, opts.iterations, opts.max_points)
+    if plane is None:
+        return _empty(mask_id, ring, "ring_not_coplanar",
+                      "no plane through the ring's sensor points", n_ring=n_ring)
+    # total least squares on the inliers among all ring points, twice (the last by fit_plane)
+    first = _tls(pts[np.abs(plane.signed_distance(pts)) <= tau])
+    plane = first if first is not None else plane
+    inl = np.abs(plane.signed_distance(pts)) <= tau
+    if int(inl.sum()) >= tol.MIN_PLANE_POINTS:
+        try:
+            plane = fit_plane(pts[inl], where=f"instance {mask_id}").plane
+        except DegenerateGeometryError:
+            return _empty(mask_id, ring, "one_side_only",
+                          "the frame points on the plane lie along one line: its tilt is unknown",
+                          n_ring=n_ring)
+    r = plane.signed_distance(pts)
+    inl = np.abs(r) <= tau
+    n_in = int(inl.sum())
+    rms = float(np.sqrt(np.mean(r[inl] ** 2))) if n_in else None
+    inlier_fraction = float(w[inl].sum() / w.sum())
+
+    # on-plane image of every valid non-glass pixel of the crop (coverage, clean windows)
+    bv, bu = np.nonzero(valid & (dist <= ring + 2 * win + 1))
+    bz = c.depth[bv, bu].astype(np.float64)
+    b_res = backproject_pixels(c.intr, bu, bv, bz) @ plane.normal + plane.offset
+    on_plane = np.zeros(m.shape, dtype=bool)
+    on_plane[bv, bu] = np.abs(b_res) <= opts.inlier_abs_m + opts.inlier_rel * bz
+    on_ring = on_plane & ring_px_mask
+
+    # coverage of the hull's sides
+    poly = _hull_polygon(m)
+    samples, side_of, lengths = _side_samples(poly)
+    d_in = cv2.distanceTransform((~on_ring).astype(np.uint8), cv2.DIST_L2, 3)
+    su = np.clip(np.round(samples[:, 0]).astype(int), 0, m.shape[1] - 1)
+    sv = np.clip(np.round(samples[:, 1]).astype(int), 0, m.shape[0] - 1)
+    covered = d_in[sv, su] <= ring + 1.5
+    fu, fv = samples[:, 0] + c.x0, samples[:, 1] + c.y0
+    at_border = (fu <= 1.5) | (fv <= 1.5) | (fu >= c.width - 2.5) | (fv >= c.height - 2.5)
+    covered &= ~at_border
+    seg = np.bincount(side_of, minlength=lengths.size).astype(np.float64)
+    side_cov = np.bincount(side_of, weights=covered.astype(np.float64),
+                           minlength=lengths.size) / np.maximum(seg, 1)
+    total = float(lengths.sum()) or 1.0
+    coverage = float((side_cov * lengths).sum() / total)
+    border_fraction = float(np.bincount(side_of, weights=at_border.astype(np.float64),
+                                        minlength=lengths.size) @ (lengths / np.maximum(seg, 1)) / total)
+    seen = side_cov >= _SIDE_SEEN
+    sides_seen = int(seen.sum())
+
+    # candidate points: on the plane, next to the glass, with a clean 5x5 window
+    k = 2 * win + 1
+    cnt_valid = cv2.boxFilter(valid.astype(np.float32), -1, (k, k), normalize=False,
+                              borderType=cv2.BORDER_CONSTANT)
+    cnt_on = cv2.boxFilter(on_plane.astype(np.float32), -1, (k, k), normalize=False,
+                           borderType=cv2.BORDER_CONSTANT)
+    clean = on_ring & (cnt_valid >= _WINDOW_MIN_VALID) & (cnt_on >= _WINDOW_PURITY * cnt_valid)
+    near = clean & (dist <= max(2.0, ring / 2.0))
+    cand = near if int(near.sum()) >= opts.min_points else clean
+    cv_, cu = np.nonzero(cand)
+    chosen = _choose_points(cu.astype(np.float64), cv_.astype(np.float64), poly, lengths, seen,
+                            ring, opts)
+    pts_uv = _uv(cu, cv_, chosen)
+    # swap points whose window median (what the GT pipeline reads) is off the ring plane
+    for _ in range(4):
+        if pts_uv.shape[0] == 0:
+            break
+        dz = point_depths(c.depth, pts_uv, exclude=glass)
+        p3 = backproject_pixels(c.intr, pts_uv[:, 0], pts_uv[:, 1], dz)
+        off = np.where(dz > 0, np.abs(plane.signed_distance(p3)), np.inf)
+        lim = np.maximum(0.5 * (opts.inlier_abs_m + opts.inlier_rel * dz), 0.002)
+        bad = off > lim
+        if not bad.any():
+            break
+        worst = int(np.argmax(np.where(bad, off / lim, -1.0)))
+        wu, wv = pts_uv[worst]
+        keep = (np.abs(cu - wu) > 2) | (np.abs(cv_ - wv) > 2)
+        cu, cv_ = cu[keep], cv_[keep]
+        kept = [tuple(p) for i, p in enumerate(pts_uv.tolist()) if i != worst]
+        chosen = _choose_points(cu.astype(np.float64), cv_.astype(np.float64), poly, lengths, seen,
+                                ring, opts, start=kept)
+        pts_uv = _uv(cu, cv_, chosen)
+
+    warnings: list[SuggestWarning] = []
+    matched_id: int | None = None
+    points_absrel: float | None = None
+    f_match = f_agree = 0.0
+    if pts_uv.shape[0] >= tol.MIN_PLANE_POINTS:
+        fit = fit_instance(c.depth, c.ids, c.intr, pts_uv, mask_id=mask_id)
+        matched_id = fit.matched_id
+        if fit.plane is not None:
+            mv, mu = _grid_pixels(m)
+            z_ring = ray_plane_depth_pixels(c.intr, plane, mu, mv)
+            z_pts = ray_plane_depth_pixels(c.intr, fit.plane, mu, mv)
+            ok = (z_ring > 0) & (z_pts > 0)
+            if ok.any():
+                points_absrel = float(np.mean(np.abs(z_pts[ok] - z_ring[ok]) / z_ring[ok]))
+                if not ok.all():
+                    points_absrel = max(points_absrel, 1.0)
+        f_match = 1.0 if matched_id == mask_id else 0.0
+        if points_absrel is not None:
+            f_agree = 1.0 - _ramp(points_absrel, tol.SUGGEST_POINTS_AGREE_ABSREL,
+                                  2 * tol.SUGGEST_POINTS_AGREE_ABSREL)
+        if f_match < 1:
+            warnings.append(SuggestWarning(
+                "hull_mismatch", f"the points' hull matches instance {matched_id}, not {mask_id}"))
+        if f_agree < 1:
+            warnings.append(SuggestWarning(
+                "points_disagree",
+                "the plane of the suggested points differs from the ring plane by "
+                + ("an unknown amount" if points_absrel is None else f"{100 * points_absrel:.2f} %")
+                + " on the pane: check them"))
+    else:
+        warnings.append(SuggestWarning(
+            "no_points", f"only {pts_uv.shape[0]} frame pixel(s) with a clean sensor window on the plane"))
+
+    # glass returns must lie on or behind the pane
+    gv, gu = _grid_pixels(m & sensor_valid(c.depth))
+    front_fraction = 0.0
+    if gv.size >= 20:
+        gz = c.depth[gv, gu].astype(np.float64)
+        g3 = backproject_pixels(c.intr, gu, gv, gz)
+        front_fraction = float(np.mean(plane.signed_distance(g3) > opts.inlier_abs_m + opts.inlier_rel * gz))
+    f_count = _ramp(n_in, tol.SUGGEST_MIN_RING_POINTS, 4 * tol.SUGGEST_MIN_RING_POINTS)
+    f_inl = _ramp(inlier_fraction, 0.3, 0.6)
+    f_cov = _ramp(coverage, 0.4, 0.8)
+    f_front = 1.0 - _ramp(front_fraction, 0.1, 0.3)
+    if f_count < 1:
+        warnings.append(SuggestWarning(
+            "too_few_ring_points", f"only {n_in} ring points on the plane (of {n_ring})"))
+    if f_inl < 1:
+        warnings.append(SuggestWarning(
+            "ring_not_coplanar", f"only {100 * inlier_fraction:.0f} % of the ring lies on one plane"))
+    if f_cov < 1:
+        if sides_seen <= 1:
+            warnings.append(SuggestWarning(
+                "one_side_only", f"the frame is seen on {sides_seen} side(s) of the pane only"))
+        else:
+            warnings.append(SuggestWarning(
+                "partial_frame", f"the frame is seen along {100 * coverage:.0f} % of the pane's outline"))
+    if border_fraction > 0.02:
+        warnings.append(SuggestWarning(
+            "at_image_border", f"{100 * border_fraction:.0f} % of the pane's outline is on the image border"))
+    if f_front < 1:
+        warnings.append(SuggestWarning(
+            "glass_in_front", f"{100 * front_fraction:.0f} % of the glass returns lie in front of the plane"))
+    confidence = f_count * f_inl * f_cov * f_front * f_match * f_agree
+    offset = np.array([c.x0, c.y0], dtype=np.float64)
+    return Suggestion(
+        mask_id=int(mask_id), points_uv=pts_uv + offset if pts_uv.size else pts_uv, plane=plane,
+        rms_m=rms, inlier_fraction=inlier_fraction, coverage=coverage, sides_seen=sides_seen,
+        sides=int(lengths.size), border_fraction=border_fraction, n_ring=n_ring, n_inliers=n_in,
+        points_absrel=points_absrel, matched_id=matched_id, confidence=float(confidence),
+        warnings=tuple(warnings), ring_px=ring,
+    )
+
+
+def _uv(cu: npt.NDArray[Any], cv: npt.NDArray[Any], chosen: list[int]) -> _F64:
+    if not chosen:
+        return np.zeros((0, 2))
+    return np.stack([cu[chosen], cv[chosen]], axis=1).astype(np.float64)
+
+
+def _choose_points(cu: _F64, cv: _F64, poly: _F64, lengths: _F64, seen: npt.NDArray[np.bool_],
+                   ring: int, opts: SuggestOptions,
+                   start: list[tuple[float, float]] | None = None) -> list[int]:
+    """Indices into the candidates (cu, cv): seeds at the middle of every seen hull side
+    (longest first), then farthest-point sampling; ``start``: points to keep first."""
+    n = cu.size
+    if n == 0:
+        return []
+    chosen: list[int] = []
+    for u, v in start or []:
+        j = int(np.argmin((cu - u) ** 2 + (cv - v) ** 2))
+        if j not in chosen:
+            chosen.append(j)
+    k = poly.shape[0]
+    for i in sorted(np.flatnonzero(seen).tolist(), key=lambda i: -lengths[i]):
+        if len(chosen) >= opts.n_points:
+            break
+        mid = (poly[i] + poly[(i + 1) % k]) / 2
+        d2 = (cu - mid[0]) ** 2 + (cv - mid[1]) ** 2
+        j = int(np.argmin(d2))
+        if d2[j] <= (ring + 3) ** 2 and j not in chosen:
+            chosen.append(j)
+    if chosen:
+        mind = np.min([(cu - cu[j]) ** 2 + (cv - cv[j]) ** 2 for j in chosen], axis=0)
+    else:
+        mind = (cu - cu.mean()) ** 2 + (cv - cv.mean()) ** 2
+    spacing2 = (2.0 * ring) ** 2
+    while len(chosen) < min(opts.n_points, n):
+        j = int(np.argmax(mind))
+        if mind[j] <= 0 or (mind[j] < spacing2 and len(chosen) >= opts.min_points):
+            break
+        chosen.append(j)
+        mind = np.minimum(mind, (cu - cu[j]) ** 2 + (cv - cv[j]) ** 2)
+    return chosen
+
+
+def suggest_sample(
+    depth_m: npt.NDArray[np.floating[Any]],
+    instances: npt.NDArray[np.integer[Any]],
+    intrinsics: Intrinsics,
+    *,
+    options: SuggestOptions | None = None,
+    boxes: Mapping[int, tuple[int, int, int, int]] | None = None,
+) -> SampleSuggestions:
+    """Suggestions for every glass instance of a sample (mask-id order).
+
+    depth_m: (H, W) float sensor depth, meters, 0 = none. instances: (H, W) int ids
+    (0 = not glass). boxes: the instances' bounding boxes ``{id: (x0, y0, x1, y1)}`` when
+    known (:func:`~glassrecon_core.matching.instance_stats`; saves a pass over the mask).
+    A mask without instances gives no suggestions and a ``reason``. Raises
+    DegenerateGeometryError when the shapes disagree.
+    """
+    t0 = time.perf_counter()
+    opts = options or SuggestOptions()
+    d = np.asarray(depth_m)
+    ids = np.asarray(instances)
+    if d.shape != ids.shape or d.shape != intrinsics.shape:
+        raise DegenerateGeometryError(
+            f"suggest: depth {d.shape}, mask {ids.shape} and intrinsics {intrinsics.shape} "
+            "must have the same (H, W)")
+    ring = opts.ring_px or ring_width_px(intrinsics.width, intrinsics.height)
+    found = dict(boxes) if boxes is not None else {st.mask_id: st.bbox for st in instance_stats(ids)}
+    if not found:
+        return SampleSuggestions((), ring, reason="the glass mask has no instance",
+                                 seconds=time.perf_counter() - t0)
+    out = tuple(suggest_instance(d, ids, intrinsics, int(k), options=opts,
+                                 box=(int(found[k][0]), int(found[k][1]), int(found[k][2]),
+                                      int(found[k][3])))
+                for k in sorted(found))
+    return SampleSuggestions(out, ring, seconds=time.perf_counter() - t0)
