@@ -28,6 +28,10 @@ Methods (``align(prior, raw, method, ...)``):
 ``none``
     The prior is already metric (depth, or disparity in 1/m): returned as is, scale 1,
     shift 0.
+``planes``
+    ``robust``, then the suggested pane planes inside confident glass instances. It needs
+    the glass mask and the camera intrinsics, so it is not run by :func:`align`: see
+    :func:`glassrecon_core.planes_method.align_planes` (``evaluate`` dispatches it).
 
 ``space="disparity"``: the prior is a disparity-like quantity; it is fitted against
 ``1 / raw`` and the result inverted back; disparity <= ``DISPARITY_EPS`` gives depth 0.
@@ -69,7 +73,7 @@ __all__ = [
     "valid_pixels",
 ]
 
-Method = Literal["global", "local", "robust", "none"]
+Method = Literal["global", "local", "robust", "none", "planes"]
 Space = Literal["depth", "disparity"]
 METHODS: tuple[str, ...] = get_args(Method)
 SPACES: tuple[str, ...] = get_args(Space)
@@ -955,6 +959,9 @@ def align(
         raise AlignmentError(f"align: unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if space not in SPACES:
         raise AlignmentError(f"align: unknown space {space!r}; choose depth or disparity")
+    if method == "planes":  # needs the mask and intrinsics: glassrecon_core.planes_method
+        raise AlignmentError("align: method 'planes' needs a sample's glass mask and camera "
+                             "intrinsics: use glassrecon_core.planes_method.align_planes")
     if method in ("global", "none") and options:
         raise AlignmentError(f"align: method '{method}' takes no options, got {', '.join(sorted(options))}")
     lopts = _options(LocalOptions, method, options) if method == "local" else None

@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .align import METHODS, AlignDiagnostics, Alignment, Method, Space, align
+from .camera import Intrinsics
 from .dataset import (
     DEFAULT_DEPTH_SCALE,
     list_stems,
@@ -33,6 +34,7 @@ from .dataset import (
 )
 from .errors import AlignmentError, DatasetError, GlassReconError
 from .metrics import DepthMetrics, Split, depth_metrics, mean_metrics, sensor_absrel, split_of
+from .planes_method import MASK_NOTE, align_planes, method_label, uses_glass_mask
 
 __all__ = [
     "GROUPS",
@@ -166,19 +168,21 @@ def evaluate_arrays(
     seed: int = 0,
     use_mask: bool = False,
     options: Mapping[str, Mapping[str, Any]] | None = None,
+    intrinsics: Intrinsics | None = None,
 ) -> SampleResult:
     """Evaluate ``methods`` on one sample.
 
     prior: (H, W) float prior; raw_m: (H, W) float32 sensor depth, meters, 0 = none;
     gt_m: (H, W) float32 GT depth, meters, 0 = excluded; glass_mask: (H, W) ids, 0 = not
-    glass (glass metrics; given to the aligners only when ``use_mask``). options:
-    per-method keyword options for :func:`~glassrecon_core.align.align`. Raises
-    AlignmentError (naming the method and stem) when a method cannot align.
+    glass (glass metrics; given to the aligners only when ``use_mask``; ``planes`` always
+    uses it, with ``intrinsics``). options: per-method keyword options for
+    :func:`~glassrecon_core.align.align`. Raises AlignmentError (naming the method and
+    stem) when a method cannot align.
     """
     results: dict[str, MethodResult] = {
         method: evaluate_method(prior, raw_m, gt_m, glass_mask, method=method, space=space,
                                 stem=stem, seed=seed, use_mask=use_mask,
-                                options=(options or {}).get(method))[1]
+                                options=(options or {}).get(method), intrinsics=intrinsics)[1]
         for method in methods
     }
     return SampleResult(stem=stem, split=split_of(raw_m, gt_m),
@@ -197,15 +201,23 @@ def evaluate_method(
     seed: int = 0,
     use_mask: bool = False,
     options: Mapping[str, Any] | None = None,
+    intrinsics: Intrinsics | None = None,
 ) -> tuple[Alignment, MethodResult]:
     """Align with one method and score it over the image and over glass.
 
-    Arrays as in :func:`evaluate_arrays`; ``gt_m`` None gives NaN metrics (n = 0). Returns
-    the alignment (its ``depth`` for pictures) and the scored :class:`MethodResult`.
-    Raises AlignmentError naming the method and stem."""
+    Arrays as in :func:`evaluate_arrays`; ``gt_m`` None gives NaN metrics (n = 0).
+    ``planes`` needs ``glass_mask`` and ``intrinsics``. Returns the alignment (its
+    ``depth`` for pictures) and the scored :class:`MethodResult`. Raises AlignmentError
+    naming the method and stem."""
     try:
-        a = align(prior, raw_m, method, space=space, seed=seed,
-                  mask=glass_mask if use_mask and method != "none" else None, **dict(options or {}))
+        if method == "planes":  # uses the glass mask: glassrecon_core.planes_method
+            a = align_planes(prior, raw_m, glass_mask, intrinsics, space=space, seed=seed,
+                             mask=glass_mask if use_mask else None,
+                             **dict(options or {})).alignment
+        else:
+            a = align(prior, raw_m, method, space=space, seed=seed,
+                      mask=glass_mask if use_mask and method != "none" else None,
+                      **dict(options or {}))
     except AlignmentError as exc:
         raise AlignmentError(f"{stem}: {method}: {exc}") from None
     none = DepthMetrics(float("nan"), float("nan"), 0)
@@ -241,7 +253,7 @@ def evaluate_sample(
     prior = read_prior(root, prior_name, stem, shape=sample.shape)
     return evaluate_arrays(prior, sample.depth_m, sample.gt_depth_m, sample.mask,
                            methods=methods, space=space, stem=stem, seed=seed,
-                           use_mask=use_mask, options=options)
+                           use_mask=use_mask, options=options, intrinsics=sample.intrinsics)
 
 
 def evaluate_sample_safe(
@@ -310,7 +322,8 @@ def _fmt(v: float) -> str:
 def format_table(summary: EvalSummary, *, title: str = "") -> str:
     """Markdown table like the paper's Table I: All / Easy / Hard x AbsRel / delta1 per
     method (image counts in the header), plus glass-only metrics. The best value of each
-    column (as printed, 3 decimals) is in bold when there are several methods."""
+    column (as printed, 3 decimals) is in bold when there are several methods. Methods
+    that use the glass mask (``planes``) are marked, with a note under the table."""
     cols = [("all", summary.n_samples), ("easy", summary.n_easy), ("hard", summary.n_hard)]
     n_glass = max((g["glass"].n for g in summary.methods.values()), default=0)
     cols.append(("glass", n_glass))
@@ -333,7 +346,7 @@ def format_table(summary: EvalSummary, *, title: str = "") -> str:
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "---|" + "---:|" * (len(head) - 1))
     for m, groups in summary.methods.items():
-        cells = [m]
+        cells = [method_label(m)]
         for g, _ in cols:
             for k in ("absrel", "delta1"):
                 v = getattr(groups[g], k)
@@ -342,6 +355,8 @@ def format_table(summary: EvalSummary, *, title: str = "") -> str:
                     s = f"**{s}**"
                 cells.append(s)
         lines.append("| " + " | ".join(cells) + " |")
+    if any(uses_glass_mask(m) for m in summary.methods):
+        lines += ["", MASK_NOTE]
     return "\n".join(lines)
 
 

@@ -128,7 +128,9 @@ class SceneConfig:
     :data:`COVERAGE_BANDS`; ``None`` = drawn per sample). failure: sensor behaviour on
     glass (``None`` = drawn per pane). noise: sensor noise, holes and edge dropouts on/off.
     prior_quality: how badly the synthetic priors err. depth_scale: uint16 units per meter
-    of the sensor depth PNG.
+    of the sensor depth PNG. prior_see_through: the priors always see through one pane
+    (drawn at random), strongly (0.5-1.0 of the way to what lies behind, as "poor" priors
+    do), whatever ``prior_quality`` (default False: as ``prior_quality`` says).
     """
 
     width: int = 640
@@ -139,6 +141,7 @@ class SceneConfig:
     noise: bool = True
     prior_quality: PriorQuality = "typical"
     depth_scale: float = 4000.0
+    prior_see_through: bool = False
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
@@ -165,6 +168,9 @@ class SceneConfig:
         if not (isinstance(self.depth_scale, int | float) and math.isfinite(self.depth_scale)
                 and self.depth_scale > 0):
             raise GlassReconError(f"SceneConfig.depth_scale must be positive, got {self.depth_scale!r}")
+        if not isinstance(self.prior_see_through, bool):
+            raise GlassReconError(
+                f"SceneConfig.prior_see_through must be True or False, got {self.prior_see_through!r}")
         if SENSOR_MAX_RANGE_M * self.depth_scale > 65535:
             raise GlassReconError(
                 f"SceneConfig.depth_scale {self.depth_scale} cannot store {SENSOR_MAX_RANGE_M} m in uint16"
@@ -1221,17 +1227,20 @@ def _prior_params(quality: PriorQuality) -> dict[str, float]:
 
 def _make_prior(true: _F64, behind: _F64, glass: npt.NDArray[np.int64], n_panes: int,
                 quality: PriorQuality, space: Literal["depth", "disparity"],
-                rng: np.random.Generator) -> tuple[_F32, float, float]:
-    """A relative prior (H, W) float32 and the (scale, shift) of its final affine map."""
+                rng: np.random.Generator, see_through: bool = False) -> tuple[_F32, float, float]:
+    """A relative prior (H, W) float32 and the (scale, shift) of its final affine map.
+    see_through: always see through one pane, strongly (SceneConfig.prior_see_through)."""
     prm = _prior_params(quality)
     h, w = true.shape
     z = np.minimum(true, 80.0).astype(np.float64)
-    # the network partly sees through a pane (paper failure case (a))
-    if n_panes and rng.random() < prm["seethrough"]:
+    # the network partly sees through a pane (paper failure case (a)); the draw comes
+    # first so that see_through=False consumes the generator exactly as before
+    if n_panes and (rng.random() < prm["seethrough"] or see_through):
         k = int(rng.integers(n_panes))
         g = glass == k
         if g.any():
-            strength = rng.uniform(0.1, 0.3) if quality != "poor" else rng.uniform(0.5, 1.0)
+            strong = quality == "poor" or see_through
+            strength = rng.uniform(0.5, 1.0) if strong else rng.uniform(0.1, 0.3)
             wmap = np.clip(0.5 + 0.8 * _smooth_field(rng, (h, w), 3), 0, 1) * strength
             # blended in disparity: a far background pulls the depth less than linearly
             mix = 1.0 / ((1 - wmap) / np.maximum(z, 1e-3) + wmap / np.maximum(np.minimum(behind, 80.0), 1e-3))
@@ -1382,8 +1391,10 @@ def _finish(scene: _Scene, config: SceneConfig, rng: np.random.Generator, stem: 
 
     true = geo.t.astype(np.float64)
     behind = geo.behind_t.astype(np.float64)
-    p_depth, s_d, t_d = _make_prior(true, behind, geo.glass, n, config.prior_quality, "depth", rng)
-    p_disp, s_v, t_v = _make_prior(true, behind, geo.glass, n, config.prior_quality, "disparity", rng)
+    p_depth, s_d, t_d = _make_prior(true, behind, geo.glass, n, config.prior_quality, "depth", rng,
+                                    config.prior_see_through)
+    p_disp, s_v, t_v = _make_prior(true, behind, geo.glass, n, config.prior_quality, "disparity", rng,
+                                   config.prior_see_through)
 
     annotation = Annotation(instances=tuple(
         InstanceAnnotation(mask_id=ids[k], points=points[k]) for k in (int(i) for i in order)
