@@ -12,7 +12,9 @@ in a ring just outside the glass mask. Per glass instance (:func:`suggest_instan
 2. **Robust plane.** MSAC: ``iterations`` three-point planes (half drawn uniformly, half
    by proximity weight) scored on up to ``max_points`` ring points by the weighted
    truncated cost ``min((r / tau)^2, 1)``, ``tau = SUGGEST_INLIER_ABS_M +
-   SUGGEST_INLIER_REL * z`` (r: point-to-plane distance, z: depth, meters); the best few
+   SUGGEST_INLIER_QUAD * z^2`` (r: point-to-plane distance, z: depth, meters; a ring
+   point next to the glass lying behind the plane costs extra: next to a pane there is its
+   frame, or an occluder in front of it, never a surface behind it); the best few
    are refit on their inliers (LO-RANSAC); the winner is refit by total least squares
    (:func:`~glassrecon_core.planes.fit_plane`: unit normal, ``offset >= 0``) on its
    inliers among all ring points, twice. Returns behind the plane (seen through
@@ -76,7 +78,8 @@ __all__ = [
 #: Codes of :class:`SuggestWarning` (module docstring).
 WARNING_CODES: tuple[str, ...] = (
     "too_few_ring_points", "ring_not_coplanar", "one_side_only", "partial_frame",
-    "at_image_border", "points_disagree", "hull_mismatch", "glass_in_front", "no_points",
+    "at_image_border", "points_disagree", "hull_mismatch", "glass_in_front", "ring_behind",
+    "no_points",
 )
 _F64 = npt.NDArray[np.float64]
 #: Share of a 5x5 window's valid pixels that must lie on the plane for a candidate point.
@@ -85,6 +88,10 @@ _WINDOW_PURITY = 0.9
 _WINDOW_MIN_VALID = 6
 #: A hull side counts as seen when this share of it has coplanar frame next to it.
 _SIDE_SEEN = 0.25
+#: Extra MSAC cost of a ring point next to the glass that lies behind the plane.
+_BEHIND_COST = 2.0
+#: MSAC hypotheses refit on their inliers (local optimisation), best first.
+_LO_TOP = 16
 
 
 def ring_width_px(width: int, height: int) -> int:
@@ -100,7 +107,8 @@ class SuggestOptions:
     ring_px [None: :func:`ring_width_px` of the image]: ring width, pixels.
     iterations [256]: MSAC hypotheses per instance. max_points [4000]: ring points scored
     per hypothesis (a seeded random subset; the final fit uses all). inlier_abs_m,
-    inlier_rel: the inlier distance ``tau(z)`` (tolerances). n_points [8], min_points [6]:
+    inlier_quad: the inlier distance ``tau(z) = inlier_abs_m + inlier_quad * z^2``,
+    meters (tolerances). n_points [8], min_points [6]:
     most and fewest suggested points (fewer than ``n_points`` when the candidates run out
     or the next one would be closer than 2 ring widths to a chosen one).
     seed [0]: random draws.
@@ -110,7 +118,7 @@ class SuggestOptions:
     iterations: int = 256
     max_points: int = 4000
     inlier_abs_m: float = tol.SUGGEST_INLIER_ABS_M
-    inlier_rel: float = tol.SUGGEST_INLIER_REL
+    inlier_quad: float = tol.SUGGEST_INLIER_QUAD
     n_points: int = 8
     min_points: int = 6
     seed: int = 0
@@ -128,12 +136,17 @@ class SuggestOptions:
         _int("min_points", 3)
         _int("n_points", self.min_points)
         _int("seed", 0)
-        for name in ("inlier_abs_m", "inlier_rel"):
+        for name in ("inlier_abs_m", "inlier_quad"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise GlassReconError(f"suggest: {name} must be a number >= 0, got {v!r}")
-        if self.inlier_abs_m <= 0 and self.inlier_rel <= 0:
-            raise GlassReconError("suggest: inlier_abs_m and inlier_rel cannot both be 0")
+        if self.inlier_abs_m <= 0 and self.inlier_quad <= 0:
+            raise GlassReconError("suggest: inlier_abs_m and inlier_quad cannot both be 0")
+
+    def tau(self, z_m: npt.NDArray[np.floating[Any]]) -> _F64:
+        """Inlier distance (same shape) float64 meters at depths ``z_m`` meters."""
+        z = np.asarray(z_m, dtype=np.float64)
+        return self.inlier_abs_m + self.inlier_quad * z * z
 
 
 @dataclass(frozen=True)
@@ -272,13 +285,32 @@ def _tls(points: _F64) -> Plane | None:
         return None
 
 
-def _msac(pts: _F64, tau: _F64, w: _F64, rng: np.random.Generator, iterations: int,
-          max_points: int) -> Plane | None:
-    """Best plane of weighted MSAC + local optimisation on (N, 3) points."""
+def _depth_residual(pts: _F64, rays: _F64, normal: _F64, offset: _F64 | float) -> _F64:
+    """z-depth residual ``z - z_plane`` (meters) of points (N, 3) on rays (N, 3) (z = 1)
+    against one plane (normal (3,)) or T planes (normals (T, 3), offsets (T,)): (N,) or
+    (N, T). Positive = the point lies behind the plane. +inf where the ray does not meet
+    the plane in front of the camera. The sensor errs along the ray, so this (not the
+    point-to-plane distance, which vanishes for planes seen at a grazing angle) is what is
+    compared with ``tau(z)``."""
+    n = np.asarray(normal, dtype=np.float64)
+    sd = pts @ n.T + offset
+    nr = rays @ n.T
+    hit = nr < -1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(hit, sd / np.where(hit, nr, -1.0), np.inf)
+
+
+def _msac(pts: _F64, rays: _F64, tau: _F64, w: _F64, near: npt.NDArray[np.bool_],
+          rng: np.random.Generator, iterations: int, max_points: int) -> Plane | None:
+    """Best plane of weighted MSAC + local optimisation on (N, 3) points (on rays (N, 3)).
+    Cost per point, e its depth residual: ``w * min((e / tau)^2, 1)``, plus
+    ``_BEHIND_COST * w`` for a ``near`` point (next to the glass) lying behind the plane
+    by more than tau: next to a pane there is its frame or an occluder in front of it,
+    never a surface behind it."""
     n = pts.shape[0]
     if n > max_points:
         sel = np.sort(rng.choice(n, size=max_points, replace=False))
-        pts, tau, w = pts[sel], tau[sel], w[sel]
+        pts, rays, tau, w, near = pts[sel], rays[sel], tau[sel], w[sel], near[sel]
         n = max_points
     half = iterations // 2
     prob = w / w.sum()
@@ -290,25 +322,31 @@ def _msac(pts: _F64, tau: _F64, w: _F64, rng: np.random.Generator, iterations: i
     good = ln > 1e-12
     nrm = nrm / np.where(good, ln, 1.0)[:, None]
     off = -np.einsum("ij,ij->i", nrm, a)
+    flip = off < 0  # orient every hypothesis as Plane does: the camera on the positive side
+    nrm[flip] *= -1.0
+    off[flip] *= -1.0
+    wn = w * near
+    t2 = tau[:, None]
 
-    def cost(r: _F64) -> _F64:
-        return np.asarray((w[:, None] * np.minimum((r / tau[:, None]) ** 2, 1.0)).sum(axis=0))
+    def cost(e: _F64) -> _F64:
+        with np.errstate(invalid="ignore"):
+            c = (w[:, None] * np.minimum((e / t2) ** 2, 1.0)).sum(axis=0)
+        return np.asarray(c + _BEHIND_COST * (wn[:, None] * (e > t2)).sum(axis=0))
 
-    costs = cost(pts @ nrm.T + off)
+    costs = cost(_depth_residual(pts, rays, nrm, off))
     costs[~good] = np.inf
     best: tuple[float, Plane] | None = None
-    for j in np.argsort(costs)[:8]:
+    for j in np.argsort(costs)[:_LO_TOP]:
         if not np.isfinite(costs[j]):
             break
         nj, oj = nrm[j], float(off[j])
-        for _ in range(3):  # local optimisation: refit on the inliers while it helps
-            r = pts @ nj + oj
-            inl = np.abs(r) <= tau
+        for _ in range(3):  # local optimisation: refit on the inliers
+            inl = np.abs(_depth_residual(pts, rays, nj, oj)) <= tau
             plane = _tls(pts[inl])
             if plane is None:
                 break
             nj, oj = plane.normal, plane.offset
-        cj = float(cost((pts @ nj + oj)[:, None])[0])
+        cj = float(cost(_depth_residual(pts, rays, nj, oj)[:, None])[0])
         if best is None or cj < best[0]:
             try:
                 best = (cj, Plane(normal=nj, offset=oj))
@@ -438,18 +476,20 @@ def suggest_instance(
                       n_ring=n_ring)
     z = c.depth[vv, uu].astype(np.float64)
     pts = backproject_pixels(c.intr, uu, vv, z)
-    tau = opts.inlier_abs_m + opts.inlier_rel * z
+    tau = opts.tau(z)
     lam = max(1.0, ring / 4.0)
     w = np.exp(-(dist[vv, uu].astype(np.float64) - 1.0) / lam)
+    near = dist[vv, uu] <= max(2.0, ring / 4.0)
     rng = np.random.default_rng([opts.seed, int(mask_id)])
-    plane = _msac(pts, tau, w, rng, opts.iterations, opts.max_points)
+    rays = pts / z[:, None]
+    plane = _msac(pts, rays, tau, w, near, rng, opts.iterations, opts.max_points)
     if plane is None:
         return _empty(mask_id, ring, "ring_not_coplanar",
                       "no plane through the ring's sensor points", n_ring=n_ring)
     # total least squares on the inliers among all ring points, twice (the last by fit_plane)
-    first = _tls(pts[np.abs(plane.signed_distance(pts)) <= tau])
+    first = _tls(pts[np.abs(_depth_residual(pts, rays, plane.normal, plane.offset)) <= tau])
     plane = first if first is not None else plane
-    inl = np.abs(plane.signed_distance(pts)) <= tau
+    inl = np.abs(_depth_residual(pts, rays, plane.normal, plane.offset)) <= tau
     if int(inl.sum()) >= tol.MIN_PLANE_POINTS:
         try:
             plane = fit_plane(pts[inl], where=f"instance {mask_id}").plane
@@ -457,18 +497,19 @@ def suggest_instance(
             return _empty(mask_id, ring, "one_side_only",
                           "the frame points on the plane lie along one line: its tilt is unknown",
                           n_ring=n_ring)
-    r = plane.signed_distance(pts)
-    inl = np.abs(r) <= tau
+    e = _depth_residual(pts, rays, plane.normal, plane.offset)
+    inl = np.abs(e) <= tau
     n_in = int(inl.sum())
-    rms = float(np.sqrt(np.mean(r[inl] ** 2))) if n_in else None
+    rms = float(np.sqrt(np.mean(plane.signed_distance(pts[inl]) ** 2))) if n_in else None
     inlier_fraction = float(w[inl].sum() / w.sum())
+    behind_fraction = float(np.mean(e[near] > tau[near])) if near.any() else 0.0
 
     # on-plane image of every valid non-glass pixel of the crop (coverage, clean windows)
     bv, bu = np.nonzero(valid & (dist <= ring + 2 * win + 1))
     bz = c.depth[bv, bu].astype(np.float64)
-    b_res = backproject_pixels(c.intr, bu, bv, bz) @ plane.normal + plane.offset
+    b_res = bz - ray_plane_depth_pixels(c.intr, plane, bu, bv)
     on_plane = np.zeros(m.shape, dtype=bool)
-    on_plane[bv, bu] = np.abs(b_res) <= opts.inlier_abs_m + opts.inlier_rel * bz
+    on_plane[bv, bu] = np.abs(b_res) <= opts.tau(bz)
     on_ring = on_plane & ring_px_mask
 
     # coverage of the hull's sides
@@ -509,9 +550,9 @@ def suggest_instance(
         if pts_uv.shape[0] == 0:
             break
         dz = point_depths(c.depth, pts_uv, exclude=glass)
-        p3 = backproject_pixels(c.intr, pts_uv[:, 0], pts_uv[:, 1], dz)
-        off = np.where(dz > 0, np.abs(plane.signed_distance(p3)), np.inf)
-        lim = np.maximum(0.5 * (opts.inlier_abs_m + opts.inlier_rel * dz), 0.002)
+        zp = ray_plane_depth_pixels(c.intr, plane, pts_uv[:, 0], pts_uv[:, 1])
+        off = np.where((dz > 0) & (zp > 0), np.abs(dz - zp), np.inf)
+        lim = np.maximum(0.5 * opts.tau(dz), 0.002)
         bad = off > lim
         if not bad.any():
             break
@@ -562,12 +603,13 @@ def suggest_instance(
     front_fraction = 0.0
     if gv.size >= 20:
         gz = c.depth[gv, gu].astype(np.float64)
-        g3 = backproject_pixels(c.intr, gu, gv, gz)
-        front_fraction = float(np.mean(plane.signed_distance(g3) > opts.inlier_abs_m + opts.inlier_rel * gz))
+        gp = ray_plane_depth_pixels(c.intr, plane, gu, gv)
+        front_fraction = float(np.mean((gp > 0) & (gz < gp - opts.tau(gz))))
     f_count = _ramp(n_in, tol.SUGGEST_MIN_RING_POINTS, 4 * tol.SUGGEST_MIN_RING_POINTS)
     f_inl = _ramp(inlier_fraction, 0.3, 0.6)
     f_cov = _ramp(coverage, 0.4, 0.8)
     f_front = 1.0 - _ramp(front_fraction, 0.1, 0.3)
+    f_behind = 1.0 - _ramp(behind_fraction, 0.15, 0.35)
     if f_count < 1:
         warnings.append(SuggestWarning(
             "too_few_ring_points", f"only {n_in} ring points on the plane (of {n_ring})"))
@@ -587,7 +629,11 @@ def suggest_instance(
     if f_front < 1:
         warnings.append(SuggestWarning(
             "glass_in_front", f"{100 * front_fraction:.0f} % of the glass returns lie in front of the plane"))
-    confidence = f_count * f_inl * f_cov * f_front * f_match * f_agree
+    if f_behind < 1:
+        warnings.append(SuggestWarning(
+            "ring_behind", f"{100 * behind_fraction:.0f} % of the sensor points next to the glass "
+            "lie behind the plane (a pane's frame is on it, occluders in front of it)"))
+    confidence = f_count * f_inl * f_cov * f_front * f_behind * f_match * f_agree
     offset = np.array([c.x0, c.y0], dtype=np.float64)
     return Suggestion(
         mask_id=int(mask_id), points_uv=pts_uv + offset if pts_uv.size else pts_uv, plane=plane,

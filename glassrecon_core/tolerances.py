@@ -87,7 +87,7 @@ __all__ += [
     "SUGGEST_RING_PX_640",
     "SUGGEST_MIN_RING_POINTS",
     "SUGGEST_INLIER_ABS_M",
-    "SUGGEST_INLIER_REL",
+    "SUGGEST_INLIER_QUAD",
     "SUGGEST_POINTS_AGREE_ABSREL",
     "SUGGEST_CONFIDENT",
 ]
@@ -97,10 +97,11 @@ SUGGEST_RING_PX_640 = 12
 #: Fewer valid ring pixels than this (or fewer plane inliers) give no plane / no confidence.
 SUGGEST_MIN_RING_POINTS = 30
 #: A ring point is on the suggested plane when its point-to-plane distance is at most
-#: SUGGEST_INLIER_ABS_M + SUGGEST_INLIER_REL * z (meters; z its depth): 8 mm at 1 m and
-#: 20 mm at 4 m, about 3 sigma of a Kinect-like sensor plus a frame's relief.
+#: SUGGEST_INLIER_ABS_M + SUGGEST_INLIER_QUAD * z^2 (meters; z its depth in meters):
+#: 6.5 mm at 1 m, 14 mm at 2 m, 44 mm at 4 m: about 3 sigma of a Kinect-like sensor
+#: (whose noise grows with z^2) plus a frame's relief.
 SUGGEST_INLIER_ABS_M = 0.004
-SUGGEST_INLIER_REL = 0.004
+SUGGEST_INLIER_QUAD = 0.0025
 #: The suggested points are trusted when the GT they produce (ground-truth pipeline: 5x5
 #: window medians, SVD plane) differs from the ring plane by at most this AbsRel on the pane.
 SUGGEST_POINTS_AGREE_ABSREL = 0.003
