@@ -49,6 +49,7 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -58,6 +59,7 @@ import numpy.typing as npt
 from . import tolerances as tol
 from .annotation import Annotation, InstanceAnnotation
 from .camera import Intrinsics, backproject_pixels
+from .dataset import validate_stem, write_json
 from .errors import DegenerateGeometryError, GlassReconError
 from .groundtruth import fit_instance, point_depths, sensor_valid
 from .matching import instance_stats, ring_mask
@@ -65,6 +67,7 @@ from .planes import Plane, fit_plane
 from .rays import ray_plane_depth_pixels
 
 __all__ = [
+    "SUGGESTIONS_DIR",
     "WARNING_CODES",
     "SampleSuggestions",
     "SuggestOptions",
@@ -73,7 +76,12 @@ __all__ = [
     "ring_width_px",
     "suggest_instance",
     "suggest_sample",
+    "suggestion_path",
+    "write_suggestions",
 ]
+
+#: Folder (under the dataset root) of ``glassrecon suggest``'s ``<stem>.json`` files.
+SUGGESTIONS_DIR = "suggestions"
 
 #: Codes of :class:`SuggestWarning` (module docstring).
 WARNING_CODES: tuple[str, ...] = (
@@ -720,3 +728,19 @@ def suggest_sample(
                                       int(found[k][3])))
                 for k in sorted(found))
     return SampleSuggestions(out, ring, seconds=time.perf_counter() - t0)
+
+
+def suggestion_path(root: str | Path, stem: str) -> Path:
+    """``root/suggestions/<stem>.json`` (stem validated)."""
+    return Path(root) / SUGGESTIONS_DIR / f"{validate_stem(stem)}.json"
+
+
+def write_suggestions(root: str | Path, stem: str, suggestions: SampleSuggestions,
+                      **extra: Any) -> Path:
+    """Atomically write ``suggestions/<stem>.json`` under ``root``: the annotation format
+    plus per-instance plane, rms_mm, confidence and warnings (:meth:`SampleSuggestions.to_json`),
+    with ``stem``, the confidence threshold and ``extra`` keys. Returns the path."""
+    path = suggestion_path(root, stem)
+    write_json(path, {"stem": stem, "confident_threshold": tol.SUGGEST_CONFIDENT, **extra,
+                      **suggestions.to_json()})
+    return path

@@ -26,6 +26,7 @@ _COMMAND_MODULES = (
     "app.cli.server",
     "app.cli.nav",
     "app.cli.demo",
+    "app.cli.suggest",
 )
 
 
