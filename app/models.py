@@ -165,6 +165,8 @@ class InstanceAnnotationRow(Base):
     points: [[u, v], ...] pixels. plane: {"normal": [3], "offset": m} or null.
     residuals_mm: per point, null for points not used in the fit. warnings: the fit's
     [{code, message, point_index}]. version: the sample version this row was saved at.
+    source: suggested (a suggestion accepted unchanged), edited (a suggestion then changed)
+    or manual (migration 0002_instance_source).
     """
 
     __tablename__ = "annotations"
@@ -188,10 +190,14 @@ class InstanceAnnotationRow(Base):
     created_by_id: Mapped[int | None] = mapped_column(
         sa.ForeignKey("users.id", ondelete="SET NULL"), default=None
     )
+    source: Mapped[str] = mapped_column(sa.String(16), default="manual", server_default="manual")
 
     sample: Mapped[Sample] = relationship(back_populates="annotations")
 
-    __table_args__ = (sa.UniqueConstraint("sample_id", "position"),)
+    __table_args__ = (
+        sa.UniqueConstraint("sample_id", "position"),
+        sa.CheckConstraint("source IN ('suggested', 'edited', 'manual')", name="source"),
+    )
 
 
 class Review(Base):

@@ -38,6 +38,7 @@ __all__ = [
 ]
 
 Role = Literal["annotator", "reviewer", "admin"]
+Source = Literal["suggested", "edited", "manual"]
 Status = Literal["unlabeled", "in_progress", "labeled", "accepted", "rejected"]
 
 
@@ -57,6 +58,11 @@ class InstanceIn(_Strict):
     )
     points: list[Point] = Field(
         max_length=4096, description="[[u, v], ...] pixels; u = column, v = row"
+    )
+    source: Source = Field(
+        default="manual",
+        description="where the points came from: suggested (a suggestion accepted unchanged), "
+        "edited (a suggestion then changed) or manual",
     )
 
 
@@ -141,6 +147,8 @@ class InstanceFitOut(BaseModel):
     )
     warnings: list[FitWarningOut]
     ok: bool
+    source: Source | None = Field(default=None, description="saved instances: suggested, "
+                                  "edited or manual")
 
 
 class FitResponse(BaseModel):

@@ -56,7 +56,8 @@ EDITABLE_BY_ANNOTATOR = ("unlabeled", "in_progress", "labeled", "rejected")
 
 class PointsLike(Protocol):
     """One instance of a request body: ``mask_id`` (None or 0 = match by hull) and
-    ``points`` [[u, v], ...] pixels."""
+    ``points`` [[u, v], ...] pixels (and, optionally, ``source``: suggested, edited or
+    manual, default manual)."""
 
     @property
     def mask_id(self) -> int | None: ...
@@ -108,6 +109,7 @@ def _row_values(fit_json: dict[str, Any]) -> dict[str, Any]:
         "matched_id": fit_json["matched_id"],
         "border_jump_mm": fit_json["border_jump_mm"],
         "warnings": fit_json["warnings"],
+        "source": fit_json.get("source", "manual"),
     }
 
 
@@ -125,12 +127,14 @@ def row_to_json(row: InstanceAnnotationRow) -> dict[str, Any]:
         "border_jump_mm": row.border_jump_mm,
         "warnings": row.warnings or [],
         "ok": row.plane is not None and row.mask_id is not None,
+        "source": row.source or "manual",
     }
 
 
 def _annotation_of_rows(rows: Sequence[InstanceAnnotationRow]) -> Annotation:
     return Annotation(instances=tuple(
-        InstanceAnnotation(mask_id=r.mask_id, points=np.asarray(r.points, dtype=np.float64))
+        InstanceAnnotation(mask_id=r.mask_id, points=np.asarray(r.points, dtype=np.float64),
+                           source=r.source or "manual")  # type: ignore[arg-type]
         for r in sorted(rows, key=lambda r: r.position)
     ))
 
@@ -186,7 +190,8 @@ class AnnotationService:
                     )
                 seen[mask_id] = i
             out.append(InstanceAnnotation(
-                mask_id=mask_id, points=np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+                mask_id=mask_id, points=np.asarray(pts, dtype=np.float64).reshape(-1, 2),
+                source=getattr(item, "source", None) or "manual",
             ))
         return Annotation(instances=tuple(out))
 
@@ -251,6 +256,7 @@ class AnnotationService:
                         vals = _row_values(fits[row.position])
                         vals.pop("points")
                         vals.pop("mask_id")
+                        vals.pop("source")
                         for k, v in vals.items():
                             setattr(row, k, v)
 
@@ -277,6 +283,8 @@ class AnnotationService:
             smp = self.store.load(stem).sample
             gt = build_ground_truth(smp.depth_m, smp.mask, smp.intrinsics, annotation)
             fits = [fit_to_json(f, i) for i, f in enumerate(gt.instances)]
+            for f, inst in zip(fits, annotation.instances, strict=True):
+                f["source"] = inst.source
             resolved: dict[int, int] = {}
             for i, f in enumerate(fits):  # hull-matched instances may land on one pane
                 mid = f.get("mask_id")
@@ -406,7 +414,8 @@ def gt_annotation(fits: Sequence[dict[str, Any]]) -> Annotation:
     """The annotation to write to ``annotations/<stem>.json``: the clicks with each
     instance's resolved mask id (hull matches made explicit)."""
     return Annotation(instances=tuple(
-        InstanceAnnotation(mask_id=f["mask_id"], points=np.asarray(f["points"], dtype=np.float64))
+        InstanceAnnotation(mask_id=f["mask_id"], points=np.asarray(f["points"], dtype=np.float64),
+                           source=f.get("source", "manual"))
         for f in fits
     ))
 

@@ -73,7 +73,8 @@ def collect(
                              .where(InstanceAnnotationRow.sample_id == smp.id)
                              .order_by(InstanceAnnotationRow.position))
             ann = Annotation(instances=tuple(
-                InstanceAnnotation(mask_id=r.mask_id, points=np.asarray(r.points, dtype=np.float64))
+                InstanceAnnotation(mask_id=r.mask_id, points=np.asarray(r.points, dtype=np.float64),
+                                   source=r.source or "manual")  # type: ignore[arg-type]
                 for r in rows
             ))
             rev = s.scalar(sa.select(Review).where(Review.sample_id == smp.id,

@@ -256,7 +256,7 @@ class SampleIndex:
         for i, inst in enumerate(ann.instances):
             s.add(InstanceAnnotationRow(
                 sample_id=row.id, position=i, version=1, mask_id=inst.mask_id,
-                points=inst.points.tolist(),
+                points=inst.points.tolist(), source=inst.source,
             ))
         row.version = 1
         row.files_version = 1

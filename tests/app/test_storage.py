@@ -43,7 +43,7 @@ def _services(db: Database, root: Path) -> tuple[SampleIndex, AnnotationService]
 
 
 def test_migrations_create_the_models_schema_and_downgrade(database: Database) -> None:
-    assert current_revision(database.engine) == "0001"
+    assert current_revision(database.engine) == "0002_instance_source"
     with database.engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn, opts={"compare_type": True}),
                                 Base.metadata)
@@ -53,7 +53,7 @@ def test_migrations_create_the_models_schema_and_downgrade(database: Database) -
     names = set(sa.inspect(database.engine).get_table_names()) - {"alembic_version"}
     assert names == set()
     migrate(database.engine)
-    assert current_revision(database.engine) == "0001"
+    assert current_revision(database.engine) == "0002_instance_source"
     migrate(database.engine)  # idempotent
     assert {"users", "samples", "instances", "annotations", "reviews", "audit_log"} <= set(
         sa.inspect(database.engine).get_table_names())
