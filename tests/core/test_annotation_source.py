@@ -1,0 +1,35 @@
+"""The optional ``source`` of annotation instances: suggested / edited / manual."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from glassrecon_core.annotation import (
+    SOURCES,
+    Annotation,
+    InstanceAnnotation,
+    annotation_from_json,
+    annotation_to_json,
+)
+from glassrecon_core.errors import DatasetError
+
+
+def test_source_round_trip_and_default() -> None:
+    data = {"instances": [{"mask_id": 1, "points": [[1, 2]], "source": "suggested"},
+                          {"mask_id": 2, "points": [[3, 4]], "source": "edited"},
+                          {"mask_id": 3, "points": [[5, 6]]}]}
+    a = annotation_from_json(data)
+    assert [i.source for i in a.instances] == ["suggested", "edited", "manual"]
+    assert all("source" not in i.extra for i in a.instances)
+    assert annotation_to_json(a) == data  # manual (the default) is not written
+    assert SOURCES == ("suggested", "edited", "manual")
+
+
+def test_bad_source() -> None:
+    with pytest.raises(DatasetError, match=r"instances\[0\]\.source must be one of"):
+        annotation_from_json({"instances": [{"mask_id": 1, "points": [], "source": "robot"}]})
+    with pytest.raises(DatasetError, match="source must be one of"):
+        InstanceAnnotation(1, np.zeros((0, 2)), source="robot")  # type: ignore[arg-type]
+    explicit = Annotation((InstanceAnnotation(1, np.zeros((0, 2)), source="manual"),))
+    assert annotation_to_json(explicit) == {"instances": [{"mask_id": 1, "points": []}]}

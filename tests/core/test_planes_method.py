@@ -1,0 +1,95 @@
+"""The ``planes`` method (glassrecon_core.planes_method) and its wiring: evaluate's
+dispatch, the glass-mask mark in tables, and SceneConfig.prior_see_through."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from glassrecon_core.align import METHODS, align
+from glassrecon_core.errors import AlignmentError, GlassReconError
+from glassrecon_core.evaluate import evaluate_arrays, format_table, parse_methods, summarize
+from glassrecon_core.metrics import depth_metrics
+from glassrecon_core.planes_method import (
+    MASK_NOTE,
+    align_planes,
+    apply_planes,
+    method_label,
+    uses_glass_mask,
+)
+from glassrecon_core.suggest import suggest_sample
+from glassrecon_core.synthetic import SceneConfig, generate_sample
+
+
+@pytest.fixture(scope="module")
+def see_through() -> object:
+    """A sample whose depth prior sees through a pane (320x240)."""
+    return generate_sample(3, config=SceneConfig(width=320, height=240, prior_see_through=True,
+                                                 n_panes=2, coverage="medium"))
+
+
+def test_prior_see_through_option_makes_the_prior_wrong_on_glass(see_through: object) -> None:
+    s = see_through
+    plain = generate_sample(3, config=SceneConfig(width=320, height=240, n_panes=2,
+                                                  coverage="medium"))
+    np.testing.assert_array_equal(plain.sample.depth_m, s.sample.depth_m)  # same scene
+    assert not np.array_equal(plain.prior_depth, s.prior_depth)
+    with pytest.raises(GlassReconError, match="prior_see_through"):
+        SceneConfig(prior_see_through=1)  # type: ignore[arg-type]
+
+
+def test_planes_rescues_glass_and_leaves_the_rest_as_robust(see_through: object) -> None:
+    s = see_through
+    smp = s.sample
+    res = align_planes(s.prior_depth, smp.depth_m, smp.mask, smp.intrinsics, seed=0)
+    rob = align(s.prior_depth, smp.depth_m, "robust", seed=0)
+    a = res.alignment
+    assert a.method == "planes" and (a.scale, a.shift) == (rob.scale, rob.shift)
+    assert res.used, "some pane must be confident"
+    used = np.isin(smp.mask, res.used)
+    np.testing.assert_array_equal(a.depth[~used], rob.depth[~used])
+    glass = smp.mask > 0
+    gt = smp.gt_depth_m
+    e_planes = depth_metrics(a.depth, gt, region=glass).absrel
+    e_robust = depth_metrics(rob.depth, gt, region=glass).absrel
+    assert e_planes < 0.5 * e_robust
+    assert depth_metrics(a.depth, gt, region=used).absrel < 0.01
+
+
+def test_apply_planes_skips_unconfident_suggestions(see_through: object) -> None:
+    smp = see_through.sample  # type: ignore[attr-defined]
+    sug = suggest_sample(smp.depth_m, smp.mask, smp.intrinsics)
+    base = np.full(smp.depth_m.shape, 7.0, np.float32)
+    out, used = apply_planes(base, smp.mask, smp.intrinsics, sug, min_confidence=1.01)
+    assert used == () and np.array_equal(out, base)
+    out, used = apply_planes(base, smp.mask, smp.intrinsics, sug, min_confidence=0.0)
+    assert set(used) == {x.mask_id for x in sug.instances if x.plane is not None}
+    assert np.all(out[np.isin(smp.mask, used)] != 7.0) and np.all(out[smp.mask == 0] == 7.0)
+
+
+def test_planes_needs_the_mask_and_intrinsics(see_through: object) -> None:
+    s = see_through
+    smp = s.sample  # type: ignore[attr-defined]
+    with pytest.raises(AlignmentError, match="glass mask and the camera intrinsics"):
+        align_planes(s.prior_depth, smp.depth_m, None, smp.intrinsics)  # type: ignore[attr-defined]
+    with pytest.raises(AlignmentError, match="glass mask and the camera intrinsics"):
+        align_planes(s.prior_depth, smp.depth_m, smp.mask, None)  # type: ignore[attr-defined]
+    with pytest.raises(AlignmentError, match="planes"):
+        align(s.prior_depth, smp.depth_m, "planes")  # type: ignore[attr-defined]
+
+
+def test_evaluate_dispatches_planes_and_tables_mark_it(see_through: object) -> None:
+    s = see_through
+    smp = s.sample  # type: ignore[attr-defined]
+    assert "planes" in METHODS and parse_methods("robust,planes") == ("robust", "planes")
+    r = evaluate_arrays(s.prior_depth, smp.depth_m, smp.gt_depth_m, smp.mask,  # type: ignore[attr-defined]
+                        methods=("robust", "planes"), space="depth", intrinsics=smp.intrinsics)
+    assert r.methods["planes"].glass.absrel < r.methods["robust"].glass.absrel
+    with pytest.raises(AlignmentError, match="planes"):
+        evaluate_arrays(s.prior_depth, smp.depth_m, smp.gt_depth_m, smp.mask,  # type: ignore[attr-defined]
+                        methods=("planes",), space="depth")
+    table = format_table(summarize([r], ["robust", "planes"]))
+    assert "| planes † |" in table and "| robust |" in table and table.endswith(MASK_NOTE)
+    assert "†" not in format_table(summarize([r], ["robust"]))
+    assert uses_glass_mask("planes") and not uses_glass_mask("robust")
+    assert method_label("planes") == "planes †" and method_label("local") == "local"
