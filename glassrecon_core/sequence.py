@@ -37,6 +37,7 @@ import numpy.typing as npt
 
 from . import tolerances as tol
 from .align import Alignment, Method, Space, align
+from .camera import Intrinsics
 from .dataset import (
     atomic_write,
     list_stems,
@@ -50,6 +51,7 @@ from .dataset import (
     write_json,
 )
 from .errors import DatasetError, GlassReconError
+from .planes_method import align_planes
 
 __all__ = [
     "CORRECTED_DIR",
@@ -449,15 +451,23 @@ def correct_frame(
     mask: npt.NDArray[Any] | None = None,
     keep_raw: bool = False,
     seed: int = 0,
+    instances: npt.NDArray[Any] | None = None,
+    intrinsics: Intrinsics | None = None,
 ) -> CorrectedFrame:
     """Correct one frame: align ``prior`` (H, W) to sensor depth ``raw_m`` (H, W) float32
-    meters (0 = none) and return the aligned depth.
+    meters (0 = none) and return the aligned depth. Method ``planes`` also needs the
+    frame's glass ``instances`` (H, W) ids (default: ``mask``) and ``intrinsics``
+    (:func:`~glassrecon_core.planes_method.align_planes`).
 
     keep_raw: keep the sensor depth where it is valid and not behind the aligned prior by
     more than ``tolerances.KEEP_RAW_BEHIND_REL`` (relative): glass only ever reads missing
     or too far, so what is kept is real surface, at the sensor's precision. mask: glass
     mask given to the aligner (excluded from the fit)."""
-    a = align(prior, raw_m, method, space=space, mask=mask, seed=seed)
+    if method == "planes":  # robust, then the suggested pane planes: uses the glass mask
+        a = align_planes(prior, raw_m, instances if instances is not None else mask, intrinsics,
+                         space=space, mask=mask, seed=seed).alignment
+    else:
+        a = align(prior, raw_m, method, space=space, mask=mask, seed=seed)
     d = a.depth
     kept = np.zeros(d.shape, dtype=bool)
     if keep_raw:
@@ -521,10 +531,12 @@ def correct_sequence(
     for i, stem in enumerate(names):
         t0 = time.perf_counter()
         try:  # a bad frame (unreadable depth, missing prior) is reported, never ends the run
-            s = load_sample(r, stem, depth_scale=depth_scale, require_mask=use_mask)
+            s = load_sample(r, stem, depth_scale=depth_scale,
+                            require_mask=use_mask or method == "planes")
             p = read_prior(r, prior, stem, shape=s.shape)
             c = correct_frame(p, s.depth_m, method=method, space=sp,
-                              mask=s.mask if use_mask else None, keep_raw=keep_raw, seed=seed)
+                              mask=s.mask if use_mask else None, keep_raw=keep_raw, seed=seed,
+                              instances=s.mask, intrinsics=s.intrinsics)
         except GlassReconError as exc:
             failed.append((stem, str(exc)))
         else:

@@ -29,7 +29,7 @@ __all__ = ["router"]
 
 router = APIRouter(prefix="/api", tags=["compare"])
 
-MethodName = Literal["global", "local", "robust", "none"]
+MethodName = Literal["global", "local", "robust", "none", "planes"]  # planes uses the glass mask
 PriorPath = Annotated[str, Path(max_length=64, description="prior name (priors/NAME)")]
 MethodPath = Annotated[MethodName, Path(description="alignment method")]
 IfNoneMatch = Annotated[str | None, Header(alias="If-None-Match", include_in_schema=False)]

@@ -38,7 +38,7 @@ from app.errors import InvalidInput, NotFound
 from app.services.images import ImageResult, encode_png, etag_matches, etag_of
 from app.services.samples import SampleStore, StemLocks, file_signature
 from glassrecon_core import align as align_mod
-from glassrecon_core import colormap, dataset, errormap, evaluate, metrics
+from glassrecon_core import colormap, dataset, errormap, evaluate, metrics, planes_method, suggest
 from glassrecon_core.align import Method
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.evaluate import evaluate_method
@@ -63,7 +63,7 @@ KEEP_PER_METHOD = 4
 
 def _code_version() -> str:
     h = hashlib.sha1(glassrecon_core.__version__.encode())
-    for mod in (align_mod, metrics, errormap, evaluate):
+    for mod in (align_mod, metrics, errormap, evaluate, planes_method, suggest):
         try:
             h.update(Path(str(mod.__file__)).read_bytes())
         except OSError:  # pragma: no cover - a zipped install: the version must do
@@ -209,7 +209,8 @@ class CompareService:
         a, scored = evaluate_method(prior, sample.depth_m, gt, sample.mask,
                                     method=method,  # type: ignore[arg-type]
                                     space=inp.space,  # type: ignore[arg-type]
-                                    stem=inp.stem, seed=seed, use_mask=use_mask)
+                                    stem=inp.stem, seed=seed, use_mask=use_mask,
+                                    intrinsics=sample.intrinsics)  # planes: the pane planes
         m_all, m_glass = scored.all_m, scored.glass
         meta = {
             "key": key, "code_version": CODE_VERSION, "stem": inp.stem, "prior": inp.prior,

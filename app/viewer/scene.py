@@ -14,6 +14,8 @@ meters); the viewer's up direction is -y. Node names (stable, tests rely on them
     /raw/points  /gt/points  /prior/points            point clouds (float32 positions)
     /panes/pane_<id>/plane                            semi-transparent pane polygon
     /panes/pane_<id>/outline                          its outline
+    /panes/pane_<id>/label                            "pane <id>: <source>" (suggested,
+                                                      edited or manual) at its centre
     /clicks/pane_<id>/<k>                             clicked point k (small sphere)
     /camera                                           the sensor's frustum with its image
 
@@ -41,6 +43,7 @@ from glassrecon_core.dataset import Sample
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.groundtruth import build_ground_truth, sensor_valid
 from glassrecon_core.planes import Plane
+from glassrecon_core.planes_method import align_planes
 from glassrecon_core.pointcloud import (
     Cloud,
     PanePolygon,
@@ -73,6 +76,7 @@ __all__ = [
     "click_node",
     "cloud_node",
     "default_point_size",
+    "label_node",
     "outline_node",
     "plane_node",
 ]
@@ -109,6 +113,11 @@ def outline_node(mask_id: int) -> str:
     return f"/panes/pane_{mask_id}/outline"
 
 
+def label_node(mask_id: int) -> str:
+    """Scene node of pane ``mask_id``'s label (its id and the source of its points)."""
+    return f"/panes/pane_{mask_id}/label"
+
+
 def click_node(mask_id: int, k: int) -> str:
     """Scene node of the ``k``-th clicked point of pane ``mask_id``."""
     return f"/clicks/pane_{mask_id}/{k}"
@@ -137,7 +146,8 @@ class CloudLayer:
 @dataclass(frozen=True)
 class PaneOverlay:
     """A fitted pane: its plane, its polygon on the plane and the clicked points lifted to
-    3D (clicks_m: (K, 3) float32 meters; clicks without sensor depth are left out)."""
+    3D (clicks_m: (K, 3) float32 meters; clicks without sensor depth are left out).
+    source: where its points came from (suggested, edited or manual)."""
 
     mask_id: int
     plane: Plane
@@ -145,6 +155,7 @@ class PaneOverlay:
     clicks_m: npt.NDArray[np.float32]
     rms_m: float | None
     color: tuple[int, int, int]
+    source: str = "manual"
 
 
 @dataclass(frozen=True)
@@ -177,6 +188,9 @@ class SampleScene:
 def _prior_depth(sample: Sample, prior: PriorInput, method: Method) -> npt.NDArray[np.float32]:
     if prior.metric:
         method = "none"
+    if method == "planes":  # robust, then the suggested pane planes: uses the glass mask
+        return align_planes(prior.values, sample.depth_m, sample.mask, sample.intrinsics,
+                            space=prior.space, mask=sample.mask, seed=0).alignment.depth
     result = align(prior.values, sample.depth_m, method, space=prior.space, mask=sample.mask, seed=0)
     return result.depth
 
@@ -209,7 +223,7 @@ def build_sample_scene(
         built = build_ground_truth(raw, sample.mask, intr, sample.annotation)
         gt = built.gt_depth_m
         colours = instance_colors(max(sample.instance_ids + [1]) + 1)
-        for fit in built.instances:
+        for fit, inst in zip(built.instances, sample.annotation.instances, strict=True):
             if not fit.ok or fit.plane is None or fit.mask_id is None:
                 continue
             has = fit.point_depths_m > 0
@@ -221,6 +235,7 @@ def build_sample_scene(
                 mask_id=fit.mask_id, plane=fit.plane,
                 polygon=pane_polygon(fit.plane, sample.mask == fit.mask_id, intr),
                 clicks_m=clicks, rms_m=fit.rms_m, color=(int(c[0]), int(c[1]), int(c[2])),
+                source=inst.source,
             ))
     elif sample.gt_depth_m is not None:
         gt = np.asarray(sample.gt_depth_m, dtype=np.float32)
@@ -363,6 +378,14 @@ class SceneView:
                     thickness=4.0, thickness_units="screen", scale=1.0 - PANE_LIFT,
                     visible=opts.show_planes,
                 ))
+            where = (pane.polygon.vertices_m.mean(axis=0) if not pane.polygon.empty
+                     else pane.clicks_m.mean(axis=0) if len(pane.clicks_m) else None)
+            if where is not None:
+                self._nodes.append(s.add_label(
+                    label_node(pane.mask_id), f"pane {pane.mask_id}: {pane.source}",
+                    position=np.asarray(where, dtype=np.float64) * (1.0 - PANE_LIFT),
+                    visible=opts.show_planes,
+                ))
             for k, p in enumerate(pane.clicks_m):
                 self._nodes.append(s.add_icosphere(
                     click_node(pane.mask_id, k), radius=r, color=(255, 60, 200), subdivisions=2,
@@ -402,7 +425,7 @@ class SceneView:
             name = h.name
             if name.startswith("/clicks/"):
                 want = options.show_clicks
-            elif name.startswith("/panes/") and name.endswith(("/plane", "/outline")):
+            elif name.startswith("/panes/") and name.endswith(("/plane", "/outline", "/label")):
                 want = options.show_planes
             elif name == CAMERA_NODE:
                 want = options.show_camera

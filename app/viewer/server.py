@@ -56,7 +56,7 @@ log = logging.getLogger("glassrecon.viewer")
 #: Upstream websocket path prefix of the relay's connections: ``/ticket/<ticket>``.
 TICKET_PATH = "/ticket/"
 _NO_PRIOR = "(none)"
-ALIGN_METHODS: tuple[Method, ...] = ("robust", "local", "global")
+ALIGN_METHODS: tuple[Method, ...] = ("robust", "local", "global", "planes")  # planes: glass mask
 _LAYOUT_LABELS = {"overlay": "overlay", "side by side": "side_by_side"}
 _COLOR_LABELS = {"RGB": "rgb", "error vs GT": "error"}
 MAX_BUDGET = 2_000_000
