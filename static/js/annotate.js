@@ -10,6 +10,7 @@ import { cssColor, overlayLayers } from "./colors.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 import { instancesNear, loadMaskIds, loadSensorDepth, snapPoint } from "./depth.js";
 import { AnnotationModel } from "./editor.js";
+import { Suggestions } from "./suggestions.js";
 
 /** Clicks snap to valid depth outside the glass within this many image pixels. */
 export const SNAP_PX = 4;
@@ -58,6 +59,7 @@ const state = {
 };
 
 let view = null;
+let suggestions = null; // suggested frame points (suggestions.js)
 
 // ------------------------------------------------------------------ loading
 
@@ -217,6 +219,7 @@ const delegate = {
         if (selected) label(ctx, String(index + 1), s.x + 8, s.y + 10, "#ffffff");
       });
     }
+    if (suggestions) suggestions.draw(ctx, view); // ghost points of panes without points
     // snap preview under the cursor
     const h = state.hover;
     if (h && h.snap && (h.snap.u !== h.u || h.snap.v !== h.v) && state.editable && !state.drag) {
@@ -440,6 +443,7 @@ function renderInstances() {
     if (selected && n > 0) li.append(residualTable(id, fit));
     list.append(li);
   });
+  if (suggestions) suggestions.decorate(list);
   updateButtons();
 }
 
@@ -485,7 +489,8 @@ function scheduleFit() {
 
 /** Request body instances: the edited ones, plus saved ones without a mask id (kept as is). */
 function bodyInstances() {
-  return [...state.model.toJSON(), ...state.unmatched];
+  const all = [...state.model.toJSON(), ...state.unmatched];
+  return suggestions ? suggestions.withSources(all) : all;
 }
 
 async function runFit() {
@@ -633,7 +638,7 @@ async function resolveConflict(choice) {
 
 function loadUnmatched(ann) {
   state.unmatched = ann.instances.filter((i) => !i.mask_id)
-    .map((i) => ({ mask_id: null, points: i.points.map((p) => [p[0], p[1]]) }));
+    .map((i) => ({ mask_id: null, points: i.points.map((p) => [p[0], p[1]]), source: i.source || "manual" }));
   if (state.unmatched.length) {
     const n = state.unmatched.reduce((a, i) => a + i.points.length, 0);
     toast(`${state.unmatched.length} saved instance(s) match no glass instance (${n} points): `
@@ -647,6 +652,7 @@ async function reloadAnnotation() {
   setStatus(ann.status);
   loadUnmatched(ann);
   state.model.load(ann.instances.filter((i) => i.mask_id).map((i) => ({ mask_id: i.mask_id, points: i.points })));
+  if (suggestions) suggestions.loadSaved(ann.instances);
   state.savedKey = state.model.key();
   state.fits.clear();
   ann.instances.forEach((i) => { if (i.mask_id) state.fits.set(i.mask_id, i); });
@@ -743,6 +749,7 @@ function onKey(ev) {
     case "-": case "_": view.zoomBy(0.8); break;
     case "0": view.fit(); break;
     case "?": ev.preventDefault(); $("help-dialog").showModal(); break;
+    case "a": case "A": if (suggestions && state.editable) suggestions.onKey(ev); break;
     case "Escape": state.selectedPoint = null; renderInstances(); view.invalidate(); break;
     default: break;
   }
@@ -822,6 +829,10 @@ async function main() {
   state.savedKey = state.model.key();
   ann.instances.forEach((i) => { if (i.mask_id) state.fits.set(i.mask_id, i); });
   state.selectedId = ids.length ? ids[0] : null;
+  suggestions = new Suggestions({ stem: state.stem, model: state.model, selectedId: () => state.selectedId,
+                                  editable: () => state.editable, onChange: () => { renderInstances(); view.invalidate(); } });
+  suggestions.loadSaved(ann.instances);
+  suggestions.load();
   state.model.onChange((kind) => {
     if (kind === "undo" || kind === "redo") {
       setSnapInfo(kind === "undo" ? "undone" : "redone");
@@ -859,7 +870,7 @@ async function main() {
 }
 
 // for tests and the browser console
-window.glassrecon = { state, get view() { return view; }, save, SNAP_PX, RING_PX };
+window.glassrecon = { state, get view() { return view; }, get suggestions() { return suggestions; }, save, SNAP_PX, RING_PX };
 
 main().catch((err) => {
   $("loading").textContent = `Could not load the sample: ${err.message}`;

@@ -6,7 +6,7 @@
 // URL: /benchmark?prior=NAME
 
 import { ApiError, api, formatTime, initHeader, meta, pageUrl, showError, toast } from "./api.js";
-import { bestValues, fmt, METHOD_LABELS, methodBoxes } from "./compare.js";
+import { bestValues, fmt, MASK_METHODS, MASK_NOTE, METHOD_LABELS, methodBoxes, methodTitle } from "./compare.js";
 
 const $ = (id) => document.getElementById(id);
 const SVG = "http://www.w3.org/2000/svg";
@@ -147,7 +147,7 @@ function renderResult(res) {
     tr.dataset.method = r.method;
     const name = document.createElement("td");
     name.textContent = METHOD_LABELS[r.method] || r.method;
-    name.title = r.method;
+    name.title = methodTitle(r.method);
     tr.append(name);
     for (const col of columns) {
       const td = document.createElement("td");
@@ -165,7 +165,8 @@ function renderResult(res) {
     + "Per-image AbsRel (mean |pred − GT| / GT, lower is better ↓) and δ1 (share of pixels within a factor "
     + "1.25 of GT, higher is better ↑), averaged over images. Easy: the sensor's own AbsRel ≤ 0.03; hard: "
     + `above. Glass only: over glass pixels. ★ best per column. Seed ${res.job.seed}`
-    + `${res.job.use_mask ? ", glass mask given to the aligners" : ", blind (no glass mask), as published"}.`;
+    + `${res.job.use_mask ? ", glass mask given to the aligners" : ", blind (no glass mask), as published"}.`
+    + (methods.some((m) => MASK_METHODS.includes(m)) ? ` ${MASK_NOTE}.` : "");
   const skipped = res.skipped || [];
   $("skipped-box").hidden = !skipped.length;
   $("skipped").replaceChildren(...skipped.map((s) => {

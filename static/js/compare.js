@@ -11,11 +11,19 @@ import {
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 
 const $ = (id) => document.getElementById(id);
-export const METHODS = ["global", "local", "robust", "none"];
+export const METHODS = ["global", "local", "robust", "none", "planes"];
 const DEFAULT_METHODS = ["global", "local", "robust"];
+/** Methods that use the glass mask (the paper's methods do not): marked † in every table. */
+export const MASK_METHODS = ["planes"];
+export const MASK_NOTE = "† uses the glass mask (the paper's methods do not)";
 export const METHOD_LABELS = {
   global: "Global LS", local: "Local RANSAC", robust: "Robust (ours)", none: "None (metric prior)",
+  planes: "Planes † (robust + suggested pane planes)",
 };
+/** Tooltip of a method's name in a table. */
+export function methodTitle(m) {
+  return MASK_METHODS.includes(m) ? `${m}: ${MASK_NOTE.slice(2)}` : m;
+}
 
 const params = new URLSearchParams(location.search);
 const state = {
@@ -151,7 +159,7 @@ function renderMetrics(res) {
     const tr = document.createElement("tr");
     tr.dataset.method = m.method;
     const name = cell(tr, METHOD_LABELS[m.method] || m.method);
-    name.title = m.method;
+    name.title = methodTitle(m.method);
     if (m.error) {
       const td = cell(tr, m.error, "err");
       td.colSpan = 9;
@@ -289,9 +297,9 @@ export function methodBoxes(box, chosen, metric) {
       input.checked = false;
       label.title = "only for a metric prior (prior.json \"metric\": true)";
     } else {
-      label.title = METHOD_LABELS[m];
+      label.title = MASK_METHODS.includes(m) ? `${METHOD_LABELS[m]}: ${MASK_NOTE.slice(2)}` : METHOD_LABELS[m];
     }
-    label.append(input, ` ${m}`);
+    label.append(input, ` ${m}${MASK_METHODS.includes(m) ? " †" : ""}`);
     box.append(label);
   }
 }

@@ -155,6 +155,14 @@ function renderFacts() {
   $("sample-status").replaceChildren(statusBadge(a.status));
 }
 
+/** Where a saved instance's points came from (older saves: manual). */
+const SOURCE_TITLES = {
+  suggested: "a machine suggestion accepted unchanged",
+  edited: "a machine suggestion the annotator then changed",
+  manual: "clicked by hand",
+};
+function sourceOf(inst) { return SOURCE_TITLES[inst.source] ? inst.source : "manual"; }
+
 /** Per-instance diagnostics; returns the number of flagged instances. */
 function renderDiagnostics() {
   const t = state.thresholds;
@@ -175,7 +183,7 @@ function renderDiagnostics() {
     tr.dataset.maskId = String(info.mask_id);
     const name = `<span class="swatch-inline" style="color:${cssColor(info.mask_id)}">■</span> ${info.mask_id}`;
     if (!inst || !inst.points.length) {
-      tr.innerHTML = `<td>${name}</td><td colspan="5" class="muted" style="text-align:left">not annotated (excluded from GT)</td>`;
+      tr.innerHTML = `<td>${name}</td><td colspan="6" class="muted" style="text-align:left">not annotated (excluded from GT)</td>`;
       body.append(tr);
       continue;
     }
@@ -193,7 +201,8 @@ function renderDiagnostics() {
       + `<td class="${rmsBad ? "flag" : ""}">${fmt(inst.rms_mm)}</td>`
       + `<td>${fmt(max)}</td>`
       + `<td class="${borderBad ? "flag" : ""}">${fmt(inst.border_jump_mm)}</td>`
-      + `<td class="${hullBad ? "flag" : ""}">${hull}</td>`;
+      + `<td class="${hullBad ? "flag" : ""}">${hull}</td>`
+      + `<td class="source source-${sourceOf(inst)}" title="${SOURCE_TITLES[sourceOf(inst)]}">${sourceOf(inst)}</td>`;
     tr.title = bad ? "Suspicious plane: check the flagged values" : "Plane looks consistent";
     body.append(tr);
     for (const w of inst.warnings || []) warnings.push(`Instance ${info.mask_id}: ${w.message}`);

@@ -1,0 +1,233 @@
+// Suggested frame points on the annotate page (POST /api/samples/{stem}/suggest).
+//
+// Each glass pane without points shows its suggestion as ghost points (hollow, dashed)
+// with its live fit (the fit of exactly those points: RMS, hull match, border jump) and
+// the suggestion's confidence. One key accepts the selected pane's suggestion (A), another
+// every pane's (Shift+A); accepted points are ordinary points (drag, delete, undo).
+//
+// Every saved instance records its source: "suggested" (accepted unchanged), "edited" (a
+// suggestion that was then changed) or "manual". The source is worked out from the
+// points at save time (withSources), so undoing an edit back to the suggestion makes it
+// "suggested" again.
+
+import { api, sampleUrl, toast } from "./api.js";
+import { cssColor } from "./colors.js";
+
+/** Keys (KeyboardEvent.key): accept the selected pane's suggestion / every pane's. */
+export const ACCEPT_KEY = "a";
+export const ACCEPT_ALL_KEY = "A";
+const GHOST_RADIUS_PX = 6;
+
+const keyOf = (points) => JSON.stringify(points.map((p) => [Math.round(p[0]), Math.round(p[1])]));
+
+/**
+ * The source of an instance's points, given its origin record (or undefined):
+ * {source, key} is what the points were when they were accepted or loaded, prev the
+ * same before an acceptance.
+ */
+export function sourceFor(origin, points) {
+  if (!origin) return "manual";
+  const key = keyOf(points);
+  if (key === origin.key) return origin.source;
+  if (origin.prev && key === origin.prev.key) return origin.prev.source;
+  return origin.source === "suggested" || origin.source === "edited" ? "edited" : "manual";
+}
+
+export class Suggestions {
+  /**
+   * stem: the sample. model: the AnnotationModel. selectedId(): the selected pane.
+   * editable(): whether edits are allowed. onChange(): redraw the list and canvas.
+   */
+  constructor({ stem, model, selectedId, editable, onChange }) {
+    this.stem = stem;
+    this.model = model;
+    this.selectedId = selectedId;
+    this.editable = editable;
+    this.onChange = onChange || (() => {});
+    this.byId = new Map(); // mask_id -> suggestion (with points)
+    this.origin = new Map(); // mask_id -> {source, key, prev}
+    this.reason = null;
+    this.threshold = 0.8;
+    this.state = "loading"; // loading | ready | none | error
+  }
+
+  /** Fetch the suggestions (never throws: a failure only means no ghosts). */
+  async load() {
+    try {
+      const res = await api(sampleUrl(this.stem, "/suggest"), { method: "POST" });
+      this.threshold = res.confident_threshold ?? this.threshold;
+      this.reason = res.reason || null;
+      this.byId = new Map(res.instances.filter((s) => s.points.length).map((s) => [s.mask_id, s]));
+      this.state = this.byId.size ? "ready" : "none";
+    } catch (err) {
+      this.state = "error";
+      this.reason = err.message;
+      toast(`Suggestions unavailable: ${err.message}`, "info", 4000);
+    }
+    document.body.dataset.suggestions = this.state;
+    this.onChange();
+    return this;
+  }
+
+  /** Remember where saved instances came from (after loading or reloading them). */
+  loadSaved(instances) {
+    this.origin.clear();
+    for (const inst of instances || []) {
+      if (inst.mask_id && (inst.source === "suggested" || inst.source === "edited")) {
+        this.origin.set(inst.mask_id, { source: inst.source, key: keyOf(inst.points) });
+      }
+    }
+  }
+
+  /** The suggestion of pane `id` if the pane has no points yet (its ghosts are shown). */
+  ghost(id) {
+    const s = this.byId.get(id);
+    return s && this.model.count(id) === 0 ? s : null;
+  }
+
+  /** Accept pane `id`'s suggestion (replacing its points; undoable). */
+  accept(id) {
+    const s = this.byId.get(id);
+    if (!this.editable()) return false;
+    if (!s) { toast(`No suggestion for instance ${id}.`, "info", 3000); return false; }
+    const before = this.model.get(id);
+    this._remember(id, before, s.points);
+    this.model.edit((pts) => { pts.set(id, s.points.map((p) => [p[0], p[1]])); });
+    if (before.length) toast(`Instance ${id}: replaced ${before.length} point(s) by the suggestion (Ctrl+Z undoes).`, "info", 4000);
+    return true;
+  }
+
+  /** Accept every suggestion of a pane without points (one undoable edit). */
+  acceptAll() {
+    if (!this.editable()) return 0;
+    const ids = [...this.byId.keys()].filter((id) => this.model.count(id) === 0 && this.model.points.has(id));
+    if (!ids.length) { toast("No pane without points has a suggestion.", "info", 3000); return 0; }
+    for (const id of ids) this._remember(id, [], this.byId.get(id).points);
+    this.model.edit((pts) => { for (const id of ids) pts.set(id, this.byId.get(id).points.map((p) => [p[0], p[1]])); });
+    return ids.length;
+  }
+
+  _remember(id, before, points) {
+    const old = this.origin.get(id);
+    this.origin.set(id, {
+      source: "suggested", key: keyOf(points),
+      prev: { key: keyOf(before), source: sourceFor(old, before) },
+    });
+  }
+
+  /** Request instances with their `source` (instances without a mask id keep theirs). */
+  withSources(instances) {
+    return instances.map((i) => (i.mask_id
+      ? { ...i, source: sourceFor(this.origin.get(i.mask_id), i.points) }
+      : { ...i, source: i.source || "manual" }));
+  }
+
+  /** The source the pane's current points would be saved with. */
+  sourceOf(id) { return sourceFor(this.origin.get(id), this.model.get(id)); }
+
+  /** Keyboard: A accepts the selected pane's suggestion, Shift+A every pane's. */
+  onKey(ev) {
+    if (ev.key === ACCEPT_ALL_KEY) { ev.preventDefault(); this.acceptAll(); return true; }
+    if (ev.key === ACCEPT_KEY) {
+      ev.preventDefault();
+      const id = this.selectedId();
+      if (id !== null && id !== undefined) this.accept(id);
+      return true;
+    }
+    return false;
+  }
+
+  /** Ghost points and the live fit of the selected pane's suggestion. */
+  draw(ctx, view) {
+    const sel = this.selectedId();
+    for (const id of this.model.ids) {
+      const s = this.ghost(id);
+      if (!s) continue;
+      const selected = id === sel;
+      ctx.save();
+      ctx.globalAlpha = selected ? 0.95 : 0.6;
+      ctx.setLineDash([3, 3]);
+      ctx.lineWidth = selected ? 2.5 : 1.5;
+      ctx.strokeStyle = cssColor(id);
+      let cx = 0, cy = 0;
+      for (const p of s.points) {
+        const q = view.toScreen(p[0], p[1]);
+        cx += q.x; cy += q.y;
+        ctx.beginPath();
+        ctx.arc(q.x, q.y, GHOST_RADIUS_PX, 0, 2 * Math.PI);
+        ctx.stroke();
+      }
+      ctx.restore();
+      if (selected) {
+        const n = s.points.length;
+        ghostLabel(ctx, `suggested · ${fitText(s)} · press A to accept`, cx / n, cy / n,
+          s.confidence >= this.threshold ? "#9dffb0" : "#ffd36b");
+      }
+    }
+  }
+
+  /** Add each pane's suggestion (or why it has none) to the instance list. */
+  decorate(list) {
+    for (const li of list.querySelectorAll("li.instance[data-mask-id]")) {
+      const id = Number(li.dataset.maskId);
+      const n = this.model.count(id);
+      if (n) {
+        const src = this.sourceOf(id);
+        if (src !== "manual") {
+          const tag = document.createElement("p");
+          tag.className = `source-tag source-${src}`;
+          tag.textContent = src === "suggested" ? "source: suggested (accepted unchanged)" : "source: edited suggestion";
+          li.append(tag);
+        }
+        continue;
+      }
+      const s = this.byId.get(id);
+      if (!s) continue;
+      const box = document.createElement("div");
+      const low = s.confidence < this.threshold;
+      box.className = "suggestion" + (low ? " low" : "");
+      const p = document.createElement("p");
+      p.textContent = `Suggestion: ${s.points.length} points, ${fitText(s)}`;
+      p.title = "Ghost points: the frame points the sensor suggests for this pane, with the fit they give";
+      const btn = document.createElement("button");
+      btn.type = "button";
+      btn.className = "accept-suggestion";
+      btn.textContent = "Accept (A)";
+      btn.title = "Make the suggested points this pane's points (Shift+A: every pane)";
+      btn.disabled = !this.editable();
+      btn.addEventListener("click", (ev) => { ev.stopPropagation(); this.accept(id); });
+      box.append(p, btn);
+      if (s.warnings.length) {
+        const ul = document.createElement("ul");
+        ul.className = "warnings";
+        for (const w of s.warnings) {
+          const item = document.createElement("li");
+          item.textContent = w.message;
+          item.title = w.code;
+          ul.append(item);
+        }
+        box.append(ul);
+      }
+      li.append(box);
+    }
+  }
+}
+
+function fitText(s) {
+  const rms = s.fit && s.fit.rms_mm != null ? `RMS ${s.fit.rms_mm.toFixed(1)} mm` : "RMS —";
+  return `${rms}, confidence ${s.confidence.toFixed(2)}`;
+}
+
+function ghostLabel(ctx, text, x, y, color) {
+  ctx.save();
+  ctx.font = "600 12px system-ui, sans-serif";
+  ctx.textBaseline = "middle";
+  const w = ctx.measureText(text).width;
+  const right = (ctx.canvas.clientWidth || ctx.canvas.width) - w - 6;
+  const left = Math.max(6, Math.min(x - w / 2, right)); // keep it inside the view
+  ctx.fillStyle = "rgba(0,0,0,0.75)";
+  ctx.fillRect(left - 4, y - 10, w + 8, 20);
+  ctx.fillStyle = color;
+  ctx.fillText(text, left, y);
+  ctx.restore();
+}
