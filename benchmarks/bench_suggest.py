@@ -84,6 +84,7 @@ class SuiteResult:
     robust: list[tuple[float, float]] = field(default_factory=list)  # (all, glass) AbsRel
     planes: list[tuple[float, float]] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
+    cpu: list[float] = field(default_factory=list)
 
 
 def pane_angle_deg(p: Pane) -> float:
@@ -146,9 +147,10 @@ def pane_absrel(gt: np.ndarray, exact: np.ndarray, region: np.ndarray) -> float:
 def run_case(case: Case, res: SuiteResult) -> None:
     s, smp = case.s, case.s.sample
     assert smp.gt_depth_m is not None
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sug = suggest_sample(smp.depth_m, smp.mask, smp.intrinsics)
     res.seconds.append(time.perf_counter() - t0)
+    res.cpu.append(time.process_time() - c0)
     built = build_ground_truth(smp.depth_m, smp.mask, smp.intrinsics, sug.annotation())
     clicks = ({i.mask_id: i.points.shape[0] for i in s.sample.annotation.instances}
               if s.sample.annotation is not None else {})
@@ -229,30 +231,32 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def time_big(n: int, repeats: int) -> tuple[list[float], list[float], list[float]]:
-    """suggest_sample at 1280x1024 (median of ``repeats`` per sample), and the service
-    path (load from disk + suggest, uncached; then cached)."""
+def time_big(n: int, repeats: int) -> tuple[list[float], list[float], list[float], list[float]]:
+    """suggest_sample at 1280x1024 (wall and CPU seconds, median of ``repeats`` per
+    sample), and the service path (load from disk + suggest, uncached; then cached)."""
     cfg = SceneConfig(width=1280, height=1024)
-    core, service_cold, service_hot = [], [], []
+    core, core_cpu, service_cold, service_hot = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "ds"
         stems = []
         for i in range(n):
             s = generate_sample(9000 + i, config=cfg, stem=f"big_{i}")
             smp = s.sample
-            ts = []
+            ts, cs = [], []
             for _ in range(repeats):
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 suggest_sample(smp.depth_m, smp.mask, smp.intrinsics)
                 ts.append(time.perf_counter() - t)
+                cs.append(time.process_time() - c)
             core.append(statistics.median(ts))
+            core_cpu.append(statistics.median(cs))
             write_sample(root, dataclasses.replace(smp, annotation=None, gt_depth_m=None))
             stems.append(smp.stem)
         try:
             from app.services.samples import SampleStore
             from app.services.suggest import SuggestService
         except ImportError:  # the app layer is not there: core timings only
-            return core, service_cold, service_hot
+            return core, core_cpu, service_cold, service_hot
         for stem in stems:
             svc = SuggestService(SampleStore(root), root / ".glassrecon")
             t = time.perf_counter()
@@ -261,7 +265,7 @@ def time_big(n: int, repeats: int) -> tuple[list[float], list[float], list[float
             t = time.perf_counter()
             svc.suggest(stem)
             service_hot.append(time.perf_counter() - t)
-    return core, service_cold, service_hot
+    return core, core_cpu, service_cold, service_hot
 
 
 def main() -> None:
@@ -295,12 +299,14 @@ def main() -> None:
           "and by planes, averaged over samples.")
     t640 = pooled.seconds
     print()
-    print(f"suggest_sample at 640x480: median {1000 * statistics.median(t640):.0f} ms per sample "
-          f"(max {1000 * max(t640):.0f} ms, n={len(t640)})")
+    print(f"suggest_sample at 640x480: median {1000 * statistics.median(t640):.0f} ms wall, "
+          f"{1000 * statistics.median(pooled.cpu):.0f} ms CPU per sample "
+          f"(max {1000 * max(t640):.0f} ms wall, n={len(t640)})")
     if args.big_samples > 0:
-        core, cold, hot = time_big(args.big_samples, args.repeats)
-        print(f"suggest_sample at 1280x1024: median {1000 * statistics.median(core):.0f} ms per sample "
-              f"(max {1000 * max(core):.0f} ms, n={len(core)})")
+        core, core_cpu, cold, hot = time_big(args.big_samples, args.repeats)
+        print(f"suggest_sample at 1280x1024: median {1000 * statistics.median(core):.0f} ms wall, "
+              f"{1000 * statistics.median(core_cpu):.0f} ms CPU per sample "
+              f"(max {1000 * max(core):.0f} ms wall, n={len(core)})")
         if cold:
             print(f"service (POST /api/samples/{{stem}}/suggest path) at 1280x1024: uncached median "
                   f"{1000 * statistics.median(cold):.0f} ms (max {1000 * max(cold):.0f} ms, decoding the "
