@@ -426,6 +426,17 @@ def _crop(depth: npt.NDArray[Any], ids: npt.NDArray[Any], intr: Intrinsics,
                  x0, y0, w, h)
 
 
+def _checked(depth_m: npt.ArrayLike, instances: npt.ArrayLike, intrinsics: Intrinsics
+             ) -> tuple[npt.NDArray[Any], npt.NDArray[Any]]:
+    """(depth, ids) as arrays; DegenerateGeometryError unless both are the camera's (H, W)."""
+    d, ids = np.asarray(depth_m), np.asarray(instances)
+    if d.shape != ids.shape or d.shape != intrinsics.shape:
+        raise DegenerateGeometryError(
+            f"suggest: depth {d.shape}, mask {ids.shape} and intrinsics {intrinsics.shape} "
+            "must have the same (H, W)")
+    return d, ids
+
+
 def _empty(mask_id: int, ring: int, code: str, message: str, *, n_ring: int = 0,
            plane: Plane | None = None) -> Suggestion:
     return Suggestion(mask_id=mask_id, points_uv=np.zeros((0, 2)), plane=plane, rms_m=None,
@@ -456,12 +467,7 @@ def suggest_instance(
     warning. Raises DegenerateGeometryError when the shapes disagree.
     """
     opts = options or SuggestOptions()
-    d_full = np.asarray(depth_m)
-    ids_full = np.asarray(instances)
-    if d_full.shape != ids_full.shape or d_full.shape != intrinsics.shape:
-        raise DegenerateGeometryError(
-            f"suggest: depth {d_full.shape}, mask {ids_full.shape} and intrinsics "
-            f"{intrinsics.shape} must have the same (H, W)")
+    d_full, ids_full = _checked(depth_m, instances, intrinsics)
     ring = opts.ring_px or ring_width_px(intrinsics.width, intrinsics.height)
     if box is None:
         ys, xs = np.nonzero(ids_full == mask_id)
@@ -712,12 +718,7 @@ def suggest_sample(
     """
     t0 = time.perf_counter()
     opts = options or SuggestOptions()
-    d = np.asarray(depth_m)
-    ids = np.asarray(instances)
-    if d.shape != ids.shape or d.shape != intrinsics.shape:
-        raise DegenerateGeometryError(
-            f"suggest: depth {d.shape}, mask {ids.shape} and intrinsics {intrinsics.shape} "
-            "must have the same (H, W)")
+    d, ids = _checked(depth_m, instances, intrinsics)
     ring = opts.ring_px or ring_width_px(intrinsics.width, intrinsics.height)
     found = dict(boxes) if boxes is not None else {st.mask_id: st.bbox for st in instance_stats(ids)}
     if not found:
