@@ -11,17 +11,25 @@
 ```
 
 Every error is a :class:`~glassrecon_core.errors.DatasetError` that names the file.
-Writes are atomic (temporary file in the same folder, then rename), so a crash never
-leaves a half-written file under its final name.
+Writes are atomic (temporary file ``.<name>.<8 random chars>.tmp`` in the same folder,
+fsynced, then renamed), so a crash never leaves a half-written file under its final name;
+:func:`remove_stale_temps` removes the temporary files a crash left behind. Files get the
+mode a plain ``open()`` would give them (``0o666`` less the umask, default ACLs applied by
+the kernel), not ``mkstemp``'s 0600. :class:`StagedFiles` writes several files as one
+unit (all staged first, then all renamed), for callers that must commit something else
+(a database transaction) in between; its errors are :class:`WriteFailed`.
 """
 
 from __future__ import annotations
 
+import errno
 import glob
 import json
 import os
 import re
-import tempfile
+import secrets
+import stat
+import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -41,6 +49,10 @@ __all__ = [
     "DEFAULT_DEPTH_SCALE",
     "Sample",
     "SamplePaths",
+    "StagedFiles",
+    "TEMP_GRACE_S",
+    "TEMP_NAME_RE",
+    "WriteFailed",
     "atomic_write",
     "PriorInfo",
     "list_priors",
@@ -54,6 +66,7 @@ __all__ = [
     "read_gt",
     "read_mask",
     "read_rgb",
+    "remove_stale_temps",
     "sample_paths",
     "validate_prior_name",
     "validate_stem",
@@ -69,7 +82,8 @@ __all__ = [
 #: Sensor units per meter when neither the sample nor the caller says (Matterport3D: 0.25 mm).
 DEFAULT_DEPTH_SCALE = 4000.0
 _IMAGE_EXTS = (".png", ".jpg", ".jpeg")
-_STEM_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,199}$")
+# validated with fullmatch: "$" would also accept a trailing newline
+_STEM_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,199}")
 
 IMAGES = "images"
 SENSOR_DEPTHS = "sensor_depths"
@@ -79,13 +93,13 @@ ANNOTATIONS = "annotations"
 GT_DIR = "evaluation_depths/depths_npy"
 COMPLETED_DIR = "completed_depths"
 PRIORS_DIR = "priors"
-_PRIOR_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+_PRIOR_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 
 
 def validate_stem(stem: str) -> str:
     """Return ``stem`` if it is a safe file stem (letters, digits, ``._-``; no ``..``,
     slashes or absolute paths), else raise DatasetError."""
-    if not isinstance(stem, str) or not _STEM_RE.match(stem) or ".." in stem:
+    if not isinstance(stem, str) or not _STEM_RE.fullmatch(stem) or ".." in stem:
         raise DatasetError(f"invalid sample name {stem!r}: use letters, digits, '.', '_', '-'")
     return stem
 
@@ -148,7 +162,7 @@ def list_stems(root: str | Path) -> list[str]:
     stems = {
         p.stem
         for p in img_dir.iterdir()
-        if p.suffix.lower() in _IMAGE_EXTS and p.is_file() and _STEM_RE.match(p.stem)
+        if p.suffix.lower() in _IMAGE_EXTS and p.is_file() and _STEM_RE.fullmatch(p.stem)
         and ".." not in p.stem  # the same rule as validate_stem
     }
     return sorted(stems)
@@ -241,13 +255,60 @@ def read_gt(path: str | Path) -> npt.NDArray[np.float32]:
     return arr.astype(np.float32)
 
 
+#: Name of the temporary file of a write of ``NAME``: ``.NAME.<8 random characters>.tmp``
+#: (the random part from ``[a-z0-9_]``, as ``tempfile.mkstemp`` made them before), or
+#: ``.tmp.ply`` for writers that need the extension (Open3D).
+TEMP_NAME_RE = re.compile(r"\.(?P<name>.+)\.[a-z0-9_]{8}\.tmp(?:\.ply)?")
+#: Temporary files younger than this (seconds, by mtime) may belong to a write in progress
+#: in another process; :func:`remove_stale_temps` leaves them alone.
+TEMP_GRACE_S = 600.0
+_TEMP_CHARS = "abcdefghijklmnopqrstuvwxyz0123456789_"
+_FILE_MODE = 0o666  # what open() asks for; the kernel takes the umask (and default ACLs) off
+
+
+class WriteFailed(OSError):
+    """A file could not be written (disk full, read-only or missing folder, permission).
+
+    An ``OSError`` with the cause's ``errno`` and ``strerror``; ``filename`` (and ``path``)
+    is the file that was being written, not its temporary file. Not a user error: nothing
+    in the data is wrong, the storage is."""
+
+    @property
+    def path(self) -> Path:
+        return Path(str(self.filename))
+
+
+def _create_temp(path: Path, suffix: str = ".tmp") -> tuple[int, Path]:
+    """Create ``.NAME.RANDOM.tmp`` beside ``path`` exclusively, with the mode a plain
+    ``open()`` gives a new file (unlike ``mkstemp``, which forces 0600). Returns the open
+    file descriptor (write-only) and the path."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) \
+        | getattr(os, "O_BINARY", 0)
+    for _ in range(100):
+        rand = "".join(secrets.choice(_TEMP_CHARS) for _ in range(8))
+        tmp = path.parent / f".{path.name}.{rand}{suffix}"
+        try:
+            return os.open(tmp, flags, _FILE_MODE), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(errno.EEXIST, "no free temporary file name", str(path.parent))
+
+
+def _unlink_quietly(path: Path) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
 @contextmanager
 def atomic_write(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on success rename it onto ``path``
-    (fsynced), on error delete it. The final name never holds a partial file."""
+    (fsynced), on error delete it. The final name never holds a partial file. The file
+    gets the mode a plain ``open()`` would give it (``0o666`` less the umask)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    fd, tmp = _create_temp(p)
     try:
         with os.fdopen(fd, mode) as f:
             yield f
@@ -256,11 +317,93 @@ def atomic_write(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
         os.replace(tmp, p)
         _fsync_dir(p.parent)
     except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        _unlink_quietly(tmp)
         raise
+
+
+class StagedFiles:
+    """Files written as one unit: :meth:`stage` writes each to a temporary file beside its
+    target (fsynced), :meth:`commit` renames them all onto their targets, :meth:`discard`
+    (or leaving the ``with`` block without commit) removes what is still staged.
+
+    Between stage and commit the targets are untouched, so a caller can commit something
+    else (a database transaction) only once every file is known to be on disk, and give up
+    cleanly when one could not be written. Errors are :class:`WriteFailed` naming the target.
+    A crash leaves at most temporary files (see :func:`remove_stale_temps`); a crash during
+    :meth:`commit` can leave some targets renamed and others not.
+    """
+
+    def __init__(self) -> None:
+        self._staged: list[tuple[Path, Path]] = []  # (temporary, target)
+
+    def __enter__(self) -> StagedFiles:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.discard()
+
+    @property
+    def targets(self) -> list[Path]:
+        """The files staged and not yet committed, in staging order."""
+        return [t for _tmp, t in self._staged]
+
+    def stage(self, path: str | Path, write: Callable[[IO[Any]], object], *,
+              mode: str = "wb") -> None:
+        """Write ``path``'s new content (``write(f)``) to its temporary file and fsync it.
+        Raises WriteFailed (target untouched, temporary file removed)."""
+        p = Path(path)
+        tmp: Path | None = None
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = _create_temp(p)
+            with os.fdopen(fd, mode) as f:
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as exc:
+            if tmp is not None:
+                _unlink_quietly(tmp)
+            raise _write_failed(exc, p) from exc
+        except BaseException:
+            if tmp is not None:
+                _unlink_quietly(tmp)
+            raise
+        self._staged.append((tmp, p))
+
+    def stage_npy(self, path: str | Path, array: npt.NDArray[Any]) -> None:
+        """Stage ``array`` as .npy (see :meth:`stage`)."""
+        arr = np.asarray(array)
+        self.stage(path, lambda f: np.save(f, arr, allow_pickle=False))
+
+    def stage_json(self, path: str | Path, data: Any) -> None:
+        """Stage ``data`` as indented JSON (see :meth:`stage`)."""
+        text = json.dumps(data, indent=2) + "\n"
+        self.stage(path, lambda f: f.write(text.encode("utf-8")))
+
+    def commit(self) -> None:
+        """Rename every staged file onto its target, in staging order, then fsync their
+        folders. On a failure the files not yet renamed are removed and WriteFailed names
+        the first target that could not be replaced (the earlier ones are replaced)."""
+        staged, self._staged = self._staged, []
+        folders: dict[Path, None] = {}
+        for k, (tmp, target) in enumerate(staged):
+            try:
+                os.replace(tmp, target)
+            except OSError as exc:
+                for rest, _t in staged[k:]:
+                    _unlink_quietly(rest)
+                for folder in folders:
+                    _fsync_dir(folder)
+                raise _write_failed(exc, target) from exc
+            folders[target.parent] = None
+        for folder in folders:
+            _fsync_dir(folder)
+
+    def discard(self) -> None:
+        """Remove every staged temporary file; the targets are left as they were."""
+        staged, self._staged = self._staged, []
+        for tmp, _target in staged:
+            _unlink_quietly(tmp)
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -275,6 +418,38 @@ def _fsync_dir(folder: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+def _write_failed(exc: OSError, target: Path) -> WriteFailed:
+    if isinstance(exc, WriteFailed):
+        return exc
+    code = exc.errno if exc.errno is not None else errno.EIO
+    return WriteFailed(code, exc.strerror or str(exc) or os.strerror(code), str(target))
+
+
+def remove_stale_temps(
+    root: str | Path, *, older_than_s: float = TEMP_GRACE_S, now: float | None = None
+) -> list[Path]:
+    """Remove the temporary files of interrupted writes under ``root`` (recursively, not
+    following symbolic links): regular files named like :data:`TEMP_NAME_RE` whose mtime is
+    more than ``older_than_s`` seconds before ``now`` (default: the current time). Nothing
+    else is touched; files that cannot be removed are left. Returns the files removed."""
+    limit = (time.time() if now is None else now) - older_than_s
+    removed: list[Path] = []
+    for folder, _dirs, files in os.walk(root):
+        for name in files:
+            if not (name.endswith((".tmp", ".tmp.ply")) and TEMP_NAME_RE.fullmatch(name)):
+                continue
+            p = Path(folder) / name
+            try:
+                st = p.lstat()
+                if not stat.S_ISREG(st.st_mode) or st.st_mtime > limit:
+                    continue
+                p.unlink()
+            except OSError:
+                continue
+            removed.append(p)
+    return sorted(removed)
 
 
 def write_npy(path: str | Path, array: npt.NDArray[Any]) -> None:
@@ -443,7 +618,7 @@ class PriorInfo:
 
 def validate_prior_name(name: str) -> str:
     """Return ``name`` if it is a safe prior folder name, else raise DatasetError."""
-    if not isinstance(name, str) or not _PRIOR_NAME_RE.match(name) or ".." in name:
+    if not isinstance(name, str) or not _PRIOR_NAME_RE.fullmatch(name) or ".." in name:
         raise DatasetError(f"invalid prior name {name!r}: use letters, digits, '.', '_', '-'")
     return name
 

@@ -37,7 +37,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -47,7 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .camera import Intrinsics, pixel_rays
-from .dataset import atomic_write
+from .dataset import _create_temp, atomic_write
 from .errors import DatasetError, GlassReconError
 
 __all__ = [
@@ -280,8 +279,9 @@ class FusedMap:
             geom = self._vol.extract_point_cloud(weight_threshold=self.min_weight).to_legacy()
         else:
             raise MapError(f"PLY kind must be mesh or points, got {kind!r}")
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".ply", dir=p.parent)
+        fd, tmp_path = _create_temp(p, suffix=".tmp.ply")  # the mode open() gives, not 0600
         os.close(fd)
+        tmp = str(tmp_path)
         try:
             ok = (o3d.io.write_triangle_mesh(tmp, geom) if kind == "mesh"
                   else o3d.io.write_point_cloud(tmp, geom))
