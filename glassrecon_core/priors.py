@@ -105,7 +105,7 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 #: Where the app keeps cached predictions, relative to the dataset root.
 CACHE_DIR = ".glassrecon/prior-cache"
 
-_CACHE_KEY_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,159}$")
+_CACHE_KEY_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,159}")  # fullmatch
 
 
 def space_of(preset: Preset, *, metric: bool = False) -> Space:
@@ -751,7 +751,7 @@ class PriorCache:
     def path_for(self, prior: DepthPrior, rgb: npt.NDArray[np.uint8]) -> Path:
         """Where the prediction of ``prior`` for ``rgb`` (H, W, 3) uint8 is stored."""
         key = prior.cache_key
-        if not isinstance(key, str) or not _CACHE_KEY_RE.match(key) or ".." in key:
+        if not isinstance(key, str) or not _CACHE_KEY_RE.fullmatch(key) or ".." in key:
             raise PriorError(f"prior cache key {key!r} is not a safe folder name")
         return self.directory / key / f"{image_sha256(_check_rgb(rgb))}.npy"
 

@@ -90,7 +90,7 @@ PoseFormat = Literal["tum", "txt", "json"]
 
 _F64 = npt.NDArray[np.float64]
 _F32 = npt.NDArray[np.float32]
-_NUM = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+_NUM = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")  # fullmatch
 
 
 # ---------------------------------------------------------------- rotations
@@ -228,7 +228,7 @@ def _frame_timestamps(root: Path, stems: Sequence[str]) -> dict[str, float]:
                 raise DatasetError(f"{p}:{no}: timestamp is not a number: {parts[0]!r}") from None
         return out
     for stem in stems:
-        if _NUM.match(stem):
+        if _NUM.fullmatch(stem):
             out[stem] = float(stem)
     return out
 

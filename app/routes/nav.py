@@ -44,7 +44,7 @@ FILES: dict[str, str] = {
     "mesh.ply": "application/octet-stream",
     "cloud.ply": "application/octet-stream",
 }
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")  # fullmatch
 _404: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
 NamePath = Annotated[str, Path(max_length=64, description="map name (folder under nav/: raw, corrected ...)")]
 FilePath = Annotated[str, Path(max_length=32, description="file: " + ", ".join(FILES))]
@@ -88,7 +88,8 @@ def list_maps(root: FsPath) -> list[dict[str, Any]]:
     """The map folders under ``root`` (those with a map.yaml), raw and corrected first."""
     if not root.is_dir():
         return []
-    dirs = [d for d in root.iterdir() if d.is_dir() and _NAME_RE.match(d.name) and (d / "map.yaml").is_file()]
+    dirs = [d for d in root.iterdir()
+            if d.is_dir() and _NAME_RE.fullmatch(d.name) and (d / "map.yaml").is_file()]
     order = {"raw": 0, "corrected": 1}
     dirs.sort(key=lambda d: (order.get(d.name, 2), d.name))
     return [_map_entry(d) for d in dirs]
@@ -118,7 +119,7 @@ def nav_compare(services: ServicesDep, _user: CurrentUser) -> FileResponse:
 @router.get("/{name}/{file}", response_class=FileResponse, responses=_404)
 def nav_file(name: NamePath, file: FilePath, services: ServicesDep, _user: CurrentUser) -> FileResponse:
     """One file of map ``name`` (see :data:`FILES`)."""
-    if not _NAME_RE.match(name) or file not in FILES:
+    if not _NAME_RE.fullmatch(name) or file not in FILES:
         raise NotFound(f"no file {file!r} for map {name!r}")
     p = _nav_root(services) / name / file
     if not p.is_file():

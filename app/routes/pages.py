@@ -23,7 +23,7 @@ from glassrecon_core.dataset import validate_stem
 __all__ = ["LOGIN_PLACEHOLDER", "router"]
 
 router = APIRouter(include_in_schema=False)
-_PAGE_RE = re.compile(r"^[a-z][a-z0-9_-]{0,40}$")
+_PAGE_RE = re.compile(r"[a-z][a-z0-9_-]{0,40}")  # fullmatch
 
 LOGIN_PLACEHOLDER = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>GlassRecon: sign in</title>
@@ -117,7 +117,7 @@ def compare_page(stem: StemSegment, services: ServicesDep) -> Response:
 @router.get("/{page}")
 def page(page: Annotated[str, Path(max_length=64)], services: ServicesDep) -> Response:
     """``static/<page>.html`` (signed-in users only: the middleware checks)."""
-    p = _page(services, page) if _PAGE_RE.match(page) else None
+    p = _page(services, page) if _PAGE_RE.fullmatch(page) else None
     if p is None:
         raise NotFound(f"no page {page!r}")
     return FileResponse(p, media_type="text/html")

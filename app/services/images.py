@@ -28,7 +28,7 @@ from glassrecon_core.errors import DatasetError
 __all__ = ["DEPTH_KINDS", "ImageResult", "ImageService", "encode_png", "etag_matches", "etag_of"]
 
 DEPTH_KINDS = ("raw", "gt", "completed")
-_PRIOR_KIND = re.compile(r"^prior-(?P<name>[A-Za-z0-9][A-Za-z0-9._-]{0,63})$")
+_PRIOR_KIND = re.compile(r"prior-(?P<name>[A-Za-z0-9][A-Za-z0-9._-]{0,63})")  # fullmatch
 
 
 def encode_png(image: npt.NDArray[np.uint8], *, rgb: bool = True) -> bytes:
@@ -176,7 +176,7 @@ class ImageService:
         sig = self.store.signature(stem)
         if sig[0][2] < 0:
             raise NotFound(f"no sample named {stem!r}")
-        prior = _PRIOR_KIND.match(kind)
+        prior = _PRIOR_KIND.fullmatch(kind)
         if kind in DEPTH_KINDS:
             src = {"raw": paths.sensor_depth, "gt": paths.gt, "completed": paths.completed}[kind]
             src_sig = file_signature(src)

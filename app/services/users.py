@@ -36,7 +36,7 @@ __all__ = [
 ]
 
 TOKEN_PREFIX = "grt_"
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._@-]{0,63}$")
+_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._@-]{0,63}")  # fullmatch: no trailing "\n"
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ def hash_token(token: str) -> str:
 
 
 def validate_name(name: str) -> str:
-    if not isinstance(name, str) or not _NAME_RE.match(name):
+    if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
         raise InvalidInput(
             "name", f"invalid user name {name!r}: 1-64 letters, digits, '.', '_', '-', '@'"
         )
