@@ -163,3 +163,20 @@ def install_error_handlers(app: FastAPI) -> None:
     async def _bug(request: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error on %s %s", request.method, request.url.path)
         return JSONResponse(status_code=500, content={"detail": "internal server error"})
+
+
+class StorageUnavailable(AppError):
+    """A file or the database could not be written (read-only file system, permission,
+    a file where a folder should be, I/O error): 503. Raised before anything was
+    committed; ``detail`` names what could not be written and says that nothing changed."""
+
+    status_code = 503
+
+
+class InsufficientStorage(AppError):
+    """As :class:`StorageUnavailable`, because the disk is full (ENOSPC, database full): 507."""
+
+    status_code = 507
+
+
+__all__ += ["InsufficientStorage", "StorageUnavailable"]

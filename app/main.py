@@ -25,6 +25,7 @@ from app.services import Services
 from app.services.annotations import AnnotationService
 from app.services.images import ImageService
 from app.services.samples import SampleIndex, SampleStore, StemLocks
+from app.services.storage import clean_temp_files
 from app.settings import Settings
 from glassrecon_core import __version__
 
@@ -60,6 +61,7 @@ def build_services(settings: Settings, db: Database | None = None) -> Services:
             database, store, locks,
             max_points=settings.max_points_per_instance,
             max_instances=settings.max_instances,
+            max_points_total=settings.max_points_total,
         ),
         images=ImageService(store, cache_size=settings.image_cache_size),
         auth=Authenticator(database, cookie_name=settings.cookie_name),
@@ -71,6 +73,7 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     (``GLASSRECON_*``) and ``overrides``."""
     st = settings if settings is not None else Settings(**overrides)
     services = build_services(st)
+    clean_temp_files(st.dataset)  # temporary files of writes a crash interrupted
     services.index.refresh()
     services.annotations.reconcile_files()
 

@@ -9,7 +9,9 @@ from typing import TypeVar
 
 from tqdm import tqdm
 
-__all__ = ["CliError", "existing_dir", "output_dir", "progress"]
+from glassrecon_core.dataset import TEMP_GRACE_S, remove_stale_temps
+
+__all__ = ["CliError", "clean_temps", "existing_dir", "output_dir", "progress"]
 
 T = TypeVar("T")
 
@@ -44,3 +46,17 @@ def output_dir(path: str | Path, *, overwrite: bool) -> Path:
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise CliError(f"output folder is not empty: {out} (use --overwrite to write into it)")
     return out
+
+
+def clean_temps(folder: str | Path) -> list[Path]:
+    """Remove the temporary files that interrupted writes left under ``folder`` (the
+    project's own ``.NAME.RANDOM.tmp`` files older than ``TEMP_GRACE_S``; younger ones may
+    belong to a running server or command) and say so on stderr. Returns them."""
+    p = Path(folder)
+    if not p.is_dir():
+        return []
+    removed = remove_stale_temps(p, older_than_s=TEMP_GRACE_S)
+    for f in removed:
+        print(f"removed a temporary file left by an interrupted write: {f}",  # noqa: T201
+              file=sys.stderr)
+    return removed

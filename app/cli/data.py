@@ -12,7 +12,7 @@ from glassrecon_core.errors import GlassReconError
 from glassrecon_core.export import depth_to_point_cloud, write_ply
 from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
 
-from .common import CliError, existing_dir, progress
+from .common import CliError, clean_temps, existing_dir, progress
 
 __all__ = ["register"]
 
@@ -52,6 +52,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def _groundtruth(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset)
     out = Path(args.out) if args.out else root
+    clean_temps(out)
     stems = args.stems or ds.list_stems(root)
     todo = [s for s in stems if ds.sample_paths(root, s).annotation.exists()]
     if not todo:

@@ -20,7 +20,7 @@ from glassrecon_core import dataset as ds
 from glassrecon_core.errors import DatasetError
 from glassrecon_core.priors import PRESETS, OnnxDepthPrior
 
-from .common import CliError, existing_dir, progress
+from .common import CliError, clean_temps, existing_dir, progress
 
 __all__ = ["register"]
 
@@ -97,6 +97,7 @@ def _check_existing(root: Path, name: str, info: ds.PriorInfo, overwrite: bool) 
 
 def _prior(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset)
+    clean_temps(root / ds.PRIORS_DIR)
     stems = ds.list_stems(root)
     if not stems:
         raise CliError(f"{root / ds.IMAGES}: no images (.png, .jpg, .jpeg)")

@@ -13,7 +13,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from app.cli.common import CliError, existing_dir
+from app.cli.common import CliError, clean_temps, existing_dir
 from app.errors import AppError
 
 __all__ = ["register"]
@@ -223,6 +223,8 @@ def _export(args: argparse.Namespace) -> int:
 
     root = existing_dir(args.dataset)
     settings = _settings(dataset=root, db_url=args.db)
+    clean_temps(settings.dataset)
+    clean_temps(args.out)
     services = build_services(settings)
     try:
         services.index.refresh()
@@ -231,6 +233,9 @@ def _export(args: argparse.Namespace) -> int:
         n = export.export_to_folder(items, settings.dataset, Path(args.out))
     except AppError as exc:
         raise CliError(exc.detail) from None
+    except OSError as exc:  # the output folder: full, read-only, not writable
+        raise CliError(f"could not write {exc.filename or args.out}: {exc.strerror or exc}; "
+                       "the export is incomplete (export.json is written last)") from None
     finally:
         services.db.dispose()
     print(f"exported {n} sample(s) to {args.out}")  # noqa: T201

@@ -1,17 +1,34 @@
 """Annotations: validate clicked points, fit planes (core), save with optimistic
 versioning, regenerate the sample's ground truth, and keep the dataset files in step.
 
-Save protocol (one sample at a time, :class:`~app.services.samples.StemLocks`):
+Save protocol (one sample at a time, :class:`~app.services.samples.StemLocks`). A save is
+one unit: either it is committed and its files are written (2xx), or nothing is
+committed and no file changed (409 stale, 422 invalid, 503/507 storage):
 
 1. the body names the ``version`` it was edited from; a stale one is a 409 that carries
    the current version and annotation, so the client loses nothing;
 2. the ground truth is computed (core :func:`~glassrecon_core.groundtruth.build_ground_truth`);
-3. one transaction bumps ``samples.version`` with ``UPDATE ... WHERE version = V`` (so two
+3. the new ``annotations/<stem>.json``, ``evaluation_depths/depths_npy/<stem>.npy`` and
+   ``completed_depths/<stem>.npy`` are written to temporary files beside them and fsynced
+   (:class:`~glassrecon_core.dataset.StagedFiles`). If one cannot be written (disk full:
+   507; read-only, permission, a file where a folder should be: 503) the temporary files
+   are removed and nothing is committed: the version is unchanged and a retry after the
+   fault is cleared succeeds;
+4. one transaction bumps ``samples.version`` with ``UPDATE ... WHERE version = V`` (so two
    writers can never both win, on SQLite or PostgreSQL), replaces the sample's
-   annotation rows and writes the audit entry with before/after;
-4. after the commit, ``annotations/<stem>.json`` and the GT files are written atomically
-   (temp file + rename) and ``files_version`` is set. A crash between 3 and 4 is repaired
-   at the next startup by :func:`reconcile_files`.
+   annotation rows and writes the audit entry with before/after (a database that refuses
+   the write is a 507/503 too; the temporary files are removed);
+5. after the commit the temporary files are renamed onto their targets (folders fsynced)
+   and, in a second transaction, ``files_version`` is set to the new version.
+
+Crash windows: before 4 commits, nothing changed (stray temporary files are removed at
+the next start, :func:`app.services.storage.clean_temp_files`). Between 4 and the end of
+5, the database holds the new version and ``files_version`` lags it, so the next start
+(and every export) rewrites the files from the database (:meth:`reconcile_files`). The
+one non-crash gap: a rename in step 5 that fails although its temporary file was just
+written in the same folder (the file system turned read-only in between). The save is
+committed and answered 200 (the database is the truth), the failure is logged as an
+error and the files are rewritten the same way.
 """
 
 from __future__ import annotations
@@ -31,14 +48,15 @@ from app.errors import Conflict, InvalidInput
 from app.models import InstanceAnnotationRow, Sample, User, utcnow
 from app.services import audit
 from app.services.samples import LoadedSample, SampleStore, StemLocks, get_sample_row
+from app.services.storage import guard_database_write, write_error
 from app.services.users import UserInfo
-from glassrecon_core.annotation import Annotation, InstanceAnnotation
-from glassrecon_core.dataset import write_annotation
+from glassrecon_core.annotation import Annotation, InstanceAnnotation, annotation_to_json
+from glassrecon_core.dataset import StagedFiles
 from glassrecon_core.groundtruth import (
+    GroundTruth,
     InstanceFit,
     build_ground_truth,
     fit_instance,
-    write_ground_truth,
 )
 
 __all__ = [
@@ -142,25 +160,42 @@ class AnnotationService:
     db: Database
     store: SampleStore
     locks: StemLocks
-    max_points: int = 512
-    max_instances: int = 255
+    #: Work bounds of one fit or save (422 beyond; ``GET /api/meta`` lists them): the fit
+    #: costs about 6 ms per instance on a 640x480 image, points cost little.
+    max_points: int = 64
+    max_instances: int = 64
+    max_points_total: int = 1024
 
     # ------------------------------------------------------------ validation and fit
 
+    def check_limits(self, items: Sequence[PointsLike]) -> None:
+        """InvalidInput unless ``items`` fit the work bounds (instances per request, points
+        per instance, points in all); checked before anything is loaded or fitted."""
+        if len(items) > self.max_instances:
+            raise InvalidInput("instances", f"at most {self.max_instances} instances per "
+                               f"request, got {len(items)}")
+        total = 0
+        for i, item in enumerate(items):
+            n = len(item.points)
+            if n > self.max_points:
+                raise InvalidInput(f"instances[{i}].points",
+                                   f"at most {self.max_points} points per instance, got {n}")
+            total += n
+        if total > self.max_points_total:
+            raise InvalidInput("instances", f"at most {self.max_points_total} points in all "
+                               f"per request, got {total}")
+
     def parse(self, stem: str, items: Sequence[PointsLike]) -> Annotation:
-        """Validate request instances against sample ``stem`` (points inside the image,
-        mask ids present, no id twice). Raises InvalidInput naming the field."""
+        """Validate request instances against sample ``stem`` (work bounds, points inside
+        the image, mask ids present, no id twice). Raises InvalidInput naming the field."""
+        self.check_limits(items)
         loaded = self.store.load(stem)
         h, w = loaded.sample.shape
         present = loaded.instance_ids
-        if len(items) > self.max_instances:
-            raise InvalidInput("instances", f"at most {self.max_instances} instances")
         seen: dict[int, int] = {}
         out = []
         for i, item in enumerate(items):
             pts = [list(p) for p in item.points]
-            if len(pts) > self.max_points:
-                raise InvalidInput(f"instances[{i}].points", f"at most {self.max_points} points")
             for j, p in enumerate(pts):
                 if len(p) != 2 or not all(isinstance(c, int | float) and math.isfinite(c) for c in p):
                     raise InvalidInput(f"instances[{i}].points[{j}]", "must be [u, v] numbers")
@@ -288,13 +323,18 @@ class AnnotationService:
                 if mid is not None:
                     resolved[mid] = i
             new_status = "labeled" if submit else "in_progress"
-            try:
-                after = self._commit(stem, fits, version=version, status=new_status, user=user)
-            except _Raced:
-                with self.db.read() as s:
-                    self._check_editable(s, get_sample_row(s, stem), version, user)
-                raise Conflict(f"{stem!r} changed meanwhile; reload it") from None
-            self._write_files(stem, version + 1, gt_annotation(fits), gt)
+            unchanged = f"nothing was saved; {stem!r} is still at version {version}"
+            with StagedFiles() as files:  # removes the temporary files unless published
+                self._stage_files(files, stem, gt_annotation(fits), gt, unchanged=unchanged)
+                try:
+                    with guard_database_write(unchanged=unchanged):
+                        after = self._commit(stem, fits, version=version, status=new_status,
+                                             user=user)
+                except _Raced:
+                    with self.db.read() as s:
+                        self._check_editable(s, get_sample_row(s, stem), version, user)
+                    raise Conflict(f"{stem!r} changed meanwhile; reload it") from None
+                self._publish(stem, version + 1, files)
             return after
 
     def _commit(
@@ -347,21 +387,48 @@ class AnnotationService:
                 status=sample.status,
             )
 
-    def _write_files(self, stem: str, version: int, annotation: Annotation, gt: Any) -> None:
-        root = self.store.root
-        write_annotation(self.store.paths(stem).annotation, annotation)
-        write_ground_truth(root, stem, gt)
-        with self.db.write() as s:
-            s.execute(
-                sa.update(Sample)
-                .where(Sample.stem == stem, Sample.version == version)
-                .values(files_version=version)
-                .execution_options(synchronize_session=False)
-            )
+    def _stage_files(self, files: StagedFiles, stem: str, annotation: Annotation,
+                     gt: GroundTruth, *, unchanged: str) -> None:
+        """Write the annotation JSON, GT and completed depth of ``stem`` to temporary files
+        (fsynced); a failure is 507/503 whose detail names the file and ``unchanged``."""
+        paths = self.store.paths(stem)
+        try:
+            files.stage_json(paths.annotation, annotation_to_json(annotation))
+            files.stage_npy(paths.gt, gt.gt_depth_m.astype(np.float32))
+            files.stage_npy(paths.completed, gt.completed_depth_m.astype(np.float32))
+        except OSError as exc:
+            raise write_error(exc, root=self.store.root, unchanged=unchanged) from exc
 
-    def reconcile_files(self) -> list[str]:
+    def _publish(self, stem: str, version: int, files: StagedFiles) -> bool:
+        """Rename the staged files of committed ``version`` onto their targets and record
+        ``files_version``. False (logged) when a rename failed: the files lag the database
+        and :meth:`reconcile_files` rewrites them (see the module docstring)."""
+        try:
+            files.commit()
+        except OSError as exc:
+            log.error("%s: version %d is saved in the database but its files could not be "
+                      "replaced (%s); they are rewritten at the next start or export",
+                      stem, version, exc)
+            return False
+        try:
+            with self.db.write() as s:
+                s.execute(
+                    sa.update(Sample)
+                    .where(Sample.stem == stem, Sample.version == version)
+                    .values(files_version=version)
+                    .execution_options(synchronize_session=False)
+                )
+        except (sa.exc.OperationalError, sa.exc.ProgrammingError) as exc:
+            # the files are right; a lagging files_version only costs a rewrite later
+            log.warning("%s: could not record that the files of version %d are written: %s",
+                        stem, version, exc)
+        return True
+
+    def reconcile_files(self, *, failed: dict[str, str] | None = None) -> list[str]:
         """Rewrite annotation and GT files of samples whose files lag their database
-        version (after a crash between commit and file write). Returns the stems fixed."""
+        version (after a crash between commit and file write). Returns the stems fixed;
+        those that could not be fixed are logged and, with ``failed`` given, put there
+        with the reason."""
         with self.db.read() as s:
             stems = list(s.scalars(
                 sa.select(Sample.stem).where(
@@ -379,10 +446,16 @@ class AnnotationService:
                         ann = _annotation_of_rows(self._rows(s, sample))
                     smp = self.store.load(stem).sample
                     gt = build_ground_truth(smp.depth_m, smp.mask, smp.intrinsics, ann)
-                    self._write_files(stem, version, ann, gt)
+                    with StagedFiles() as files:
+                        self._stage_files(files, stem, ann, gt,
+                                          unchanged="the files still hold an older version")
+                        if not self._publish(stem, version, files):
+                            raise OSError(f"could not replace the files of version {version}")
                 fixed.append(stem)
             except Exception as exc:  # one broken sample must not stop the server
                 log.warning("could not rewrite the files of %s: %s", stem, exc)
+                if failed is not None:
+                    failed[stem] = str(exc)
         if fixed:
             log.info("rewrote annotation/GT files of %d sample(s) after a restart", len(fixed))
         return fixed

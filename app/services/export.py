@@ -4,6 +4,11 @@ Each exported sample brings its RGB, sensor depth, mask, intrinsics, annotation 
 from the database, so it is the accepted version), GT and completed depth, and optionally
 its precomputed priors. ``export.json`` lists what was exported: stem, version, who
 accepted it and when.
+
+An export never carries files that lag the database: the stale GT files are rewritten
+first, and a sample whose files cannot be rewritten makes the export fail (503/507 naming
+it) instead of exporting its old ground truth. A zip that cannot be written (no space for
+its temporary file) is a 507/503 as well.
 """
 
 from __future__ import annotations
@@ -22,9 +27,10 @@ import numpy as np
 import sqlalchemy as sa
 
 from app.db import Database
-from app.errors import InvalidInput
+from app.errors import InvalidInput, StorageUnavailable
 from app.models import STATUSES, InstanceAnnotationRow, Review, Sample, User
 from app.services.annotations import AnnotationService
+from app.services.storage import write_error
 from glassrecon_core import dataset
 from glassrecon_core.annotation import Annotation, InstanceAnnotation, annotation_to_json
 
@@ -54,12 +60,14 @@ def collect(
     annotations: AnnotationService | None = None,
 ) -> list[ExportItem]:
     """The samples with one of ``statuses`` and their files (missing optional files are
-    left out). With ``annotations`` given, stale GT files are rewritten first."""
+    left out). With ``annotations`` given, stale GT files are rewritten first, and a
+    sample to export whose files could not be rewritten is a 503 naming it."""
     for st in statuses:
         if st not in STATUSES:
             raise InvalidInput("status", f"unknown status {st!r}: use one of {', '.join(STATUSES)}")
+    failed: dict[str, str] = {}
     if annotations is not None:
-        annotations.reconcile_files()
+        annotations.reconcile_files(failed=failed)
     priors = dataset.list_priors(root) if include_priors else []
     items = []
     with db.read() as s:
@@ -68,6 +76,12 @@ def collect(
             .where(Sample.status.in_(list(statuses)), Sample.present.is_(True))
             .order_by(Sample.stem)
         ))
+        stale = [smp.stem for smp in samples if smp.stem in failed]
+        if stale:
+            raise StorageUnavailable(
+                f"cannot export: the files of {len(stale)} sample(s) lag the database and "
+                f"could not be rewritten ({stale[0]}: {failed[stale[0]]}); nothing was exported",
+                stems=stale)
         for smp in samples:
             rows = s.scalars(sa.select(InstanceAnnotationRow)
                              .where(InstanceAnnotationRow.sample_id == smp.id)
@@ -150,7 +164,19 @@ def export_to_zip(items: Sequence[ExportItem], root: Path, fileobj: IO[bytes]) -
 
 def zip_to_tempfile(items: Sequence[ExportItem], root: Path) -> IO[bytes]:
     """The zip of ``items`` in a temporary file, rewound (deleted when closed)."""
-    tmp = tempfile.TemporaryFile(prefix="glassrecon-export-")
-    export_to_zip(items, root, tmp)
-    tmp.seek(0)
+    tmp: IO[bytes] | None = None
+    try:
+        tmp = tempfile.TemporaryFile(prefix="glassrecon-export-")
+        export_to_zip(items, root, tmp)
+        tmp.seek(0)
+    except OSError as exc:
+        if tmp is not None:
+            tmp.close()
+        if exc.filename is not None:  # a dataset file that could not be read
+            raise StorageUnavailable(
+                f"could not read {exc.filename}: {exc.strerror or exc}; nothing was exported"
+            ) from exc
+        where = OSError(exc.errno, exc.strerror or str(exc),
+                        f"the export zip (a temporary file in {tempfile.gettempdir()})")
+        raise write_error(where, root=root, unchanged="nothing was exported") from exc
     return tmp

@@ -2,6 +2,8 @@
 
 ``labeled -> accepted | rejected``; a rejection carries a reason and a comment and sends
 the sample back to the annotators (their next save moves it to ``in_progress``).
+A review writes no dataset file; a database that cannot store it (disk full, read-only)
+is answered 507/503 with nothing recorded.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from app.errors import Conflict, InvalidInput
 from app.models import Review, Sample, User, utcnow
 from app.services import audit
 from app.services.samples import get_sample_row
+from app.services.storage import guard_database_write
 from app.services.users import UserInfo
 
 __all__ = ["REJECT_REASONS", "latest_reviews", "list_reviews", "review", "review_to_json"]
@@ -58,7 +61,9 @@ def review(
     ``labeled`` (and at ``version``, when given); a rejection needs a ``reason``."""
     if decision == "reject" and not (reason and reason.strip()):
         raise InvalidInput("reason", "a rejection needs a reason")
-    with db.write() as s:
+    # a database that refuses the write (disk full, read-only) is a 507/503, not a 500
+    with guard_database_write(unchanged=f"the review was not recorded; {stem!r} is unchanged"), \
+            db.write() as s:
         sample = get_sample_row(s, stem)
         if version is not None and version != sample.version:
             raise Conflict(
