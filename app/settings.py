@@ -63,9 +63,11 @@ class Settings(BaseSettings):
     image_cache_size: int = Field(default=64, ge=0, le=4096)
     #: Folder of the browser pages (static/); default: the installed copy or the repo's.
     static_dir: Path | None = None
-    #: Most points accepted per instance, and instances per annotation.
-    max_points_per_instance: int = Field(default=512, ge=3)
-    max_instances: int = Field(default=255, ge=1)
+    #: Work bounds of one fit or save (422 beyond): points per instance, instances per
+    #: request, points in all. A fit costs about 6 ms per instance at 640x480.
+    max_points_per_instance: int = Field(default=64, ge=3, le=4096)
+    max_instances: int = Field(default=64, ge=1, le=1024)
+    max_points_total: int = Field(default=1024, ge=3, le=65536)
     #: The 3D view (viser, reached through /viser); off: no /viser routes.
     viewer_enabled: bool = True
     #: Default point budget per cloud in the 3D view (the page has a slider).
