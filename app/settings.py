@@ -64,7 +64,7 @@ class Settings(BaseSettings):
     #: Folder of the browser pages (static/); default: the installed copy or the repo's.
     static_dir: Path | None = None
     #: Work bounds of one fit or save (422 beyond): points per instance, instances per
-    #: request, points in all. A fit costs about 6 ms per instance at 640x480.
+    #: request, points in all. A fit costs 3-8 ms of CPU per instance at 640x480.
     max_points_per_instance: int = Field(default=64, ge=3, le=4096)
     max_instances: int = Field(default=64, ge=1, le=1024)
     max_points_total: int = Field(default=1024, ge=3, le=65536)

@@ -161,7 +161,7 @@ class AnnotationService:
     store: SampleStore
     locks: StemLocks
     #: Work bounds of one fit or save (422 beyond; ``GET /api/meta`` lists them): the fit
-    #: costs about 6 ms per instance on a 640x480 image, points cost little.
+    #: costs 3-8 ms of CPU per instance at 640x480 (benchmarks/bench_fit_limits.py).
     max_points: int = 64
     max_instances: int = 64
     max_points_total: int = 1024
