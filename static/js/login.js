@@ -6,10 +6,21 @@ import { api, ApiError } from "./api.js";
 
 const $ = (id) => document.getElementById(id);
 
+/** Where to go after signing in: ?next= when it is on this origin, else the queue.
+ * Resolved the way the browser will navigate to it (tabs and newlines dropped, "\\" read
+ * as "/", "//host" and "scheme:" taken as other origins), so no spelling leads elsewhere.
+ * Returns a path (+ query + hash), never a URL with a host of its own. */
 function nextUrl() {
   const next = new URLSearchParams(location.search).get("next") || "";
-  // only same-origin paths
-  return next.startsWith("/") && !next.startsWith("//") && !next.startsWith("/\\") ? next : "/queue";
+  if (!next) return "/queue";
+  let url;
+  try {
+    url = new URL(next, location.origin);
+  } catch {
+    return "/queue";
+  }
+  if (url.origin !== location.origin || !["http:", "https:"].includes(url.protocol)) return "/queue";
+  return url.pathname + url.search + url.hash;
 }
 
 function say(text, error = false) {
