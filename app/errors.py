@@ -19,6 +19,8 @@ bug: it is logged with its traceback and answered 500 without internals.
 from __future__ import annotations
 
 import logging
+import re
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -40,6 +42,8 @@ __all__ = [
     "Unauthorized",
     "format_loc",
     "install_error_handlers",
+    "json_failure",
+    "json_nesting_depth",
 ]
 
 log = logging.getLogger("glassrecon.app")
@@ -101,6 +105,44 @@ def format_loc(loc: Sequence[Any]) -> str:
     return out or "body"
 
 
+def json_nesting_depth(body: bytes) -> int:
+    """The deepest nesting of arrays and objects in JSON text ``body`` (brackets inside
+    strings do not count; 0 for a scalar). Linear time, no recursion."""
+    import numpy as np
+
+    stripped = _JSON_STRING.sub(b'""', body)
+    brackets = np.frombuffer(stripped.translate(None, _NOT_BRACKETS), dtype=np.uint8)
+    if brackets.size == 0:
+        return 0
+    steps = np.where((brackets == ord("[")) | (brackets == ord("{")), 1, -1)
+    return int(np.cumsum(steps).max(initial=0))
+
+
+def json_failure(cause: BaseException | None, body: bytes) -> str:
+    """Why ``json.loads(body)`` raised ``cause`` (anything but a JSONDecodeError), in words:
+    ``not UTF-8 text: byte 0xff at offset 7``, ``arrays and objects nested 100000 levels deep ...``,
+    ``an integer with more than 4300 digits (it has 5000)``."""
+    if isinstance(cause, UnicodeDecodeError):
+        bad = cause.object[cause.start:cause.start + 1]
+        return f"not UTF-8 text: byte 0x{bad.hex()} at offset {cause.start}" if bad else "not UTF-8 text"
+    if isinstance(cause, RecursionError):
+        depth = json_nesting_depth(body)
+        return (f"arrays and objects nested {depth} levels deep: the JSON parser stops at "
+                f"about {sys.getrecursionlimit()} levels")
+    if isinstance(cause, ValueError) and "integer string conversion" in str(cause):
+        digits = _DIGITS.search(str(cause))
+        has = f" (it has {digits.group(1)})" if digits else ""
+        return f"an integer with more than {sys.get_int_max_str_digits()} digits{has}"
+    if cause is None:
+        return "the body could not be parsed"
+    return f"{type(cause).__name__}: {str(cause).splitlines()[0] if str(cause) else 'unreadable'}"
+
+
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.DOTALL)
+_NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
+_DIGITS = re.compile(r"value has (\d+) digits")
+
+
 def _validation_response(exc: RequestValidationError) -> JSONResponse:
     errors = []
     for err in exc.errors():
@@ -141,12 +183,18 @@ def install_error_handlers(app: FastAPI) -> None:
         return _validation_response(exc)
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
         if exc.status_code == 400 and detail == "There was an error parsing the body":
-            # FastAPI's answer to a body that is not UTF-8: malformed JSON, like any other
+            # FastAPI's answer to a body that json.loads refused other than by a
+            # JSONDecodeError (the cause says why): malformed JSON, like any other
+            try:
+                body = await request.body()  # read (and kept) by FastAPI before it failed
+            except Exception:  # noqa: BLE001 - only for the message
+                body = b""
             return JSONResponse(status_code=422, content={
-                "detail": "body: invalid JSON (not UTF-8 text)", "field": "body"})
+                "detail": f"body: invalid JSON ({json_failure(exc.__cause__, body)})",
+                "field": "body"})
         return JSONResponse(
             status_code=exc.status_code, content={"detail": detail}, headers=exc.headers
         )
