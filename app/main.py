@@ -20,7 +20,9 @@ from fastapi.staticfiles import StaticFiles
 from app.auth import Authenticator, AuthMiddleware
 from app.db import Database, open_database
 from app.errors import install_error_handlers
+from app.openapi import install_api_docs, install_openapi
 from app.routes import include_routers
+from app.security import SecurityHeadersMiddleware
 from app.services import Services
 from app.services.annotations import AnnotationService
 from app.services.images import ImageService
@@ -35,9 +37,10 @@ log = logging.getLogger("glassrecon.app")
 API_DESCRIPTION = """GlassRecon annotation server.
 
 Authenticate with `Authorization: Bearer TOKEN` or the cookie set by `POST /api/login`.
-Errors are JSON `{"detail": "...", "field": ...}`: 401 without a valid token, 403 when
-your role may not do it, 404 unknown sample, 409 stale version or wrong workflow state,
-413 body too large, 422 invalid input (the field is named).
+Errors are JSON `{"detail": "...", "field": ...}` (schema `ErrorOut`): 401 without a
+valid token, 403 when your role may not do it, 404 unknown sample, 409 stale version or
+wrong workflow state, 413 body too large, 422 invalid input (the field is named). Each
+operation lists the ones it can answer.
 """
 
 
@@ -96,6 +99,8 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
         title="GlassRecon",
         version=__version__,
         description=API_DESCRIPTION,
+        docs_url=None,  # our /docs: Swagger UI from the installed package (app.openapi)
+        redoc_url=None,
         openapi_tags=[
             {"name": "session", "description": "sign in and out"},
             {"name": "samples", "description": "the dataset's samples"},
@@ -107,7 +112,9 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     )
     app.state.services = services
     install_error_handlers(app)
+    install_api_docs(app, enabled=st.docs_enabled)
     include_routers(app)
+    install_openapi(app, cookie_name=st.cookie_name)
     static = st.resolved_static_dir()
     if static is not None:
         app.mount("/static", StaticFiles(directory=static), name="static")
@@ -118,5 +125,6 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
         from app.viewer import mount_viewer
 
         mount_viewer(app, budget=st.viewer_point_budget)
+    app.add_middleware(SecurityHeadersMiddleware)  # outermost: every answer gets them
 
     return app

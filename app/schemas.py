@@ -15,6 +15,7 @@ __all__ = [
     "AnnotationPut",
     "AuditEntryOut",
     "AuditPage",
+    "ErrorItemOut",
     "ErrorOut",
     "FitRequest",
     "FitResponse",
@@ -97,10 +98,27 @@ class UserPatch(_Strict):
 # ---------------------------------------------------------------------- responses
 
 
+class ErrorItemOut(BaseModel):
+    """One of several invalid values of a request (422)."""
+
+    field: str = Field(description="where: ``instances[0].points[2]``, ``body``, a parameter")
+    message: str
+    type: str | None = Field(default=None, description="pydantic's error type")
+
+
 class ErrorOut(BaseModel):
-    detail: str
-    field: str | None = None
-    current_version: int | None = None
+    """The body of every error answer (4xx, 5xx): ``detail`` always, the rest when they apply;
+    more keys may follow (e.g. ``name`` of a user that exists)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    detail: str = Field(description="one readable sentence (the pages show it as is)")
+    field: str | None = Field(default=None, description="the offending value (422, 413)")
+    errors: list[ErrorItemOut] | None = Field(default=None, description="every invalid value (422)")
+    current_version: int | None = Field(default=None, description="the sample's version now (409)")
+    status: Status | None = Field(default=None, description="the sample's status now (409)")
+    role: Role | None = Field(default=None, description="your role (403)")
+    required: list[Role] | None = Field(default=None, description="the roles that may (403)")
 
 
 class UserOut(BaseModel):

@@ -66,6 +66,9 @@ class Settings(BaseSettings):
     #: Most points accepted per instance, and instances per annotation.
     max_points_per_instance: int = Field(default=512, ge=3)
     max_instances: int = Field(default=255, ge=1)
+    #: ``/docs``: Swagger UI served from the installed swagger-ui-bundle-v2 package (no
+    #: CDN); off: /docs answers 404 (``/openapi.json`` stays, for signed-in users).
+    docs_enabled: bool = True
     #: The 3D view (viser, reached through /viser); off: no /viser routes.
     viewer_enabled: bool = True
     #: Default point budget per cloud in the 3D view (the page has a slider).

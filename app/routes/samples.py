@@ -11,11 +11,16 @@ from app.deps import ServicesDep
 from app.schemas import AuditPage, ErrorOut, ReviewOut, SampleDetail, SampleList, Status
 from app.services import catalog, reviews
 
-__all__ = ["StemPath", "router"]
+__all__ = ["STEM_PATTERN", "StemPath", "router"]
 
 router = APIRouter(prefix="/api/samples", tags=["samples"])
 
-StemPath = Annotated[str, Path(max_length=200, description="sample name (file stem)")]
+#: A sample name as ``glassrecon_core.dataset.validate_stem`` accepts it (a letter or digit,
+#: then letters, digits, ``._-``, never ``..``), written without look-arounds so that
+#: pydantic, JSON Schema and schemathesis read it alike.
+STEM_PATTERN = r"^[A-Za-z0-9](?:\.?[A-Za-z0-9_-])*\.?$"
+StemPath = Annotated[str, Path(min_length=1, max_length=200, pattern=STEM_PATTERN,
+                               description="sample name (file stem)", examples=["synth_0000"])]
 _404: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
 
 
