@@ -10,8 +10,10 @@ can neither run script nor load anything from elsewhere (``img-src``).
 
 The 3D view (``/viser``) is viser's own client: one self-contained HTML file whose loader
 unpacks its script and styles into inline ``<script>``/``<style>`` elements and compiles
-WebAssembly, so its policy allows inline script and style and ``'wasm-unsafe-eval'``, and
-still nothing from another origin (``connect-src 'self'`` covers its websocket).
+WebAssembly, whose Emscripten bindings build functions with ``Function(...)``. Its policy
+allows inline script and style, ``'unsafe-eval'`` and ``'wasm-unsafe-eval'``, and still
+nothing from another origin (``connect-src 'self'`` covers its websocket): a script that
+got in could not send anything elsewhere. The page takes nothing from the request.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ PAGE_POLICY = "; ".join([
 #: The policy of the 3D view's page (viser's client; see the module docstring).
 VIEWER_POLICY = "; ".join([
     "default-src 'self'",
-    "script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval' blob:",
+    "script-src 'self' 'unsafe-inline' 'unsafe-eval' 'wasm-unsafe-eval' blob:",
     "style-src 'self' 'unsafe-inline'",
     "img-src 'self' data: blob:",
     "font-src 'self' data:",
