@@ -85,7 +85,7 @@ def _body_models(route: Any) -> list[type[BaseModel]]:
 def error_statuses(route: Any) -> set[int]:
     """The error statuses ``route`` (an item of :func:`api_routes`) can answer, from what
     it depends on: a signed-in user (not a public path, or an auth dependency) 401; a role
-    check 403; a ``stem`` path parameter 404; a request body 413 (the body size limit),
+    check 403; a ``stem`` parameter (path or query) 404; a request body 413 (the body size limit),
     and 409 when the body carries a ``version`` (a versioned save); 422 always. Statuses
     the route declares itself (``responses=``) come on top."""
     calls = _calls(route.dependant)
@@ -94,8 +94,8 @@ def error_statuses(route: Any) -> set[int]:
         out.add(401)
     if _ROLE_CHECKS.intersection(calls):
         out.add(403)
-    if any(p.name == "stem" for p in route.dependant.path_params):
-        out.add(404)
+    if any(p.name == "stem" for p in [*route.dependant.path_params, *route.dependant.query_params]):
+        out.add(404)  # a sample named in the path or the query may not exist
     if route.body_field is not None:
         out.add(413)
         if any("version" in m.model_fields for m in _body_models(route)):
