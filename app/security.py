@@ -18,10 +18,13 @@ got in could not send anything elsewhere. The page takes nothing from the reques
 
 from __future__ import annotations
 
+import base64
+import hashlib
+import re
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
-__all__ = ["PAGE_POLICY", "VIEWER_POLICY", "SecurityHeadersMiddleware", "policy_for"]
+__all__ = ["PAGE_POLICY", "VIEWER_POLICY", "SecurityHeadersMiddleware", "inline_policy", "policy_for"]
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -70,6 +73,29 @@ _OTHER_HEADERS = [
 def policy_for(path: str) -> str:
     """The Content-Security-Policy of the answer to ``path``."""
     return VIEWER_POLICY if path == "/viser" or path.startswith("/viser/") else PAGE_POLICY
+
+
+_INLINE = re.compile(r"<(script|style)(?:\s[^>]*)?>(.*?)</\1>", re.S | re.I)
+
+
+def inline_policy(html: str) -> str:
+    """:data:`PAGE_POLICY` that also allows exactly the inline ``<script>`` and ``<style>``
+    elements of the fixed page ``html`` (by their SHA-256), for a built-in page that cannot
+    load files (the login placeholder). Send it as the page's own header: the middleware
+    keeps a policy that is already there."""
+    hashes: dict[str, list[str]] = {"script": [], "style": []}
+    for kind, body in _INLINE.findall(html):
+        digest = base64.b64encode(hashlib.sha256(body.encode()).digest()).decode()
+        hashes[kind.lower()].append(f"'sha256-{digest}'")
+    out = []
+    for part in PAGE_POLICY.split("; "):
+        name = part.split()[0]
+        if name == "script-src" and hashes["script"]:
+            part = " ".join([part, *hashes["script"]])
+        elif name == "style-src" and hashes["style"]:
+            part = " ".join([part, *hashes["style"]])
+        out.append(part)
+    return "; ".join(out)
 
 
 class SecurityHeadersMiddleware:

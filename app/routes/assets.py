@@ -29,7 +29,8 @@ def _response(result: ImageResult) -> Response:
     return Response(content=result.body, media_type=result.media_type, headers=headers)
 
 
-@router.get("/samples/{stem}/rgb.png", responses=_PNG, response_class=Response)
+@router.get("/samples/{stem}/rgb.png", response_class=Response, responses={
+    **_PNG, 200: {"content": {"image/png": {}, "image/jpeg": {}}, "description": "PNG or JPEG image"}})
 def rgb(stem: StemPath, services: ServicesDep, _user: CurrentUser,
         if_none_match: IfNoneMatch = None) -> Response:
     """The RGB image as stored (PNG, or JPEG when the dataset has .jpg)."""

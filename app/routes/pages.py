@@ -18,6 +18,7 @@ from fastapi.responses import FileResponse, HTMLResponse, Response
 
 from app.deps import ServicesDep
 from app.errors import NotFound
+from app.security import inline_policy
 from glassrecon_core.dataset import validate_stem
 
 __all__ = ["LOGIN_PLACEHOLDER", "router"]
@@ -56,6 +57,9 @@ document.getElementById("f").addEventListener("submit", (e) => {
 """
 
 
+_PLACEHOLDER_CSP = inline_policy(LOGIN_PLACEHOLDER)  # its inline script and style, no others
+
+
 def _page(services: ServicesDep, name: str) -> FsPath | None:
     static = services.settings.resolved_static_dir()
     if static is None:
@@ -68,7 +72,7 @@ def _login(services: ServicesDep) -> Response:
     page = _page(services, "login")
     if page is not None:
         return FileResponse(page, media_type="text/html")
-    return HTMLResponse(LOGIN_PLACEHOLDER)
+    return HTMLResponse(LOGIN_PLACEHOLDER, headers={"Content-Security-Policy": _PLACEHOLDER_CSP})
 
 
 @router.get("/")

@@ -92,3 +92,33 @@ def test_viewer_page_runs_its_inline_client_under_its_policy(session: Any,
                              timeout=30_000)
     s.page.wait_for_timeout(1500)
     assert not _violations(s), _violations(s)
+
+
+def test_built_in_login_page_runs_under_its_own_policy(browser: Any, live_server: LiveServer,
+                                                       tmp_path: Any) -> None:
+    """Without static pages the login placeholder is served; its inline script and style
+    are allowed by hash, nothing else."""
+    from app.main import create_app
+    from app.services.users import add_user
+    from app.viewer.testing import serve_in_thread
+
+    empty = tmp_path / "no-pages"
+    empty.mkdir()
+    app = create_app(dataset=live_server.dataset, static_dir=empty, db_url=f"sqlite:///{tmp_path}/x.db",
+                     viewer_enabled=False, index_masks_at_startup=False)
+    token = add_user(app.state.services.db, "placeholder-user", "annotator")[1]
+    ctx = browser.new_context()
+    try:
+        with serve_in_thread(app) as url:
+            page = ctx.new_page()
+            page.add_init_script(_LISTEN)
+            resp = page.goto(f"{url}/login")
+            assert resp is not None and "'sha256-" in resp.headers["content-security-policy"]
+            page.fill("#t", token)
+            page.click("button")
+            page.wait_for_selector("#m a[href='/docs']")
+            assert page.evaluate("() => window.__csp") == []
+            assert page.evaluate("() => getComputedStyle(document.body).maxWidth") != "none"
+    finally:
+        ctx.close()
+        app.state.services.db.dispose()
