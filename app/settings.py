@@ -68,6 +68,9 @@ class Settings(BaseSettings):
     max_points_per_instance: int = Field(default=64, ge=3, le=4096)
     max_instances: int = Field(default=64, ge=1, le=1024)
     max_points_total: int = Field(default=1024, ge=3, le=65536)
+    #: ``/docs``: Swagger UI served from the installed swagger-ui-bundle-v2 package (no
+    #: CDN); off: /docs answers 404 (``/openapi.json`` stays, for signed-in users).
+    docs_enabled: bool = True
     #: The 3D view (viser, reached through /viser); off: no /viser routes.
     viewer_enabled: bool = True
     #: Default point budget per cloud in the 3D view (the page has a slider).
