@@ -49,6 +49,9 @@ ERROR_DESCRIPTIONS: dict[int, str] = {
     413: "The request body is larger than the server's limit (`GET /api/meta`: "
          "`limits.max_body_bytes`).",
     422: "Invalid input: `field` names the value, `errors` lists every one.",
+    503: "Storage unavailable: a file could not be written (read-only, permission); nothing "
+         "was saved and the version is unchanged. Retry when the fault is cleared.",
+    507: "Insufficient storage: the disk is full; nothing was saved and the version is unchanged.",
 }
 
 _ROLE_CHECKS = {typing.get_args(a)[1].dependency for a in (AnnotatorUser, ReviewerUser, AdminUser)}

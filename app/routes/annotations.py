@@ -25,6 +25,8 @@ __all__ = ["router"]
 router = APIRouter(prefix="/api/samples", tags=["annotations"])
 
 _ERR: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
+#: A save that could not be stored: nothing was committed (docs/server.md, Storage).
+_STORAGE: dict[int | str, dict[str, Any]] = {503: {"model": ErrorOut}, 507: {"model": ErrorOut}}
 
 
 @router.post("/{stem}/fit", response_model=FitResponse, responses=_ERR)
@@ -42,7 +44,7 @@ def get_annotation(stem: StemPath, services: ServicesDep, _user: CurrentUser) ->
 
 
 @router.put("/{stem}/annotation", response_model=AnnotationOut,
-            responses={**_ERR, 409: {"model": ErrorOut}})
+            responses={**_ERR, 409: {"model": ErrorOut}, **_STORAGE})
 def put_annotation(
     stem: StemPath, body: AnnotationPut, services: ServicesDep, user: AnnotatorUser
 ) -> dict[str, Any]:
@@ -54,7 +56,7 @@ def put_annotation(
 
 
 @router.post("/{stem}/review", response_model=ReviewResult,
-             responses={**_ERR, 409: {"model": ErrorOut}})
+             responses={**_ERR, 409: {"model": ErrorOut}, **_STORAGE})
 def review(
     stem: StemPath, body: ReviewRequest, services: ServicesDep, user: ReviewerUser
 ) -> dict[str, Any]:

@@ -13,10 +13,11 @@ from starlette.background import BackgroundTask
 
 from app.auth import CurrentUser
 from app.deps import ServicesDep
-from app.schemas import Status
+from app.schemas import ErrorOut, Status
 from app.services import export
 
 __all__ = ["router"]
+
 
 router = APIRouter(prefix="/api", tags=["export"])
 
@@ -27,7 +28,8 @@ def _chunks(f: IO[bytes], size: int = 1 << 20) -> Iterator[bytes]:
 
 
 @router.get("/export", response_class=StreamingResponse,
-            responses={200: {"content": {"application/zip": {}}}})
+            responses={200: {"content": {"application/zip": {}}},
+                       503: {"model": ErrorOut}, 507: {"model": ErrorOut}})
 def export_zip(
     services: ServicesDep,
     _user: CurrentUser,
