@@ -8,6 +8,11 @@ Aggregation (:func:`summarize`): per-image metrics averaged over images, for All
 Hard and Glass. :func:`report_json`, :func:`format_table` and :func:`csv_rows` render
 the result. Everything here is pure (paths in, dataclasses out); the CLI and the web app
 only orchestrate.
+
+Each method runs as an :class:`~glassrecon_core.request.AlignRequest` through
+:func:`~glassrecon_core.request.align_request`, the call the compare page, the 3D view
+and ``glassrecon correct`` make too; ``methods`` / ``seed`` / ``use_mask`` / ``options``
+are a shorthand for one request per method (:func:`~glassrecon_core.request.requests_for`).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from .align import METHODS, AlignDiagnostics, Alignment, Method, Space, align
+from .align import METHODS, AlignDiagnostics, Alignment, Method, Space
 from .dataset import (
     DEFAULT_DEPTH_SCALE,
     list_stems,
@@ -33,6 +38,7 @@ from .dataset import (
 )
 from .errors import AlignmentError, DatasetError, GlassReconError
 from .metrics import DepthMetrics, Split, depth_metrics, mean_metrics, sensor_absrel, split_of
+from .request import AlignRequest, align_request, requests_for
 
 __all__ = [
     "GROUPS",
@@ -49,6 +55,7 @@ __all__ = [
     "format_table",
     "parse_methods",
     "report_json",
+    "request_list",
     "resolve_space",
     "summarize",
 ]
@@ -56,14 +63,16 @@ __all__ = [
 Group = Literal["all", "easy", "hard", "glass"]
 GROUPS: tuple[Group, ...] = ("all", "easy", "hard", "glass")
 CSV_FIELDS = ("stem", "split", "sensor_absrel", "method", "absrel", "delta1", "glass_absrel",
-              "glass_delta1", "scale", "shift", "seconds", "inlier_fraction", "fallback")
+              "glass_delta1", "scale", "shift", "seconds", "inlier_fraction", "fallback",
+              "use_mask", "mask_used")
 
 
 @dataclass(frozen=True)
 class MethodResult:
     """One method on one sample. all_m / glass: metrics over the image / over glass pixels
     (n = 0 when the sample has no glass with GT). scale, shift: the alignment; seconds:
-    its wall time."""
+    its wall time. request: what ran (its space resolved); whether the glass mask was
+    actually used is ``diagnostics.mask_used``."""
 
     method: Method
     scale: float
@@ -72,6 +81,7 @@ class MethodResult:
     all_m: DepthMetrics
     glass: DepthMetrics
     diagnostics: AlignDiagnostics
+    request: AlignRequest | None = None
 
 
 @dataclass(frozen=True)
@@ -154,32 +164,62 @@ def eligible_stems(root: str | Path, prior_name: str) -> tuple[list[str], list[s
 # ----------------------------------------------------------------------------- per sample
 
 
+def request_list(
+    requests: Sequence[AlignRequest] | None,
+    methods: Sequence[Method] | None,
+    *,
+    seed: int = 0,
+    use_mask: bool = False,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+) -> tuple[AlignRequest, ...]:
+    """The requests to evaluate: ``requests`` as given, or one per method of ``methods``
+    (sharing seed, use_mask; ``options`` per method). Exactly one of the two; one
+    request per method (results are keyed by method)."""
+    if (requests is None) == (methods is None):
+        raise GlassReconError("give either requests or methods")
+    if requests is None:
+        assert methods is not None
+        reqs = requests_for(list(methods), seed=seed, use_mask=use_mask, options=options)
+    else:
+        reqs = tuple(requests)
+        if not all(isinstance(r, AlignRequest) for r in reqs):
+            raise GlassReconError("requests must be AlignRequest objects")
+    names = [r.method for r in reqs]
+    if not names:
+        raise GlassReconError("no method given")
+    dup = sorted({m for m in names if names.count(m) > 1})
+    if dup:
+        raise GlassReconError(f"method {dup[0]!r} is requested twice")
+    return reqs
+
+
 def evaluate_arrays(
     prior: npt.NDArray[np.floating[Any]],
     raw_m: npt.NDArray[np.floating[Any]],
     gt_m: npt.NDArray[np.floating[Any]],
     glass_mask: npt.NDArray[Any] | None,
     *,
-    methods: Sequence[Method],
+    methods: Sequence[Method] | None = None,
     space: Space,
     stem: str = "",
     seed: int = 0,
     use_mask: bool = False,
     options: Mapping[str, Mapping[str, Any]] | None = None,
+    requests: Sequence[AlignRequest] | None = None,
 ) -> SampleResult:
-    """Evaluate ``methods`` on one sample.
+    """Evaluate ``requests`` (or ``methods``, see :func:`request_list`) on one sample.
 
     prior: (H, W) float prior; raw_m: (H, W) float32 sensor depth, meters, 0 = none;
     gt_m: (H, W) float32 GT depth, meters, 0 = excluded; glass_mask: (H, W) ids, 0 = not
-    glass (glass metrics; given to the aligners only when ``use_mask``). options:
-    per-method keyword options for :func:`~glassrecon_core.align.align`. Raises
+    glass (glass metrics; given to the aligners only when a request's ``use_mask``).
+    space: the prior's space, for requests that say ``auto``. options: per-method options
+    (:class:`~glassrecon_core.align.LocalOptions`, ``RobustOptions``). Raises
     AlignmentError (naming the method and stem) when a method cannot align.
     """
+    reqs = request_list(requests, methods, seed=seed, use_mask=use_mask, options=options)
     results: dict[str, MethodResult] = {
-        method: evaluate_method(prior, raw_m, gt_m, glass_mask, method=method, space=space,
-                                stem=stem, seed=seed, use_mask=use_mask,
-                                options=(options or {}).get(method))[1]
-        for method in methods
+        r.method: evaluate_method(prior, raw_m, gt_m, glass_mask, r, space=space, stem=stem)[1]
+        for r in reqs
     }
     return SampleResult(stem=stem, split=split_of(raw_m, gt_m),
                         sensor_absrel=sensor_absrel(raw_m, gt_m), methods=results)
@@ -190,22 +230,21 @@ def evaluate_method(
     raw_m: npt.NDArray[np.floating[Any]],
     gt_m: npt.NDArray[np.floating[Any]] | None,
     glass_mask: npt.NDArray[Any] | None,
+    request: AlignRequest,
     *,
-    method: Method,
     space: Space,
     stem: str = "",
-    seed: int = 0,
-    use_mask: bool = False,
-    options: Mapping[str, Any] | None = None,
 ) -> tuple[Alignment, MethodResult]:
-    """Align with one method and score it over the image and over glass.
+    """Align as ``request`` says (:func:`~glassrecon_core.request.align_request`) and
+    score it over the image and over glass.
 
-    Arrays as in :func:`evaluate_arrays`; ``gt_m`` None gives NaN metrics (n = 0). Returns
-    the alignment (its ``depth`` for pictures) and the scored :class:`MethodResult`.
-    Raises AlignmentError naming the method and stem."""
+    Arrays as in :func:`evaluate_arrays`; ``gt_m`` None gives NaN metrics (n = 0). space:
+    the prior's space, used when the request says ``auto``. Returns the alignment (its
+    ``depth`` for pictures) and the scored :class:`MethodResult`. Raises AlignmentError
+    naming the method and stem."""
+    method = request.method
     try:
-        a = align(prior, raw_m, method, space=space, seed=seed,
-                  mask=glass_mask if use_mask and method != "none" else None, **dict(options or {}))
+        a = align_request(prior, raw_m, request, glass_mask=glass_mask, prior_space=space)
     except AlignmentError as exc:
         raise AlignmentError(f"{stem}: {method}: {exc}") from None
     none = DepthMetrics(float("nan"), float("nan"), 0)
@@ -215,7 +254,7 @@ def evaluate_method(
                if glass is not None and gt_m is not None else none)
     return a, MethodResult(method=method, scale=a.scale, shift=a.shift,
                            seconds=a.diagnostics.seconds, all_m=m_all, glass=m_glass,
-                           diagnostics=a.diagnostics)
+                           diagnostics=a.diagnostics, request=request.with_space(space))
 
 
 def evaluate_sample(
@@ -223,15 +262,17 @@ def evaluate_sample(
     prior_name: str,
     stem: str,
     *,
-    methods: Sequence[Method],
+    methods: Sequence[Method] | None = None,
     space: Space,
     seed: int = 0,
     depth_scale: float | None = None,
     default_depth_scale: float = DEFAULT_DEPTH_SCALE,
     use_mask: bool = False,
     options: Mapping[str, Mapping[str, Any]] | None = None,
+    requests: Sequence[AlignRequest] | None = None,
 ) -> SampleResult:
-    """Load sample ``stem`` of dataset ``root`` and its prior, then :func:`evaluate_arrays`.
+    """Load sample ``stem`` of dataset ``root`` and its prior, then :func:`evaluate_arrays`
+    (``requests``, or ``methods`` with seed / use_mask / options).
     depth_scale / default_depth_scale: as :func:`~glassrecon_core.dataset.load_sample`.
     Raises DatasetError when the sample has no GT or its files are unreadable."""
     sample = load_sample(root, stem, depth_scale=depth_scale,
@@ -241,7 +282,7 @@ def evaluate_sample(
     prior = read_prior(root, prior_name, stem, shape=sample.shape)
     return evaluate_arrays(prior, sample.depth_m, sample.gt_depth_m, sample.mask,
                            methods=methods, space=space, stem=stem, seed=seed,
-                           use_mask=use_mask, options=options)
+                           use_mask=use_mask, options=options, requests=requests)
 
 
 def evaluate_sample_safe(
@@ -283,24 +324,29 @@ def _num(v: float) -> float | None:
 
 
 def report_json(summary: EvalSummary, results: Iterable[SampleResult],
-                skipped: Iterable[SkippedSample]) -> dict[str, Any]:
+                skipped: Iterable[SkippedSample], *,
+                requests: Sequence[AlignRequest] | None = None) -> dict[str, Any]:
     """``{"methods": {M: {"all"|"easy"|"hard"|"glass": {"absrel", "delta1", "n"}}},
-    "samples": [{"stem", "split", M: {"absrel", "delta1", "scale", "shift", "seconds"}}],
-    "skipped": [{"stem", "reason"}]}``; NaN is written as null."""
+    "samples": [{"stem", "split", M: {"absrel", "delta1", "scale", "shift", "seconds",
+    "mask_used"}}], "skipped": [{"stem", "reason"}]}``, plus ``"requests": {M: request}``
+    (:meth:`~glassrecon_core.request.AlignRequest.to_dict`) when given; NaN is null."""
     samples = []
     for r in results:
         row: dict[str, Any] = {"stem": r.stem, "split": r.split}
         for m, mr in r.methods.items():
             row[m] = {"absrel": _num(mr.all_m.absrel), "delta1": _num(mr.all_m.delta1),
                       "scale": _num(mr.scale), "shift": _num(mr.shift),
-                      "seconds": _num(mr.seconds)}
+                      "seconds": _num(mr.seconds), "mask_used": mr.diagnostics.mask_used}
         samples.append(row)
-    return {
+    out: dict[str, Any] = {
         "methods": {m: {g: groups[g].to_json() for g in GROUPS}
                     for m, groups in summary.methods.items()},
         "samples": samples,
         "skipped": [{"stem": s.stem, "reason": s.reason} for s in skipped],
     }
+    if requests is not None:
+        out["requests"] = {r.method: r.to_dict() for r in requests}
+    return out
 
 
 def _fmt(v: float) -> str:
@@ -357,5 +403,7 @@ def csv_rows(results: Iterable[SampleResult]) -> list[dict[str, Any]]:
                 "scale": mr.scale, "shift": mr.shift, "seconds": mr.seconds,
                 "inlier_fraction": _num(mr.diagnostics.inlier_fraction),
                 "fallback": mr.diagnostics.fallback or "",
+                "use_mask": mr.request.use_mask if mr.request is not None else "",
+                "mask_used": mr.diagnostics.mask_used,
             })
     return rows

@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import tolerances as tol
-from .align import Alignment, Method, Space, align
+from .align import Alignment, Method, Space
 from .dataset import (
     atomic_write,
     list_stems,
@@ -50,6 +50,7 @@ from .dataset import (
     write_json,
 )
 from .errors import DatasetError, GlassReconError
+from .request import AlignRequest, align_request
 
 __all__ = [
     "CORRECTED_DIR",
@@ -449,15 +450,21 @@ def correct_frame(
     mask: npt.NDArray[Any] | None = None,
     keep_raw: bool = False,
     seed: int = 0,
+    request: AlignRequest | None = None,
 ) -> CorrectedFrame:
     """Correct one frame: align ``prior`` (H, W) to sensor depth ``raw_m`` (H, W) float32
     meters (0 = none) and return the aligned depth.
 
     keep_raw: keep the sensor depth where it is valid and not behind the aligned prior by
     more than ``tolerances.KEEP_RAW_BEHIND_REL`` (relative): glass only ever reads missing
-    or too far, so what is kept is real surface, at the sensor's precision. mask: glass
-    mask given to the aligner (excluded from the fit)."""
-    a = align(prior, raw_m, method, space=space, mask=mask, seed=seed)
+    or too far, so what is kept is real surface, at the sensor's precision. request: the
+    alignment (:class:`~glassrecon_core.request.AlignRequest`; its ``auto`` space is
+    ``space``); then ``mask`` is the frame's glass mask, given to the aligner only when
+    ``request.use_mask``. Without a request: ``method``, ``seed``, and ``mask`` (when
+    given) excluded from the fit."""
+    if request is None:
+        request = AlignRequest(method=method, space=space, seed=seed, use_mask=mask is not None)
+    a = align_request(prior, raw_m, request, glass_mask=mask, prior_space=space)
     d = a.depth
     kept = np.zeros(d.shape, dtype=bool)
     if keep_raw:
@@ -497,21 +504,27 @@ def correct_sequence(
     depth_scale: float | None = None,
     seed: int = 0,
     on_progress: Callable[[int, int], None] | None = None,
+    request: AlignRequest | None = None,
 ) -> CorrectionReport:
     """Correct every frame of ``root`` (or ``stems``) with precomputed prior ``prior``
     (``priors/<prior>/<stem>.npy``); write ``out_dir/<stem>.png`` (default
     ``root/corrected_depths``) in each frame's sensor units, and ``correction.json``.
 
-    space ``auto``: from ``priors/<prior>/prior.json``. use_mask: give the glass masks to
-    the aligner (default blind, as published). Frames whose alignment fails are listed in
-    ``failed`` and written nowhere."""
+    request: the alignment (:class:`~glassrecon_core.request.AlignRequest`); without one,
+    ``method``, ``space``, ``seed`` and ``use_mask`` make it. space ``auto``: from
+    ``priors/<prior>/prior.json``. use_mask: give the glass masks to the aligner (default
+    blind, as published). Frames whose alignment fails are listed in ``failed`` and
+    written nowhere."""
     import time
 
     r = Path(root)
+    if request is None:
+        if space not in ("auto", "depth", "disparity"):
+            raise GlassReconError(f"correct: space must be auto, depth or disparity, got {space!r}")
+        request = AlignRequest(method=method, space=space, seed=seed, use_mask=use_mask)
     info = read_prior_info(r, prior)
-    sp: Space = info.space if space == "auto" else space
-    if sp not in ("depth", "disparity"):
-        raise GlassReconError(f"correct: space must be auto, depth or disparity, got {space!r}")
+    sp: Space = request.fit_space(info.space)
+    method, use_mask = request.method, request.use_mask
     names = list(stems) if stems is not None else list_stems(r)
     out = Path(out_dir) if out_dir is not None else r / CORRECTED_DIR
     written: list[str] = []
@@ -523,8 +536,8 @@ def correct_sequence(
         try:  # a bad frame (unreadable depth, missing prior) is reported, never ends the run
             s = load_sample(r, stem, depth_scale=depth_scale, require_mask=use_mask)
             p = read_prior(r, prior, stem, shape=s.shape)
-            c = correct_frame(p, s.depth_m, method=method, space=sp,
-                              mask=s.mask if use_mask else None, keep_raw=keep_raw, seed=seed)
+            c = correct_frame(p, s.depth_m, space=sp, mask=s.mask, keep_raw=keep_raw,
+                              request=request)
         except GlassReconError as exc:
             failed.append((stem, str(exc)))
         else:
@@ -532,7 +545,8 @@ def correct_sequence(
             d = c.alignment.diagnostics
             fits[stem] = {"scale": c.alignment.scale, "shift": c.alignment.shift,
                           "inlier_fraction": d.inlier_fraction if math.isfinite(d.inlier_fraction) else None,
-                          "kept_raw_fraction": float(c.kept_raw.mean())}
+                          "kept_raw_fraction": float(c.kept_raw.mean()),
+                          "mask_used": float(d.mask_used)}
             written.append(stem)
         secs.append(time.perf_counter() - t0)
         if on_progress is not None:
@@ -540,7 +554,8 @@ def correct_sequence(
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / CORRECTION_FILE, {
         "prior": prior, "method": method, "space": sp, "use_mask": use_mask, "keep_raw": keep_raw,
-        "seed": seed, "frames": fits, "failed": [{"stem": s, "error": e} for s, e in failed],
+        "seed": request.seed, "request": request.with_space(sp).to_dict(), "frames": fits,
+        "failed": [{"stem": s, "error": e} for s, e in failed],
     })
     return CorrectionReport(out_dir=out, written=tuple(written), failed=tuple(failed), fits=fits,
                             prior=prior, method=method, space=sp, seconds=tuple(secs))

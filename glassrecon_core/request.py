@@ -1,0 +1,421 @@
+"""One alignment request: which method aligns a prior, in which space, with which seed,
+whether the glass mask is given, and the method's options.
+
+Every consumer takes an :class:`AlignRequest` and nothing else: ``glassrecon eval`` and
+``glassrecon correct``, the compare page and ``POST /api/samples/{stem}/align``, the 3D
+view and its deep links, and the benchmark jobs. :func:`align_request` is the one place
+where a request becomes an :func:`~glassrecon_core.align.align` call, so the same request
+gives the same numbers everywhere (a view that showed ``global`` with the glass mask
+next to one without it would disagree by a factor of four on a large see-through pane).
+
+Forms (all canonical, so equal requests give equal text and equal keys):
+
+- :meth:`AlignRequest.to_dict` / :meth:`AlignRequest.from_dict`: ``{"method", "space",
+  "seed", "use_mask", "options"}`` (options sorted by name); :meth:`AlignRequest.to_json`
+  is that dict as compact JSON with sorted keys; :attr:`AlignRequest.key` hashes it (for
+  caches).
+- :meth:`AlignRequest.to_query` / :meth:`AlignRequest.from_query`: URL query pairs
+  ``method=global&space=auto&seed=0&use_mask=false&opt.iterations=200`` (links between
+  views; the 3D view also takes this text as one path segment, its characters are all
+  safe in a path).
+
+Validation raises :class:`AlignRequestError` (a GlassReconError) naming the field
+(``method``, ``space``, ``seed``, ``use_mask``, ``options.NAME``). Options are the fields
+of :class:`~glassrecon_core.align.LocalOptions` (``local``) and
+:class:`~glassrecon_core.align.RobustOptions` (``robust``) except ``use_mask`` (the
+request's own field decides whether a mask is given); ``global`` and ``none`` take none.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import MISSING, dataclass, field, fields, replace
+from types import MappingProxyType
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from .align import METHODS, Alignment, LocalOptions, Method, RobustOptions, Space, align
+from .errors import AlignmentError, GlassReconError
+
+__all__ = [
+    "MAX_SEED",
+    "OPTION_PREFIX",
+    "SPACE_CHOICES",
+    "AlignRequest",
+    "AlignRequestError",
+    "OptionValue",
+    "SpaceChoice",
+    "align_request",
+    "mask_statement",
+    "option_names",
+    "parse_option",
+    "requests_for",
+]
+
+SpaceChoice = Literal["auto", "depth", "disparity"]
+SPACE_CHOICES: tuple[str, ...] = ("auto", "depth", "disparity")
+OptionValue = int | float | str | bool | None
+#: Largest seed (seeds are 0 .. 2**31 - 1, what every consumer can store).
+MAX_SEED = 2**31 - 1
+#: Query-parameter prefix of an option: ``opt.iterations=200``.
+OPTION_PREFIX = "opt."
+_REQUEST_KEYS = ("method", "space", "seed", "use_mask", "options")
+_OPTION_CLASSES: dict[str, type[Any]] = {"local": LocalOptions, "robust": RobustOptions}
+#: Option fields that belong to the request itself (RobustOptions.use_mask).
+_RESERVED = {"use_mask": "use_mask is a field of the request, not an option"}
+#: Text option values: words that need no escaping anywhere in a URL.
+_TEXT = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+_TRUE = ("true", "1", "yes", "on")
+_FALSE = ("false", "0", "no", "off")
+
+
+class AlignRequestError(GlassReconError):
+    """An alignment request is invalid; ``field`` names the offending field."""
+
+    def __init__(self, field_name: str, message: str) -> None:
+        super().__init__(f"{field_name}: {message}")
+        self.field = field_name
+        self.message = message
+
+
+def _kind(cls: type[Any], name: str) -> str:
+    """``bool``, ``int``, ``float``, ``str`` or ``int?`` (int or None) of an option field,
+    from its default value (and its annotation when the default is None)."""
+    f = next(f for f in fields(cls) if f.name == name)
+    default = f.default if f.default is not MISSING else None
+    if isinstance(default, bool):
+        return "bool"
+    if isinstance(default, int):
+        return "float" if "float" in str(f.type) else "int"
+    if isinstance(default, float):
+        return "float"
+    if isinstance(default, str):
+        return "str"
+    return "float?" if "float" in str(f.type) else "int?"
+
+
+def option_names(method: str) -> tuple[str, ...]:
+    """The options ``method`` takes (sorted; empty for ``global`` and ``none``)."""
+    cls = _OPTION_CLASSES.get(method)
+    if cls is None:
+        return ()
+    return tuple(sorted(f.name for f in fields(cls) if f.name not in _RESERVED))
+
+
+def _check_option(method: str, name: str, value: Any) -> OptionValue:
+    """``value`` of option ``name`` of ``method`` in its canonical type (ints for int
+    fields, floats for float fields), else AlignRequestError naming ``options.NAME``."""
+    where = f"options.{name}"
+    if not isinstance(name, str):
+        raise AlignRequestError("options", f"option names must be text, got {name!r}")
+    if name in _RESERVED:
+        raise AlignRequestError(where, _RESERVED[name])
+    names = option_names(method)
+    if not names:
+        raise AlignRequestError(where, f"method {method!r} takes no options")
+    if name not in names:
+        raise AlignRequestError(where, f"unknown option of method {method!r}; "
+                                       f"allowed: {', '.join(names)}")
+    kind = _kind(_OPTION_CLASSES[method], name)
+    out: OptionValue
+    if value is None and kind.endswith("?"):
+        out = None
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise AlignRequestError(where, f"must be true or false, got {value!r}")
+        out = value
+    elif kind in ("int", "int?"):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer):
+            raise AlignRequestError(where, f"must be an integer, got {value!r}")
+        out = int(value)
+    elif kind in ("float", "float?"):
+        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+            raise AlignRequestError(where, f"must be a number, got {value!r}")
+        out = float(value)
+        if not math.isfinite(out):
+            raise AlignRequestError(where, f"must be a finite number, got {value!r}")
+    else:
+        if not isinstance(value, str) or not _TEXT.fullmatch(value):
+            raise AlignRequestError(where, f"must be a word of letters, digits, '_', '.' or '-', "
+                                           f"got {value!r}")
+        out = value
+    return out
+
+
+def _check_values(method: str, opts: Mapping[str, OptionValue]) -> None:
+    """The aligner's own checks of the options together (ranges, and between options:
+    ``min_patch_valid >= sample_size``); the error names the option it is about."""
+    cls = _OPTION_CLASSES.get(method)
+    if cls is None or not opts:
+        return
+    try:
+        cls(**opts)
+    except AlignmentError as exc:
+        text = str(exc).removeprefix("align: ")
+        name = text.split(" ", 1)[0]
+        raise AlignRequestError(f"options.{name}" if name in opts else "options", text) from None
+
+
+def parse_option(method: str, name: str, text: str) -> OptionValue:
+    """Option ``name`` of ``method`` from its text form (a query value, a CLI word):
+    ``true``/``false``, numbers, ``none`` for an unset optional value, words as is."""
+    names = option_names(method)
+    if name not in names or name in _RESERVED:
+        return _check_option(method, name, text)  # raises the right message
+    kind = _kind(_OPTION_CLASSES[method], name)
+    t = text.strip()
+    value: Any = t
+    if kind.endswith("?") and t.lower() in ("none", "null", ""):
+        value = None
+    elif kind == "bool":
+        low = t.lower()
+        value = True if low in _TRUE else False if low in _FALSE else t
+    elif kind in ("int", "int?"):
+        try:
+            value = int(t)
+        except ValueError:
+            value = t
+    elif kind in ("float", "float?"):
+        try:
+            value = float(t)
+        except ValueError:
+            value = t
+    return _check_option(method, name, value)
+
+
+def _parse_bool(name: str, text: str) -> bool:
+    low = text.strip().lower()
+    if low in _TRUE:
+        return True
+    if low in _FALSE:
+        return False
+    raise AlignRequestError(name, f"must be true or false, got {text!r}")
+
+
+def _fmt(value: OptionValue) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value).replace("e+", "e")  # 1e20, not 1e+20: '+' reads as a space in queries
+    return str(value)
+
+
+@dataclass(frozen=True)
+class AlignRequest:
+    """How to align a prior (see the module docstring).
+
+    method: ``global``, ``local``, ``robust`` or ``none`` (a metric prior as is).
+    space: ``auto`` (the prior's own, from ``priors/NAME/prior.json``), ``depth`` or
+    ``disparity``. seed: random draws of ``local`` / ``robust``, 0 .. 2**31 - 1.
+    use_mask: give the glass mask to the aligner (its pixels are left out of the fit);
+    False is blind, as published. options: the method's options (name -> value), kept
+    read-only and sorted by name.
+    """
+
+    method: Method = "robust"
+    space: SpaceChoice = "auto"
+    seed: int = 0
+    use_mask: bool = False
+    options: Mapping[str, OptionValue] = field(default_factory=dict, hash=False)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise AlignRequestError("method", f"unknown method {self.method!r}; choose one of "
+                                              f"{', '.join(METHODS)}")
+        if self.space not in SPACE_CHOICES:
+            raise AlignRequestError("space", f"unknown space {self.space!r}; choose auto, depth "
+                                             "or disparity")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) or not (
+                0 <= self.seed <= MAX_SEED):
+            raise AlignRequestError("seed", f"must be an integer in 0..{MAX_SEED}, got {self.seed!r}")
+        if not isinstance(self.use_mask, bool | np.bool_):
+            raise AlignRequestError("use_mask", f"must be true or false, got {self.use_mask!r}")
+        if not isinstance(self.options, Mapping):
+            raise AlignRequestError("options", f"must be a mapping of option names to values, "
+                                               f"got {type(self.options).__name__}")
+        opts = {name: _check_option(self.method, name, v) for name, v in self.options.items()}
+        _check_values(self.method, opts)
+        object.__setattr__(self, "seed", int(self.seed))
+        object.__setattr__(self, "use_mask", bool(self.use_mask))
+        object.__setattr__(self, "options", MappingProxyType(dict(sorted(opts.items()))))
+
+    def __reduce__(self) -> tuple[Any, tuple[dict[str, Any]]]:
+        # picklable (worker processes): its options are a read-only mapping
+        return (AlignRequest.from_dict, (self.to_dict(),))
+
+    # ------------------------------------------------------------------ forms
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"method", "space", "seed", "use_mask", "options"}`` (plain JSON types)."""
+        return {"method": self.method, "space": self.space, "seed": self.seed,
+                "use_mask": self.use_mask, "options": dict(self.options)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> AlignRequest:
+        """The request of :meth:`to_dict` form (missing keys take their defaults;
+        unknown keys are refused, naming them)."""
+        if not isinstance(data, Mapping):
+            raise AlignRequestError("request", f"must be an object, got {type(data).__name__}")
+        unknown = sorted(str(k) for k in data if k not in _REQUEST_KEYS)
+        if unknown:
+            raise AlignRequestError(unknown[0], f"unknown field of an alignment request; "
+                                                f"known: {', '.join(_REQUEST_KEYS)}")
+        opts = data.get("options") or {}
+        return cls(**{k: data[k] for k in _REQUEST_KEYS[:4] if k in data}, options=opts)
+
+    def to_json(self) -> str:
+        """The canonical JSON text (sorted keys, no spaces)."""
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def key(self) -> str:
+        """A stable 16-hex-digit key of the request (equal requests, equal keys)."""
+        return hashlib.sha1(self.to_json().encode()).hexdigest()[:16]
+
+    def to_query(self) -> list[tuple[str, str]]:
+        """URL query pairs: method, space, seed, use_mask, then ``opt.NAME`` by name."""
+        pairs = [("method", self.method), ("space", self.space), ("seed", str(self.seed)),
+                 ("use_mask", "true" if self.use_mask else "false")]
+        pairs += [(OPTION_PREFIX + k, _fmt(v)) for k, v in self.options.items()]
+        return pairs
+
+    @classmethod
+    def from_path(cls, segment: str) -> AlignRequest:
+        """The request of one URL path segment: :meth:`query_string` text, or a bare
+        method name (that method, every other field at its default). Strict: an unknown
+        parameter is refused."""
+        if segment in METHODS:
+            return cls(method=segment)  # type: ignore[arg-type]
+        if "=" not in segment:
+            raise AlignRequestError("method", f"unknown method {segment!r}; choose one of "
+                                              f"{', '.join(METHODS)}")
+        return cls.from_query(segment, strict=True)
+
+    def query_string(self) -> str:
+        """:meth:`to_query` as text (``method=global&space=auto&...``); its characters
+        need no escaping in a URL path or query."""
+        return "&".join(f"{k}={v}" for k, v in self.to_query())
+
+    @classmethod
+    def from_query(cls, query: str | Mapping[str, str] | Iterable[tuple[str, str]], *,
+                   method: str | None = None, strict: bool = False) -> AlignRequest:
+        """The request of a URL query (text, a mapping or pairs). Other parameters (such
+        as ``stem`` or ``prior``) are ignored, or refused naming them when ``strict``.
+        ``method`` (a path's method) wins over the query's. A parameter given twice with
+        different values is refused."""
+        if isinstance(query, str):
+            from urllib.parse import parse_qsl
+
+            pairs = parse_qsl(query.lstrip("?"), keep_blank_values=True)
+        elif isinstance(query, Mapping):
+            pairs = list(query.items())
+        else:
+            pairs = list(query)
+        seen: dict[str, str] = {}
+        for k, v in pairs:
+            if k in seen and seen[k] != v:
+                raise AlignRequestError(k.removeprefix(OPTION_PREFIX) if k.startswith(OPTION_PREFIX)
+                                        else k, f"given twice ({seen[k]!r} and {v!r})")
+            seen[k] = v
+        if strict:
+            unknown = sorted(k for k in seen if k not in _REQUEST_KEYS[:4]
+                             and not k.startswith(OPTION_PREFIX))
+            if unknown:
+                raise AlignRequestError(unknown[0], "unknown parameter of an alignment request; known: "
+                                                    "method, space, seed, use_mask, opt.NAME")
+        m = method if method is not None else seen.get("method", cls.method)
+        if m not in METHODS:
+            raise AlignRequestError("method", f"unknown method {m!r}; choose one of {', '.join(METHODS)}")
+        seed_text = seen.get("seed", "0").strip()
+        try:
+            seed = int(seed_text)
+        except ValueError:
+            raise AlignRequestError("seed", f"must be an integer in 0..{MAX_SEED}, got {seed_text!r}") \
+                from None
+        options = {k[len(OPTION_PREFIX):]: v for k, v in seen.items() if k.startswith(OPTION_PREFIX)}
+        parsed = {name: parse_option(m, name, text) for name, text in options.items()}
+        return cls(method=m,  # type: ignore[arg-type]
+                   space=seen.get("space", "auto"),  # type: ignore[arg-type]
+                   seed=seed, use_mask=_parse_bool("use_mask", seen.get("use_mask", "false")),
+                   options=parsed)
+
+    # ------------------------------------------------------------------ helpers
+
+    def with_space(self, space: Space) -> AlignRequest:
+        """This request in ``space`` when it says ``auto`` (the prior's space), else as is."""
+        return replace(self, space=space) if self.space == "auto" else self
+
+    def fit_space(self, prior_space: Space) -> Space:
+        """The space the prior is fitted in: the request's, or ``prior_space`` for auto."""
+        return prior_space if self.space == "auto" else self.space  # type: ignore[return-value]
+
+    def describe(self) -> str:
+        """One line for people: ``global, seed 0, glass mask not used (blind)``."""
+        opts = ", ".join(f"{k}={_fmt(v)}" for k, v in self.options.items())
+        space = "" if self.space == "auto" else f", {self.space} space"
+        return (f"{self.method}{space}, seed {self.seed}, "
+                f"{mask_statement(self.use_mask)}" + (f", options {opts}" if opts else ""))
+
+
+def mask_statement(use_mask: bool, used: bool | None = None) -> str:
+    """How the glass mask took part: requested (``use_mask``) and, when known, whether
+    the aligner used it (``used``: robust ignores a mask that leaves too few pixels)."""
+    if not use_mask:
+        return "glass mask not used (blind, as published)"
+    if used is False:
+        return "glass mask given but not used (too few valid pixels outside it)"
+    return "glass mask used (glass pixels left out of the fit)"
+
+
+def requests_for(methods: Sequence[str], *, space: str = "auto", seed: int = 0,
+                 use_mask: bool = False,
+                 options: Mapping[str, Mapping[str, Any]] | None = None) -> tuple[AlignRequest, ...]:
+    """One request per method, sharing space, seed and use_mask; ``options`` per method
+    (a method's options name it: ``{"robust": {"iterations": 32}}``). Options of a method
+    not in ``methods`` are refused."""
+    opts = dict(options or {})
+    extra = sorted(set(opts) - set(methods))
+    if extra:
+        raise AlignRequestError(f"options.{extra[0]}", "options of a method that is not requested")
+    return tuple(AlignRequest(method=m, space=space, seed=seed,  # type: ignore[arg-type]
+                              use_mask=use_mask, options=opts.get(m) or {}) for m in methods)
+
+
+def align_request(
+    prior: npt.NDArray[np.floating[Any]],
+    raw_m: npt.NDArray[np.floating[Any]],
+    request: AlignRequest,
+    *,
+    glass_mask: npt.NDArray[Any] | None = None,
+    prior_space: Space | None = None,
+) -> Alignment:
+    """Align ``prior`` to ``raw_m`` as ``request`` says: the one call every consumer makes.
+
+    prior: (H, W) float prior (its space: ``request.space``, or ``prior_space`` when the
+    request says auto). raw_m: (H, W) float sensor depth, meters, 0 / NaN = no reading.
+    glass_mask: (H, W) instance ids, 0 = not glass; given to the aligner only when
+    ``request.use_mask`` (and never to ``none``). Returns the
+    :class:`~glassrecon_core.align.Alignment` (depth (H, W) float32 meters, 0 = invalid);
+    AlignmentError when it cannot align, AlignRequestError for an auto space without
+    ``prior_space`` or a mask asked for but not given."""
+    if request.space == "auto":
+        if prior_space is None:
+            raise AlignRequestError("space", "auto: give the prior's space (prior.json)")
+        space: Space = prior_space
+    else:
+        space = request.space  # type: ignore[assignment]
+    mask = None
+    if request.use_mask and request.method != "none":
+        if glass_mask is None:
+            raise AlignRequestError("use_mask", "the request uses the glass mask but none was given")
+        mask = glass_mask
+    options: dict[str, Any] = dict(request.options)
+    return align(prior, raw_m, request.method, space=space, mask=mask, seed=request.seed, **options)
