@@ -31,6 +31,7 @@ from glassrecon_core.evaluate import (
     resolve_space,
     summarize,
 )
+from glassrecon_core.request import AlignRequest, mask_statement, parse_option, requests_for
 
 from .common import CliError, existing_dir, progress
 
@@ -85,6 +86,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="sensor units per meter (default: per-sample JSON, else 4000)")
     e.add_argument("--use-mask", action="store_true",
                    help="give the glass masks to the aligners (default: blind, as published)")
+    e.add_argument("--option", action="append", default=[], metavar="METHOD.NAME=VALUE",
+                   help="an alignment option of one method, e.g. robust.iterations=32 (repeatable)")
     e.add_argument("--stems", nargs="*", help="only these samples")
     e.set_defaults(func=run_eval)
 
@@ -144,6 +147,23 @@ def run_align(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- eval
 
 
+def eval_requests(methods: tuple[str, ...] | list[str], *, space: str, seed: int, use_mask: bool,
+                  option_args: list[str]) -> tuple[AlignRequest, ...]:
+    """The alignment requests of ``eval`` (one per method): ``--option METHOD.NAME=VALUE``
+    words parsed as :func:`glassrecon_core.request.parse_option` does."""
+    options: dict[str, dict[str, Any]] = {}
+    for word in option_args:
+        left, eq, text = word.partition("=")
+        method, dot, name = left.partition(".")
+        if not (eq and dot and method and name):
+            raise CliError(f"--option {word!r}: write METHOD.NAME=VALUE (e.g. robust.iterations=32)")
+        if method not in methods:
+            raise CliError(f"--option {word!r}: method {method!r} is not evaluated "
+                           f"(--methods {','.join(methods)})")
+        options.setdefault(method, {})[name] = parse_option(method, name, text)
+    return requests_for(list(methods), space=space, seed=seed, use_mask=use_mask, options=options)
+
+
 def run_eval(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset)
     if args.workers < 1:
@@ -160,9 +180,10 @@ def run_eval(args: argparse.Namespace) -> int:
         stems = [s for s in stems if s in wanted]
     if not stems:
         raise CliError(f"{root}: no sample has both ground truth and prior '{args.prior}'")
-    work = functools.partial(evaluate_sample_safe, root, args.prior, methods=methods,
-                             space=space, seed=args.seed, depth_scale=args.depth_scale,
-                             use_mask=args.use_mask)
+    requests = eval_requests(methods, space=args.space, seed=args.seed, use_mask=args.use_mask,
+                             option_args=args.option)
+    work = functools.partial(evaluate_sample_safe, root, args.prior, requests=requests,
+                             space=space, depth_scale=args.depth_scale)
     results: list[SampleResult] = []
     skipped: list[SkippedSample] = []
 
@@ -187,12 +208,18 @@ def run_eval(args: argparse.Namespace) -> int:
     results.sort(key=lambda r: r.stem)
     skipped.sort(key=lambda s: s.stem)
     summary = summarize(results, methods)
+    ignored = sum(not mr.diagnostics.mask_used for r in results for mr in r.methods.values()
+                  if mr.method != "none")
+    mask_note = mask_statement(args.use_mask) + (
+        f"; ignored in {ignored} alignment(s) with too few valid pixels outside it"
+        if args.use_mask and ignored else "")
     title = (f"prior {args.prior} ({space}{', metric' if metric else ''}): {len(results)} samples "
              f"(easy {summary.n_easy}, hard {summary.n_hard}), {len(skipped)} skipped"
-             + (f", {len(lacking)} without GT or prior" if lacking else ""))
+             + (f", {len(lacking)} without GT or prior" if lacking else "")
+             + f"; seed {args.seed}, {mask_note}")
     print(format_table(summary, title=title))  # noqa: T201
     if args.json_out:
-        ds.write_json(args.json_out, report_json(summary, results, skipped))
+        ds.write_json(args.json_out, report_json(summary, results, skipped, requests=requests))
     if args.csv_out:
         _write_csv(Path(args.csv_out), csv_rows(results))
     if not results:

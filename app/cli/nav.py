@@ -13,6 +13,7 @@ from typing import Any, Literal
 
 from glassrecon_core.align import METHODS
 from glassrecon_core.dataset import write_json
+from glassrecon_core.request import AlignRequest, mask_statement, parse_option
 from glassrecon_core.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
@@ -76,6 +77,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--use-mask", action="store_true",
                    help="give the glass masks to the aligner (default: blind, as published)")
     c.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
+    c.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                   help="an option of the alignment method, e.g. iterations=32 (repeatable)")
     c.add_argument("--depth-scale", type=float, default=None,
                    help="sensor units per meter (default: per-frame JSON, else 4000)")
     c.set_defaults(func=run_correct)
@@ -173,17 +176,30 @@ def run_synth_seq(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- correct
 
 
+def correct_request(args: argparse.Namespace) -> AlignRequest:
+    """The alignment request of ``correct``: --method, --space, --seed, --use-mask and the
+    --option NAME=VALUE words."""
+    options = {}
+    for word in args.option:
+        name, eq, text = word.partition("=")
+        if not (eq and name):
+            raise CliError(f"--option {word!r}: write NAME=VALUE (e.g. iterations=32)")
+        options[name] = parse_option(args.method, name, text)
+    return AlignRequest(method=args.method, space=args.space, seed=args.seed, use_mask=args.use_mask,
+                        options=options)
+
+
 def run_correct(args: argparse.Namespace) -> int:
     root = existing_dir(args.sequence, "sequence")
     from glassrecon_core.dataset import list_stems
 
+    request = correct_request(args)
     stems = list_stems(root)
     if not stems:
         raise CliError(f"{root}: no frames in images/")
     bar = iter(progress(range(len(stems)), desc="correct", total=len(stems)))
-    rep = correct_sequence(root, prior=args.prior, method=args.method, space=args.space,
-                           out_dir=args.out, stems=stems, use_mask=args.use_mask, keep_raw=args.keep_raw,
-                           depth_scale=args.depth_scale, seed=args.seed,
+    rep = correct_sequence(root, prior=args.prior, out_dir=args.out, stems=stems,
+                           keep_raw=args.keep_raw, depth_scale=args.depth_scale, request=request,
                            on_progress=lambda done, total: _tick(bar))
     next(bar, None)
     if not rep.written:
@@ -191,7 +207,7 @@ def run_correct(args: argparse.Namespace) -> int:
     ms = sorted(rep.seconds)[len(rep.seconds) // 2] * 1e3
     _out(f"corrected {len(rep.written)} of {len(stems)} frames with prior {rep.prior} "
          f"({rep.method}, {rep.space}{', keep-raw' if args.keep_raw else ''}; median {ms:.1f} ms/frame) "
-         f"into {rep.out_dir}")
+         f"into {rep.out_dir}; seed {request.seed}, {mask_statement(request.use_mask)}")
     for stem, err in rep.failed:
         print(f"glassrecon correct: warning: {stem}: {err}", file=sys.stderr)  # noqa: T201
     return 0

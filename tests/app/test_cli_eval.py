@@ -15,7 +15,7 @@ from glassrecon_core.evaluate import CSV_FIELDS, evaluate_sample, summarize
 
 STEMS = ["synth_0000", "synth_0001", "synth_0002"]  # tests/app/conftest.py
 METRIC_KEYS = {"absrel", "delta1", "n"}
-SAMPLE_KEYS = {"absrel", "delta1", "scale", "shift", "seconds"}
+SAMPLE_KEYS = {"absrel", "delta1", "scale", "shift", "seconds", "mask_used"}
 
 
 def _corrupt(root: Path, stem: str) -> None:
@@ -37,7 +37,9 @@ def test_eval_table_json_csv_and_skipped_sample(dataset_dir: Path, tmp_path: Pat
         assert f"| {m} |" in out
 
     rep = json.loads(js.read_text())
-    assert set(rep) == {"methods", "samples", "skipped"}
+    assert set(rep) == {"methods", "samples", "skipped", "requests"}
+    assert rep["requests"]["global"] == {"method": "global", "space": "auto", "seed": 0,
+                                         "use_mask": False, "options": {}}
     assert set(rep["methods"]) == {"global", "local", "robust"}
     for groups in rep["methods"].values():
         assert set(groups) == {"all", "easy", "hard", "glass"}
@@ -156,3 +158,31 @@ def test_core_helpers_parse_and_format() -> None:
     assert lines[4] == ("| a | **0.100** | 0.900 | **0.050** | **1.000** | **0.150** | 0.800 "
                         "| - | - |")
     assert lines[5].startswith("| b | 0.200 | **0.950** |")
+
+
+def test_eval_takes_one_request_per_method_and_states_the_mask(
+        dataset_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from glassrecon_core.request import AlignRequest
+
+    js = tmp_path / "r.json"
+    assert main(["eval", str(dataset_dir), "--prior", "synthetic-depth", "--methods", "robust,global",
+                 "--seed", "3", "--use-mask", "--option", "robust.iterations=4", "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    assert "seed 3, glass mask used" in out
+    rep = json.loads(js.read_text())
+    want = AlignRequest("robust", seed=3, use_mask=True, options={"iterations": 4})
+    assert AlignRequest.from_dict(rep["requests"]["robust"]) == want
+    assert rep["requests"]["global"]["options"] == {} and rep["requests"]["global"]["use_mask"] is True
+    ref = evaluate_sample(dataset_dir, "synthetic-depth", STEMS[0], space="depth", requests=[want])
+    row = next(r for r in rep["samples"] if r["stem"] == STEMS[0])
+    assert row["robust"]["absrel"] == ref.methods["robust"].all_m.absrel
+    assert row["robust"]["mask_used"] is True
+
+    assert main(["eval", str(dataset_dir), "--prior", "synthetic-depth"]) == 0
+    assert "glass mask not used (blind, as published)" in capsys.readouterr().out
+    for bad, match in ((["--option", "robust.bogus=1"], "options.bogus"),
+                       (["--option", "robust.iterations=0"], "options.iterations"),
+                       (["--option", "local.iterations=3", "--methods", "global"], "not evaluated"),
+                       (["--option", "iterations"], "METHOD.NAME=VALUE")):
+        assert main(["eval", str(dataset_dir), "--prior", "synthetic-depth", *bad]) == 2
+        assert match in capsys.readouterr().err
