@@ -14,16 +14,17 @@ from __future__ import annotations
 import json
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Header, Path, Query, Response
+from fastapi import APIRouter, Depends, Header, Path, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.auth import CurrentUser
 from app.deps import ServicesDep
 from app.routes.samples import StemPath
 from app.schemas import ErrorOut
-from app.services.compare import CompareService, compare_service
+from app.services.compare import CompareService, compare_service, make_requests, query_request
 from app.services.images import ImageResult
 from app.services.jobs import BenchmarkJobs, benchmark_jobs
+from glassrecon_core.request import AlignRequest
 
 __all__ = ["router"]
 
@@ -35,6 +36,10 @@ MethodPath = Annotated[MethodName, Path(description="alignment method")]
 IfNoneMatch = Annotated[str | None, Header(alias="If-None-Match", include_in_schema=False)]
 Seed = Annotated[int, Query(ge=0, le=2**31 - 1, description="random seed of local / robust")]
 UseMask = Annotated[bool, Query(description="glass mask given to the aligners")]
+SpaceName = Literal["auto", "depth", "disparity"]
+SpaceQuery = Annotated[SpaceName, Query(description="fitting space (auto: the prior's own)")]
+OptionValue = int | float | bool | str | None
+MethodOptions = dict[str, dict[str, OptionValue]]
 
 
 def _compare(services: ServicesDep) -> CompareService:
@@ -63,6 +68,9 @@ class AlignIn(BaseModel):
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     use_mask: bool = Field(default=False, description="give the glass mask to the aligners "
                            "(default: blind, as published)")
+    space: SpaceName = Field(default="auto", description="fitting space (auto: the prior's own)")
+    options: MethodOptions = Field(default_factory=dict, max_length=8,
+                                   description="options per method: {\"robust\": {\"iterations\": 32}}")
 
 
 class BenchmarkIn(BaseModel):
@@ -73,6 +81,18 @@ class BenchmarkIn(BaseModel):
                                              "(plus none for a metric prior)")
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     use_mask: bool = False
+    options: MethodOptions = Field(default_factory=dict, max_length=8,
+                                   description="options per method, as in the align request")
+
+
+def _png_request(method: MethodPath, request: Request, seed: Seed = 0, use_mask: UseMask = False,
+                 space: SpaceQuery = "auto") -> AlignRequest:
+    """The alignment request of a PNG URL: the path's method, seed, use_mask, space and
+    ``opt.NAME`` query parameters (as the align answer writes them)."""
+    return query_request(method, request.query_params.multi_items())
+
+
+PngRequest = Annotated[AlignRequest, Depends(_png_request)]
 
 
 def _png(result: ImageResult) -> Response:
@@ -87,38 +107,41 @@ def align_sample(stem: StemPath, body: AlignIn, compare: CompareDep,
                  _user: CurrentUser) -> dict[str, Any]:
     """Align the sample's prior with each method: scale, shift, AbsRel / delta1 over the
     image and over glass, seconds, cached, and the URLs of the aligned-depth and
-    error-map PNGs (one error colour scale for all methods: ``error_range``)."""
-    return compare.align(stem, body.prior, body.methods, seed=body.seed, use_mask=body.use_mask)
+    error-map PNGs (one error colour scale for all methods: ``error_range``), the 3D view
+    link with the same request, and whether the glass mask was used."""
+    requests = make_requests(body.methods, space=body.space, seed=body.seed,
+                             use_mask=body.use_mask, options=body.options)
+    return compare.align(stem, body.prior, requests)
 
 
 @router.get("/samples/{stem}/align/{prior}/{method}/depth.png", responses=_PNG,
             response_class=Response)
 def aligned_depth_png(
-    stem: StemPath, prior: PriorPath, method: MethodPath, compare: CompareDep,
-    _user: CurrentUser, seed: Seed = 0, use_mask: UseMask = False,
+    stem: StemPath, prior: PriorPath, req: PngRequest, compare: CompareDep,
+    _user: CurrentUser,
     vmin: Annotated[float | None, Query(alias="min", allow_inf_nan=False)] = None,
     vmax: Annotated[float | None, Query(alias="max", allow_inf_nan=False)] = None,
     if_none_match: IfNoneMatch = None,
 ) -> Response:
     """The aligned depth (TURBO, meters; near blue, far red, invalid black); range in
     ``X-Value-Min``/``X-Value-Max``/``X-Value-Unit``."""
-    return _png(compare.depth_png(stem, prior, method, seed=seed, use_mask=use_mask,
-                                  vmin=vmin, vmax=vmax, if_none_match=if_none_match))
+    return _png(compare.depth_png(stem, prior, req, vmin=vmin, vmax=vmax,
+                                  if_none_match=if_none_match))
 
 
 @router.get("/samples/{stem}/align/{prior}/{method}/error.png", responses=_PNG,
             response_class=Response)
 def error_map_png(
-    stem: StemPath, prior: PriorPath, method: MethodPath, compare: CompareDep,
-    _user: CurrentUser, seed: Seed = 0, use_mask: UseMask = False,
+    stem: StemPath, prior: PriorPath, req: PngRequest, compare: CompareDep,
+    _user: CurrentUser,
     vmax: Annotated[float | None, Query(alias="max", gt=0, le=100, allow_inf_nan=False)] = None,
     outline: bool = True,
     if_none_match: IfNoneMatch = None,
 ) -> Response:
     """Relative error |pred - GT| / GT (TURBO from 0 to ``max``, default 0.2; no GT
     black; glass outlined in white)."""
-    return _png(compare.error_png(stem, prior, method, seed=seed, use_mask=use_mask,
-                                  vmax=vmax, outline=outline, if_none_match=if_none_match))
+    return _png(compare.error_png(stem, prior, req, vmax=vmax, outline=outline,
+                                  if_none_match=if_none_match))
 
 
 # ---------------------------------------------------------------------- benchmark
@@ -132,7 +155,7 @@ def benchmark_start(prior: PriorPath, jobs: JobsDep, user: CurrentUser,
     runs). Poll ``GET /api/benchmark/{prior}`` for progress."""
     b = body or BenchmarkIn()
     return jobs.start(prior, methods=list(b.methods) if b.methods else None, seed=b.seed,
-                      use_mask=b.use_mask, user=user.name)
+                      use_mask=b.use_mask, options=b.options, user=user.name)
 
 
 @router.get("/benchmark/{prior}", responses=_ERR)

@@ -1,19 +1,21 @@
 """Compare alignment methods on one sample: metrics, aligned-depth and error-map PNGs.
 
-:meth:`CompareService.align` aligns a sample's precomputed prior to its sensor depth with
-each requested method (:func:`glassrecon_core.align.align`, called exactly as
-:func:`glassrecon_core.evaluate.evaluate_arrays` calls it, so the numbers equal those of
-``glassrecon eval`` and the benchmark page) and scores it against the ground truth
-(:func:`glassrecon_core.metrics.depth_metrics`, over the image and over glass).
+:meth:`CompareService.align` aligns a sample's precomputed prior to its sensor depth as
+each :class:`~glassrecon_core.request.AlignRequest` says (one per method, through
+:func:`glassrecon_core.evaluate.evaluate_method`, the call ``glassrecon eval``, the
+benchmark jobs and the 3D view make, so the same request gives the same numbers there)
+and scores it against the ground truth (:func:`glassrecon_core.metrics.depth_metrics`,
+over the image and over glass). Each method's answer states its request and whether the
+glass mask was used, and links to the 3D view with the whole request.
 
 Results are cached on disk under ``DATASET/.glassrecon/align-cache/<prior>/<stem>/``: one
 ``<method>-<key>.npy`` (aligned depth, float32 meters) and ``.json`` (scale, shift,
-metrics, diagnostics) per key. The key hashes the sample, prior, method, parameters
-(seed, use_mask), the code version (:data:`CODE_VERSION`: the core's version and the
-source of the alignment, metric and error-map modules) and the (mtime, size) of every
-input file (sensor depth, intrinsics, mask, GT, prior, prior.json), so a re-annotated
-sample or a new prior is never served stale. PNGs carry a strong ETag derived from the
-key (answered 304 before anything is decoded) and sit in a small in-memory LRU.
+metrics, diagnostics) per key. The key hashes the sample, prior, the whole request (its
+space resolved), the code version (:data:`CODE_VERSION`: the core's version and a hash
+of every source file of the core package) and the signature of every input file
+(sensor depth, intrinsics, mask, GT, prior, prior.json), so a re-annotated sample, a new
+prior or a changed tolerance is never served stale. PNGs carry a strong ETag derived
+from the key (answered 304 before anything is decoded) and sit in a small in-memory LRU.
 """
 
 from __future__ import annotations
@@ -25,10 +27,11 @@ import math
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import numpy as np
 import numpy.typing as npt
@@ -37,11 +40,11 @@ import glassrecon_core
 from app.errors import InvalidInput, NotFound
 from app.services.images import ImageResult, encode_png, etag_matches, etag_of
 from app.services.samples import SampleStore, StemLocks, file_signature
-from glassrecon_core import align as align_mod
 from glassrecon_core import colormap, dataset, errormap, evaluate, metrics
 from glassrecon_core.align import Method
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.evaluate import evaluate_method
+from glassrecon_core.request import AlignRequest, AlignRequestError, mask_statement, requests_for
 
 __all__ = [
     "CACHE_SUBDIR",
@@ -50,7 +53,11 @@ __all__ = [
     "MethodEntry",
     "check_methods",
     "check_prior",
+    "code_version",
     "compare_service",
+    "make_requests",
+    "query_request",
+    "viewer_link",
 ]
 
 log = logging.getLogger("glassrecon.app")
@@ -61,18 +68,27 @@ CACHE_SUBDIR = "align-cache"
 KEEP_PER_METHOD = 4
 
 
-def _code_version() -> str:
-    h = hashlib.sha1(glassrecon_core.__version__.encode())
-    for mod in (align_mod, metrics, errormap, evaluate):
+def code_version(package_dir: Path | None = None, *, version: str | None = None) -> str:
+    """``VERSION+HASH``: the core package's version and a SHA-1 over every ``.py`` file
+    under ``package_dir`` (default: the installed glassrecon_core), sorted by relative
+    path, each hashed with its path and length, so that any change to any core source
+    (tolerances, dataset readers, metrics, alignment) gives another value."""
+    base = Path(package_dir) if package_dir is not None else Path(str(glassrecon_core.__file__)).parent
+    ver = glassrecon_core.__version__ if version is None else version
+    h = hashlib.sha1(ver.encode())
+    for p in sorted(p for p in base.rglob("*.py") if "__pycache__" not in p.parts):
         try:
-            h.update(Path(str(mod.__file__)).read_bytes())
-        except OSError:  # pragma: no cover - a zipped install: the version must do
-            h.update(mod.__name__.encode())
-    return f"{glassrecon_core.__version__}+{h.hexdigest()[:12]}"
+            data = p.read_bytes()
+        except OSError:  # pragma: no cover - unreadable source: its name must do
+            data = b"unreadable"
+        h.update(p.relative_to(base).as_posix().encode() + b"\0")
+        h.update(len(data).to_bytes(8, "little") + data)
+    return f"{ver}+{h.hexdigest()[:12]}"
 
 
-#: Version of the code that produces cached results (core version + source hash).
-CODE_VERSION = _code_version()
+#: Version of the code that produces cached results (core version + hash of all core
+#: sources), computed once per process.
+CODE_VERSION = code_version()
 
 
 def _num(v: float | None) -> float | None:
@@ -140,8 +156,8 @@ class CompareService:
                self.store.default_depth_scale)
         return _Inputs(stem, prior, space, is_metric, sig)
 
-    def _key(self, inp: _Inputs, method: str, seed: int, use_mask: bool) -> str:
-        blob = json.dumps([inp.stem, inp.prior, method, {"seed": seed, "use_mask": use_mask},
+    def _key(self, inp: _Inputs, request: AlignRequest) -> str:
+        blob = json.dumps([inp.stem, inp.prior, request.with_space(inp.space).to_dict(),  # type: ignore[arg-type]
                            CODE_VERSION, repr(inp.signature)], sort_keys=True)
         return hashlib.sha1(blob.encode()).hexdigest()[:20]
 
@@ -150,14 +166,15 @@ class CompareService:
 
     # ------------------------------------------------------------------ alignment
 
-    def entry(self, stem: str, prior: str, method: str, *, seed: int = 0,
-              use_mask: bool = False, inputs: _Inputs | None = None) -> MethodEntry:
-        """The alignment of ``stem``'s prior ``prior`` by ``method``: from the disk cache,
-        else computed (and cached). Raises NotFound, InvalidInput, or AlignmentError (422)
-        when the method cannot align this sample."""
+    def entry(self, stem: str, prior: str, request: AlignRequest, *,
+              inputs: _Inputs | None = None) -> MethodEntry:
+        """The alignment of ``stem``'s prior ``prior`` as ``request`` says: from the disk
+        cache, else computed (and cached). Raises NotFound, InvalidInput, or
+        AlignmentError (422) when the method cannot align this sample."""
         inp = inputs if inputs is not None else self._inputs(stem, prior)
+        method = request.method
         check_methods([method], metric=inp.metric)
-        key = self._key(inp, method, seed, use_mask)
+        key = self._key(inp, request)
         d = self._entry_dir(inp)
         meta_p, npy_p = d / f"{method}-{key}.json", d / f"{method}-{key}.npy"
         with self._locks.hold(key):
@@ -165,7 +182,7 @@ class CompareService:
             if hit is not None:
                 self.hits += 1
                 return hit
-            meta, depth = self._compute(inp, method, seed, use_mask, key)
+            meta, depth = self._compute(inp, request, key)
             try:
                 dataset.write_npy(npy_p, depth)
                 dataset.write_json(meta_p, meta)  # last: its presence means complete
@@ -200,20 +217,21 @@ class CompareService:
             old.unlink(missing_ok=True)
             old.with_suffix(".npy").unlink(missing_ok=True)
 
-    def _compute(self, inp: _Inputs, method: str, seed: int, use_mask: bool, key: str
+    def _compute(self, inp: _Inputs, request: AlignRequest, key: str
                  ) -> tuple[dict[str, Any], npt.NDArray[np.float32]]:
         sample = self.store.load(inp.stem).sample
         prior = dataset.read_prior(self.root, inp.prior, inp.stem, shape=sample.shape)
         gt = self._gt(inp.stem, sample.shape)
-        # the same call as `glassrecon eval` makes for each method
-        a, scored = evaluate_method(prior, sample.depth_m, gt, sample.mask,
-                                    method=method,  # type: ignore[arg-type]
+        # the same call as `glassrecon eval` and the 3D view make for this request
+        a, scored = evaluate_method(prior, sample.depth_m, gt, sample.mask, request,
                                     space=inp.space,  # type: ignore[arg-type]
-                                    stem=inp.stem, seed=seed, use_mask=use_mask)
+                                    stem=inp.stem)
         m_all, m_glass = scored.all_m, scored.glass
         meta = {
             "key": key, "code_version": CODE_VERSION, "stem": inp.stem, "prior": inp.prior,
-            "method": method, "space": inp.space, "seed": seed, "use_mask": use_mask,
+            "method": request.method, "space": a.space, "seed": request.seed,
+            "use_mask": request.use_mask, "mask_used": a.diagnostics.mask_used,
+            "request": request.with_space(a.space).to_dict(),
             "scale": _num(a.scale), "shift": _num(a.shift),
             "seconds": _num(a.diagnostics.seconds),
             "image": _metrics_json(m_all), "glass": _metrics_json(m_glass),
@@ -233,23 +251,30 @@ class CompareService:
                                f"is {shape[1]}x{shape[0]}")
         return gt
 
-    def align(self, stem: str, prior: str, methods: Sequence[str], *, seed: int = 0,
-              use_mask: bool = False) -> dict[str, Any]:
-        """Every method on one sample (the body of ``POST /api/samples/{stem}/align``).
+    def align(self, stem: str, prior: str, requests: Sequence[AlignRequest]) -> dict[str, Any]:
+        """Every request (one per method) on one sample (the body of
+        ``POST /api/samples/{stem}/align``).
 
-        Per method: scale, shift, AbsRel / delta1 over the image and over glass (null
-        without GT), seconds (the alignment's wall time when it was computed), whether it
-        came from the cache, diagnostics, and the URLs of the aligned-depth PNG and the
-        error-map PNG (one colour scale shared by all methods: ``error_range``). A method
-        that cannot align this sample has ``error`` instead of numbers."""
+        Per method: its request and whether the glass mask was used (``use_mask``,
+        ``mask_used``, ``mask_statement``), scale, shift, AbsRel / delta1 over the image and
+        over glass (null without GT), seconds (the alignment's wall time when it was
+        computed), whether it came from the cache, diagnostics, and the URLs of the
+        aligned-depth PNG, the error-map PNG (one colour scale shared by all methods:
+        ``error_range``) and the 3D view with the same request. A method that cannot
+        align this sample has ``error`` instead of numbers."""
         inp = self._inputs(stem, prior)
-        wanted = check_methods(methods, metric=inp.metric)
+        check_methods([r.method for r in requests], metric=inp.metric)
+        by_method: dict[str, AlignRequest] = {}
+        for r in requests:
+            if r.method in by_method:
+                raise InvalidInput("methods", f"method {r.method!r} is requested twice")
+            by_method[r.method] = r
         sample = self.store.load(stem).sample
         gt = self._gt(stem, sample.shape)
         entries: dict[str, MethodEntry | str] = {}
-        for m in wanted:
+        for m, req in by_method.items():
             try:
-                entries[m] = self.entry(stem, prior, m, seed=seed, use_mask=use_mask, inputs=inp)
+                entries[m] = self.entry(stem, prior, req, inputs=inp)
             except GlassReconError as exc:
                 entries[m] = str(exc)
         lo, hi = colormap.value_range(sample.depth_m)
@@ -259,22 +284,29 @@ class CompareService:
                       if isinstance(e, MethodEntry)]
         emax = errormap.shared_error_max(errors)
         base = f"/api/samples/{stem}"
-        q = f"seed={seed}&use_mask={'true' if use_mask else 'false'}"
         out_methods: list[dict[str, Any]] = []
         for name, e in entries.items():
+            req = by_method[name]
+            stated = {"request": req.to_dict(), "use_mask": req.use_mask}
             if isinstance(e, str):
-                out_methods.append({"method": name, "error": e})
+                out_methods.append({"method": name, "error": e, **stated,
+                                    "mask_statement": mask_statement(req.use_mask),
+                                    "urls": {"viewer": viewer_link(stem, prior, req)}})
                 continue
             meta = e.meta
+            used = bool(meta["diagnostics"].get("mask_used", False))
             aurl = f"{base}/align/{prior}/{name}"
+            q = "&".join(f"{k}={v}" for k, v in req.to_query() if k != "method")
             out_methods.append({
-                "method": name, "scale": meta["scale"], "shift": meta["shift"],
+                "method": name, **stated, "mask_used": used,
+                "mask_statement": mask_statement(req.use_mask, used),
+                "scale": meta["scale"], "shift": meta["shift"],
                 "image": meta["image"], "glass": meta["glass"], "seconds": meta["seconds"],
                 "cached": e.cached, "diagnostics": meta["diagnostics"],
                 "urls": {
                     "depth": f"{aurl}/depth.png?{q}&min={lo:.6g}&max={hi:.6g}",
                     **({"error": f"{aurl}/error.png?{q}&max={emax:g}"} if gt is not None else {}),
-                    "viewer": f"/viser?stem={stem}&prior={prior}&method={name}",
+                    "viewer": viewer_link(stem, prior, req),
                 },
             })
         sensor_all = sensor_glass = metrics.DepthMetrics(float("nan"), float("nan"), 0)
@@ -286,9 +318,13 @@ class CompareService:
             split = metrics.split_of(sample.depth_m, gt)
             sensor_absrel = _num(metrics.sensor_absrel(sample.depth_m, gt))
         rng = f"min={lo:.6g}&max={hi:.6g}"
+        seeds = {r.seed for r in by_method.values()}
+        masks = {r.use_mask for r in by_method.values()}
         return {
             "stem": stem, "prior": prior, "space": inp.space, "metric": inp.metric,
-            "seed": seed, "use_mask": use_mask, "code_version": CODE_VERSION,
+            "seed": seeds.pop() if len(seeds) == 1 else None,
+            "use_mask": masks.pop() if len(masks) == 1 else None,
+            "code_version": CODE_VERSION,
             "width": sample.shape[1], "height": sample.shape[0],
             "has_gt": gt is not None, "split": split, "sensor_absrel": sensor_absrel,
             "sensor": {"image": _metrics_json(sensor_all), "glass": _metrics_json(sensor_glass)},
@@ -324,19 +360,19 @@ class CompareService:
                         self._png.popitem(last=False)
         return ImageResult(etag, "image/png", hit[0], hit[1])
 
-    def depth_png(self, stem: str, prior: str, method: str, *, seed: int = 0,
-                  use_mask: bool = False, vmin: float | None = None, vmax: float | None = None,
+    def depth_png(self, stem: str, prior: str, request: AlignRequest, *,
+                  vmin: float | None = None, vmax: float | None = None,
                   if_none_match: str | None = None) -> ImageResult:
-        """The aligned depth, TURBO over [vmin, vmax] meters (default: the sensor depth's
-        1st-99th percentile, as the raw depth image), invalid black."""
+        """The aligned depth of ``request``, TURBO over [vmin, vmax] meters (default: the
+        sensor depth's 1st-99th percentile, as the raw depth image), invalid black."""
         _check_range(vmin, vmax)
         inp = self._inputs(stem, prior)
-        check_methods([method], metric=inp.metric)
-        key = self._key(inp, method, seed, use_mask)
+        check_methods([request.method], metric=inp.metric)
+        key = self._key(inp, request)
         etag = etag_of("aligned-depth", key, vmin, vmax)
 
         def make() -> tuple[bytes, dict[str, str]]:
-            e = self.entry(stem, prior, method, seed=seed, use_mask=use_mask, inputs=inp)
+            e = self.entry(stem, prior, request, inputs=inp)
             lo, hi = (vmin, vmax) if vmin is not None and vmax is not None else (
                 colormap.value_range(self.store.load(stem).sample.depth_m))
             img = colormap.colorize_depth(e.depth_m, vmin_m=lo, vmax_m=hi)
@@ -344,24 +380,24 @@ class CompareService:
 
         return self._serve(etag, if_none_match, make)
 
-    def error_png(self, stem: str, prior: str, method: str, *, seed: int = 0,
-                  use_mask: bool = False, vmax: float | None = None, outline: bool = True,
+    def error_png(self, stem: str, prior: str, request: AlignRequest, *,
+                  vmax: float | None = None, outline: bool = True,
                   if_none_match: str | None = None) -> ImageResult:
-        """The relative error map |pred - GT| / GT, TURBO from 0 to ``vmax`` (default
-        :data:`~glassrecon_core.errormap.DEFAULT_ERROR_MAX`), no GT black, glass outlined
-        in white (``outline``). NotFound when the sample has no ground truth."""
+        """The relative error map |pred - GT| / GT of ``request``, TURBO from 0 to ``vmax``
+        (default :data:`~glassrecon_core.errormap.DEFAULT_ERROR_MAX`), no GT black, glass
+        outlined in white (``outline``). NotFound when the sample has no ground truth."""
         top = errormap.DEFAULT_ERROR_MAX if vmax is None else float(vmax)
         if not (math.isfinite(top) and top > 0):
             raise InvalidInput("max", "must be a positive number")
         inp = self._inputs(stem, prior)
-        check_methods([method], metric=inp.metric)
+        check_methods([request.method], metric=inp.metric)
         if not self.store.paths(stem).gt.is_file():
             raise NotFound(f"sample {stem!r} has no ground truth: no error map")
-        key = self._key(inp, method, seed, use_mask)
+        key = self._key(inp, request)
         etag = etag_of("error-map", key, top, outline)
 
         def make() -> tuple[bytes, dict[str, str]]:
-            e = self.entry(stem, prior, method, seed=seed, use_mask=use_mask, inputs=inp)
+            e = self.entry(stem, prior, request, inputs=inp)
             sample = self.store.load(stem).sample
             gt = self._gt(stem, sample.shape)
             if gt is None:  # removed meanwhile
@@ -397,6 +433,38 @@ def check_methods(methods: Sequence[str] | None, *, metric: bool) -> list[Method
         return list(evaluate.parse_methods(list(methods), metric=metric))
     except GlassReconError as exc:
         raise InvalidInput("methods", str(exc)) from None
+
+
+def _invalid(exc: AlignRequestError) -> InvalidInput:
+    return InvalidInput(exc.field, exc.message)
+
+
+def make_requests(methods: Sequence[str], *, space: str = "auto", seed: int = 0,
+                  use_mask: bool = False,
+                  options: Mapping[str, Mapping[str, Any]] | None = None) -> tuple[AlignRequest, ...]:
+    """One :class:`~glassrecon_core.request.AlignRequest` per method (shared space, seed,
+    use_mask; options per method), else InvalidInput naming the field."""
+    try:
+        return requests_for(list(methods), space=space, seed=seed, use_mask=use_mask,
+                            options=options)
+    except AlignRequestError as exc:
+        raise _invalid(exc) from None
+
+
+def query_request(method: str, query: Iterable[tuple[str, str]]) -> AlignRequest:
+    """The request of a URL query (``seed``, ``use_mask``, ``space``, ``opt.NAME``; other
+    parameters ignored) for ``method``, else InvalidInput naming the field."""
+    try:
+        return AlignRequest.from_query(list(query), method=method)
+    except AlignRequestError as exc:
+        raise _invalid(exc) from None
+
+
+def viewer_link(stem: str, prior: str, request: AlignRequest) -> str:
+    """The 3D view of ``stem`` with prior ``prior`` aligned as ``request`` says (the deep
+    link the viewer parses back into the same request)."""
+    return (f"/viser/?stem={quote(stem, safe='')}&prior={quote(prior, safe='')}&"
+            f"{request.query_string()}")
 
 
 def _check_range(vmin: float | None, vmax: float | None) -> None:

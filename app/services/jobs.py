@@ -1,8 +1,9 @@
 """Background benchmark jobs: ``glassrecon eval`` over the dataset, one job per prior.
 
-A job evaluates every sample that has ground truth and the prior with each method
-(:func:`glassrecon_core.evaluate.evaluate_sample_safe`, in worker processes, as the CLI's
-``--workers``), then aggregates them (:func:`~glassrecon_core.evaluate.summarize`,
+A job evaluates every sample that has ground truth and the prior with one
+:class:`~glassrecon_core.request.AlignRequest` per method (the requests the compare page
+and the 3D view take; :func:`glassrecon_core.evaluate.evaluate_sample_safe`, in worker
+processes, as the CLI's ``--workers``), then aggregates them (:func:`~glassrecon_core.evaluate.summarize`,
 :func:`~glassrecon_core.evaluate.report_json`, :func:`~glassrecon_core.evaluate.csv_rows`):
 the same numbers as ``glassrecon eval DATASET --prior NAME``.
 
@@ -50,7 +51,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.services.compare import check_methods, check_prior
+from app.services.compare import check_methods, check_prior, make_requests
 from glassrecon_core import dataset
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluate import (
@@ -66,6 +67,7 @@ from glassrecon_core.evaluate import (
     resolve_space,
     summarize,
 )
+from glassrecon_core.request import AlignRequest, mask_statement
 
 __all__ = [
     "ACTIVE",
@@ -226,14 +228,18 @@ class BenchmarkJobs:
         methods: list[str] | None = None,
         seed: int = 0,
         use_mask: bool = False,
+        options: dict[str, dict[str, Any]] | None = None,
         user: str = "",
     ) -> dict[str, Any]:
-        """Start a job for ``prior`` (default methods: global, local, robust, plus none
-        for a metric prior). Conflict (409) while one runs; NotFound for an unknown
-        prior; InvalidInput for a bad method or when no sample has GT and the prior."""
+        """Start a job for ``prior``: one alignment request per method (default methods:
+        global, local, robust, plus none for a metric prior) sharing seed and use_mask,
+        ``options`` per method. Conflict (409) while one runs; NotFound for an unknown
+        prior; InvalidInput for a bad method or option, or when no sample has GT and the
+        prior."""
         self._check_prior(prior)
         space, metric = resolve_space(self.root, prior, "auto")
         chosen = check_methods(methods, metric=metric)
+        requests = make_requests(chosen, seed=seed, use_mask=use_mask, options=options)
         stems, lacking = eligible_stems(self.root, prior)
         if not stems:
             raise InvalidInput("prior", f"no sample has both ground truth and prior {prior!r}")
@@ -249,6 +255,8 @@ class BenchmarkJobs:
             state: dict[str, Any] = {
                 "id": uuid.uuid4().hex[:12], "prior": prior, "methods": list(chosen),
                 "space": space, "metric": metric, "seed": seed, "use_mask": use_mask,
+                "mask_statement": mask_statement(use_mask),
+                "requests": [r.with_space(space).to_dict() for r in requests],  # type: ignore[arg-type]
                 "status": "queued", "total": len(stems), "done": 0, "skipped": 0,
                 "lacking": len(lacking), "current": None, "user": user,
                 "started_at": _now_iso(), "finished_at": None, "elapsed_s": 0.0,
@@ -350,10 +358,9 @@ class BenchmarkJobs:
             last_write = now
 
         work = functools.partial(evaluate_sample_safe, str(self.root), prior,
-                                 methods=state["methods"], space=state["space"],
-                                 seed=state["seed"], depth_scale=self.depth_scale,
-                                 default_depth_scale=self.default_depth_scale,
-                                 use_mask=state["use_mask"])
+                                 requests=_requests(state), space=state["space"],
+                                 depth_scale=self.depth_scale,
+                                 default_depth_scale=self.default_depth_scale)
         try:
             state["status"] = "running"
             save(force=True)
@@ -440,9 +447,10 @@ class BenchmarkJobs:
                  f"{len(skipped)} skipped"
                  + (f", {state['lacking']} without GT or prior" if state["lacking"] else ""))
         rows = csv_rows(results)
-        report = report_json(summary, results, skipped)
+        report = report_json(summary, results, skipped, requests=_requests(state))
         job = {k: state[k] for k in ("id", "prior", "methods", "space", "metric", "seed",
                                      "use_mask", "total", "lacking", "user", "started_at")}
+        job["mask_statement"] = mask_statement(state["use_mask"])
         job.update(done=len(results) + len(skipped), skipped=len(skipped),
                    finished_at=_now_iso(), seconds=round(seconds, 3))
         out = {
@@ -460,6 +468,14 @@ class BenchmarkJobs:
         dataset.write_json(d / "result.json", out)
         with dataset.atomic_write(d / "result.csv", "w") as f:
             f.write(csv_text(rows))
+
+
+def _requests(state: dict[str, Any]) -> list[AlignRequest]:
+    """The job's requests (older job files without them: from methods, seed, use_mask)."""
+    stored = state.get("requests")
+    if isinstance(stored, list) and stored:
+        return [AlignRequest.from_dict(d) for d in stored]
+    return list(make_requests(state["methods"], seed=state["seed"], use_mask=state["use_mask"]))
 
 
 def _clean(v: Any) -> Any:

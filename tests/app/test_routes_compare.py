@@ -49,7 +49,12 @@ def test_align_every_method_matches_the_evaluation(env: Env) -> None:
         assert m["image"]["absrel"] == want.all_m.absrel and m["image"]["delta1"] == want.all_m.delta1
         assert m["glass"]["absrel"] == want.glass.absrel and m["glass"]["n"] == want.glass.n > 0
         assert m["seconds"] > 0 and m["cached"] is False
-        assert m["urls"]["viewer"] == f"/viser?stem={STEM}&prior={PRIOR}&method={m['method']}"
+        assert m["urls"]["viewer"] == (f"/viser/?stem={STEM}&prior={PRIOR}&method={m['method']}"
+                                       "&space=auto&seed=0&use_mask=false")
+        assert m["request"] == {"method": m["method"], "space": "auto", "seed": 0, "use_mask": False,
+                                "options": {}}
+        assert m["use_mask"] is False and m["mask_used"] is False
+        assert m["mask_statement"].startswith("glass mask not used")
         assert m["urls"]["depth"].startswith(f"{URL}/{PRIOR}/{m['method']}/depth.png?")
         assert f"max={d['error_range']['max']:g}" in m["urls"]["error"]
     assert 0 < d["error_range"]["max"] <= 1 and d["error_range"]["unit"] == "relative"
@@ -229,3 +234,98 @@ def test_broken_cache_entry_is_recomputed(env: Env) -> None:
     npy.write_bytes(b"not a numpy file")
     d = _align(env, {"prior": PRIOR, "methods": ["global"]}).json()
     assert d["methods"][0]["cached"] is False and d["methods"][0]["image"]["absrel"] > 0
+
+
+def test_the_request_travels_whole_and_states_the_mask(env: Env) -> None:
+    from glassrecon_core.request import AlignRequest
+
+    body = {"prior": PRIOR, "methods": ["robust", "global"], "seed": 5, "use_mask": True,
+            "options": {"robust": {"iterations": 6, "inlier_threshold": 0.04}}}
+    r = _align(env, body)
+    assert r.status_code == 200, r.text
+    d = r.json()
+    assert d["seed"] == 5 and d["use_mask"] is True
+    rob, glo = d["methods"]
+    want = AlignRequest("robust", seed=5, use_mask=True, options={"iterations": 6, "inlier_threshold": 0.04})
+    assert AlignRequest.from_dict(rob["request"]) == want
+    assert glo["request"]["options"] == {} and glo["use_mask"] is True and glo["mask_used"] is True
+    assert glo["mask_statement"].startswith("glass mask used")
+    # the same numbers as eval for the same request
+    ref = evaluate_sample(env.root, PRIOR, STEM, space="depth", requests=[want])
+    assert rob["image"]["absrel"] == ref.methods["robust"].all_m.absrel
+    # the PNGs and the 3D link carry the whole request
+    assert "opt.iterations=6" in rob["urls"]["depth"] and "use_mask=true" in rob["urls"]["error"]
+    assert rob["urls"]["viewer"].endswith(f"&{want.query_string()}")
+    h = env.h("annotator")
+    png = env.client.get(rob["urls"]["depth"], headers=h)
+    assert png.status_code == 200
+    plain = env.client.get(rob["urls"]["depth"].replace("&opt.iterations=6", ""), headers=h)
+    assert plain.status_code == 200 and plain.headers["etag"] != png.headers["etag"]
+    # a request that differs only in options is another cache entry
+    other = _align(env, {**body, "options": {"robust": {"iterations": 7}}}).json()["methods"][0]
+    assert other["cached"] is False and other["request"]["options"] == {"iterations": 7}
+
+
+def test_a_bad_request_field_is_422_naming_it(env: Env) -> None:
+    for body, field in (
+        ({"prior": PRIOR, "methods": ["robust"], "options": {"robust": {"iterations": 0}}},
+         "options.iterations"),
+        ({"prior": PRIOR, "methods": ["global"], "options": {"global": {"x": 1}}}, "options.x"),
+        ({"prior": PRIOR, "methods": ["global"], "options": {"local": {"iterations": 5}}},
+         "options.local"),
+        ({"prior": PRIOR, "methods": ["robust"], "options": {"robust": {"use_mask": False}}},
+         "options.use_mask"),
+        ({"prior": PRIOR, "methods": ["global"], "space": "sideways"}, "space"),
+    ):
+        r = _align(env, body)
+        assert r.status_code == 422, (body, r.text)
+        assert r.json().get("field") == field, r.json()
+    h = env.h("annotator")
+    r = env.client.get(f"{URL}/{PRIOR}/robust/depth.png?opt.iterations=abc", headers=h)
+    assert r.status_code == 422 and r.json()["field"] == "options.iterations"
+
+
+def test_the_code_version_covers_every_core_source(tmp_path: Path) -> None:
+    import shutil
+
+    import glassrecon_core
+
+    src = Path(glassrecon_core.__file__).parent
+    pkg = tmp_path / "glassrecon_core"
+    shutil.copytree(src, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    base = compare_mod.code_version(pkg)
+    assert base == compare_mod.code_version(pkg)  # deterministic
+    assert compare_mod.code_version(src) == compare_mod.CODE_VERSION  # what this process uses
+    files = sorted(pkg.rglob("*.py"))
+    names = {p.name for p in files}
+    assert {"tolerances.py", "dataset.py", "align.py", "request.py", "metrics.py"} <= names
+    for p in files:
+        old = p.read_bytes()
+        p.write_bytes(old + b"\n# changed\n")
+        assert compare_mod.code_version(pkg) != base, f"a change to {p.name} keeps the code version"
+        p.write_bytes(old)
+    assert compare_mod.code_version(pkg) == base
+    assert compare_mod.code_version(pkg, version="9.9.9") != base  # the package version counts
+    (pkg / "new_module.py").write_text("X = 1\n")
+    assert compare_mod.code_version(pkg) != base  # so does a new source file
+
+
+def test_the_cache_key_follows_the_code_version(env: Env, monkeypatch: pytest.MonkeyPatch) -> None:
+    from glassrecon_core.request import AlignRequest
+
+    svc = compare_mod.compare_service(env.services)
+    inp = svc._inputs(STEM, PRIOR)
+    req = AlignRequest("global")
+    key = svc._key(inp, req)
+    assert svc._key(inp, AlignRequest("global", space="depth")) == key  # auto is the prior's space
+    assert svc._key(inp, AlignRequest("global", use_mask=True)) != key
+    assert svc._key(inp, AlignRequest("global", seed=1)) != key
+    monkeypatch.setattr(compare_mod, "CODE_VERSION",
+                        compare_mod.code_version(version=glassrecon_core_version() + ".changed"))
+    assert svc._key(inp, req) != key
+
+
+def glassrecon_core_version() -> str:
+    import glassrecon_core
+
+    return glassrecon_core.__version__
