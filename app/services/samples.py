@@ -6,11 +6,18 @@ that already exist on disk (``annotations/<stem>.json``: status ``labeled``, ver
 It rescans when the images/ or annotations/ folder changed, at most every
 ``reindex_interval_s``. :class:`SampleStore` loads samples through
 :func:`glassrecon_core.dataset.load_sample` and keeps the last few decoded (LRU), keyed
-by the files' mtimes and sizes, so a fit does not decode PNGs again.
+by the signatures (name, mtime, size, inode) of every file a sample is read from: RGB,
+sensor depth, mask and intrinsics, and also the annotation and the GT, so an annotation
+saved while the server runs is what the next load returns (only the annotation and GT
+are read again when only they changed). Every file is replaced by an atomic rename,
+which gives it a new inode, so two saves within one clock tick still differ. (The
+database version is not the key: a save commits before its files are written, and a
+load in between would cache the old files under the new version.)
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import logging
 import threading
@@ -48,16 +55,17 @@ __all__ = [
 
 log = logging.getLogger("glassrecon.app")
 
-FileSignature = tuple[str, int, int]
+FileSignature = tuple[str, int, int, int]
 
 
 def file_signature(path: Path) -> FileSignature:
-    """(name, mtime_ns, size) of a file, or (name, 0, -1) if it does not exist."""
+    """(name, mtime_ns, size, inode) of a file, or (name, 0, -1, 0) if it does not exist.
+    The inode tells apart two atomic replacements (rename) within one mtime tick."""
     try:
         st = path.stat()
     except OSError:
-        return (path.name, 0, -1)
-    return (path.name, st.st_mtime_ns, st.st_size)
+        return (path.name, 0, -1, 0)
+    return (path.name, st.st_mtime_ns, st.st_size, st.st_ino)
 
 
 def check_stem(stem: str) -> str:
@@ -98,13 +106,15 @@ class StemLocks:
 
 @dataclass(frozen=True)
 class LoadedSample:
-    """A decoded sample, the signature of the files it came from, and its instance ids."""
+    """A decoded sample, the signatures of the files it came from (``signature``: RGB,
+    sensor depth, mask, intrinsics; ``labels``: annotation, GT), and its instance ids."""
 
     sample: dataset.Sample
     signature: tuple[FileSignature, ...]
     instance_ids: frozenset[int]
     #: mask id -> bounding box [x0, y0, x1, y1] pixels (x1, y1 exclusive)
     boxes: dict[int, tuple[int, int, int, int]]
+    labels: tuple[FileSignature, ...] = ()
 
 
 class SampleStore:
@@ -129,39 +139,66 @@ class SampleStore:
         return dataset.sample_paths(self.root, check_stem(stem))
 
     def signature(self, stem: str) -> tuple[FileSignature, ...]:
+        """Signatures of the decoded image files: RGB, sensor depth, mask, intrinsics."""
         p = self.paths(stem)
         return tuple(file_signature(f) for f in (p.rgb, p.sensor_depth, p.mask, p.intrinsics))
 
+    def label_signature(self, stem: str) -> tuple[FileSignature, ...]:
+        """Signatures of the sample's annotation and GT files (what a save rewrites)."""
+        p = self.paths(stem)
+        return (file_signature(p.annotation), file_signature(p.gt))
+
     def load(self, stem: str) -> LoadedSample:
-        """The decoded sample (RGB, sensor depth, instance mask, intrinsics).
+        """The decoded sample (RGB, sensor depth, instance mask, intrinsics, and the
+        annotation and GT as they are on disk now).
 
         NotFound when its RGB image is gone; DatasetError (422) when a file is broken."""
+        # signatures before reading: a file replaced meanwhile is read again next time
+        labels = self.label_signature(stem)
         sig = self.signature(stem)
         if sig[0][2] < 0:
             raise NotFound(f"no sample named {stem!r}")
         with self._lock:
             hit = self._cache.get(stem)
-            if hit is not None and hit.signature == sig:
+            if hit is not None and hit.signature == sig and hit.labels == labels:
                 self._cache.move_to_end(stem)
                 return hit
-        sample = dataset.load_sample(
-            self.root,
-            stem,
-            depth_scale=self.depth_scale,
-            default_depth_scale=self.default_depth_scale,
-        )
-        summary = instance_summary(sample.mask)
-        loaded = LoadedSample(
-            sample=sample, signature=sig,
-            instance_ids=frozenset(int(i["mask_id"]) for i in summary),
-            boxes={int(i["mask_id"]): tuple(i["bbox"]) for i in summary},
-        )
+        if hit is not None and hit.signature == sig:
+            # only the annotation or the GT changed: read them, keep the decoded images
+            loaded = dataclasses.replace(
+                hit, sample=self._with_labels(hit.sample), labels=labels)
+        else:
+            sample = dataset.load_sample(
+                self.root,
+                stem,
+                depth_scale=self.depth_scale,
+                default_depth_scale=self.default_depth_scale,
+            )
+            summary = instance_summary(sample.mask)
+            loaded = LoadedSample(
+                sample=sample, signature=sig,
+                instance_ids=frozenset(int(i["mask_id"]) for i in summary),
+                boxes={int(i["mask_id"]): tuple(i["bbox"]) for i in summary},
+                labels=labels,
+            )
         with self._lock:
             self._cache[stem] = loaded
             self._cache.move_to_end(stem)
             while len(self._cache) > self.size:
                 self._cache.popitem(last=False)
         return loaded
+
+    def _with_labels(self, sample: dataset.Sample) -> dataset.Sample:
+        """``sample`` with its annotation and GT read again (as load_sample reads them)."""
+        p = self.paths(sample.stem)
+        annotation = load_annotation(p.annotation) if p.annotation.exists() else None
+        gt = None
+        if p.gt.exists():
+            gt = dataset.read_gt(p.gt)
+            if gt.shape != sample.shape:
+                raise DatasetError(f"{p.gt}: ground truth is {gt.shape[1]}x{gt.shape[0]} but the "
+                                   f"sample is {sample.shape[1]}x{sample.shape[0]}")
+        return dataclasses.replace(sample, annotation=annotation, gt_depth_m=gt)
 
     def forget(self, stem: str) -> None:
         with self._lock:
