@@ -44,17 +44,19 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from app.auth import token_of
 from app.services.users import UserInfo
-from glassrecon_core.dataset import validate_stem
+from glassrecon_core.dataset import validate_prior_name, validate_stem
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.request import AlignRequest, AlignRequestError
 
 from .protocol import BLOCKED_CLIENT_MESSAGES, client_message_type
 from .scene import DEFAULT_BUDGET
-from .server import ALIGN_METHODS, ViewerServer
+from .server import ViewerServer
 
 __all__ = [
     "PREFIX",
     "TokenQueryMiddleware",
     "mount_viewer",
+    "parse_deep_link",
     "router",
     "viewer_of",
     "viewer_url",
@@ -77,9 +79,28 @@ router = APIRouter(include_in_schema=False)
 REVALIDATE_S = 5.0
 
 
-def viewer_url(stem: str | None = None) -> str:
-    """The page of the 3D view (of ``stem``), relative to the app's root."""
-    return f"{PREFIX}/" if stem is None else f"{PREFIX}/sample/{validate_stem(stem)}/"
+def viewer_url(stem: str | None = None, *, prior: str | None = None,
+               request: AlignRequest | None = None) -> str:
+    """The page of the 3D view (of ``stem``; with ``prior`` aligned as ``request`` says),
+    relative to the app's root. The request travels as one path segment
+    (:meth:`~glassrecon_core.request.AlignRequest.query_string`): viser's client drops the
+    query when it opens its websocket, the path survives."""
+    if stem is None:
+        return f"{PREFIX}/"
+    path = f"{PREFIX}/sample/{validate_stem(stem)}/"
+    if prior is not None:
+        path += f"{validate_prior_name(prior)}/{(request or AlignRequest()).query_string()}/"
+    return path
+
+
+def parse_deep_link(query: str) -> tuple[str | None, str | None, AlignRequest | None]:
+    """(stem, prior, request) of a deep link's query ``stem=S&prior=P&method=M&seed=..``
+    (the request only with a prior). AlignRequestError names a bad request field."""
+    q = parse_qsl(query, keep_blank_values=True)
+    d = dict(q)
+    stem, prior = d.get("stem") or None, d.get("prior") or None
+    request = AlignRequest.from_query(q) if prior is not None else None
+    return stem, prior, request
 
 
 def _is_viewer_path(path: str) -> bool:
@@ -218,18 +239,35 @@ def _checked_stem(stem: str) -> str | None:
         return None
 
 
+_REQUEST_PARAMS = ("method", "space", "seed", "use_mask")
+
+
 def _deep_link(request: Request) -> Response | None:
-    """``/viser/?stem=S[&prior=P&method=M]`` -> the path form ``/viser/sample/S/[P/M/]``
-    (viser's client drops the query when it opens its websocket; the path survives)."""
-    q = dict(parse_qsl(request.url.query, keep_blank_values=True))
-    stem = q.pop("stem", None)
+    """``/viser/?stem=S[&prior=P&method=M&space=..&seed=..&use_mask=..&opt.NAME=..]`` ->
+    the path form ``/viser/sample/S/[P/REQUEST/]`` with the whole alignment request in
+    one segment (viser's client drops the query when it opens its websocket; the path
+    survives). Other parameters (``token``) stay in the query."""
+    try:
+        stem, prior, req = parse_deep_link(request.url.query)
+    except AlignRequestError as exc:
+        return Response(f"invalid alignment request in this link: {exc}", status_code=422,
+                        media_type="text/plain")
     if not stem:
         return None
-    prior, method = q.pop("prior", None), q.pop("method", None)
     path = f"{PREFIX}/sample/{quote(stem, safe='')}/"
-    if prior:
-        path += f"{quote(prior, safe='')}/{quote(method or 'robust', safe='')}/"
-    return RedirectResponse(path + (f"?{urlencode(q)}" if q else ""), status_code=303)
+    if prior is not None and req is not None:
+        path += f"{quote(prior, safe='')}/{req.query_string()}/"
+    rest = [(k, v) for k, v in parse_qsl(request.url.query, keep_blank_values=True)
+            if k not in ("stem", "prior", *_REQUEST_PARAMS) and not k.startswith("opt.")]
+    return RedirectResponse(path + (f"?{urlencode(rest)}" if rest else ""), status_code=303)
+
+
+def _path_request(segment: str) -> AlignRequest | str:
+    """The request of a path segment, or why it is not one."""
+    try:
+        return AlignRequest.from_path(segment)
+    except AlignRequestError as exc:
+        return str(exc)
 
 
 @router.get(PREFIX)
@@ -240,7 +278,8 @@ def viewer_root(request: Request) -> Response:
 
 @router.get(PREFIX + "/")
 def viewer_page(request: Request) -> Response:
-    """viser's client page (the first sample); ``?stem=&prior=&method=`` deep links."""
+    """viser's client page (the first sample); ``?stem=&prior=&method=&seed=&use_mask=``
+    deep links."""
     return _deep_link(request) or _page_response(request)
 
 
@@ -254,13 +293,14 @@ def viewer_sample_page(request: Request, stem: str) -> Response:
     return _page_response(request)
 
 
-@router.get(PREFIX + "/sample/{stem}/{prior}/{method}")
-@router.get(PREFIX + "/sample/{stem}/{prior}/{method}/")
-def viewer_aligned_page(request: Request, stem: str, prior: str, method: str) -> Response:
-    """viser's client page opening sample ``stem`` with prior ``prior`` aligned by
-    ``method`` switched on."""
-    if method not in ALIGN_METHODS:
-        return Response(f"unknown alignment method {method!r}", status_code=404,
+@router.get(PREFIX + "/sample/{stem}/{prior}/{align}")
+@router.get(PREFIX + "/sample/{stem}/{prior}/{align}/")
+def viewer_aligned_page(request: Request, stem: str, prior: str, align: str) -> Response:
+    """viser's client page opening sample ``stem`` with prior ``prior`` switched on,
+    aligned as the request in segment ``align`` says (or a bare method name)."""
+    req = _path_request(align)
+    if isinstance(req, str):
+        return Response(f"invalid alignment request: {req}", status_code=404,
                         media_type="text/plain")
     return viewer_sample_page(request, stem)
 
@@ -295,17 +335,18 @@ async def relay_sample(websocket: WebSocket, stem: str) -> None:
     await relay(websocket, ok)
 
 
-@router.websocket(PREFIX + "/sample/{stem}/{prior}/{method}")
-async def relay_aligned(websocket: WebSocket, stem: str, prior: str, method: str) -> None:
+@router.websocket(PREFIX + "/sample/{stem}/{prior}/{align}")
+async def relay_aligned(websocket: WebSocket, stem: str, prior: str, align: str) -> None:
     ok = _checked_stem(stem)
-    if ok is None or method not in ALIGN_METHODS:
-        await websocket.close(code=1008, reason="invalid sample, prior or method")
+    req = _path_request(align)
+    if ok is None or isinstance(req, str):
+        await websocket.close(code=1008, reason="invalid sample or alignment request")
         return
-    await relay(websocket, ok, prior=prior, method=method)
+    await relay(websocket, ok, prior=prior, request=req)
 
 
 async def relay(websocket: WebSocket, stem: str | None, *, prior: str | None = None,
-                method: str | None = None) -> None:
+                request: AlignRequest | None = None) -> None:
     """Relay one browser websocket to viser (module docstring, steps 3 and 4)."""
     user = _user(websocket.scope)
     if user is None:  # the auth middleware closes these first; never relay without a user
@@ -322,7 +363,7 @@ async def relay(websocket: WebSocket, stem: str | None, *, prior: str | None = N
         return
     viewer = viewer_of(websocket.app)
     await asyncio.to_thread(viewer.start)
-    ticket = viewer.issue_ticket(user, stem, prior=prior, method=method)
+    ticket = viewer.issue_ticket(user, stem, prior=prior, request=request)
 
     from websockets.asyncio.client import connect
     from websockets.exceptions import ConnectionClosed, InvalidHandshake

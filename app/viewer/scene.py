@@ -4,7 +4,11 @@
 viser): the point clouds of the raw sensor depth, of the ground truth and of an aligned
 prior (one shared pixel-grid stride keeps each within the point budget), each fitted
 pane as a polygon on its plane, the clicked points in 3D, and what the camera frustum
-needs. :class:`SceneView` puts a SampleScene into a viser ``SceneApi`` (a client's own
+needs. The prior is aligned as an :class:`~glassrecon_core.request.AlignRequest` says,
+through :func:`glassrecon_core.evaluate.evaluate_method` (the call the compare page and
+``glassrecon eval`` make), and scored against the same GT file, so the AbsRel the 3D view
+states (:class:`PriorScore`) is the compare page's for the same request.
+:class:`SceneView` puts a SampleScene into a viser ``SceneApi`` (a client's own
 ``client.scene``) and applies :class:`ViewOptions` (layer toggles, colours, point size,
 layout) without resending what did not change.
 
@@ -34,12 +38,13 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
-from glassrecon_core.align import Method, align
 from glassrecon_core.camera import Intrinsics, backproject_pixels
 from glassrecon_core.colormap import instance_colors
 from glassrecon_core.dataset import Sample
 from glassrecon_core.errors import GlassReconError
+from glassrecon_core.evaluate import evaluate_method, parse_methods
 from glassrecon_core.groundtruth import build_ground_truth, sensor_valid
+from glassrecon_core.metrics import DepthMetrics
 from glassrecon_core.planes import Plane
 from glassrecon_core.pointcloud import (
     Cloud,
@@ -51,6 +56,7 @@ from glassrecon_core.pointcloud import (
     pane_polygon,
     robust_bounds,
 )
+from glassrecon_core.request import AlignRequest, mask_statement
 
 if TYPE_CHECKING:
     from viser import SceneApi
@@ -66,6 +72,7 @@ __all__ = [
     "Layout",
     "PaneOverlay",
     "PriorInput",
+    "PriorScore",
     "SampleScene",
     "SceneView",
     "ViewOptions",
@@ -148,11 +155,45 @@ class PaneOverlay:
 
 
 @dataclass(frozen=True)
+class PriorScore:
+    """How the shown aligned prior compares with the GT. request: what aligned it (its
+    space resolved); scale, shift: the fit; image / glass: AbsRel and delta1 over the
+    image and over glass pixels (NaN, n = 0 without GT); mask_used: whether the glass
+    mask took part in the fit; gt_source: ``"GT file"`` (the evaluation depth the compare
+    page and eval score against) or ``"annotation"`` (no GT file yet) or ``None``."""
+
+    prior: str
+    request: AlignRequest
+    scale: float
+    shift: float
+    image: DepthMetrics
+    glass: DepthMetrics
+    mask_used: bool
+    gt_source: str | None
+
+    def text(self) -> str:
+        """Markdown lines for the 3D view's panel."""
+        r = self.request
+        opts = ", ".join(f"{k}={v}" for k, v in r.options.items())
+        lines = [f"prior **{self.prior}** aligned by **{r.method}** ({r.space}, seed {r.seed}"
+                 + (f"; {opts}" if opts else "") + ")",
+                 f"{mask_statement(r.use_mask, self.mask_used)}"]
+        if self.gt_source is None:
+            lines.append("AbsRel: no ground truth")
+        else:
+            glass = (f", glass {self.glass.absrel:.4f}" if math.isfinite(self.glass.absrel) else "")
+            lines.append(f"AbsRel {self.image.absrel:.4f}{glass} (δ1 {self.image.delta1:.3f}; "
+                         f"vs the {self.gt_source})")
+        return "  \n".join(lines)
+
+
+@dataclass(frozen=True)
 class SampleScene:
     """Everything the 3D view draws for one sample (see the module docstring).
 
     stride: the pixel-grid stride of every cloud (1 = all pixels). median_depth_m: median
     z of the shown points (camera placement, sizes). notes: what could not be shown and why.
+    prior_score: the aligned prior's request and metrics (None without a shown prior).
     """
 
     stem: str
@@ -165,6 +206,7 @@ class SampleScene:
     median_depth_m: float
     extent_x_m: float
     notes: tuple[str, ...] = ()
+    prior_score: PriorScore | None = None
 
     def layer(self, name: str) -> CloudLayer | None:
         """The cloud layer ``name`` or None when the sample has none."""
@@ -174,11 +216,21 @@ class SampleScene:
         return None
 
 
-def _prior_depth(sample: Sample, prior: PriorInput, method: Method) -> npt.NDArray[np.float32]:
-    if prior.metric:
-        method = "none"
-    result = align(prior.values, sample.depth_m, method, space=prior.space, mask=sample.mask, seed=0)
-    return result.depth
+def _aligned_prior(sample: Sample, prior: PriorInput, request: AlignRequest,
+                   gt_built: npt.NDArray[np.float32] | None
+                   ) -> tuple[npt.NDArray[np.float32], PriorScore]:
+    """The prior aligned as ``request`` says and scored as the compare page scores it
+    (against the GT file; the GT built from the annotation only when there is none)."""
+    parse_methods([request.method], metric=prior.metric)  # none: only a metric prior
+    gt, source = sample.gt_depth_m, "GT file"
+    if gt is None:
+        gt, source = gt_built, "annotation"
+    a, scored = evaluate_method(prior.values, sample.depth_m, gt, sample.mask, request,
+                                space=prior.space, stem=sample.stem)
+    score = PriorScore(prior=prior.name, request=request.with_space(prior.space), scale=a.scale,
+                       shift=a.shift, image=scored.all_m, glass=scored.glass,
+                       mask_used=a.diagnostics.mask_used, gt_source=source if gt is not None else None)
+    return a.depth, score
 
 
 def build_sample_scene(
@@ -186,15 +238,21 @@ def build_sample_scene(
     *,
     budget: int = DEFAULT_BUDGET,
     prior: PriorInput | None = None,
-    prior_method: Method = "robust",
+    request: AlignRequest | None = None,
 ) -> SampleScene:
     """The 3D view of ``sample``.
 
     GT: from the sample's annotation (``build_ground_truth``: the same planes as the
     panes drawn), else the sample's GT file, else none. budget: most points per cloud
     (>= 1); one stride for all clouds (the smallest that fits the fullest layer). prior:
-    aligned to the raw depth with ``prior_method`` (a failed alignment becomes a note).
+    aligned to the raw depth as ``request`` says (default: robust, seed 0, blind; ``none``
+    for a metric prior, shown as is) and scored (``prior_score``); a failed alignment
+    becomes a note.
     """
+    if request is not None:
+        req = request
+    else:
+        req = AlignRequest(method="none" if prior is not None and prior.metric else "robust")
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise GlassReconError(f"point budget must be an integer >= 1, got {budget!r}")
     intr = sample.intrinsics
@@ -229,9 +287,10 @@ def build_sample_scene(
     else:
         notes.append("no ground truth: the sample has no annotation and no GT file")
 
+    score: PriorScore | None = None
     if prior is not None:
         try:
-            pd = _prior_depth(sample, prior, prior_method)
+            pd, score = _aligned_prior(sample, prior, req, gt)
             depths["prior"] = (pd, np.isfinite(pd) & (pd > 0))
         except GlassReconError as exc:
             notes.append(f"prior {prior.name}: {exc}")
@@ -258,7 +317,7 @@ def build_sample_scene(
         stem=sample.stem, intrinsics=intr, stride=stride, budget=budget, clouds=tuple(clouds),
         panes=tuple(panes), thumbnail=np.ascontiguousarray(sample.rgb[::step, ::step]),
         median_depth_m=median_z if median_z > 0 else 1.0,
-        extent_x_m=float(max(hi[0] - lo[0], 0.5)), notes=tuple(notes),
+        extent_x_m=float(max(hi[0] - lo[0], 0.5)), notes=tuple(notes), prior_score=score,
     )
 
 

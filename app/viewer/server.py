@@ -14,10 +14,16 @@ button is hidden, its request handlers are removed and ``request_share_url`` ref
 the relay also drops share messages before they reach viser.
 
 :class:`ClientSession` builds a tab's GUI (sample selector, layer toggles, point size,
-point budget, colour mode and error range, layout, prior and its alignment) and, for
-reviewers only, accept / reject. The role is checked again on the server, from the
-database, when such a button is pressed; an annotator's (or a demoted reviewer's) press
-is refused and changes nothing.
+point budget, colour mode and error range, layout, prior and its alignment request:
+method, seed, glass mask, with the options a deep link carried) and, for reviewers only,
+accept / reject. The panel states the request, whether the glass mask was used and the
+prior's AbsRel against the GT (the compare page's numbers for the same request). The
+role is checked again on the server, from the database, when such a button is pressed;
+an annotator's (or a demoted reviewer's) press is refused and changes nothing.
+
+An open tab follows the data: every ``refresh_s`` seconds the server compares each
+tab's sample version with the database and shows the sample again when an annotation
+was saved meanwhile (the camera stays where it is); "Reload" does it at once.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 from app.services.users import UserInfo
 from glassrecon_core.align import Method
 from glassrecon_core.errors import GlassReconError
+from glassrecon_core.request import MAX_SEED, AlignRequest
 
 from .backend import REVIEW_ROLES, SampleInfo, ViewerBackend
 from .scene import (
@@ -56,7 +63,7 @@ log = logging.getLogger("glassrecon.viewer")
 #: Upstream websocket path prefix of the relay's connections: ``/ticket/<ticket>``.
 TICKET_PATH = "/ticket/"
 _NO_PRIOR = "(none)"
-ALIGN_METHODS: tuple[Method, ...] = ("robust", "local", "global")
+ALIGN_METHODS: tuple[Method, ...] = ("robust", "local", "global", "none")
 _LAYOUT_LABELS = {"overlay": "overlay", "side by side": "side_by_side"}
 _COLOR_LABELS = {"RGB": "rgb", "error vs GT": "error"}
 MAX_BUDGET = 2_000_000
@@ -72,20 +79,22 @@ def review_reasons() -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class Ticket:
-    """A one-time pass from the relay: who connects, to which sample, until when."""
+    """A one-time pass from the relay: who connects, to which sample, until when, and
+    the prior and alignment request to show."""
 
     user: UserInfo
     stem: str | None
     expires: float
     prior: str | None = None
-    method: str | None = None
+    request: AlignRequest | None = None
 
 
 class ViewerServer:
     """viser on 127.0.0.1 (ephemeral port) with per-client sessions; see the module docstring.
 
     backend: where samples, priors, users and reviews come from. budget: default point
-    budget per cloud. ticket_ttl_s: how long a ticket stays usable.
+    budget per cloud. ticket_ttl_s: how long a ticket stays usable. refresh_s: how often
+    open tabs are checked for a newer sample version (None: never).
     """
 
     def __init__(
@@ -95,11 +104,15 @@ class ViewerServer:
         budget: int = DEFAULT_BUDGET,
         ticket_ttl_s: float = 30.0,
         label: str = "GlassRecon 3D",
+        refresh_s: float | None = 2.0,
     ) -> None:
         self.backend = backend
         self.budget = budget
         self.ticket_ttl_s = ticket_ttl_s
         self.label = label
+        self.refresh_s = refresh_s
+        self._stop = threading.Event()
+        self._watcher: threading.Thread | None = None
         self._lock = threading.Lock()
         self._viser: viser.ViserServer | None = None
         self._tickets: dict[str, Ticket] = {}
@@ -136,6 +149,11 @@ class ViewerServer:
             srv.on_client_connect(self._on_connect)
             srv.on_client_disconnect(self._on_disconnect)
             self._viser = srv
+            if self.refresh_s is not None:
+                self._stop.clear()
+                self._watcher = threading.Thread(target=self._watch, name="glassrecon-viewer-refresh",
+                                                 daemon=True)
+                self._watcher.start()
             log.info("3D view: viser on 127.0.0.1:%d (reached through /viser)", srv.get_port())
 
     def stop(self) -> None:
@@ -145,6 +163,10 @@ class ViewerServer:
             self._tickets.clear()
             self._admitted.clear()
             self._sessions.clear()
+            watcher, self._watcher = self._watcher, None
+        self._stop.set()
+        if watcher is not None and watcher is not threading.current_thread():
+            watcher.join(5.0)
         if srv is not None:
             with contextlib.redirect_stdout(io.StringIO()):
                 srv.stop()
@@ -163,19 +185,29 @@ class ViewerServer:
 
     # ----------------------------------------------------------------- tickets
 
+    def _watch(self) -> None:
+        """Show a tab's sample again when its version changed (module docstring)."""
+        assert self.refresh_s is not None
+        while not self._stop.wait(self.refresh_s):
+            for session in self.sessions().values():
+                try:
+                    session.refresh_if_changed()
+                except Exception:  # one broken tab must not stop the others
+                    log.exception("3D view: refreshing a tab failed")
+
     def issue_ticket(
         self, user: UserInfo, stem: str | None, *, prior: str | None = None,
-        method: str | None = None,
+        request: AlignRequest | None = None,
     ) -> str:
         """A one-time ticket for ``user`` opening ``stem`` (None: the first sample), with
-        the aligned ``prior`` shown by ``method`` when given."""
+        the ``prior`` aligned as ``request`` says switched on when given."""
         now = time.monotonic()
         ticket = secrets.token_urlsafe(24)
         with self._lock:
             for k in [k for k, t in self._tickets.items() if t.expires < now]:
                 del self._tickets[k]
             self._tickets[ticket] = Ticket(user=user, stem=stem, expires=now + self.ticket_ttl_s,
-                                           prior=prior, method=method)
+                                           prior=prior, request=request)
         return ticket
 
     def upstream_url(self, ticket: str) -> str:
@@ -236,7 +268,7 @@ class ViewerServer:
         with self._lock:
             self._sessions[client.client_id] = session
         try:
-            session.open(ticket.stem, prior=ticket.prior, method=ticket.method)
+            session.open(ticket.stem, prior=ticket.prior, request=ticket.request)
         finally:
             if ready is not None:
                 ready.set()
@@ -276,7 +308,8 @@ class ClientSession:
         self.scene: SampleScene | None = None
         self.budget = server.budget
         self.prior: str | None = None
-        self.prior_method: Method = "robust"
+        #: how the prior is aligned (method, space, seed, glass mask, options)
+        self.request = AlignRequest()
         self.events: list[str] = []  # what happened, for tests and the status line
         self._lock = threading.RLock()
         self._gui: dict[str, Any] = {}
@@ -290,9 +323,9 @@ class ClientSession:
     # ------------------------------------------------------------------- build
 
     def open(self, stem: str | None, *, prior: str | None = None,
-             method: str | None = None) -> None:
-        """Build the GUI and show ``stem`` (or the first sample); with ``prior`` (and an
-        alignment ``method``), that prior's aligned cloud is switched on."""
+             request: AlignRequest | None = None) -> None:
+        """Build the GUI and show ``stem`` (or the first sample); with ``prior`` (aligned
+        as ``request`` says), that prior's aligned cloud is switched on."""
         with self._lock:
             samples = self.server.backend.samples()
             stems = [s.stem for s in samples]
@@ -308,8 +341,8 @@ class ClientSession:
             if prior is not None and wanted is None:
                 self._note(f"no prior named {prior!r}")
             self.prior = wanted or (priors[0] if priors else None)
-            if method in ALIGN_METHODS:
-                self.prior_method = cast(Method, method)
+            if request is not None:
+                self.request = request
             self._build_gui(stems, priors, stem)
             if wanted is not None:
                 self._gui["prior_on"].value = True
@@ -324,6 +357,7 @@ class ClientSession:
                                        initial_value=stem or (stems[0] if stems else "(no samples)"))
         g["status"] = gui.add_markdown("")
         g["note"] = gui.add_markdown("")
+        g["reload"] = gui.add_button("Reload", hint="show the sample as saved now")
         if self.may_review:
             with gui.add_folder("Review"):
                 g["reason"] = gui.add_dropdown("Reject reason", list(review_reasons()),
@@ -354,7 +388,12 @@ class ClientSession:
             g["prior"] = gui.add_dropdown("Prior", [_NO_PRIOR, *priors],
                                           initial_value=self.prior or _NO_PRIOR)
             g["method"] = gui.add_dropdown("Alignment", list(ALIGN_METHODS),
-                                           initial_value=self.prior_method)
+                                           initial_value=self.request.method)
+            g["use_mask"] = gui.add_checkbox("Use glass mask", self.request.use_mask,
+                                             hint="give the glass mask to the aligner (its pixels "
+                                                  "are left out of the fit); off: blind, as published")
+            g["seed"] = gui.add_number("Seed", self.request.seed, min=0, max=MAX_SEED, step=1)
+            g["align_info"] = gui.add_markdown("")
 
         g["sample"].on_update(lambda _e: self._guarded(lambda: self.show(str(g["sample"].value))))
         for key in ("raw", "gt", "prior_on", "planes", "clicks", "camera", "layout", "color",
@@ -362,7 +401,9 @@ class ClientSession:
             g[key].on_update(lambda _e: self._guarded(self.apply_options))
         g["budget"].on_update(lambda _e: self._guarded(self._rebuild))
         g["prior"].on_update(lambda _e: self._guarded(self._rebuild))
-        g["method"].on_update(lambda _e: self._guarded(self._rebuild))
+        for key in ("method", "use_mask", "seed"):
+            g[key].on_update(lambda _e: self._guarded(self._request_changed))
+        g["reload"].on_click(lambda _e: self._guarded(self._rebuild))
 
     def _guarded(self, fn: Any) -> None:
         if self._syncing:
@@ -400,7 +441,7 @@ class ClientSession:
             prior_name = str(self._gui["prior"].value)
             prior = backend.load_prior(stem, prior_name) if prior_name != _NO_PRIOR else None
             scene = build_sample_scene(sample, budget=self.budget, prior=prior,
-                                       prior_method=cast(Method, str(self._gui["method"].value)))
+                                       request=self.request)
             first = self.scene is None
             resize = first or (self.scene is not None and
                                (self.scene.stem, self.scene.stride) != (stem, scene.stride))
@@ -418,6 +459,37 @@ class ClientSession:
             self.budget = int(self._gui["budget"].value)
             if self.stem is not None:
                 self.show(self.stem)
+
+    def _request_changed(self) -> None:
+        """The GUI's method, glass mask or seed changed: a new request (options are kept
+        while the method stays), then the prior is aligned again."""
+        with self._lock:
+            g = self._gui
+            method = cast(Method, str(g["method"].value))
+            seed = int(g["seed"].value)
+            r = self.request
+            self.request = AlignRequest(
+                method=method, space=r.space, seed=seed, use_mask=bool(g["use_mask"].value),
+                options=r.options if method == r.method else {})
+            self._rebuild()
+
+    def refresh_if_changed(self) -> bool:
+        """Show the sample again when its version in the database differs from the one
+        shown (an annotation saved meanwhile); update the status line when only its
+        status changed. Returns True when the sample was shown again."""
+        with self._lock:
+            if self.stem is None or self.info is None:
+                return False
+            now = self.server.backend.sample_info(self.stem)
+            if now is None or now == self.info:
+                return False
+            if now.version != self.info.version:
+                self.events.append(f"refresh {self.stem} (version {now.version})")
+                self._guarded(lambda: self.show(str(self.stem)))
+                return True
+            self.info = now
+            self._status()
+            return False
 
     def apply_options(self) -> None:
         with self._lock:
@@ -489,6 +561,12 @@ class ClientSession:
         if sc.notes:
             text += "  \n" + "  \n".join(f"_{n}_" for n in sc.notes)
         self._gui["status"].content = text
+        if sc.prior_score is not None:
+            align_text = sc.prior_score.text()
+        else:
+            align_text = (f"{self.request.describe()}; no aligned prior shown" if self.prior
+                          else "no prior for this dataset")
+        self._gui["align_info"].content = align_text
 
     def _note(self, text: str, *, title: str = "3D view", color: Any = None) -> None:
         self.events.append(text)

@@ -186,10 +186,23 @@ def test_query_deep_links_become_paths(site: Site) -> None:
         h = site.cookie("rev")
         r = c.get("/viser/?stem=synth_0001&prior=synthetic-depth&method=global", headers=h)
         assert r.status_code == 303
-        assert r.headers["location"] == "/viser/sample/synth_0001/synthetic-depth/global/"
+        assert r.headers["location"] == ("/viser/sample/synth_0001/synthetic-depth/"
+                                         "method=global&space=auto&seed=0&use_mask=false/")
         assert c.get(r.headers["location"], headers=h).status_code == 200
+        # the whole request travels: seed, glass mask, options
+        r = c.get("/viser/?stem=synth_0001&prior=synthetic-depth&method=robust&seed=7&use_mask=true"
+                  "&opt.iterations=32", headers=h)
+        assert r.headers["location"] == ("/viser/sample/synth_0001/synthetic-depth/method=robust&space=auto"
+                                         "&seed=7&use_mask=true&opt.iterations=32/")
+        assert c.get(r.headers["location"], headers=h).status_code == 200
+        assert c.get("/viser/sample/synth_0001/synthetic-depth/global/", headers=h).status_code == 200
         assert c.get("/viser/?stem=synth_0001", headers=h).headers["location"] == "/viser/sample/synth_0001/"
         assert c.get("/viser/sample/synth_0001/synthetic-depth/bogus/", headers=h).status_code == 404
+        bad = c.get("/viser/sample/synth_0001/synthetic-depth/method=global&seed=x/", headers=h)
+        assert bad.status_code == 404 and "seed" in bad.text
+        bad = c.get("/viser/?stem=synth_0001&prior=synthetic-depth&method=global&opt.iterations=5",
+                    headers=h)
+        assert bad.status_code == 422 and "options.iterations" in bad.text
 
 
 def test_an_open_view_closes_when_its_user_is_disabled(site: Site, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -30,6 +30,7 @@ from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe
 from glassrecon_core import dataset
 from glassrecon_core.groundtruth import build_ground_truth
+from glassrecon_core.request import AlignRequest
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
 REVIEWER = UserInfo(id=1, name="rita", role="reviewer", active=True)
@@ -255,13 +256,18 @@ def test_a_broken_sample_is_a_note_not_a_dead_tab(viewer: ViewerServer, backend:
 
 
 def test_a_deep_link_ticket_opens_the_aligned_prior(viewer: ViewerServer) -> None:
-    ticket = viewer.issue_ticket(REVIEWER, "synth_0000", prior="synthetic-depth", method="local")
+    req = AlignRequest(method="local", seed=4, use_mask=True, options={"iterations": 20})
+    ticket = viewer.issue_ticket(REVIEWER, "synth_0000", prior="synthetic-depth", request=req)
     with ViserProbe(viewer.upstream_url(ticket)) as p:
         p.hello()
         assert p.pump(_scene_shown)
         p.pump(quiet_s=0.3, timeout_s=3.0)
         session = viewer.wait_session(next(iter(viewer.sessions())))
         assert session is not None
-        assert session.prior == "synthetic-depth" and session.prior_method == "local"
+        assert session.prior == "synthetic-depth" and session.request == req
+        assert session.scene is not None and session.scene.prior_score is not None
+        assert session.scene.prior_score.request == req.with_space("depth")
+        text = "\n".join(p.markdown())
+        assert "aligned by **local**" in text and "glass mask used" in text and "iterations=20" in text
         vis = {m["name"]: m["visible"] for f in p.frames for m in f.of_type("SetSceneNodeVisibilityMessage")}
         assert vis[cloud_node("prior")] is True
