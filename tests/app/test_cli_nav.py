@@ -144,3 +144,18 @@ def test_nav_routes(pipeline: tuple[Path, dict[str, str]]) -> None:
     finally:
         env.client.close()
         env.services.db.dispose()
+
+
+def test_correct_states_the_request(pipeline: tuple[Path, dict[str, str]], tmp_path: Path,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    seq, _ = pipeline
+    out = tmp_path / "corr"
+    assert main(["correct", str(seq), "--prior", "synthetic-depth", "--method", "robust", "--seed", "4",
+                 "--use-mask", "--option", "iterations=6", "--out", str(out)]) == 0
+    assert "seed 4, glass mask used" in capsys.readouterr().out
+    info = json.loads((out / "correction.json").read_text())
+    assert info["request"] == {"method": "robust", "space": "depth", "seed": 4, "use_mask": True,
+                               "options": {"iterations": 6}}
+    assert main(["correct", str(seq), "--prior", "synthetic-depth", "--option", "bogus=1",
+                 "--out", str(out)]) == 2
+    assert "options.bogus" in capsys.readouterr().err

@@ -211,3 +211,29 @@ def test_a_broken_sample_is_skipped(env: Env) -> None:
     res = env.client.get(f"{BASE}/result.json", headers=env.h("annotator")).json()
     assert [s["stem"] for s in res["skipped"]] == [STEMS[2]] and "unreadable" in res["skipped"][0]["reason"]
     assert res["counts"]["all"] == len(STEMS) - 1
+
+
+def test_job_runs_the_requests_and_states_the_mask(env: Env) -> None:
+    from glassrecon_core.request import AlignRequest
+
+    body = {"methods": ["global", "robust"], "seed": 2, "use_mask": True,
+            "options": {"robust": {"iterations": 4}}}
+    r = env.client.post(BASE, json=body, headers=env.h("annotator"))
+    assert r.status_code == 202, r.text
+    job = r.json()["job"]
+    want = [AlignRequest("global", space="depth", seed=2, use_mask=True),
+            AlignRequest("robust", space="depth", seed=2, use_mask=True, options={"iterations": 4})]
+    assert [AlignRequest.from_dict(d) for d in job["requests"]] == want
+    assert job["mask_statement"].startswith("glass mask used")
+    assert _wait_done(env)["job"]["status"] == "done"
+    res = env.client.get(f"{BASE}/result.json", headers=env.h("annotator")).json()
+    assert res["job"]["mask_statement"].startswith("glass mask used")
+    assert {m: AlignRequest.from_dict(d) for m, d in res["requests"].items()} == {
+        r.method: r for r in want}
+    ref = evaluate_sample(env.root, PRIOR, STEMS[0], space="depth", requests=want)
+    row = next(s for s in res["samples"] if s["stem"] == STEMS[0])
+    assert row["robust"]["absrel"] == ref.methods["robust"].all_m.absrel
+    assert row["robust"]["mask_used"] is True
+    bad = env.client.post("/api/benchmark/synthetic-disparity", headers=env.h("annotator"),
+                          json={"methods": ["global"], "options": {"global": {"iterations": 3}}})
+    assert bad.status_code == 422 and bad.json()["field"] == "options.iterations"

@@ -228,3 +228,32 @@ def test_one_bad_frame_is_reported_and_the_rest_corrected(small_seq: Path, tmp_p
     rep = correct_sequence(seq, prior="synthetic-depth", out_dir=tmp_path / "corr")
     assert [s for s, _ in rep.failed] == [stems[1]] and "no values for sample" in rep.failed[0][1]
     assert len(rep.written) == len(stems) - 1 and (tmp_path / "corr" / "correction.json").exists()
+
+
+def test_correct_sequence_takes_one_align_request(small_seq: Path, tmp_path: Path) -> None:
+    import json
+
+    from glassrecon_core.request import AlignRequest, align_request
+
+    req = AlignRequest("robust", seed=3, use_mask=True, options={"iterations": 6})
+    rep = correct_sequence(small_seq, prior="synthetic-depth", out_dir=tmp_path / "c", request=req)
+    assert rep.method == "robust" and rep.failed == ()
+    info = json.loads((tmp_path / "c" / "correction.json").read_text())
+    assert AlignRequest.from_dict(info["request"]) == req.with_space("depth")
+    assert info["use_mask"] is True and info["seed"] == 3
+    stem = rep.written[0]
+    s = load_sample(small_seq, stem)
+    from glassrecon_core.dataset import read_prior
+
+    a = align_request(read_prior(small_seq, "synthetic-depth", stem), s.depth_m, req,
+                      glass_mask=s.mask, prior_space="depth")
+    assert rep.fits[stem]["scale"] == a.scale and rep.fits[stem]["mask_used"] == 1.0
+    blind = correct_sequence(small_seq, prior="synthetic-depth", out_dir=tmp_path / "b",
+                             request=AlignRequest("robust", seed=3, options={"iterations": 6}))
+    assert blind.fits[stem]["mask_used"] == 0.0
+    # the old keywords make the same request
+    old = correct_sequence(small_seq, prior="synthetic-depth", out_dir=tmp_path / "o",
+                           method="robust", seed=3, use_mask=True)
+    assert old.fits[stem]["scale"] == correct_sequence(
+        small_seq, prior="synthetic-depth", out_dir=tmp_path / "r",
+        request=AlignRequest("robust", seed=3, use_mask=True)).fits[stem]["scale"]
