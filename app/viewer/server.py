@@ -314,6 +314,7 @@ class ClientSession:
         self._lock = threading.RLock()
         self._gui: dict[str, Any] = {}
         self._syncing = False
+        self._prior_linked = False
 
     @property
     def may_review(self) -> bool:
@@ -341,6 +342,7 @@ class ClientSession:
             if prior is not None and wanted is None:
                 self._note(f"no prior named {prior!r}")
             self.prior = wanted or (priors[0] if priors else None)
+            self._prior_linked = wanted is not None
             if request is not None:
                 self.request = request
             self._build_gui(stems, priors, stem)
@@ -356,8 +358,10 @@ class ClientSession:
         g["sample"] = gui.add_dropdown("Sample", stems or ["(no samples)"],
                                        initial_value=stem or (stems[0] if stems else "(no samples)"))
         g["status"] = gui.add_markdown("")
+        # the alignment request, the glass mask statement and the prior's AbsRel: always shown
+        g["align_info"] = gui.add_markdown("")
         g["note"] = gui.add_markdown("")
-        g["reload"] = gui.add_button("Reload", hint="show the sample as saved now")
+        g["reload"] = gui.add_button("Reload", color="gray", hint="show the sample as saved now")
         if self.may_review:
             with gui.add_folder("Review"):
                 g["reason"] = gui.add_dropdown("Reject reason", list(review_reasons()),
@@ -384,7 +388,7 @@ class ClientSession:
             g["budget"] = gui.add_slider("Point budget", min=MIN_BUDGET, max=MAX_BUDGET,
                                          step=10_000, initial_value=min(max(self.budget, MIN_BUDGET),
                                                                         MAX_BUDGET))
-        with gui.add_folder("Prior", expand_by_default=False):
+        with gui.add_folder("Prior", expand_by_default=self._prior_linked):
             g["prior"] = gui.add_dropdown("Prior", [_NO_PRIOR, *priors],
                                           initial_value=self.prior or _NO_PRIOR)
             g["method"] = gui.add_dropdown("Alignment", list(ALIGN_METHODS),
@@ -393,7 +397,6 @@ class ClientSession:
                                              hint="give the glass mask to the aligner (its pixels "
                                                   "are left out of the fit); off: blind, as published")
             g["seed"] = gui.add_number("Seed", self.request.seed, min=0, max=MAX_SEED, step=1)
-            g["align_info"] = gui.add_markdown("")
 
         g["sample"].on_update(lambda _e: self._guarded(lambda: self.show(str(g["sample"].value))))
         for key in ("raw", "gt", "prior_on", "planes", "clicks", "camera", "layout", "color",
