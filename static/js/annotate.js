@@ -10,6 +10,7 @@ import { cssColor, overlayLayers } from "./colors.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 import { instancesNear, loadMaskIds, loadSensorDepth, snapPoint } from "./depth.js";
 import { AnnotationModel } from "./editor.js";
+import { carriedParams, viewerUrlFromPage } from "./request.js";
 
 /** Clicks snap to valid depth outside the glass within this many image pixels. */
 export const SNAP_PX = 4;
@@ -795,8 +796,9 @@ async function main() {
   if (!state.stem) { location.replace("/queue"); return; }
   $("sample-stem").textContent = state.stem;
   document.title = `GlassRecon · annotate ${state.stem}`;
-  $("review-link").href = pageUrl("review", state.stem, { status: "" });
-  $("viser-link").href = `/viser/?stem=${encodeURIComponent(state.stem)}`;
+  $("review-link").href = pageUrl("review", state.stem, { status: "", ...carriedParams(location.search) });
+  // the 3D view gets the prior and alignment request this page was opened with (if any)
+  $("viser-link").href = viewerUrlFromPage(state.stem, location.search);
   if (state.statusFilter) $("queue-link").href = `/queue?status=${encodeURIComponent(state.statusFilter)}`;
   view = new CanvasView($("view"), delegate);
   wireControls();

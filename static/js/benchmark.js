@@ -7,6 +7,7 @@
 
 import { ApiError, api, formatTime, initHeader, meta, pageUrl, showError, toast } from "./api.js";
 import { bestValues, fmt, METHOD_LABELS, methodBoxes } from "./compare.js";
+import { maskStatement, methodOptionParams } from "./request.js";
 
 const $ = (id) => document.getElementById(id);
 const SVG = "http://www.w3.org/2000/svg";
@@ -164,8 +165,8 @@ function renderResult(res) {
   $("table-caption").textContent = `${res.title}. `
     + "Per-image AbsRel (mean |pred − GT| / GT, lower is better ↓) and δ1 (share of pixels within a factor "
     + "1.25 of GT, higher is better ↑), averaged over images. Easy: the sensor's own AbsRel ≤ 0.03; hard: "
-    + `above. Glass only: over glass pixels. ★ best per column. Seed ${res.job.seed}`
-    + `${res.job.use_mask ? ", glass mask given to the aligners" : ", blind (no glass mask), as published"}.`;
+    + `above. Glass only: over glass pixels. ★ best per column. Seed ${res.job.seed}, `
+    + `${maskStatement(res.job.use_mask)}.`;
   const skipped = res.skipped || [];
   $("skipped-box").hidden = !skipped.length;
   $("skipped").replaceChildren(...skipped.map((s) => {
@@ -314,7 +315,7 @@ function renderPlot() {
 
   const dots = el("g", { class: "dots" });
   for (const p of pts) {
-    const a = el("a", { href: pageUrl("compare", p.stem, { prior: state.prior, methods: res.job.methods.join(",") }),
+    const a = el("a", { href: compareUrl(res, p.stem),
       class: "dot", "data-stem": p.stem, "aria-label": `${p.stem}: open on the compare page` });
     a.append(el("circle", { cx: X(Math.min(Math.max(p.x, ax.lo), ax.hi)), cy: Y(Math.min(Math.max(p.y, ax.lo), ax.hi)),
       r: 5.5, fill: SPLIT_COLORS[p.split] || "#ccc", "fill-opacity": 0.85, stroke: "#0b0d10", "stroke-width": 1 }));
@@ -334,6 +335,18 @@ function renderPlot() {
   $("plot-summary").textContent = mx === my ? "Choose two different methods."
     : `${name(my)} is better than ${name(mx)} on ${yBetter} of ${pts.length} samples`
       + (same ? ` (equal on ${same})` : "") + ".";
+}
+
+/** The compare page of `stem` with the job's requests (seed, glass mask, options), so it
+ * shows the numbers of this table. */
+export function compareUrl(res, stem) {
+  const reqs = Object.values(res.requests || {});
+  const options = Object.fromEntries(reqs.filter((r) => Object.keys(r.options || {}).length)
+    .map((r) => [r.method, r.options]));
+  return pageUrl("compare", stem, {
+    prior: res.job.prior, methods: res.job.methods.join(","), seed: String(res.job.seed ?? 0),
+    use_mask: res.job.use_mask ? "true" : "false", ...methodOptionParams(options),
+  });
 }
 
 // ------------------------------------------------------------------ controls

@@ -1,14 +1,18 @@
 // The compare page: one sample and one prior, aligned by several methods side by side.
 // RGB, sensor depth, ground truth and the prior; each method's aligned depth and its
 // relative error map (one colour scale for all, glass outlined); a metrics table with the
-// best value of each column marked; a link per method to the 3D view.
+// best value of each column marked; a link per method to the 3D view that carries the
+// method's whole alignment request (seed, glass mask, options), and a line stating
+// whether the glass mask was used.
 //
-// URL: /compare?stem=STEM&prior=NAME&methods=global,local,robust
+// URL: /compare?stem=STEM&prior=NAME&methods=global,local,robust&seed=0&use_mask=false
+//      [&opt.METHOD.NAME=VALUE ...]
 
 import {
   api, initHeader, neighbour, pageUrl, sampleUrl, showError, stemFromLocation, toast,
 } from "./api.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
+import { maskStatement, methodOptionParams, methodOptions } from "./request.js";
 
 const $ = (id) => document.getElementById(id);
 export const METHODS = ["global", "local", "robust", "none"];
@@ -22,6 +26,9 @@ const state = {
   stem: null,
   prior: params.get("prior") || "",
   methods: (params.get("methods") || "").split(",").filter((m) => METHODS.includes(m)),
+  seed: Math.max(0, Number.parseInt(params.get("seed") || "0", 10) || 0),
+  useMask: ["true", "1", "yes", "on"].includes((params.get("use_mask") || "").toLowerCase()),
+  options: methodOptions(params),
   detail: null,
   result: null,
   metric: null,
@@ -151,7 +158,13 @@ function renderMetrics(res) {
     const tr = document.createElement("tr");
     tr.dataset.method = m.method;
     const name = cell(tr, METHOD_LABELS[m.method] || m.method);
-    name.title = m.method;
+    name.title = `${m.method}: ${m.mask_statement || maskStatement(m.use_mask, m.mask_used)}`;
+    if (m.use_mask && m.mask_used === false) {
+      const mark = document.createElement("span");
+      mark.className = "mask-ignored";
+      mark.textContent = " (mask ignored)";
+      name.append(mark);
+    }
     if (m.error) {
       const td = cell(tr, m.error, "err");
       td.colSpan = 9;
@@ -176,7 +189,8 @@ function renderMetrics(res) {
     a.target = "_blank";
     a.rel = "noopener";
     a.textContent = "Show in 3D ↗";
-    a.title = `Open the 3D view of ${state.stem} with the ${m.method} alignment (new tab)`;
+    a.title = `Open the 3D view of ${state.stem} with the same ${m.method} alignment: seed `
+      + `${m.request ? m.request.seed : state.seed}, ${maskStatement(m.use_mask, m.mask_used)} (new tab)`;
     td.append(a);
     tr.append(td);
     body.append(tr);
@@ -304,10 +318,35 @@ function chosenMethods() {
   return [...$("methods").querySelectorAll("input:checked")].map((i) => i.value);
 }
 
+/** The page's request parameters (prior, methods, seed, use_mask, per-method options). */
+function pageParams() {
+  return {
+    prior: state.prior, methods: state.methods.join(","), seed: String(state.seed),
+    use_mask: state.useMask ? "true" : "false", ...methodOptionParams(chosenOptions()),
+  };
+}
+
+/** The options of the chosen methods only. */
+function chosenOptions() {
+  return Object.fromEntries(Object.entries(state.options).filter(([m]) => state.methods.includes(m)));
+}
+
 function syncUrl() {
-  const url = pageUrl("compare", state.stem, { prior: state.prior, methods: state.methods.join(",") });
-  history.replaceState(null, "", url);
+  history.replaceState(null, "", pageUrl("compare", state.stem, pageParams()));
   $("benchmark-link").href = `/benchmark?prior=${encodeURIComponent(state.prior)}`;
+  // the annotation page (and its 3D link) keeps the prior and the first method's request
+  const m = state.methods[0];
+  $("annotate-link").href = pageUrl("annotate", state.stem, {
+    prior: state.prior, method: m, seed: String(state.seed), use_mask: state.useMask ? "true" : "false",
+    ...Object.fromEntries(Object.entries(state.options[m] || {}).map(([k, v]) => [`opt.${k}`, String(v)])),
+  });
+}
+
+function readRequestControls() {
+  const seed = Number.parseInt($("seed").value, 10);
+  state.seed = Number.isFinite(seed) && seed >= 0 ? seed : 0;
+  $("seed").value = String(state.seed);
+  state.useMask = $("use-mask").checked;
 }
 
 async function run() {
@@ -315,6 +354,7 @@ async function run() {
   if (!methods.length) { toast("Choose at least one method.", "info"); return; }
   state.methods = methods;
   state.prior = $("prior").value;
+  readRequestControls();
   syncUrl();
   const id = ++state.runId;
   document.body.dataset.ready = "false";
@@ -323,7 +363,8 @@ async function run() {
   const t0 = performance.now();
   try {
     const res = await api(sampleUrl(state.stem, "/align"), {
-      method: "POST", body: { prior: state.prior, methods },
+      method: "POST",
+      body: { prior: state.prior, methods, seed: state.seed, use_mask: state.useMask, options: chosenOptions() },
     });
     if (id !== state.runId) return;
     state.result = res;
@@ -334,6 +375,11 @@ async function run() {
     const cached = res.methods.filter((m) => m.cached).length;
     $("run-info").textContent = `${res.width}×${res.height} px · ${res.glass_pixels} glass pixels · `
       + `${cached} of ${res.methods.length} from the cache · ${Math.round(performance.now() - t0)} ms`;
+    const ignored = res.methods.filter((m) => m.use_mask && m.mask_used === false).map((m) => m.method);
+    const info = $("request-info");
+    info.textContent = `Seed ${res.seed} · ${maskStatement(res.use_mask)}`
+      + (ignored.length ? ` · ignored by ${ignored.join(", ")} (too few valid pixels outside it)` : "");
+    info.dataset.useMask = res.use_mask ? "true" : "false";
     renderMetrics(res);
     await renderImages(res);
     if (id === state.runId) document.body.dataset.ready = "true";
@@ -350,7 +396,7 @@ async function go(direction) {
   try {
     const next = await neighbour(state.stem, direction);
     if (!next) { toast(direction > 0 ? "This is the last sample." : "This is the first sample.", "info", 2500); return; }
-    location.assign(pageUrl("compare", next, { prior: state.prior, methods: state.methods.join(",") }));
+    location.assign(pageUrl("compare", next, pageParams()));
   } catch (err) { showError(err); }
 }
 
@@ -371,6 +417,9 @@ async function main() {
     select.append(opt);
   }
   renderMethodBoxes();
+  $("seed").value = String(state.seed);
+  $("use-mask").checked = state.useMask;
+  $("use-mask").addEventListener("change", () => run());
   $("controls").addEventListener("submit", (e) => { e.preventDefault(); run(); });
   select.addEventListener("change", () => { state.metric = null; renderMethodBoxes(); run(); });
   $("prev-sample").addEventListener("click", () => go(-1));

@@ -9,6 +9,7 @@ import { CanvasView } from "./canvas_view.js";
 import { cssColor, overlayLayers } from "./colors.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 import { loadMaskIds, loadSensorDepth } from "./depth.js";
+import { carriedParams, viewerUrlFromPage } from "./request.js";
 
 /** Flag thresholds when the server gives none (GET /api/meta `review_thresholds`). */
 export const DEFAULT_THRESHOLDS = { rms_mm: 10, border_jump_mm: 30, hull_ratio_min: 0.5 };
@@ -282,8 +283,9 @@ async function main() {
   if (!state.stem) { location.replace("/queue"); return; }
   $("sample-stem").textContent = state.stem;
   document.title = `GlassRecon · review ${state.stem}`;
-  $("annotate-link").href = pageUrl("annotate", state.stem, {});
-  $("viser-link").href = `/viser?stem=${encodeURIComponent(state.stem)}`;
+  $("annotate-link").href = pageUrl("annotate", state.stem, carriedParams(location.search));
+  // the 3D view gets the prior and alignment request this page was opened with (if any)
+  $("viser-link").href = viewerUrlFromPage(state.stem, location.search);
   if (state.statusFilter) $("queue-link").href = `/queue?status=${encodeURIComponent(state.statusFilter)}`;
 
   rgbView = new CanvasView($("view-rgb"), makeDelegate("rgb"));

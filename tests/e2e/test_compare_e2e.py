@@ -116,7 +116,9 @@ def test_compare_page_shows_one_error_map_per_method(page: Any, server: Server) 
     assert page.locator("#metrics-rows tr[data-method]").count() == 3
     assert page.locator("#metrics-rows td.best").count() >= 4
     link = page.locator("#metrics-rows tr[data-method='robust'] a.viewer-link")
-    assert link.get_attribute("href") == f"/viser?stem={STEM}&prior={PRIOR}&method=robust"
+    assert link.get_attribute("href") == (f"/viser/?stem={STEM}&prior={PRIOR}&method=robust"
+                                          "&space=auto&seed=0&use_mask=false")
+    assert page.inner_text("#request-info") == "Seed 0 · glass mask not used (blind, as published)"
     # the colour bars are drawn (not blank)
     for bar in ("depth-bar", "error-bar"):
         assert page.evaluate(f"() => document.getElementById('{bar}').width") > 100
@@ -140,6 +142,65 @@ def test_compare_page_shows_one_error_map_per_method(page: Any, server: Server) 
     assert "prior=synthetic-disparity" in page.url
     _shot(page, "compare-disparity.png")
     assert not page.js_errors, page.js_errors
+
+
+def test_compare_carries_the_whole_request_and_states_the_mask(page: Any, server: Server) -> None:
+    page.goto(f"/compare?stem={STEM}&prior={PRIOR}&methods=global,robust&seed=3&opt.robust.iterations=6")
+    page.wait_for_selector("body[data-ready='true']")
+    assert page.input_value("#seed") == "3" and not page.is_checked("#use-mask")
+    blind = page.inner_text("#metrics-rows tr[data-method='global'] td:nth-child(4)")
+    page.evaluate("() => { document.body.dataset.ready = 'false'; }")
+    page.check("#use-mask")  # switching the mask on aligns again
+    page.wait_for_selector("body[data-ready='true']")
+    assert page.inner_text("#request-info").startswith("Seed 3 · glass mask used")
+    masked = page.inner_text("#metrics-rows tr[data-method='global'] td:nth-child(4)")
+    assert masked != blind
+    assert "use_mask=true" in page.url and "seed=3" in page.url and "opt.robust.iterations=6" in page.url
+    href = page.get_attribute("#metrics-rows tr[data-method='robust'] a.viewer-link", "href")
+    assert href == (f"/viser/?stem={STEM}&prior={PRIOR}&method=robust&space=auto&seed=3"
+                    "&use_mask=true&opt.iterations=6")
+    assert page.get_attribute("#metrics-rows tr[data-method='global'] a.viewer-link", "href").endswith(
+        "method=global&space=auto&seed=3&use_mask=true")
+    # the annotation page keeps the request, and its 3D link carries it
+    ann = page.get_attribute("#annotate-link", "href")
+    assert "use_mask=true" in ann and "method=global" in ann and f"prior={PRIOR}" in ann
+    page.goto(ann)
+    page.wait_for_selector("#viser-link[href^='/viser/']")
+    assert page.get_attribute("#viser-link", "href") == (
+        f"/viser/?stem={STEM}&prior={PRIOR}&method=global&space=auto&seed=3&use_mask=true")
+    _shot(page, "compare-annotate-link.png")
+    page.goto(f"/compare?stem={STEM}&prior={PRIOR}&methods=global,robust&seed=3&use_mask=true")
+    page.wait_for_selector("body[data-ready='true']")
+    _shot(page, "compare-use-mask.png")
+    assert not page.js_errors, page.js_errors
+
+
+REQUEST_JS = """async () => {
+  const r = await import('/static/js/request.js');
+  const req = r.requestFromParams('stem=s&prior=p&method=local&seed=4&use_mask=true&opt.iterations=20&opt.det_eps=1e-9');
+  return { req, pairs: r.requestPairs(req), url: r.viewerUrl('s', 'p', req),
+           page: r.viewerUrlFromPage('s', '?prior=p&method=global'), bare: r.viewerUrlFromPage('s', ''),
+           opts: r.methodOptions('opt.robust.iterations=3&opt.robust.polish=ls&opt.x=1'),
+           params: r.methodOptionParams({ robust: { polish: 'ls', iterations: 3 } }),
+           stmt: [r.maskStatement(false), r.maskStatement(true), r.maskStatement(true, false)] };
+}"""
+
+
+def test_request_module_matches_the_core(page: Any) -> None:
+    from app.services.compare import viewer_link
+    from glassrecon_core.request import AlignRequest, mask_statement
+
+    page.goto("/login")
+    out = page.evaluate(REQUEST_JS)
+    want = AlignRequest("local", seed=4, use_mask=True, options={"iterations": 20, "det_eps": 1e-9})
+    assert AlignRequest.from_dict(out["req"]) == want
+    assert AlignRequest.from_query([tuple(p) for p in out["pairs"]]) == want
+    assert out["url"].replace("det_eps=1e-9", "det_eps=1e-09") == viewer_link("s", "p", want)
+    assert out["page"] == viewer_link("s", "p", AlignRequest("global"))
+    assert out["bare"] == "/viser/?stem=s"
+    assert out["opts"] == {"robust": {"iterations": 3, "polish": "ls"}}
+    assert out["params"] == {"opt.robust.iterations": "3", "opt.robust.polish": "ls"}
+    assert out["stmt"] == [mask_statement(False), mask_statement(True), mask_statement(True, False)]
 
 
 def test_benchmark_runs_and_fills_the_table(page: Any, server: Server) -> None:

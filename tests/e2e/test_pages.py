@@ -324,7 +324,7 @@ def test_reviewer_accepts_and_queue_counts_change(session: Any, live_server: Liv
     status, detail = live_server.api("GET", f"/api/samples/{FRESH}", user="rev")
     assert rows.count() == len(detail["instances"])
     assert page.locator("#diagnostics tbody tr td").first.is_visible()
-    assert page.get_attribute("#viser-link", "href") == f"/viser?stem={FRESH}"
+    assert page.get_attribute("#viser-link", "href") == f"/viser/?stem={FRESH}"
     assert page.locator("#reason option").count() > 2  # reasons from the server
     page.screenshot(path=str(screenshot_dir / "review.png"))
     page.click("#accept")

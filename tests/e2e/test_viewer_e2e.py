@@ -216,3 +216,33 @@ def _subprotocol() -> str:
     from app.viewer.protocol import subprotocol
 
     return subprotocol()
+
+
+def test_a_compare_link_opens_the_same_request_with_the_compare_absrel(context: Any, site: Site) -> None:
+    import httpx
+
+    from glassrecon_core.request import AlignRequest
+
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    h = {"Authorization": f"Bearer {site.tokens['rev']}"}
+    body = {"prior": "synthetic-depth", "methods": ["global"], "seed": 2, "use_mask": True}
+    res = httpx.post(f"{site.url}/api/samples/synth_0000/align", json=body, headers=h, timeout=60).json()
+    m = res["methods"][0]
+    link = m["urls"]["viewer"]  # what "Show in 3D" opens
+    req = AlignRequest("global", seed=2, use_mask=True)
+    page = context.new_page()
+    sockets: list[str] = []
+    page.on("websocket", lambda ws: sockets.append(ws.url))
+    page.goto(f"{site.url}{link}&token={site.tokens['rev']}")
+    page.get_by_text("Signed in as").wait_for()
+    # the whole request reached the viewer through the path its websocket keeps
+    assert page.url.startswith(f"{site.url}/viser/sample/synth_0000/synthetic-depth/{req.query_string()}/")
+    assert sockets == [site.url.replace("http://", "ws://")
+                       + f"/viser/sample/synth_0000/synthetic-depth/{req.query_string()}"]
+    page.get_by_text(f"AbsRel {m['image']['absrel']:.4f}").first.wait_for()
+    assert page.get_by_text("glass mask used").count() >= 1
+    page.get_by_text("Use glass mask").first.wait_for()  # the Prior folder is open: a prior was linked
+    hide_notifications(page)
+    time.sleep(1.0)
+    page.screenshot(path=str(SCREENSHOTS / "viewer-request.png"))
+    page.close()
