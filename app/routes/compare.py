@@ -39,7 +39,7 @@ UseMask = Annotated[bool, Query(description="glass mask given to the aligners")]
 SpaceName = Literal["auto", "depth", "disparity"]
 SpaceQuery = Annotated[SpaceName, Query(description="fitting space (auto: the prior's own)")]
 OptionValue = int | float | bool | str | None
-MethodOptions = dict[str, dict[str, OptionValue]]
+MethodOptions = dict[str, Annotated[dict[str, OptionValue], Field(max_length=32)]]
 
 
 def _compare(services: ServicesDep) -> CompareService:
