@@ -178,7 +178,8 @@ def test_compare_carries_the_whole_request_and_states_the_mask(page: Any, server
 
 REQUEST_JS = """async () => {
   const r = await import('/static/js/request.js');
-  const req = r.requestFromParams('stem=s&prior=p&method=local&seed=4&use_mask=true&opt.iterations=20&opt.det_eps=1e-9');
+  const req = r.requestFromParams('stem=s&prior=p&method=local&seed=4&use_mask=true'
+                                  + '&opt.iterations=20&opt.det_eps=1e-9');
   return { req, pairs: r.requestPairs(req), url: r.viewerUrl('s', 'p', req),
            page: r.viewerUrlFromPage('s', '?prior=p&method=global'), bare: r.viewerUrlFromPage('s', ''),
            opts: r.methodOptions('opt.robust.iterations=3&opt.robust.polish=ls&opt.x=1'),
