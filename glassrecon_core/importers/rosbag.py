@@ -1,0 +1,838 @@
+"""ROS 1 ``.bag`` files and ROS 2 bag folders (sqlite3, mcap) to the dataset layout.
+
+One reader for both (``rosbags.highlevel.AnyReader``); messages become arrays with
+``rosbags-image``. No ROS installation is needed. The import streams: a first pass reads only
+the stamps (parsed from the serialized header, no image is decoded), the camera info and the
+transforms, and checks everything a frame needs; only then the second pass decodes the frames
+that were chosen and writes them, holding at most the few messages whose partner has not
+arrived yet. Memory does not grow with the bag.
+
+Colour: ``sensor_msgs/Image`` rgb8, bgr8, rgba8, bgra8, mono8; ``sensor_msgs/CompressedImage``
+jpeg or png (kept as the bag's own bytes). Depth: ``sensor_msgs/Image`` 16UC1 (millimeters,
+written at depth_scale 1000, bit for bit) and 32FC1 (meters, written at the project default
+:data:`glassrecon_core.dataset.DEFAULT_DEPTH_SCALE`), and image_transport's
+``compressedDepth`` PNG (a 12-byte header, then a PNG of 16UC1 millimeters or of quantised
+inverse depth for 32FC1). Depth must be registered to colour: same size and frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import struct
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from glassrecon_core.camera import Intrinsics
+from glassrecon_core.dataset import DEFAULT_DEPTH_SCALE, list_stems
+from glassrecon_core.errors import GlassReconError, IntrinsicsError
+
+from .layout import (
+    BagsExtraMissing,
+    ImportReport,
+    RecordingError,
+    frame_present,
+    read_import_record,
+    stamp_stem,
+    write_frame,
+    write_import_record,
+)
+from .pairing import associate, thin
+from .transforms import TfTree, Trajectory
+
+__all__ = [
+    "ALIGNED_DEPTH_TOPICS",
+    "COLOUR_ENCODINGS",
+    "DEPTH_ENCODINGS",
+    "BagInfo",
+    "ColourImage",
+    "DepthImage",
+    "IntrinsicsSource",
+    "bag_info",
+    "camera_info_intrinsics",
+    "decode_colour",
+    "decode_depth",
+    "import_rosbag",
+    "open_bag",
+    "require_rosbags",
+    "resolve_bag_path",
+]
+
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+ODOMETRY = "nav_msgs/msg/Odometry"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+TF_TOPIC, TF_STATIC_TOPIC = "/tf", "/tf_static"
+
+COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
+#: depth encoding -> sensor units per meter written to the dataset
+DEPTH_ENCODINGS: dict[str, float] = {"16UC1": 1000.0, "32FC1": DEFAULT_DEPTH_SCALE}
+#: Where the usual drivers publish depth registered to the colour camera.
+ALIGNED_DEPTH_TOPICS = (
+    "/camera/aligned_depth_to_color/image_raw (RealSense, align_depth.enable:=true)",
+    "/camera/depth_registered/image_raw (OpenNI2, Astra, Kinect v1)",
+    "/depth_to_rgb/image_raw (Azure Kinect)",
+    "/zed/zed_node/depth/depth_registered (ZED)",
+)
+#: image_transport compressedDepth: int32 format, float32 depthQuantA, float32 depthQuantB
+_CDEPTH_HEADER = struct.Struct("<iff")
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+#: Messages read around a --start/--end window so that pairs and transforms at its edges exist.
+_WINDOW_MARGIN_NS = 2_000_000_000
+
+IntrinsicsSource = Literal["K", "P"]
+_U8 = npt.NDArray[np.uint8]
+_F32 = npt.NDArray[np.float32]
+
+
+# ----------------------------------------------------------------------------- rosbags
+
+
+@dataclass(frozen=True)
+class _Rosbags:
+    AnyReader: Any  # noqa: N815
+    image_to_cvimage: Callable[..., Any]
+    compressed_image_to_cvimage: Callable[..., Any]
+
+
+def require_rosbags() -> _Rosbags:
+    """The rosbags reader and rosbags-image converters; BagsExtraMissing (one line naming the
+    extra) when either package is not installed."""
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.image import compressed_image_to_cvimage, image_to_cvimage
+    except ImportError as exc:
+        raise BagsExtraMissing(
+            "ROS bag support needs the optional extra 'bags' (rosbags, rosbags-image): "
+            f"pip install 'glassrecon[bags]' ({exc.name or exc} is missing)") from None
+    return _Rosbags(AnyReader, image_to_cvimage, compressed_image_to_cvimage)
+
+
+def resolve_bag_path(bag: str | Path) -> Path:
+    """The path rosbags opens: a ROS 1 ``.bag`` file or a ROS 2 bag folder (a ``.db3`` or
+    ``.mcap`` file inside one is taken as its folder). RecordingError when it is missing or
+    neither."""
+    p = Path(bag)
+    if not p.exists():
+        raise RecordingError(f"bag not found: {p}")
+    if p.is_file() and p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists():
+        p = p.parent
+    if p.is_dir():
+        if not (p / "metadata.yaml").exists():
+            raise RecordingError(f"{p}: not a ROS 2 bag folder (no metadata.yaml)")
+        return p
+    if p.suffix != ".bag":
+        raise RecordingError(f"{p}: not a bag (expected a ROS 1 .bag file or a ROS 2 bag folder)")
+    return p
+
+
+def _bag_error(path: Path, exc: BaseException) -> RecordingError:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    if len(text) > 200:
+        text = text[:200] + "..."
+    return RecordingError(f"{path}: cannot read the bag, it is corrupt or truncated ({text})")
+
+
+@contextmanager
+def open_bag(bag: str | Path) -> Iterator[Any]:
+    """An open ``AnyReader`` on ``bag`` (see :func:`resolve_bag_path`); errors while opening
+    become one-line RecordingErrors naming the bag."""
+    rb = require_rosbags()
+    path = resolve_bag_path(bag)
+    try:
+        reader = rb.AnyReader([path])
+        reader.open()
+    except GlassReconError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any failure of a third-party reader is a bad bag
+        raise _bag_error(path, exc) from None
+    try:
+        yield reader
+    finally:
+        try:
+            reader.close()
+        except Exception:  # noqa: BLE001, S110 - closing a broken reader
+            pass
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    """path; format ``ros1`` or ``ros2``; storage ``bag``, ``sqlite3`` or ``mcap``;
+    topics: name -> (message type, message count); start_ns, end_ns: bag time span."""
+
+    path: Path
+    format: str
+    storage: str
+    topics: dict[str, tuple[str, int]]
+    start_ns: int
+    end_ns: int
+
+    def listing(self) -> str:
+        """The topics as ``name (type, N msgs)``, comma separated."""
+        return ", ".join(f"{k} ({t}, {n} msgs)" for k, (t, n) in sorted(self.topics.items())) or "none"
+
+
+def bag_info(reader: Any, path: Path) -> BagInfo:
+    """What :class:`BagInfo` says of an open reader."""
+    topics = {name: (str(info.msgtype), int(info.msgcount)) for name, info in reader.topics.items()}
+    if reader.is2:
+        storage = "mcap" if any(p.suffix == ".mcap" for p in path.iterdir()) else "sqlite3"
+    else:
+        storage = "bag"
+    start = int(reader.start_time) if topics and reader.message_count else 0
+    end = int(reader.end_time) if topics and reader.message_count else 0
+    return BagInfo(path, "ros2" if reader.is2 else "ros1", storage, topics, start, end)
+
+
+# ----------------------------------------------------------------------------- decoding
+
+
+@dataclass(frozen=True)
+class ColourImage:
+    """One colour frame: image (H, W, 3) uint8 BGR or (H, W) grey; encoded: the bytes to
+    store (the bag's own for CompressedImage, else None: encode ``image`` as PNG); ext: the
+    file extension of ``encoded``; encoding: what the message said."""
+
+    image: _U8
+    encoded: bytes | None
+    ext: str
+    encoding: str
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height), pixels."""
+        return int(self.image.shape[1]), int(self.image.shape[0])
+
+    def file_bytes(self) -> tuple[bytes, str]:
+        """(bytes, extension) of the image file to write."""
+        if self.encoded is not None:
+            return self.encoded, self.ext
+        ok, buf = cv2.imencode(".png", self.image)
+        if not ok:  # pragma: no cover - cv2 failure
+            raise RecordingError("could not encode a colour image as PNG")
+        return buf.tobytes(), ".png"
+
+
+@dataclass(frozen=True)
+class DepthImage:
+    """One depth frame: depth_m (H, W) float32 meters, 0 = none; depth_scale: the units per
+    meter to write it in (exact for 16UC1 millimeters); encoding: what the message said."""
+
+    depth_m: _F32
+    depth_scale: float
+    encoding: str
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height), pixels."""
+        return int(self.depth_m.shape[1]), int(self.depth_m.shape[0])
+
+
+def _unpadded(msg: Any, bytes_per_pixel: int) -> Any:
+    """The Image message with row padding (``step`` > width * bpp) removed."""
+    row = int(msg.width) * bytes_per_pixel
+    step = int(msg.step)
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if step == row or step == 0:
+        return msg
+    if step < row or data.size < step * int(msg.height):
+        raise RecordingError(f"image data of {data.size} bytes does not hold {msg.height} rows of "
+                             f"step {step} (width {msg.width})")
+    data = np.ascontiguousarray(data[: step * int(msg.height)].reshape(int(msg.height), step)[:, :row])
+    return dataclasses.replace(msg, data=data.reshape(-1), step=row)
+
+
+def _check_image_size(msg: Any, bpp: int, topic: str) -> None:
+    need = int(msg.width) * int(msg.height) * bpp
+    have = int(np.asarray(msg.data).size)
+    if int(msg.width) <= 0 or int(msg.height) <= 0:
+        raise RecordingError(f"{topic}: image has no pixels ({msg.width}x{msg.height})")
+    if have < need:
+        raise RecordingError(f"{topic}: image data is {have} bytes, {msg.width}x{msg.height} "
+                             f"{msg.encoding} needs {need}")
+
+
+def _compression(fmt: str) -> tuple[str, str]:
+    """(original encoding or '', compression) of a CompressedImage ``format`` such as
+    ``jpeg``, ``rgb8; jpeg compressed bgr8`` or ``16UC1; compressedDepth png``."""
+    f = fmt.strip()
+    if ";" in f:
+        enc, rest = (s.strip() for s in f.split(";", 1))
+    else:
+        enc, rest = "", f
+    words = rest.split()
+    return enc, (" ".join(words[:2]) if words[:1] == ["compressedDepth"] else (words[0] if words else ""))
+
+
+def decode_colour(msg: Any, *, msgtype: str, topic: str) -> ColourImage:
+    """Decode a colour message (sensor_msgs Image or CompressedImage). RecordingError naming
+    the encoding and the topic when it is not a supported colour encoding."""
+    rb = require_rosbags()
+    if msgtype == IMAGE:
+        enc = str(msg.encoding)
+        if enc not in COLOUR_ENCODINGS:
+            raise RecordingError(f"{topic}: unsupported colour encoding '{enc}' "
+                                 f"(supported: {', '.join(COLOUR_ENCODINGS)}, or CompressedImage jpeg/png)")
+        bpp = {"mono8": 1, "rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4}[enc]
+        _check_image_size(msg, bpp, topic)
+        m = _unpadded(msg, bpp)
+        try:
+            img = rb.image_to_cvimage(m, "mono8" if enc == "mono8" else "bgr8")
+        except Exception as exc:  # noqa: BLE001
+            raise RecordingError(f"{topic}: cannot convert a {enc} image ({exc})") from None
+        return ColourImage(np.ascontiguousarray(img, dtype=np.uint8), None, ".png", enc)
+    if msgtype == COMPRESSED:
+        fmt = str(msg.format)
+        _, comp = _compression(fmt)
+        comp = comp.lower()
+        if comp not in ("jpeg", "jpg", "png"):
+            raise RecordingError(f"{topic}: unsupported colour format '{fmt}' (supported: jpeg, png)")
+        data = np.asarray(msg.data, dtype=np.uint8)
+        try:
+            img = rb.compressed_image_to_cvimage(msg)
+        except Exception:  # noqa: BLE001 - rosbags-image asserts on undecodable data
+            img = None
+        if img is None or np.asarray(img).size == 0:
+            raise RecordingError(f"{topic}: a {comp} image could not be decoded (corrupt data)")
+        img = np.asarray(img)
+        if img.dtype != np.uint8:
+            img = (img / 257.0).round().astype(np.uint8)
+        if img.ndim == 3 and img.shape[2] == 4:
+            img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
+        return ColourImage(np.ascontiguousarray(img), data.tobytes(), ".png" if comp == "png" else ".jpg",
+                           fmt)
+    raise RecordingError(f"{topic}: is {msgtype}, a colour topic must be {IMAGE} or {COMPRESSED}")
+
+
+def _decode_compressed_depth(msg: Any, topic: str) -> DepthImage:
+    fmt = str(msg.format)
+    enc, comp = _compression(fmt)
+    if not comp.startswith("compressedDepth"):
+        raise RecordingError(f"{topic}: unsupported depth format '{fmt}' (a depth CompressedImage must be "
+                             "image_transport's compressedDepth png)")
+    method = comp.split()[1].lower() if len(comp.split()) > 1 else "png"
+    if method != "png":
+        raise RecordingError(f"{topic}: unsupported depth format '{fmt}' (compressedDepth {method}; "
+                             "supported: compressedDepth png)")
+    if enc not in DEPTH_ENCODINGS:
+        raise RecordingError(f"{topic}: unsupported depth encoding '{enc or fmt}' in compressedDepth "
+                             f"(supported: {', '.join(DEPTH_ENCODINGS)})")
+    data = bytes(np.asarray(msg.data, dtype=np.uint8).tobytes())
+    if data[:8] == _PNG_MAGIC:  # very old publishers wrote no header
+        png, qa, qb = data, 0.0, 0.0
+    elif len(data) > _CDEPTH_HEADER.size and data[_CDEPTH_HEADER.size:_CDEPTH_HEADER.size + 8] == _PNG_MAGIC:
+        _, qa, qb = _CDEPTH_HEADER.unpack_from(data, 0)
+        png = data[_CDEPTH_HEADER.size:]
+    else:
+        raise RecordingError(f"{topic}: compressedDepth data is not a PNG after its 12-byte header")
+    raw = cv2.imdecode(np.frombuffer(png, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.ndim != 2 or raw.dtype != np.uint16:
+        raise RecordingError(f"{topic}: compressedDepth PNG could not be decoded as 16-bit depth")
+    if enc == "16UC1":
+        return DepthImage((raw.astype(np.float32) / np.float32(1000.0)), DEPTH_ENCODINGS[enc], enc)
+    if not (math.isfinite(qa) and math.isfinite(qb)) or qa == 0:
+        raise RecordingError(f"{topic}: compressedDepth 32FC1 header has no valid quantisation "
+                             f"(depthQuantA={qa}, depthQuantB={qb})")
+    v = raw.astype(np.float32)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.float32(qa) / (v - np.float32(qb))
+    d = np.where((raw > 0) & np.isfinite(d) & (d > 0), d, 0.0).astype(np.float32)
+    return DepthImage(d, DEPTH_ENCODINGS[enc], enc)
+
+
+def decode_depth(msg: Any, *, msgtype: str, topic: str) -> DepthImage:
+    """Decode a depth message: Image 16UC1 (mm) or 32FC1 (m), or a compressedDepth PNG
+    CompressedImage. RecordingError naming the encoding and the topic otherwise."""
+    rb = require_rosbags()
+    if msgtype == COMPRESSED:
+        return _decode_compressed_depth(msg, topic)
+    if msgtype != IMAGE:
+        raise RecordingError(f"{topic}: is {msgtype}, a depth topic must be {IMAGE} or {COMPRESSED} "
+                             "(compressedDepth)")
+    enc = str(msg.encoding)
+    if enc not in DEPTH_ENCODINGS:
+        raise RecordingError(f"{topic}: unsupported depth encoding '{enc}' "
+                             f"(supported: {', '.join(DEPTH_ENCODINGS)}, or compressedDepth png)")
+    bpp = 2 if enc == "16UC1" else 4
+    _check_image_size(msg, bpp, topic)
+    arr = np.asarray(rb.image_to_cvimage(_unpadded(msg, bpp)))
+    if enc == "16UC1":
+        d = arr.astype(np.float32) / np.float32(1000.0)
+    else:
+        d = arr.astype(np.float32)
+        d = np.where(np.isfinite(d) & (d > 0), d, 0.0).astype(np.float32)
+    return DepthImage(np.ascontiguousarray(d), DEPTH_ENCODINGS[enc], enc)
+
+
+def camera_info_intrinsics(
+    msg: Any, *, topic: str, source: IntrinsicsSource = "K"
+) -> tuple[Intrinsics, dict[str, Any]]:
+    """Intrinsics of a ``sensor_msgs/CameraInfo`` (its K, or the top-left 3x3 of P for
+    rectified images) and the extra JSON keys kept with them: distortion model and
+    coefficients, the source topic. RecordingError when uncalibrated (K all zero)."""
+    def field(*names: str) -> Any:
+        for n in names:
+            if hasattr(msg, n):
+                return getattr(msg, n)
+        return None
+
+    k = np.asarray(field("k", "K"), dtype=np.float64).reshape(-1)
+    p = np.asarray(field("p", "P"), dtype=np.float64).reshape(-1)
+    d = np.asarray(field("d", "D") if field("d", "D") is not None else [], dtype=np.float64).reshape(-1)
+    w, h = int(msg.width), int(msg.height)
+    if source == "P":
+        if p.size != 12 or not p.any():
+            raise RecordingError(f"{topic}: camera info has no projection matrix P")
+        mat = p.reshape(3, 4)[:, :3]
+    else:
+        if k.size != 9 or not k.any():
+            raise RecordingError(f"{topic}: camera info is uncalibrated (K is all zeros)")
+        mat = k.reshape(3, 3)
+    if w <= 0 or h <= 0:
+        raise RecordingError(f"{topic}: camera info has no image size ({w}x{h})")
+    try:
+        intr = Intrinsics.from_matrix(mat, w, h)
+    except IntrinsicsError as exc:
+        raise RecordingError(f"{topic}: {exc}") from None
+    extra: dict[str, Any] = {
+        "distortion_model": str(field("distortion_model") or ""),
+        "distortion": [float(v) for v in d],
+        "intrinsics_from": f"{topic} ({source})",
+    }
+    return intr, extra
+
+
+# ----------------------------------------------------------------------------- stamps
+
+
+def _header_stamp_ns(raw: bytes | memoryview, *, cdr: bool) -> int | None:
+    """The header stamp (ns) of a serialized message whose first field is a std_msgs/Header,
+    read without deserializing (ROS 1: seq, secs, nsecs; CDR: 4-byte encapsulation, sec,
+    nanosec). None when the bytes are too short."""
+    b = memoryview(raw)
+    if len(b) < 12:
+        return None
+    if cdr:
+        order = "<" if b[1] & 1 else ">"
+        sec, nsec = struct.unpack_from(order + "iI", b, 4)
+    else:
+        sec, nsec = struct.unpack_from("<II", b, 4)
+    if nsec >= 1_000_000_000 or sec < 0:
+        return None
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def _msg_stamp_ns(msg: Any) -> int:
+    st = msg.header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+
+
+def _t_q(tf: Any) -> tuple[list[float], list[float]]:
+    t, q = tf.translation, tf.rotation
+    return [float(t.x), float(t.y), float(t.z)], [float(q.x), float(q.y), float(q.z), float(q.w)]
+
+
+# ----------------------------------------------------------------------------- import
+
+
+@dataclass
+class _Stream:
+    """Pass-1 record of one image topic: per message (in read order) the header stamp and the
+    bag time, and the first message."""
+
+    topic: str
+    msgtype: str
+    stamps: list[int] = dataclasses.field(default_factory=list)
+    bag_ns: list[int] = dataclasses.field(default_factory=list)
+    first: Any = None
+
+
+def _check_topic(info: BagInfo, topic: str, role: str, types: Sequence[str]) -> str:
+    if topic not in info.topics:
+        raise RecordingError(f"{info.path}: no topic '{topic}' ({role}); the bag's topics: {info.listing()}")
+    typ, count = info.topics[topic]
+    if typ not in types:
+        raise RecordingError(f"{info.path}: topic '{topic}' ({role}) is {typ}, expected "
+                             f"{' or '.join(types)}; the bag's topics: {info.listing()}")
+    if count == 0:
+        raise RecordingError(f"{info.path}: topic '{topic}' ({role}) has no messages")
+    return typ
+
+
+def _registered_error(what: str) -> RecordingError:
+    return RecordingError(
+        f"{what}: depth must be registered to colour (same size and camera); record a depth topic "
+        f"aligned to the colour camera, e.g. {'; '.join(ALIGNED_DEPTH_TOPICS)}")
+
+
+def import_rosbag(
+    bag: str | Path,
+    out: str | Path,
+    *,
+    rgb_topic: str,
+    depth_topic: str,
+    camera_info_topic: str,
+    max_dt_s: float = 0.02,
+    every: int = 1,
+    hz: float | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    world_frame: str | None = None,
+    camera_frame: str | None = None,
+    odom_topic: str | None = None,
+    assume_registered: bool = False,
+    intrinsics_from: IntrinsicsSource = "K",
+    on_progress: Callable[[int, int], None] | None = None,
+) -> ImportReport:
+    """Import colour + registered depth (+ poses) of ``bag`` into dataset folder ``out``.
+
+    Each colour frame kept by ``start_s``/``end_s`` (seconds from the bag's start, bag time),
+    ``every`` and ``hz`` (see :func:`~glassrecon_core.importers.pairing.thin`) is paired with
+    the nearest depth frame within ``max_dt_s`` seconds (header stamps); frames without one are
+    counted as unpaired. Stems are the colour stamps (:func:`~.layout.stamp_stem`).
+
+    Poses (T_world_camera, ``poses/<stem>.txt``) when ``world_frame`` (from ``/tf`` and
+    ``/tf_static``, the chain interpolated at the colour stamp) or ``odom_topic`` (nav_msgs
+    Odometry, composed with tf to ``camera_frame`` when its child frame is another) is given.
+    ``camera_frame`` defaults to the colour images' frame_id (an optical frame: x right,
+    y down, z forward).
+
+    ``out`` must be new, empty, or an earlier import of the same bag and topics: frames it
+    already holds are skipped. Every check (topics, types, encodings, sizes, frames) runs
+    before anything is written. on_progress(done, total) is called per message read."""
+    for name, v in (("max_dt", max_dt_s), ("start", start_s), ("end", end_s), ("hz", hz)):
+        if v is not None and not math.isfinite(v):
+            raise RecordingError(f"--{name} must be a finite number, got {v}")
+    if max_dt_s < 0:
+        raise RecordingError(f"--max-dt must be >= 0 seconds, got {max_dt_s}")
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise RecordingError(f"--end ({end_s} s) must be after --start ({start_s} s)")
+    if len({rgb_topic, depth_topic, camera_info_topic}) < 3:
+        raise RecordingError("--rgb, --depth and --camera-info must be three different topics")
+    thin(np.zeros(0), every=every, hz=hz)  # validates every / hz
+    if hz is not None and hz <= 0:
+        raise RecordingError(f"--hz must be positive, got {hz}")
+    out_p = Path(out)
+    path = resolve_bag_path(bag)
+
+    with open_bag(path) as reader:
+        info = bag_info(reader, path)
+        rgb_type = _check_topic(info, rgb_topic, "colour", (IMAGE, COMPRESSED))
+        depth_type = _check_topic(info, depth_topic, "depth", (IMAGE, COMPRESSED))
+        _check_topic(info, camera_info_topic, "camera info", (CAMERA_INFO,))
+        if odom_topic is not None:
+            _check_topic(info, odom_topic, "odometry", (ODOMETRY,))
+        want_poses = world_frame is not None or odom_topic is not None
+        tf_topics = [t for t in (TF_TOPIC, TF_STATIC_TOPIC) if info.topics.get(t, ("", 0))[0] == TF_MESSAGE]
+        if world_frame is not None and not tf_topics:
+            raise RecordingError(f"{path}: --world-frame needs /tf or /tf_static, the bag has neither; "
+                                 f"its topics: {info.listing()}")
+
+        # ------------------------------------------------ pass 1: stamps, camera info, transforms
+        t0 = info.start_ns
+        lo = t0 + int(round(start_s * 1e9)) if start_s is not None else None
+        hi = t0 + int(round(end_s * 1e9)) if end_s is not None else None
+        win_start = lo - _WINDOW_MARGIN_NS if lo is not None else None
+        win_stop = hi + _WINDOW_MARGIN_NS if hi is not None else None
+        conns_a = [c for c in reader.connections
+                   if c.topic in {rgb_topic, depth_topic, odom_topic, TF_TOPIC}
+                   and (c.topic != TF_TOPIC or TF_TOPIC in tf_topics)]
+        conns_b = [c for c in reader.connections
+                   if c.topic == camera_info_topic
+                   or (c.topic == TF_STATIC_TOPIC and TF_STATIC_TOPIC in tf_topics)]
+        n_a = sum(info.topics[t][1] for t in {c.topic for c in conns_a})
+        n_b = sum(info.topics[t][1] for t in {c.topic for c in conns_b})
+        total, done = 2 * n_a + n_b, 0
+
+        def tick() -> None:
+            nonlocal done
+            done += 1
+            if on_progress is not None:
+                on_progress(done, total)
+
+        colour = _Stream(rgb_topic, rgb_type)
+        depth = _Stream(depth_topic, depth_type)
+        tree = TfTree()
+        odom = Trajectory()
+        odom_frames: tuple[str, str] | None = None
+        cam_info: Any = None
+        cdr = bool(reader.is2)
+
+        def messages(conns: list[Any], start: int | None, stop: int | None) -> Iterator[tuple[Any, int, Any]]:
+            try:
+                yield from reader.messages(connections=conns, start=start, stop=stop)
+            except GlassReconError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - a corrupt chunk, a truncated file
+                raise _bag_error(path, exc) from None
+
+        def deser(raw: Any, typ: str) -> Any:
+            try:
+                return reader.deserialize(raw, typ)
+            except Exception as exc:  # noqa: BLE001
+                raise _bag_error(path, exc) from None
+
+        raw_stamps_ok = {rgb_topic: True, depth_topic: True}
+        for conn, t_bag, raw in messages(conns_a, win_start, win_stop):
+            tick()
+            topic = conn.topic
+            if topic in (rgb_topic, depth_topic):
+                s = colour if topic == rgb_topic else depth
+                if s.first is None:
+                    s.first = deser(raw, conn.msgtype)
+                    raw_stamps_ok[topic] = _header_stamp_ns(raw, cdr=cdr) == _msg_stamp_ns(s.first)
+                st = _header_stamp_ns(raw, cdr=cdr) if raw_stamps_ok[topic] else None
+                if st is None:
+                    st = _msg_stamp_ns(deser(raw, conn.msgtype))
+                s.stamps.append(st)
+                s.bag_ns.append(int(t_bag))
+            elif topic == odom_topic:
+                m = deser(raw, conn.msgtype)
+                frames = (m.header.frame_id.lstrip("/"), m.child_frame_id.lstrip("/"))
+                if odom_frames is None:
+                    odom_frames = frames
+                if frames == odom_frames:
+                    pose = m.pose.pose
+                    odom.add(_msg_stamp_ns(m) / 1e9, [pose.position.x, pose.position.y, pose.position.z],
+                             [pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w])
+            elif topic == TF_TOPIC:
+                for tr in deser(raw, conn.msgtype).transforms:
+                    t, q = _t_q(tr.transform)
+                    tree.add(tr.header.frame_id, tr.child_frame_id, _msg_stamp_ns(tr) / 1e9, t, q,
+                             static=False)
+        for conn, _t_bag, raw in messages(conns_b, None, None):
+            tick()
+            if conn.topic == camera_info_topic:
+                if cam_info is None:
+                    cam_info = deser(raw, conn.msgtype)
+            else:
+                for tr in deser(raw, conn.msgtype).transforms:
+                    t, q = _t_q(tr.transform)
+                    tree.add(tr.header.frame_id, tr.child_frame_id, 0.0, t, q, static=True)
+
+        # ------------------------------------------------ checks
+        in_window = [i for i, b in enumerate(colour.bag_ns)
+                     if (lo is None or b >= lo) and (hi is None or b <= hi)]
+        for s, role in ((colour, "colour"), (depth, "depth")):
+            if not s.stamps or (s is colour and not in_window):
+                where = " between --start and --end" if (lo is not None or hi is not None) else ""
+                raise RecordingError(f"{path}: topic '{s.topic}' ({role}) has no messages{where}")
+        if cam_info is None:  # pragma: no cover - counted non-zero above
+            raise RecordingError(f"{path}: topic '{camera_info_topic}' (camera info) has no messages")
+        first_c = decode_colour(colour.first, msgtype=rgb_type, topic=rgb_topic)
+        first_d = decode_depth(depth.first, msgtype=depth_type, topic=depth_topic)
+        intr, intr_extra = camera_info_intrinsics(cam_info, topic=camera_info_topic, source=intrinsics_from)
+        (cw, ch), (dw, dh) = first_c.size, first_d.size
+        if (cw, ch) != (dw, dh):
+            raise _registered_error(f"depth '{depth_topic}' is {dw}x{dh} but colour '{rgb_topic}' "
+                                    f"is {cw}x{ch}")
+        c_frame = str(colour.first.header.frame_id).lstrip("/")
+        d_frame = str(depth.first.header.frame_id).lstrip("/")
+        if c_frame and d_frame and c_frame != d_frame and not assume_registered:
+            raise _registered_error(
+                f"depth '{depth_topic}' is in frame '{d_frame}' but colour '{rgb_topic}' in '{c_frame}' "
+                "(pass --assume-registered if it is registered anyway)")
+        if intr.shape != (ch, cw):
+            raise RecordingError(
+                f"camera info '{camera_info_topic}' is for {intr.width}x{intr.height} but colour "
+                f"'{rgb_topic}' is {cw}x{ch}: use the colour camera's camera_info "
+                "(e.g. /camera/color/camera_info)")
+        depth_scale = first_d.depth_scale
+
+        # ------------------------------------------------ choose and pair
+        c_ns = np.asarray([colour.stamps[i] for i in in_window], dtype=np.int64)
+        d_ns = np.asarray(depth.stamps, dtype=np.int64)
+        base = int(min(int(c_ns.min()), int(d_ns.min())))
+        kept = thin((c_ns - base) / 1e9, every=every, hz=hz)
+        pairing = associate((c_ns[kept] - base) / 1e9, (d_ns - base) / 1e9, max_dt_s=max_dt_s)
+        if not len(pairing):
+            near = np.abs(d_ns[None, :] - c_ns[kept][:50, None]).min(axis=1) / 1e6
+            raise RecordingError(
+                f"{path}: no colour frame of '{rgb_topic}' has a depth frame of '{depth_topic}' within "
+                f"{max_dt_s * 1000:g} ms (the nearest are {float(np.median(near)):.1f} ms apart; "
+                "a larger --max-dt pairs them)")
+        thinned = len(colour.stamps) - kept.size
+        unpaired = int(kept.size - len(pairing))
+        # colour message ordinal -> depth ordinal
+        pairs = {int(in_window[int(kept[i])]): int(j) for i, j in zip(pairing.first, pairing.second,
+                                                                      strict=True)}
+
+        # ------------------------------------------------ poses
+        poses: dict[int, npt.NDArray[np.float64] | None] = {}
+        cam = (camera_frame or c_frame).lstrip("/")
+        if want_poses and not cam:
+            raise RecordingError(f"'{rgb_topic}' has no frame_id: pass --camera-frame")
+        if odom_topic is not None:
+            if not len(odom) or odom_frames is None:
+                raise RecordingError(f"{path}: topic '{odom_topic}' (odometry) has no messages in the window")
+            o_parent, o_child = odom_frames
+            world = (world_frame or o_parent).lstrip("/")
+            if o_child != cam:
+                tree.check(o_child, cam)
+            if world != o_parent:
+                tree.check(world, o_parent)
+        elif world_frame is not None:
+            world = world_frame.lstrip("/")
+            tree.check(world, cam)
+        if want_poses:
+            for ci in pairs:
+                ts = colour.stamps[ci] / 1e9
+                if odom_topic is not None:
+                    t_wc = odom.at(ts)
+                    if t_wc is not None and o_child != cam:
+                        link = tree.lookup(o_child, cam, ts)
+                        t_wc = None if link is None else t_wc @ link
+                    if t_wc is not None and world != o_parent:
+                        link = tree.lookup(world, o_parent, ts)
+                        t_wc = None if link is None else link @ t_wc
+                else:
+                    t_wc = tree.lookup(world, cam, ts)
+                poses[ci] = t_wc
+
+        # ------------------------------------------------ output folder
+        record = read_import_record(out_p) if out_p.is_dir() else None
+        topics_rec = {"rgb": rgb_topic, "depth": depth_topic, "camera_info": camera_info_topic}
+        if out_p.exists() and not out_p.is_dir():
+            raise RecordingError(f"output is not a folder: {out_p}")
+        if record is not None:
+            same = record.get("source") == "rosbag" and record.get("bag") == str(path.resolve()) and \
+                {k: v.get("name") if isinstance(v, dict) else v for k, v in record.get("topics", {}).items()
+                 if k in topics_rec} == topics_rec
+            if not same:
+                raise RecordingError(f"{out_p}: holds an import of another recording or topics "
+                                     f"({record.get('bag')}); import into a new folder")
+        elif out_p.is_dir() and any(out_p.iterdir()):
+            raise RecordingError(f"output folder is not empty and holds no {'import.json'}: {out_p}")
+
+        stems: dict[int, str] = {}
+        dup: list[tuple[str, str]] = []
+        seen: set[str] = set()
+        for ci in sorted(pairs):
+            stem = stamp_stem(colour.stamps[ci])
+            if stem in seen:
+                dup.append((stem, "another colour frame has the same stamp"))
+            else:
+                stems[ci] = stem
+                seen.add(stem)
+        pairs = {ci: dj for ci, dj in pairs.items() if ci in stems}
+        present = {ci for ci, stem in stems.items() if frame_present(out_p, stem, pose=want_poses and
+                                                                     poses.get(ci) is not None)}
+        todo_c = {ci: dj for ci, dj in pairs.items() if ci not in present}
+        todo_d = {dj: ci for ci, dj in todo_c.items()}
+        out_p.mkdir(parents=True, exist_ok=True)
+
+        # ------------------------------------------------ pass 2: decode and write the chosen frames
+        written: list[str] = []
+        skipped: list[tuple[str, str]] = list(dup)
+        frames_rec: dict[str, dict[str, Any]] = {}
+        held_c: dict[int, Any] = {}
+        held_d: dict[int, Any] = {}
+        ci_n = di_n = 0
+        for conn, _t_bag, raw in messages(conns_a, win_start, win_stop):
+            tick()
+            if conn.topic == rgb_topic:
+                k, ci_n = ci_n, ci_n + 1
+                if k not in todo_c:
+                    continue
+                held_c[k] = raw
+                ci = k
+            elif conn.topic == depth_topic:
+                k, di_n = di_n, di_n + 1
+                if k not in todo_d:
+                    continue
+                held_d[k] = raw
+                ci = todo_d[k]
+            else:
+                continue
+            dj = todo_c[ci]
+            if ci not in held_c or dj not in held_d:
+                continue
+            craw, draw = held_c.pop(ci), held_d.pop(dj)
+            stem = stems[ci]
+            try:
+                c_img = decode_colour(deser(craw, rgb_type), msgtype=rgb_type, topic=rgb_topic)
+                d_img = decode_depth(deser(draw, depth_type), msgtype=depth_type, topic=depth_topic)
+                if c_img.size != (cw, ch) or d_img.size != (cw, ch):
+                    raise RecordingError(f"colour {c_img.size[0]}x{c_img.size[1]} / depth "
+                                         f"{d_img.size[0]}x{d_img.size[1]}, the stream is {cw}x{ch}")
+                if d_img.depth_scale != depth_scale:
+                    raise RecordingError(f"depth encoding changed to {d_img.encoding}")
+                data, ext = c_img.file_bytes()
+                write_frame(out_p, stem, image=data, image_ext=ext, depth_m=d_img.depth_m,
+                            depth_scale=depth_scale, intrinsics=intr, intrinsics_extra=intr_extra,
+                            T_world_camera=poses.get(ci))
+            except GlassReconError as exc:
+                skipped.append((stem, str(exc)))
+                continue
+            written.append(stem)
+        # frames listed in pass 1 whose bytes never came back (the bag changed underneath)
+        for ci in todo_c:
+            if stems[ci] not in written and all(s != stems[ci] for s, _ in skipped):
+                skipped.append((stems[ci], "message not read back in the second pass"))
+
+        # ------------------------------------------------ record
+        ok = set(written) | {stems[ci] for ci in present}
+        for ci, dj in pairs.items():
+            stem = stems[ci]
+            if stem not in ok:
+                continue
+            frames_rec[stem] = {
+                "stamp_ns": int(colour.stamps[ci]), "bag_time_ns": int(colour.bag_ns[ci]),
+                "depth_stamp_ns": int(depth.stamps[dj]),
+                "dt_ms": round((depth.stamps[dj] - colour.stamps[ci]) / 1e6, 3),
+                "posed": poses.get(ci) is not None if want_poses else None,
+            }
+        old_frames = record.get("frames", {}) if record else {}
+        all_frames = {**(old_frames if isinstance(old_frames, dict) else {}), **frames_rec}
+        unposed = tuple(sorted(stems[ci] for ci in pairs if want_poses and poses.get(ci) is None
+                               and stems[ci] in ok))
+        on_disk = set(list_stems(out_p)) if (out_p / "images").is_dir() else set()
+        rec: dict[str, Any] = {
+            "source": "rosbag",
+            "bag": str(path.resolve()),
+            "format": info.format,
+            "storage": info.storage,
+            "topics": {
+                "rgb": {"name": rgb_topic, "type": rgb_type, "encoding": first_c.encoding,
+                        "frame_id": c_frame, "messages": len(colour.stamps)},
+                "depth": {"name": depth_topic, "type": depth_type, "encoding": first_d.encoding,
+                          "frame_id": d_frame, "messages": len(depth.stamps)},
+                "camera_info": {"name": camera_info_topic, "type": CAMERA_INFO},
+                **({"odom": {"name": odom_topic, "type": ODOMETRY, "frame_id": odom_frames[0] if odom_frames
+                             else None, "child_frame_id": odom_frames[1] if odom_frames else None}}
+                   if odom_topic else {}),
+                **({"tf": {"names": tf_topics, "type": TF_MESSAGE}} if tf_topics else {}),
+            },
+            "message_types": {k: v[0] for k, v in sorted(info.topics.items())},
+            "frame_id": c_frame,
+            "depth_frame_id": d_frame,
+            "camera_frame": cam if want_poses else None,
+            "world_frame": (world if want_poses else None),
+            "depth_scale": depth_scale,
+            "intrinsics": {**intr.to_json(), **intr_extra},
+            "options": {"max_dt_s": max_dt_s, "every": every, "hz": hz, "start_s": start_s, "end_s": end_s,
+                        "intrinsics_from": intrinsics_from, "assume_registered": assume_registered},
+            "counts": {
+                "colour_messages": len(colour.stamps), "depth_messages": len(depth.stamps),
+                "thinned": int(thinned), "paired": len(pairs), "unpaired": unpaired,
+                "kept": len(ok), "written": len(written), "already_present": len(present),
+                "skipped": len(skipped), "unposed": len(unposed),
+                "frames_in_folder": len(on_disk & set(all_frames)),
+            },
+            "skipped": [{"stem": s, "reason": r} for s, r in skipped[:200]],
+            "frames": dict(sorted(all_frames.items())),
+        }
+        write_import_record(out_p, rec)
+        return ImportReport(
+            out=out_p, written=tuple(written), present=tuple(sorted(stems[ci] for ci in present)),
+            unpaired=unpaired, skipped=tuple(skipped), unposed=unposed, thinned=int(thinned),
+            colour_frames=len(colour.stamps), depth_frames=len(depth.stamps), depth_scale=depth_scale,
+            intrinsics=intr, poses=want_poses, record=rec)

@@ -1,0 +1,334 @@
+"""ROS 1 / ROS 2 (sqlite3, mcap) bags written by rosbags' own writers, imported: pixels,
+meters, intrinsics, pairing, thinning, poses from tf and odometry, re-runs, and every error."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+
+pytest.importorskip("rosbags")
+pytest.importorskip("rosbags.image")
+
+from glassrecon_core.dataset import list_stems, load_sample, read_rgb  # noqa: E402
+from glassrecon_core.importers.layout import RecordingError, stamp_stem  # noqa: E402
+from glassrecon_core.importers.rosbag import import_rosbag  # noqa: E402
+from glassrecon_core.sequence import load_sequence, read_poses  # noqa: E402
+from tests.bags import (  # noqa: E402
+    DEPTH,
+    INFO,
+    KINDS,
+    PERIOD_NS,
+    RGB,
+    T0_NS,
+    D,
+    K,
+    Kind,
+    bag_path,
+    expected_camera_pose,
+    open_bag,
+    write_rgbd_bag,
+)
+
+
+def run(bag: Path, out: Path, **kw: Any) -> Any:
+    return import_rosbag(bag, out, rgb_topic=kw.pop("rgb", RGB), depth_topic=kw.pop("depth", DEPTH),
+                         camera_info_topic=kw.pop("info", INFO), **kw)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_import_each_bag_kind(tmp_path: Path, kind: Kind) -> None:
+    rec = write_rgbd_bag(bag_path(tmp_path, kind), kind, frames=4)
+    out = tmp_path / "out"
+    rep = run(rec.path, out)
+    stems = list_stems(out)
+    assert stems == [stamp_stem(t) for t in rec.colour_stamps] == list(rep.written)
+    for i, stem in enumerate(stems):
+        s = load_sample(out, stem, require_mask=False)
+        assert np.array_equal(s.rgb, rec.rgb[i])
+        assert s.depth_scale == 1000.0
+        assert np.array_equal(np.round(s.depth_m * 1000).astype(np.uint16), rec.mm[i])  # bit for bit
+        assert (s.intrinsics.fx, s.intrinsics.fy, s.intrinsics.cx, s.intrinsics.cy) == K
+        assert s.intrinsics.shape == (48, 64)
+    js = json.loads((out / "intrinsics" / f"{stems[0]}.json").read_text())
+    assert js["distortion"] == pytest.approx(D) and js["distortion_model"] == "plumb_bob"
+    assert js["depth_scale"] == 1000.0
+    r = json.loads((out / "import.json").read_text())
+    assert r["bag"] == str(rec.path.resolve()) and r["format"] == ("ros1" if kind == "ros1" else "ros2")
+    assert r["storage"] == {"ros1": "bag", "sqlite3": "sqlite3", "mcap": "mcap"}[kind]
+    assert r["topics"]["rgb"] == {"name": RGB, "type": "sensor_msgs/msg/Image", "encoding": "rgb8",
+                                  "frame_id": "camera_color_optical_frame", "messages": 4}
+    assert r["topics"]["depth"]["encoding"] == "16UC1"
+    assert r["message_types"]["/rosout_dummy"] == "std_msgs/msg/String"
+    assert r["frame_id"] == "camera_color_optical_frame"
+    f0 = r["frames"][stems[1]]
+    assert f0["stamp_ns"] == rec.colour_stamps[1] and f0["depth_stamp_ns"] == rec.depth_stamps[1]
+    assert f0["dt_ms"] == pytest.approx(4.0)
+    assert r["counts"] | {} == r["counts"] and r["counts"]["kept"] == 4 and r["counts"]["unpaired"] == 0
+    assert r["counts"]["skipped"] == 0
+    assert not any(p.name.endswith(".tmp") for p in out.rglob("*"))
+
+
+COLOURS = [("rgb8", "ros1"), ("bgr8", "sqlite3"), ("rgba8", "mcap"), ("bgra8", "ros1"),
+           ("mono8", "sqlite3"), ("jpeg", "mcap"), ("png", "ros1")]
+
+
+@pytest.mark.parametrize(("encoding", "kind"), COLOURS)
+def test_colour_encodings(tmp_path: Path, encoding: str, kind: Kind) -> None:
+    rec = write_rgbd_bag(bag_path(tmp_path, kind), kind, frames=2, rgb_encoding=encoding)
+    out = tmp_path / "out"
+    run(rec.path, out)
+    stem = list_stems(out)[1]
+    got = load_sample(out, stem, require_mask=False).rgb
+    want = rec.rgb[1]
+    if encoding == "mono8":
+        grey = cv2.cvtColor(want, cv2.COLOR_RGB2GRAY)
+        assert np.array_equal(got, np.dstack([grey] * 3))
+    elif encoding == "jpeg":
+        assert (out / "images" / f"{stem}.jpg").exists()  # the bag's own JPEG bytes, not re-encoded
+        assert float(np.abs(got.astype(int) - want).mean()) < 4
+    else:
+        assert np.array_equal(got, want), encoding
+    if encoding == "png":
+        assert (out / "images" / f"{stem}.png").exists()
+    r = json.loads((out / "import.json").read_text())
+    assert r["topics"]["rgb"]["encoding"] == (f"rgb8; {encoding} compressed bgr8"
+                                              if encoding in ("jpeg", "png") else encoding)
+
+
+DEPTHS = [("16UC1", "mcap", 1000.0, 0.0), ("16UC1be", "ros1", 1000.0, 0.0),
+          ("32FC1", "sqlite3", 4000.0, 0.000126), ("cd16", "ros1", 1000.0, 0.0),
+          ("cd32", "mcap", 4000.0, 0.0015)]
+
+
+@pytest.mark.parametrize(("encoding", "kind", "scale", "tol_m"), DEPTHS)
+def test_depth_encodings(tmp_path: Path, encoding: str, kind: Kind, scale: float, tol_m: float) -> None:
+    rec = write_rgbd_bag(bag_path(tmp_path, kind), kind, frames=2, depth_encoding=encoding)
+    out = tmp_path / "out"
+    rep = run(rec.path, out)
+    assert rep.depth_scale == scale
+    for i, stem in enumerate(list_stems(out)):
+        s = load_sample(out, stem, require_mask=False)
+        assert s.depth_scale == scale
+        want = rec.mm[i].astype(np.float32) / 1000
+        assert np.array_equal(s.depth_m == 0, want == 0)  # holes (0 / NaN) stay holes
+        assert float(np.abs(s.depth_m - want).max()) <= tol_m + 1e-7, encoding
+    js = json.loads((out / "intrinsics" / f"{list_stems(out)[0]}.json").read_text())
+    assert js["depth_scale"] == scale
+
+
+def test_pairing_skips_and_counts_unpaired_frames(tmp_path: Path) -> None:
+    rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=5, drop_depth=[1, 3], depth_offset_ns=6_000_000)
+    out = tmp_path / "out"
+    rep = run(rec.path, out)
+    assert rep.unpaired == 2
+    assert list_stems(out) == [stamp_stem(rec.colour_stamps[i]) for i in (0, 2, 4)]
+    r = json.loads((out / "import.json").read_text())
+    assert r["counts"]["unpaired"] == 2 and r["counts"]["paired"] == 3
+    assert all(f["dt_ms"] == pytest.approx(6.0) for f in r["frames"].values())
+    # a tighter --max-dt pairs nothing: one clear error, nothing written
+    with pytest.raises(RecordingError, match=r"within 5 ms \(the nearest are 6\.0 ms apart"):
+        run(rec.path, tmp_path / "none", max_dt_s=0.005)
+    assert not (tmp_path / "none").exists()
+
+
+def test_every_hz_start_end(tmp_path: Path) -> None:
+    rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=10, extra_topics=False)
+    stamp = [stamp_stem(t) for t in rec.colour_stamps]
+    r1 = run(rec.path, tmp_path / "every", every=3)
+    assert list_stems(tmp_path / "every") == [stamp[i] for i in (0, 3, 6, 9)] and r1.thinned == 6
+    run(rec.path, tmp_path / "hz", hz=10.0)
+    assert list_stems(tmp_path / "hz") == [stamp[i] for i in (0, 3, 6, 9)]
+    run(rec.path, tmp_path / "cut", start_s=0.05, end_s=0.2)
+    assert list_stems(tmp_path / "cut") == [stamp[i] for i in (2, 3, 4, 5, 6)]  # bag time in [0.05, 0.2] s
+    with pytest.raises(RecordingError, match="no messages between --start and --end"):
+        run(rec.path, tmp_path / "late", start_s=100.0)
+    with pytest.raises(RecordingError, match="--end"):
+        run(rec.path, tmp_path / "bad", start_s=1.0, end_s=0.5)
+
+
+@pytest.mark.parametrize("kind", ["ros1", "mcap"])
+def test_poses_from_tf_chain_interpolated(tmp_path: Path, kind: Kind) -> None:
+    rec = write_rgbd_bag(bag_path(tmp_path, kind), kind, frames=5, tf=True)
+    out = tmp_path / "out"
+    rep = run(rec.path, out, world_frame="map")
+    assert rep.poses and not rep.unposed
+    poses = read_poses(out)
+    for t in rec.colour_stamps:  # 30 Hz frames between 20 Hz tf samples: interpolated
+        assert np.allclose(poses[stamp_stem(t)], expected_camera_pose(t), atol=1e-6)
+    seq = load_sequence(out)
+    assert len(seq) == 5
+    r = json.loads((out / "import.json").read_text())
+    assert r["world_frame"] == "map" and r["camera_frame"] == "camera_color_optical_frame"
+    assert r["topics"]["tf"]["names"] == ["/tf", "/tf_static"]
+
+
+def test_frames_outside_the_tf_span_have_no_pose(tmp_path: Path) -> None:
+    rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=6, tf=True, tf_until_ns=100_000_000)
+    out = tmp_path / "out"
+    rep = run(rec.path, out, world_frame="map")
+    late = [stamp_stem(t) for t in rec.colour_stamps if t - T0_NS > 100_000_000]
+    assert late and list(rep.unposed) == late
+    assert set(read_poses(out)) == set(list_stems(out)) - set(late)
+    assert json.loads((out / "import.json").read_text())["counts"]["unposed"] == len(late)
+
+
+@pytest.mark.parametrize(("child", "kind"), [("base_link", "sqlite3"), ("camera_color_optical_frame",
+                                                                        "ros1")])
+def test_poses_from_odometry(tmp_path: Path, child: str, kind: Kind) -> None:
+    rec = write_rgbd_bag(bag_path(tmp_path, kind), kind, frames=4, odom=child)
+    out = tmp_path / "out"
+    run(rec.path, out, odom_topic="/odom")
+    poses = read_poses(out)
+    for t in rec.colour_stamps:
+        assert np.allclose(poses[stamp_stem(t)], expected_camera_pose(t, world="odom"), atol=1e-6)
+
+
+def test_rerun_skips_frames_already_written(tmp_path: Path) -> None:
+    rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=4, tf=True)
+    out = tmp_path / "out"
+    first = run(rec.path, out, world_frame="map")
+    assert len(first.written) == 4
+    again = run(rec.path, out, world_frame="map")
+    assert again.written == () and len(again.present) == 4
+    stems = list_stems(out)
+    (out / "images" / f"{stems[2]}.png").unlink()  # an interrupted frame: files but no image
+    (out / "poses" / f"{stems[3]}.txt").unlink()
+    third = run(rec.path, out, world_frame="map")
+    assert sorted(third.written) == [stems[2], stems[3]] and len(third.present) == 2
+    assert list_stems(out) == stems
+    r = json.loads((out / "import.json").read_text())
+    assert set(r["frames"]) == set(stems) and r["counts"]["already_present"] == 2
+    # a different bag into the same folder is refused
+    other = write_rgbd_bag(tmp_path / "b.bag", "ros1", frames=2)
+    with pytest.raises(RecordingError, match="another recording"):
+        run(other.path, out)
+
+
+def test_output_folder_must_be_empty_or_an_import(tmp_path: Path) -> None:
+    rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=2)
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("x")
+    with pytest.raises(RecordingError, match="not empty"):
+        run(rec.path, tmp_path / "busy")
+
+
+# ---------------------------------------------------------------- errors: one line, nothing written
+
+
+def _corrupt(tmp_path: Path, kind: Kind, how: str) -> Path:
+    rec = write_rgbd_bag(bag_path(tmp_path, kind, "src"), kind, frames=3)
+    if kind == "ros1":
+        dst = tmp_path / "bad.bag"
+        data = rec.path.read_bytes()
+        dst.write_bytes(data[: len(data) * 2 // 3] if how == "truncated" else b"#ROSBAG V2.0\n" + bytes(500))
+        return dst
+    dst = tmp_path / f"bad_{kind}"
+    shutil.copytree(rec.path, dst)
+    f = next(p for p in dst.iterdir() if p.suffix in (".db3", ".mcap"))
+    data = f.read_bytes()
+    f.write_bytes(data[: len(data) * 2 // 3] if how == "truncated" else bytes(len(data)))
+    return dst
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("how", ["truncated", "corrupt"])
+def test_corrupt_or_truncated_bag(tmp_path: Path, kind: Kind, how: str) -> None:
+    bag = _corrupt(tmp_path, kind, how)
+    with pytest.raises(RecordingError, match="cannot read the bag, it is corrupt or truncated") as exc:
+        run(bag, tmp_path / "out")
+    assert "\n" not in str(exc.value) and str(bag) in str(exc.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_and_non_bags(tmp_path: Path) -> None:
+    with pytest.raises(RecordingError, match="bag not found"):
+        run(tmp_path / "nope.bag", tmp_path / "out")
+    (tmp_path / "notes.txt").write_text("hello")
+    with pytest.raises(RecordingError, match="not a bag"):
+        run(tmp_path / "notes.txt", tmp_path / "out")
+    (tmp_path / "folder").mkdir()
+    with pytest.raises(RecordingError, match="no metadata.yaml"):
+        run(tmp_path / "folder", tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+ERRORS = [
+    ("unknown topic", dict(), dict(rgb="/camera/rgb"),
+     r"no topic '/camera/rgb' \(colour\); the bag's topics: .*/camera/color/image_raw "
+     r"\(sensor_msgs/msg/Image, 3 msgs\)"),
+    ("wrong type", dict(), dict(rgb="/rosout_dummy"),
+     r"topic '/rosout_dummy' \(colour\) is std_msgs/msg/String, expected sensor_msgs/msg/Image or "
+     r"sensor_msgs/msg/CompressedImage"),
+    ("empty topic", dict(empty_topic="/camera/empty"), dict(depth="/camera/empty"),
+     r"topic '/camera/empty' \(depth\) has no messages"),
+    ("unregistered size", dict(depth_size=(32, 24)), dict(),
+     r"depth '.*' is 32x24 but colour '.*' is 64x48: depth must be registered.*aligned_depth_to_color"),
+    ("unregistered frame", dict(depth_frame="camera_depth_optical_frame"), dict(),
+     r"in frame 'camera_depth_optical_frame'.*--assume-registered.*depth_registered"),
+    ("camera info size", dict(info_size=(640, 480)), dict(), r"camera info '.*' is for 640x480 but colour"),
+    ("uncalibrated", dict(info_zero=True), dict(), r"uncalibrated \(K is all zeros\)"),
+    ("colour encoding", dict(rgb_encoding="yuv422"), dict(),
+     r"/camera/color/image_raw: unsupported colour encoding 'yuv422'"),
+    ("depth encoding", dict(depth_encoding="mono16"), dict(),
+     r"/camera/aligned_depth_to_color/image_raw: unsupported depth encoding 'mono16'"),
+    ("tf frame", dict(tf=True), dict(world_frame="world"),
+     r"tf has no frame 'world' \(frames in /tf and /tf_static: base_link, camera_color_optical_frame"),
+    ("no tf", dict(), dict(world_frame="map"), r"--world-frame needs /tf or /tf_static"),
+    ("same topics", dict(), dict(depth=RGB), r"three different topics"),
+]
+
+
+@pytest.mark.parametrize(("name", "bag_kw", "run_kw", "message"), ERRORS, ids=[e[0] for e in ERRORS])
+def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, name: str, bag_kw: dict[str, Any],
+                                                  run_kw: dict[str, Any], message: str) -> None:
+    rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=3, **bag_kw)
+    with pytest.raises(RecordingError, match=message) as exc:
+        run(rec.path, tmp_path / "out", **run_kw)
+    assert "\n" not in str(exc.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_registered_depth_in_another_frame_is_accepted_when_asked(tmp_path: Path) -> None:
+    rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=2, depth_frame="camera_depth_optical_frame")
+    rep = run(rec.path, tmp_path / "out", assume_registered=True)
+    assert len(rep.written) == 2
+
+
+def test_compressed_depth_rvl_is_named(tmp_path: Path) -> None:
+    with open_bag(tmp_path / "a.bag", "ros1") as out:
+        for i in range(2):
+            t = T0_NS + i * PERIOD_NS
+            rgb = np.zeros((48, 64, 3), np.uint8)
+            out.write(RGB, "sensor_msgs/msg/Image", t, out.image(t, "cam", rgb, "rgb8"))
+            out.write(INFO, "sensor_msgs/msg/CameraInfo", t, out.camera_info(t, "cam"))
+            out.write(DEPTH, "sensor_msgs/msg/CompressedImage", t,
+                      out.compressed(t, "cam", b"\0" * 40, "16UC1; compressedDepth rvl"))
+    with pytest.raises(RecordingError, match=r"unsupported depth format '16UC1; compressedDepth rvl'"):
+        run(tmp_path / "a.bag", tmp_path / "out")
+
+
+def test_padded_rows_and_a_bad_frame_mid_stream(tmp_path: Path) -> None:
+    """Rows with padding (step > width * 3) decode right; a frame that changes size half-way
+    is skipped and counted, the others are written."""
+    with open_bag(tmp_path / "a.bag", "ros1") as out:
+        for i in range(3):
+            t = T0_NS + i * PERIOD_NS
+            rgb = np.full((48, 64, 3), 10 * i, np.uint8)
+            rgb[:, :, 1] = np.arange(64, dtype=np.uint8)[None, :]
+            size = (24, 32) if i == 1 else (48, 64)
+            colour = out.image(t, "cam", cv2.resize(rgb, size[::-1]), "rgb8", pad=8)
+            out.write(RGB, "sensor_msgs/msg/Image", t, colour)
+            out.write(INFO, "sensor_msgs/msg/CameraInfo", t, out.camera_info(t, "cam"))
+            depth = out.image(t, "cam", np.full((48, 64), 900, np.uint16), "16UC1")
+            out.write(DEPTH, "sensor_msgs/msg/Image", t, depth)
+    rep = run(tmp_path / "a.bag", tmp_path / "out")
+    assert len(rep.written) == 2 and len(rep.skipped) == 1
+    assert "32x24" in rep.skipped[0][1]
+    got = read_rgb(tmp_path / "out" / "images" / f"{rep.written[1]}.png")
+    assert np.array_equal(got[0, :, 1], np.arange(64)) and int(got[0, 0, 0]) == 20
