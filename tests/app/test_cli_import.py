@@ -1,0 +1,223 @@
+"""``glassrecon import rosbag|tum`` and ``export-bag``: exit codes, one-line errors, nothing
+half-written, ``correct`` on an import, and the exported bag read back with rosbags."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from glassrecon_core.dataset import (
+    PriorInfo,
+    list_stems,
+    load_sample,
+    read_depth_png,
+    write_prior,
+    write_prior_info,
+)
+from glassrecon_core.sequence import load_sequence
+from tests.bags import DEPTH, INFO, KINDS, RGB, Kind, write_rgbd_bag
+from tests.core.test_importers_tum import make_tum
+
+pytest.importorskip("rosbags")
+pytest.importorskip("rosbags.image")
+
+
+def _import(bag: Path, out: Path, *extra: str) -> int:
+    return main(["import", "rosbag", str(bag), str(out), "--rgb", RGB, "--depth", DEPTH,
+                 "--camera-info", INFO, *extra])
+
+
+def _one_line_error(capsys: pytest.CaptureFixture[str], command: str) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    lines = [ln for ln in err if ln.startswith("glassrecon ")]
+    assert len(lines) == 1 and lines[0].startswith(f"glassrecon {command}: error: "), err
+    return lines[0]
+
+
+def test_import_help_lists_the_formats(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["import", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert "rosbag" in text and "tum" in text and "formats" in text
+
+
+def test_import_rosbag_prints_a_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=4, drop_depth=[2], tf=True)
+    assert _import(rec.path, tmp_path / "out", "--world-frame", "map") == 0
+    out = capsys.readouterr().out
+    assert "imported 3 frames (3 written, 0 already there)" in out and "1 unpaired" in out
+    assert "3 with poses" in out
+    assert _import(rec.path, tmp_path / "out", "--world-frame", "map") == 0
+    assert "imported 3 frames (0 written, 3 already there)" in capsys.readouterr().out
+
+
+@pytest.fixture
+def small_bag(tmp_path: Path) -> Path:
+    return write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=3).path
+
+
+CLI_ERRORS: list[tuple[str, dict[str, Any], list[str], str]] = [
+    ("missing", {}, ["BAG=missing.bag"], "bag not found"),
+    ("unknown topic", {}, ["--rgb", "/nope"], "no topic '/nope' (colour); the bag's topics: "),
+    ("encoding", {"rgb_encoding": "yuv422"}, [], "unsupported colour encoding 'yuv422'"),
+    ("sizes", {"depth_size": (32, 24)}, [], "depth must be registered to colour"),
+    ("empty", {"empty_topic": "/e"}, ["--depth", "/e"], "topic '/e' (depth) has no messages"),
+    ("every", {}, ["--every", "0"], "every must be a whole number"),
+]
+
+
+@pytest.mark.parametrize(("name", "bag_kw", "args", "text"), CLI_ERRORS, ids=[e[0] for e in CLI_ERRORS])
+def test_import_errors_exit_2_with_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str,
+                                            bag_kw: dict[str, Any], args: list[str], text: str) -> None:
+    bag = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=3, **bag_kw).path
+    if args[:1] == ["BAG=missing.bag"]:
+        bag, args = tmp_path / "missing.bag", []
+    argv = ["import", "rosbag", str(bag), str(tmp_path / "out"), "--rgb", RGB, "--depth", DEPTH,
+            "--camera-info", INFO]
+    for flag, value in zip(args[::2], args[1::2], strict=True):
+        if flag in argv:
+            argv[argv.index(flag) + 1] = value
+        else:
+            argv += [flag, value]
+    capsys.readouterr()
+    assert main(argv) == 2
+    assert text in _one_line_error(capsys, "import")
+    assert not (tmp_path / "out").exists()
+
+
+def test_corrupt_bag_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / "broken.bag"
+    bag.write_bytes(b"#ROSBAG V2.0\n" + bytes(300))
+    assert _import(bag, tmp_path / "out") == 2
+    assert "corrupt or truncated" in _one_line_error(capsys, "import")
+    assert not (tmp_path / "out").exists()
+
+
+def test_without_the_bags_extra_one_line_names_it(tmp_path: Path, small_bag: Path,
+                                                  monkeypatch: pytest.MonkeyPatch,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    for mod in ("rosbags.highlevel", "rosbags.image", "rosbags.typesys"):
+        monkeypatch.setitem(sys.modules, mod, None)  # import of these now raises ImportError
+    assert _import(small_bag, tmp_path / "out") == 2
+    line = _one_line_error(capsys, "import")
+    assert "optional extra 'bags'" in line and "pip install 'glassrecon[bags]'" in line
+    assert main(["export-bag", str(tmp_path), str(tmp_path / "x.bag")]) == 2
+    assert "extra 'bags'" in _one_line_error(capsys, "export-bag")
+    assert not (tmp_path / "out").exists()
+
+
+def _add_prior(root: Path) -> None:
+    """An affine 'prior' of the sensor depth (what a relative depth model gives, roughly)."""
+    write_prior_info(root, PriorInfo(name="test", space="depth", model="affine"))
+    for stem in list_stems(root):
+        s = load_sample(root, stem, require_mask=False)
+        d = s.depth_m.copy()
+        d[d == 0] = float(np.median(d[d > 0]))
+        write_prior(root, "test", stem, 0.5 * d + 0.2)
+
+
+@pytest.fixture(scope="module")
+def corrected(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
+    """A bag imported with poses and corrected with ``glassrecon correct`` (once)."""
+    root = tmp_path_factory.mktemp("corr")
+    rec = write_rgbd_bag(root / "rec.bag", "ros1", frames=4, tf=True)
+    seq = root / "seq"
+    assert _import(rec.path, seq, "--world-frame", "map") == 0
+    _add_prior(seq)
+    assert main(["correct", str(seq), "--prior", "test"]) == 0
+    return seq, rec
+
+
+def test_correct_runs_on_an_import(corrected: tuple[Path, Any]) -> None:
+    seq, rec = corrected
+    stems = list_stems(seq)
+    assert len(load_sequence(seq)) == 4  # posed frames, as map / plan read them
+    for stem in stems:
+        s = load_sample(seq, stem, require_mask=False)
+        d = read_depth_png(seq / "corrected_depths" / f"{stem}.png", s.depth_scale)
+        ok = s.depth_m > 0
+        assert float(np.abs(d[ok] - s.depth_m[ok]).max()) < 0.002  # the affine prior aligned back
+
+
+def test_map_runs_on_an_import(corrected: tuple[Path, Any]) -> None:
+    try:
+        import open3d  # noqa: F401
+    except Exception as exc:  # noqa: BLE001 - ImportError, or a missing system library (OSError)
+        pytest.skip(f"open3d unavailable: {exc}")
+    seq, _ = corrected
+    assert main(["map", str(seq), "--depth", "corrected", "--voxel", "0.05"]) == 0
+    grid = seq / "nav" / "corrected" / "map.yaml"
+    assert grid.is_file()
+    rc = main(["plan", str(grid), "--start", "1.2", "2.0", "--goal", "1.25", "2.05", "--unknown", "free"])
+    assert rc in (0, 1) and (grid.parent / "path.png").is_file()
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_export_bag_reads_back(corrected: tuple[Path, Any], tmp_path: Path, kind: Kind,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    from rosbags.highlevel import AnyReader
+
+    seq, rec = corrected
+    out = tmp_path / ("depth.bag" if kind == "ros1" else f"depth_{kind}")
+    fmt = ["--format", "ros1"] if kind == "ros1" else ["--format", "ros2", "--storage", kind]
+    assert main(["export-bag", str(seq), str(out), "--topic", "/camera/depth_corrected/image", *fmt]) == 0
+    assert "wrote 4 frames" in capsys.readouterr().out
+    assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]
+    stems = list_stems(seq)
+    with AnyReader([out]) as reader:
+        topics = {k: (v.msgtype, v.msgcount) for k, v in reader.topics.items()}
+        assert topics == {"/camera/depth_corrected/image": ("sensor_msgs/msg/Image", 4),
+                          "/camera/depth_corrected/camera_info": ("sensor_msgs/msg/CameraInfo", 4)}
+        images, infos = [], []
+        for conn, t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            (images if conn.msgtype.endswith("Image") else infos).append((t, msg))
+    assert [t for t, _ in images] == rec.colour_stamps  # the original stamps, as bag time and header
+    for (t, m), stem in zip(images, stems, strict=True):
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t
+        assert m.header.frame_id == "camera_color_optical_frame" and m.encoding == "16UC1"
+        mm = np.frombuffer(bytes(m.data), dtype="<u2").reshape(m.height, m.width)
+        s = load_sample(seq, stem, require_mask=False)
+        want = np.round(read_depth_png(seq / "corrected_depths" / f"{stem}.png", s.depth_scale) * 1000)
+        assert np.array_equal(mm, want.astype(np.uint16))
+    _, info = infos[0]
+    k = np.asarray(info.K if hasattr(info, "K") else info.k).reshape(3, 3)
+    assert np.allclose(k, [[50, 0, 31.5], [0, 52, 23.5], [0, 0, 1]]) and (info.width, info.height) == (64, 48)
+    assert np.allclose(info.D if hasattr(info, "D") else info.d, [0.1, -0.05, 0.001, 0.002, 0.0])
+
+
+def test_export_bag_errors(corrected: tuple[Path, Any], tmp_path: Path,
+                           capsys: pytest.CaptureFixture[str]) -> None:
+    seq, _ = corrected
+    assert main(["export-bag", str(seq), str(tmp_path / "x")]) == 2  # ros1 needs .bag
+    assert ".bag file" in _one_line_error(capsys, "export-bag")
+    (tmp_path / "y.bag").write_bytes(b"keep")
+    assert main(["export-bag", str(seq), str(tmp_path / "y.bag")]) == 2
+    assert "exists" in _one_line_error(capsys, "export-bag")
+    assert (tmp_path / "y.bag").read_bytes() == b"keep"
+    bare = tmp_path / "bare"
+    write_rgbd_bag(tmp_path / "b.bag", "ros1", frames=2)
+    assert _import(tmp_path / "b.bag", bare) == 0
+    capsys.readouterr()
+    assert main(["export-bag", str(bare), str(tmp_path / "z.bag")]) == 2
+    assert "no corrected depth" in _one_line_error(capsys, "export-bag")
+    assert not (tmp_path / "z.bag").exists()
+    assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]
+
+
+def test_import_tum_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    src = tmp_path / "rgbd_dataset_freiburg2_desk"
+    make_tum(src, frames=4)
+    assert main(["import", "tum", str(src), str(tmp_path / "out")]) == 0
+    assert "imported 4 frames" in capsys.readouterr().out
+    r = json.loads((tmp_path / "out" / "import.json").read_text())
+    assert r["intrinsics"]["intrinsics_from"].startswith("TUM RGB-D Freiburg 2")
+    assert main(["import", "tum", str(tmp_path / "nope"), str(tmp_path / "o2")]) == 2
+    assert "TUM folder not found" in _one_line_error(capsys, "import")

@@ -1,0 +1,141 @@
+"""TUM RGB-D folders: association, byte-for-byte copies at depth_scale 5000, Freiburg
+intrinsics, ground-truth poses interpolated at the colour stamps, re-runs and errors."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from glassrecon_core.dataset import list_stems, load_sample
+from glassrecon_core.importers.layout import RecordingError
+from glassrecon_core.importers.tum import FREIBURG, guess_freiburg, import_tum, read_tum_list
+from glassrecon_core.sequence import load_sequence, matrix_to_quaternion, read_poses
+
+W, H = 64, 48
+
+
+def _pose(t: float) -> np.ndarray:
+    a = 0.4 * t
+    m = np.eye(4)
+    m[:3, :3] = [[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]]
+    m[:3, 3] = [0.3 * t, -0.2 * t, 1.5]
+    return m
+
+
+def make_tum(root: Path, *, frames: int = 5, gt: bool = True, depth_8bit: bool = False,
+             offset: float = 0.008) -> list[float]:
+    """A TUM folder: colour at 30 Hz, depth ``offset`` s later (one extra depth frame far
+    away), ground truth at 100 Hz with a gap after 0.1 s. Returns the colour stamps."""
+    (root / "rgb").mkdir(parents=True)
+    (root / "depth").mkdir()
+    t0 = 1305031102.175304
+    rgb_lines = ["# color images", "# file: 'rgbd_dataset_freiburg1_xyz.bag'", "# timestamp filename"]
+    dep_lines = ["# depth maps", "# timestamp filename"]
+    stamps = []
+    for i in range(frames):
+        t = t0 + i / 30
+        td = t + offset
+        rgb = np.full((H, W, 3), 20 * i, np.uint8)
+        rgb[..., 1] = np.arange(W, dtype=np.uint8)[None, :]
+        depth = np.full((H, W), 5000 + 100 * i, np.uint16)
+        depth[0, 0] = 0
+        cv2.imwrite(str(root / "rgb" / f"{t:.6f}.png"), rgb[..., ::-1])
+        cv2.imwrite(str(root / "depth" / f"{td:.6f}.png"),
+                    (depth // 256).astype(np.uint8) if depth_8bit else depth)
+        rgb_lines.append(f"{t:.6f} rgb/{t:.6f}.png")
+        dep_lines.append(f"{td:.6f} depth/{td:.6f}.png")
+        stamps.append(float(f"{t:.6f}"))
+    dep_lines.append(f"{t0 + 10:.6f} depth/{t0 + 10:.6f}.png")
+    cv2.imwrite(str(root / "depth" / f"{t0 + 10:.6f}.png"), np.zeros((H, W), np.uint16))
+    (root / "rgb.txt").write_text("\n".join(rgb_lines) + "\n")
+    (root / "depth.txt").write_text("\n".join(dep_lines) + "\n")
+    if gt:
+        lines = ["# ground truth trajectory", "# timestamp tx ty tz qx qy qz qw"]
+        for k in range(-2, frames * 4):
+            t = t0 - 0.005 + k * 0.01
+            if 0.11 < t - t0 < 0.3:  # a mocap dropout
+                continue
+            m = _pose(t - t0)
+            q = matrix_to_quaternion(m[:3, :3])
+            lines.append(f"{t:.4f} {m[0, 3]:.6f} {m[1, 3]:.6f} {m[2, 3]:.6f} "
+                         f"{q[0]:.7f} {q[1]:.7f} {q[2]:.7f} {q[3]:.7f}")
+        (root / "groundtruth.txt").write_text("\n".join(lines) + "\n")
+    return stamps
+
+
+def test_import_tum_folder(tmp_path: Path) -> None:
+    src = tmp_path / "rgbd_dataset_freiburg1_xyz"
+    stamps = make_tum(src, frames=8)
+    out = tmp_path / "out"
+    rep = import_tum(src, out)  # the camera from the folder name: fr1
+    stems = list_stems(out)
+    assert stems == [f"{t:.6f}" for t in stamps] and rep.unpaired == 0
+    s = load_sample(out, stems[2], require_mask=False)
+    assert s.depth_scale == 5000.0
+    r = json.loads((out / "import.json").read_text())
+    assert r["frames"][stems[2]]["depth_file"].startswith("depth/")
+    assert (out / "sensor_depths" / f"{stems[2]}.png").read_bytes() == \
+        (src / r["frames"][stems[2]]["depth_file"]).read_bytes()  # copied byte for byte
+    assert s.depth_m[1, 1] == pytest.approx((5000 + 200) / 5000) and s.depth_m[0, 0] == 0
+    assert int(s.rgb[0, 0, 0]) == 40 and np.array_equal(s.rgb[0, :, 1], np.arange(W))
+    fx, fy, cx, cy = FREIBURG["fr1"][:4]
+    assert s.intrinsics.fx == pytest.approx(fx * W / 640)
+    assert s.intrinsics.cy == pytest.approx((cy + 0.5) * H / 480 - 0.5)
+    js = json.loads((out / "intrinsics" / f"{stems[0]}.json").read_text())
+    assert js["distortion"] == list(FREIBURG["fr1"][4:]) and js["depth_scale"] == 5000.0
+    # poses: ground truth interpolated at the colour stamps; frames in the mocap dropout have none
+    poses = read_poses(out)
+    for t, stem in zip(stamps, stems, strict=True):
+        if stem in poses:
+            assert np.allclose(poses[stem], _pose(t - stamps[0]), atol=2e-5)
+    dropped = [st for t, st in zip(stamps, stems, strict=True) if 0.11 < t - stamps[0] < 0.3]
+    assert dropped and set(rep.unposed) == set(dropped) and set(poses) == set(stems) - set(dropped)
+    assert len(load_sequence(out)) == len(stems) - len(dropped)
+    assert r["source"] == "tum" and r["counts"]["unpaired"] == 0 and r["depth_scale"] == 5000.0
+    assert r["frames"][stems[1]]["dt_ms"] == pytest.approx(8.0, abs=0.01)
+    assert r["frames"][stems[1]]["stamp_ns"] == round(stamps[1] * 1e9)
+    # re-run: nothing rewritten
+    again = import_tum(src, out)
+    assert again.written == () and len(again.present) == len(stems)
+
+
+def test_tum_cameras_intrinsics_file_and_max_dt(tmp_path: Path) -> None:
+    src = tmp_path / "plain"
+    make_tum(src, frames=3, gt=False, offset=0.012)
+    with pytest.raises(RecordingError, match="which camera\\? pass --camera fr1\\|fr2\\|fr3"):
+        import_tum(src, tmp_path / "a")
+    with pytest.raises(RecordingError, match="no colour image has a depth image within 5 ms"):
+        import_tum(src, tmp_path / "a", camera="fr3", max_dt_s=0.005)
+    rep = import_tum(src, tmp_path / "b", camera="fr3")
+    assert rep.intrinsics.fx == pytest.approx(535.4 * W / 640) and not rep.poses
+    f = tmp_path / "k.json"
+    f.write_text(json.dumps({"fx": 40.0, "fy": 41.0, "cx": 31.0, "cy": 23.0}))
+    rep = import_tum(src, tmp_path / "c", intrinsics=f)
+    assert (rep.intrinsics.fx, rep.intrinsics.width) == (40.0, W)
+    assert guess_freiburg(tmp_path / "rgbd_dataset_freiburg3_long_office") == "fr3"
+    assert not (tmp_path / "a").exists()
+
+
+def test_tum_errors_write_nothing(tmp_path: Path) -> None:
+    with pytest.raises(RecordingError, match="TUM folder not found"):
+        import_tum(tmp_path / "nope", tmp_path / "out")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(RecordingError, match="rgb.txt: not found"):
+        import_tum(tmp_path / "empty", tmp_path / "out")
+    bad = tmp_path / "bad8"
+    make_tum(bad, frames=2, depth_8bit=True)
+    with pytest.raises(RecordingError, match="16-bit single-channel PNG, got uint8"):
+        import_tum(bad, tmp_path / "out", camera="fr1")
+    broken = tmp_path / "broken"
+    make_tum(broken, frames=2)
+    (broken / "rgb.txt").write_text("1.0 rgb/x.png\nnot-a-number rgb/y.png\n")
+    with pytest.raises(RecordingError, match=r"rgb.txt:2: timestamp is not a number"):
+        import_tum(broken, tmp_path / "out", camera="fr1")
+    assert not (tmp_path / "out").exists()
+    stamps, files = read_tum_list(bad / "rgb.txt")
+    assert len(stamps) == 2 and files[0].startswith("rgb/")

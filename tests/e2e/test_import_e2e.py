@@ -1,0 +1,110 @@
+"""Browser smoke test: a small ROS bag imported with ``glassrecon import rosbag``, the app
+served on the import, and its queue and annotation pages opened in headless Chromium.
+
+An import has no glass masks yet; the pages must show its samples and not crash on them.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS, REPO, LiveServer, Session, _ensure_pages, _free_socket
+
+pytestmark = pytest.mark.e2e
+
+
+@pytest.fixture(scope="module")
+def import_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    pytest.importorskip("playwright.sync_api", reason="playwright (Python) is not installed")
+    pytest.importorskip("rosbags", reason="the 'bags' extra is not installed")
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is ever downloaded")
+    import uvicorn
+
+    from app.cli import main
+    from app.main import create_app
+    from app.services.users import add_user
+    from app.settings import Settings
+    from tests.bags import DEPTH, INFO, RGB, write_rgbd_bag
+
+    root = tmp_path_factory.mktemp("e2e_import")
+    rec = write_rgbd_bag(root / "robot.bag", "ros1", frames=3, rgb_encoding="jpeg")
+    data = root / "dataset"
+    assert main(["import", "rosbag", str(rec.path), str(data), "--rgb", RGB, "--depth", DEPTH,
+                 "--camera-info", INFO]) == 0
+    app = create_app(Settings(dataset=data, static_dir=REPO / "static"))
+    _ensure_pages(app)
+    db = app.state.services.db
+    tokens = {"ann": add_user(db, "ann", "annotator")[1]}
+    sock = _free_socket()
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            raise RuntimeError("the app did not start")
+        time.sleep(0.05)
+    try:
+        yield LiveServer(url=f"http://127.0.0.1:{sock.getsockname()[1]}", dataset=data, tokens=tokens,
+                         fresh_points=[], app=app)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+        sock.close()
+        db.dispose()
+
+
+@pytest.fixture(scope="module")
+def chromium(import_server: LiveServer) -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def test_imported_samples_in_the_queue_and_annotate_page(chromium: Any, import_server: LiveServer,
+                                                         screenshot_dir: Path) -> None:
+    from glassrecon_core.dataset import list_stems
+
+    shots = screenshot_dir
+    stems = list_stems(import_server.dataset)
+    assert len(stems) == 3
+    s = Session(chromium, import_server, "ann")
+    try:
+        page = s.page
+        page.goto("/queue")
+        page.wait_for_selector("body[data-ready='true']")
+        rows = page.locator("#rows tr")
+        assert rows.count() == 3
+        text = page.inner_text("#rows")
+        assert all(stem in text for stem in stems)
+        page.screenshot(path=str(shots / "import_queue.png"))
+
+        page.goto(f"/annotate?stem={stems[1]}")
+        page.wait_for_function(
+            "() => document.body.dataset.ready === 'true' || "
+            "(document.getElementById('loading') || {}).textContent?.startsWith('Could not load')")
+        ready = page.evaluate("() => document.body.dataset.ready === 'true'")
+        loading = page.evaluate("() => (document.getElementById('loading') || {}).textContent || ''")
+        # what the page does today with a sample that has no glass mask: it says in words that
+        # it cannot load it (the API answers 422 "glass mask not found"); once masks can be
+        # drawn it loads. Either way it never throws.
+        page.screenshot(path=str(shots / "import_annotate.png"))
+        pageerrors = [e for e in s.errors if e.startswith("pageerror")]
+        assert not pageerrors, pageerrors
+        assert ready or loading.startswith("Could not load"), loading
+        if ready:
+            assert page.locator("#loading").is_hidden()
+    finally:
+        s.close()
