@@ -91,6 +91,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="poses from nav_msgs/Odometry (composed with tf to the camera)")
     r.add_argument("--intrinsics-from", choices=("K", "P"), default="K",
                    help="CameraInfo matrix to use: K (default) or P (rectified images)")
+    r.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="threads decoding and writing frames (default: the CPU count, at most 8)")
     r.add_argument("--assume-registered", action="store_true",
                    help="accept depth whose frame_id differs from colour's (it is registered anyway)")
     r.set_defaults(func=run_import_rosbag)
@@ -164,7 +166,8 @@ def run_import_rosbag(args: argparse.Namespace) -> int:
             camera_info_topic=args.camera_info,
             max_dt_s=args.max_dt, every=args.every, hz=args.hz, start_s=args.start, end_s=args.end,
             world_frame=args.world_frame, camera_frame=args.camera_frame, odom_topic=args.odom,
-            assume_registered=args.assume_registered, intrinsics_from=args.intrinsics_from, on_progress=bar)
+            assume_registered=args.assume_registered, intrinsics_from=args.intrinsics_from,
+            workers=args.workers, on_progress=bar)
     finally:
         bar.close()
     _summary("bag", rep)

@@ -19,8 +19,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import struct
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -490,6 +493,7 @@ def import_rosbag(
     odom_topic: str | None = None,
     assume_registered: bool = False,
     intrinsics_from: IntrinsicsSource = "K",
+    workers: int | None = None,
     on_progress: Callable[[int, int], None] | None = None,
 ) -> ImportReport:
     """Import colour + registered depth (+ poses) of ``bag`` into dataset folder ``out``.
@@ -507,7 +511,8 @@ def import_rosbag(
 
     ``out`` must be new, empty, or an earlier import of the same bag and topics: frames it
     already holds are skipped. Every check (topics, types, encodings, sizes, frames) runs
-    before anything is written. on_progress(done, total) is called per message read."""
+    before anything is written. workers: threads that decode and write frames (default: the
+    CPU count, at most 8). on_progress(done, total) is called per message read."""
     for name, v in (("max_dt", max_dt_s), ("start", start_s), ("end", end_s), ("hz", hz)):
         if v is not None and not math.isfinite(v):
             raise RecordingError(f"--{name} must be a finite number, got {v}")
@@ -736,30 +741,12 @@ def import_rosbag(
         held_c: dict[int, Any] = {}
         held_d: dict[int, Any] = {}
         ci_n = di_n = 0
-        for conn, _t_bag, raw in messages(conns_a, win_start, win_stop):
-            tick()
-            if conn.topic == rgb_topic:
-                k, ci_n = ci_n, ci_n + 1
-                if k not in todo_c:
-                    continue
-                held_c[k] = raw
-                ci = k
-            elif conn.topic == depth_topic:
-                k, di_n = di_n, di_n + 1
-                if k not in todo_d:
-                    continue
-                held_d[k] = raw
-                ci = todo_d[k]
-            else:
-                continue
-            dj = todo_c[ci]
-            if ci not in held_c or dj not in held_d:
-                continue
-            craw, draw = held_c.pop(ci), held_d.pop(dj)
-            stem = stems[ci]
+
+        def convert(stem: str, cmsg: Any, dmsg: Any, pose: npt.NDArray[np.float64] | None) -> str | None:
+            """Write one frame; None, or why it was skipped."""
             try:
-                c_img = decode_colour(deser(craw, rgb_type), msgtype=rgb_type, topic=rgb_topic)
-                d_img = decode_depth(deser(draw, depth_type), msgtype=depth_type, topic=depth_topic)
+                c_img = decode_colour(cmsg, msgtype=rgb_type, topic=rgb_topic)
+                d_img = decode_depth(dmsg, msgtype=depth_type, topic=depth_topic)
                 if c_img.size != (cw, ch) or d_img.size != (cw, ch):
                     raise RecordingError(f"colour {c_img.size[0]}x{c_img.size[1]} / depth "
                                          f"{d_img.size[0]}x{d_img.size[1]}, the stream is {cw}x{ch}")
@@ -768,14 +755,62 @@ def import_rosbag(
                 data, ext = c_img.file_bytes()
                 write_frame(out_p, stem, image=data, image_ext=ext, depth_m=d_img.depth_m,
                             depth_scale=depth_scale, intrinsics=intr, intrinsics_extra=intr_extra,
-                            T_world_camera=poses.get(ci))
+                            T_world_camera=pose)
             except GlassReconError as exc:
-                skipped.append((stem, str(exc)))
-                continue
-            written.append(stem)
+                return str(exc)
+            return None
+
+        def collect(job: Future[str | None]) -> None:
+            stem = job_stem[job]
+            del job_stem[job]
+            err = job.result()
+            if err is None:
+                written.append(stem)
+            else:
+                skipped.append((stem, err))
+
+        n_workers = max(1, min(int(workers if workers is not None else (os.cpu_count() or 1)), 8))
+        pool = ThreadPoolExecutor(max_workers=n_workers, thread_name_prefix="import")
+        inflight: deque[Future[str | None]] = deque()
+        job_stem: dict[Future[str | None], str] = {}
+        try:
+            for conn, _t_bag, raw in messages(conns_a, win_start, win_stop):
+                tick()
+                if conn.topic == rgb_topic:
+                    k, ci_n = ci_n, ci_n + 1
+                    if k not in todo_c:
+                        continue
+                    held_c[k] = raw
+                    ci = k
+                elif conn.topic == depth_topic:
+                    k, di_n = di_n, di_n + 1
+                    if k not in todo_d:
+                        continue
+                    held_d[k] = raw
+                    ci = todo_d[k]
+                else:
+                    continue
+                dj = todo_c[ci]
+                if ci not in held_c or dj not in held_d:
+                    continue
+                craw, draw = held_c.pop(ci), held_d.pop(dj)
+                # deserialize here, decode + encode + write in a worker (cv2 and fsync release the
+                # GIL); at most 2 * workers frames in flight, so memory stays flat
+                job = pool.submit(convert, stems[ci], deser(craw, rgb_type), deser(draw, depth_type),
+                                  poses.get(ci))
+                job_stem[job] = stems[ci]
+                inflight.append(job)
+                while len(inflight) >= 2 * n_workers:
+                    collect(inflight.popleft())
+            while inflight:
+                collect(inflight.popleft())
+        finally:
+            pool.shutdown(wait=True)
+        written.sort()
         # frames listed in pass 1 whose bytes never came back (the bag changed underneath)
+        accounted = set(written) | {s for s, _ in skipped}
         for ci in todo_c:
-            if stems[ci] not in written and all(s != stems[ci] for s, _ in skipped):
+            if stems[ci] not in accounted:
                 skipped.append((stems[ci], "message not read back in the second pass"))
 
         # ------------------------------------------------ record

@@ -1,0 +1,208 @@
+"""Import benchmark: ``glassrecon import rosbag`` throughput and memory on generated bags.
+
+    python benchmarks/bench_import.py [--frames 300] [--memory-sizes 100,300,1000]
+                                      [--kind ros1|sqlite3|mcap] [--colour rgb8|jpeg]
+
+A 640x480 RGB-D recording is generated at 30 Hz (colour ``--colour``: raw rgb8 Images or
+JPEG CompressedImages; depth 16UC1 4 ms after each colour frame; a CameraInfo per frame)
+with rosbags' own writer, in a child process, untimed. Then:
+
+- throughput: ``import_rosbag`` of a ``--frames`` bag in this process, frames per second
+  (both passes, decoding, PNG encoding, atomic writes; best of ``--repeat`` runs, each into
+  a new folder) and the bag's MB/s;
+- memory: for each size in ``--memory-sizes`` one child process imports a bag of that many
+  frames and reports its peak resident memory (``resource.getrusage``, ru_maxrss) and the
+  peak of Python + numpy allocations (``tracemalloc``), and how much of the peak RSS the
+  import added to the interpreter with its libraries loaded. Streaming means both stay flat
+  while the bag grows tenfold: the printed ratio largest / smallest should be ~1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+W, H = 640, 480
+T0 = 1_700_000_000_000_000_000
+PERIOD = 33_333_333
+RGB = "/camera/color/image_raw"
+DEPTH = "/camera/aligned_depth_to_color/image_raw"
+INFO = "/camera/color/camera_info"
+
+_GENERATE = r"""
+import sys, numpy as np, cv2
+from pathlib import Path
+from rosbags.typesys import Stores, get_typestore
+path, kind, frames, colour = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3]), sys.argv[4]
+W, H, T0, PERIOD = 640, 480, 1_700_000_000_000_000_000, 33_333_333
+ros1 = kind == "ros1"
+ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+T = ts.types
+if ros1:
+    from rosbags.rosbag1 import Writer
+    writer = Writer(path)
+else:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    writer = Writer(path, version=9,
+                    storage_plugin=StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3)
+ser = ts.serialize_ros1 if ros1 else ts.serialize_cdr
+def header(t):
+    sec, nsec = divmod(t, 1_000_000_000)
+    st = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
+    if ros1:
+        return T["std_msgs/msg/Header"](seq=0, stamp=st, frame_id="camera_color_optical_frame")
+    return T["std_msgs/msg/Header"](stamp=st, frame_id="camera_color_optical_frame")
+rng = np.random.default_rng(0)
+yy, xx = np.mgrid[0:H, 0:W]
+colours, depths = [], []
+for k in range(8):  # a few distinct frames, cycled (generation is not what is measured)
+    rgb = np.stack([(xx + 9 * k) % 256, (yy + 5 * k) % 256, ((xx ^ yy) + k) % 256], -1).astype(np.uint8)
+    rgb = np.clip(rgb.astype(int) + rng.integers(-8, 9, rgb.shape), 0, 255).astype(np.uint8)
+    mm = (800 + 3 * xx + 2 * yy + 40 * k + rng.integers(-5, 6, xx.shape)).astype(np.uint16)
+    mm[rng.random(mm.shape) < 0.05] = 0
+    if colour == "jpeg":
+        ok, buf = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 90])
+        colours.append(("sensor_msgs/msg/CompressedImage", buf.tobytes()))
+    else:
+        colours.append(("sensor_msgs/msg/Image", rgb.reshape(-1)))
+    depths.append(mm.view(np.uint8).reshape(-1))
+roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+k = np.array([525.0, 0, 319.5, 0, 525.0, 239.5, 0, 0, 1])
+arrays = {"D": np.zeros(5), "K": k, "R": np.eye(3).reshape(-1), "P": np.r_[k[:3], 0, k[3:6], 0, k[6:], 0]}
+kw = {(n if ros1 else n.lower()): v for n, v in arrays.items()}
+with writer:
+    c_rgb = writer.add_connection(RGB := "/camera/color/image_raw", colours[0][0], typestore=ts)
+    c_d = writer.add_connection("/camera/aligned_depth_to_color/image_raw", "sensor_msgs/msg/Image",
+                                typestore=ts)
+    c_i = writer.add_connection("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", typestore=ts)
+    for i in range(frames):
+        t = T0 + i * PERIOD
+        typ, data = colours[i % len(colours)]
+        if typ.endswith("CompressedImage"):
+            m = T[typ](header=header(t), format="rgb8; jpeg compressed bgr8", data=np.frombuffer(data,
+                                                                                                 np.uint8))
+        else:
+            m = T[typ](header=header(t), height=H, width=W, encoding="rgb8", is_bigendian=0, step=3 * W,
+                       data=data)
+        writer.write(c_rgb, t, ser(m, typ))
+        d = T["sensor_msgs/msg/Image"](header=header(t + 4_000_000), height=H, width=W, encoding="16UC1",
+                                       is_bigendian=0, step=2 * W, data=depths[i % len(depths)])
+        writer.write(c_d, t + 4_000_000, ser(d, "sensor_msgs/msg/Image"))
+        info = T["sensor_msgs/msg/CameraInfo"](header=header(t), height=H, width=W,
+                                               distortion_model="plumb_bob", binning_x=0, binning_y=0,
+                                               roi=roi, **kw)
+        writer.write(c_i, t, ser(info, "sensor_msgs/msg/CameraInfo"))
+"""
+
+_MEASURE = r"""
+import json, resource, sys, time, tracemalloc
+from pathlib import Path
+import cv2, numpy, rosbags.highlevel, rosbags.image
+from glassrecon_core.importers.rosbag import import_rosbag
+bag, out, trace = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+if trace:
+    tracemalloc.start()
+t0 = time.perf_counter()
+rep = import_rosbag(bag, out, rgb_topic="/camera/color/image_raw",
+                    depth_topic="/camera/aligned_depth_to_color/image_raw",
+                    camera_info_topic="/camera/color/camera_info")
+secs = time.perf_counter() - t0
+peak = tracemalloc.get_traced_memory()[1] if trace else None
+rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({"frames": len(rep.written), "seconds": secs, "maxrss_kb": rss, "base_kb": base,
+                  "traced_peak": peak}))
+"""
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = f"{REPO}{os.pathsep}{env['PYTHONPATH']}" if env.get("PYTHONPATH") else str(REPO)
+    return env
+
+
+def generate(path: Path, kind: str, frames: int, colour: str) -> float:
+    """Write a bag in a child process; its size in MB."""
+    subprocess.run([sys.executable, "-c", _GENERATE, str(path), kind, str(frames), colour], check=True,
+                   env=_env())
+    files = [path] if path.is_file() else list(path.iterdir())
+    return sum(f.stat().st_size for f in files) / 1e6
+
+
+def measure(bag: Path, out: Path, *, trace: bool) -> dict[str, float]:
+    res = subprocess.run([sys.executable, "-c", _MEASURE, str(bag), str(out), "1" if trace else "0"],
+                         check=True, capture_output=True, text=True, env=_env())
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=300, help="frames of the throughput bag (default 300)")
+    ap.add_argument("--memory-sizes", default="100,300,1000", help="frames of the memory bags")
+    ap.add_argument("--kind", choices=("ros1", "sqlite3", "mcap"), default="ros1")
+    ap.add_argument("--colour", choices=("rgb8", "jpeg"), default="rgb8")
+    ap.add_argument("--repeat", type=int, default=2, help="throughput runs (best is reported)")
+    ap.add_argument("--workers", type=int, default=None, help="import threads (default: the CPU count)")
+    ap.add_argument("--tmp", default=None, help="folder for the bags (default: a temporary folder)")
+    args = ap.parse_args()
+    sys.path.insert(0, str(REPO))
+    from glassrecon_core.importers.rosbag import import_rosbag
+
+    root = Path(tempfile.mkdtemp(prefix="bench_import_", dir=args.tmp))
+    ext = ".bag" if args.kind == "ros1" else ""
+    try:
+        bag = root / f"tp{ext}"
+        mb = generate(bag, args.kind, args.frames, args.colour)
+        print(f"throughput: {args.frames} frames {W}x{H} ({args.colour} + 16UC1, {args.kind}, {mb:.0f} MB), "
+              f"{os.cpu_count()} CPUs, workers {args.workers or 'default'}")
+        best = float("inf")
+        for r in range(args.repeat):
+            out = root / f"tp_out{r}"
+            t0 = time.perf_counter()
+            rep = import_rosbag(bag, out, rgb_topic=RGB, depth_topic=DEPTH, camera_info_topic=INFO,
+                                workers=args.workers)
+            secs = time.perf_counter() - t0
+            assert len(rep.written) == args.frames, rep
+            best = min(best, secs)
+            shutil.rmtree(out)
+        print(f"  {args.frames / best:.1f} frames/s ({best:.2f} s, {mb / best:.0f} MB/s of bag; "
+              f"best of {args.repeat})")
+        shutil.rmtree(bag) if bag.is_dir() else bag.unlink()
+
+        sizes = [int(s) for s in args.memory_sizes.split(",") if s]
+        print(f"memory: one child process per bag ({args.colour} + 16UC1, {args.kind})")
+        print(f"  {'frames':>6} {'bag MB':>7} {'frames/s':>9} {'peak RSS MB':>12} {'of which import':>16} "
+              f"{'tracemalloc peak MB':>20}")
+        rows = []
+        for n in sizes:
+            b = root / f"m{n}{ext}"
+            mb = generate(b, args.kind, n, args.colour)
+            plain = measure(b, root / f"m{n}_out", trace=False)
+            shutil.rmtree(root / f"m{n}_out")
+            traced = measure(b, root / f"m{n}_out_t", trace=True)
+            shutil.rmtree(root / f"m{n}_out_t")
+            shutil.rmtree(b) if b.is_dir() else b.unlink()
+            rss = plain["maxrss_kb"] / 1024
+            tm = traced["traced_peak"] / 1e6
+            rows.append((n, rss, tm))
+            extra = (plain["maxrss_kb"] - plain["base_kb"]) / 1024
+            fps = plain["frames"] / plain["seconds"]
+            print(f"  {n:>6} {mb:>7.0f} {fps:>9.1f} {rss:>12.1f} {extra:>16.1f} {tm:>20.1f}")
+        if len(rows) > 1:
+            (n0, r0, t0_), (n1, r1, t1_) = rows[0], rows[-1]
+            print(f"  {n1} vs {n0} frames: peak RSS x{r1 / r0:.2f} ({r1 - r0:+.1f} MB), "
+                  f"tracemalloc peak x{t1_ / t0_:.2f} ({t1_ - t0_:+.1f} MB)")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
