@@ -331,4 +331,5 @@ def test_padded_rows_and_a_bad_frame_mid_stream(tmp_path: Path) -> None:
     assert len(rep.written) == 2 and len(rep.skipped) == 1
     assert "32x24" in rep.skipped[0][1]
     got = read_rgb(tmp_path / "out" / "images" / f"{rep.written[1]}.png")
-    assert np.array_equal(got[0, :, 1], np.arange(64)) and int(got[0, 0, 0]) == 20
+    assert np.array_equal(got[..., 1], np.broadcast_to(np.arange(64), (48, 64)))  # every row, not shifted
+    assert (got[..., 0] == 20).all()
