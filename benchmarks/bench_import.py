@@ -12,9 +12,10 @@ with rosbags' own writer, in a child process, untimed. Then:
   a new folder) and the bag's MB/s;
 - memory: for each size in ``--memory-sizes`` one child process imports a bag of that many
   frames and reports its peak resident memory (``resource.getrusage``, ru_maxrss) and the
-  peak of Python + numpy allocations (``tracemalloc``), and how much of the peak RSS the
-  import added to the interpreter with its libraries loaded. Streaming means both stay flat
-  while the bag grows tenfold: the printed ratio largest / smallest should be ~1.
+  peak of Python + numpy allocations (``tracemalloc``), and how far the peak RSS rose above
+  the high-water mark of starting up (interpreter, numpy, OpenCV, rosbags loaded). Streaming
+  means both stay flat while the bag grows tenfold: the printed ratio largest / smallest
+  should be ~1.
 """
 
 from __future__ import annotations
@@ -179,7 +180,7 @@ def main() -> None:
 
         sizes = [int(s) for s in args.memory_sizes.split(",") if s]
         print(f"memory: one child process per bag ({args.colour} + 16UC1, {args.kind})")
-        print(f"  {'frames':>6} {'bag MB':>7} {'frames/s':>9} {'peak RSS MB':>12} {'of which import':>16} "
+        print(f"  {'frames':>6} {'bag MB':>7} {'frames/s':>9} {'peak RSS MB':>12} {'above startup':>16} "
               f"{'tracemalloc peak MB':>20}")
         rows = []
         for n in sizes:
