@@ -140,8 +140,8 @@ def export_depth_bag(
     topic: the Image topic; camera_info_topic: the CameraInfo topic (default: ``topic`` with a
     trailing ``/image``, ``/image_raw``, ``/image_rect`` or ``/image_rect_raw`` replaced
     by ``/camera_info``, else ``topic + "/camera_info"``). fmt ``ros1`` (``out`` is a .bag
-    file) or ``ros2`` (a folder, ``storage`` sqlite3 or mcap). Depth is rounded to millimeters; beyond 65.535 m it is 0.
-    frame_id: overrides import.json's. Frames without a corrected depth are left out and
+    file) or ``ros2`` (a folder, ``storage`` sqlite3 or mcap). Depth is rounded to
+    millimeters; beyond 65.535 m it is 0. frame_id: overrides import.json's. Frames without a corrected depth are left out and
     listed; none at all is an error."""
     if fmt not in ("ros1", "ros2"):
         raise RecordingError(f"--format must be ros1 or ros2, got {fmt!r}")
