@@ -141,8 +141,8 @@ def export_depth_bag(
     trailing ``/image``, ``/image_raw``, ``/image_rect`` or ``/image_rect_raw`` replaced
     by ``/camera_info``, else ``topic + "/camera_info"``). fmt ``ros1`` (``out`` is a .bag
     file) or ``ros2`` (a folder, ``storage`` sqlite3 or mcap). Depth is rounded to
-    millimeters; beyond 65.535 m it is 0. frame_id: overrides import.json's. Frames without a corrected depth are left out and
-    listed; none at all is an error."""
+    millimeters; beyond 65.535 m it is 0. frame_id: overrides import.json's. Frames without
+    a corrected depth are left out and listed; none at all is an error."""
     if fmt not in ("ros1", "ros2"):
         raise RecordingError(f"--format must be ros1 or ros2, got {fmt!r}")
     if storage not in ("sqlite3", "mcap"):
