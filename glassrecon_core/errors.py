@@ -13,8 +13,10 @@ __all__ = [
     "DegenerateGeometryError",
     "GlassReconError",
     "IntrinsicsError",
+    "MaskError",
     "MatchError",
     "PriorError",
+    "SegmentationError",
 ]
 
 
@@ -44,3 +46,18 @@ class AlignmentError(GlassReconError):
 
 class PriorError(GlassReconError):
     """A depth-prior model or a precomputed prior is missing, corrupt or unusable."""
+
+
+class MaskError(GlassReconError):
+    """A glass mask given as polygons or a PNG is invalid; ``field`` names the offending
+    part of the input (``instances[0].polygons[1][2]``, ``png``) when there is one."""
+
+    def __init__(self, message: str, *, field: str | None = None) -> None:
+        super().__init__(f"{field}: {message}" if field else message)
+        self.field = field
+        self.reason = message
+
+
+class SegmentationError(GlassReconError):
+    """A segmentation model (Segment Anything ONNX export) is missing, corrupt or unusable,
+    or its prompt is invalid."""

@@ -1,0 +1,336 @@
+"""Glass masks made by hand: polygons to instance masks and back, PNG checks, statistics.
+
+An instance mask is (H, W) uint8: 0 = not glass, 1..255 instance ids (``masks/<stem>.png``,
+see ``docs/design.md``). This module converts between that form and the two forms an
+editor sends:
+
+- **polygons**: each instance is the union of its polygons; a pixel belongs to a polygon
+  when OpenCV's ``cv2.fillPoly`` fills it (pixel centres inside, plus the pixels the edges
+  pass through); vertices are ``[u, v]`` pixels with pixel centres at integers and may be
+  fractional (kept to 1/256 px). Later instances are drawn over earlier ones.
+- **PNG**: an 8-bit greyscale PNG of exactly the image's size whose values are the ids.
+
+:func:`trace_instances` goes back from a mask to polygons: the outer contours of each
+instance (``cv2.findContours``), simplified with ``cv2.approxPolyDP`` by
+:data:`SIMPLIFY_PX` where that keeps the instance's pixels exactly, less otherwise. An
+instance with holes cannot be written as a union of polygons; its outlines are returned
+with ``exact = False``.
+
+Every function is pure (arrays in, arrays out); bad input raises
+:class:`~glassrecon_core.errors.MaskError` whose ``field`` names the offending part.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from .errors import MaskError
+from .matching import instance_ids, instance_stats
+
+__all__ = [
+    "MAX_INSTANCE_ID",
+    "MAX_POLYGON_VERTICES",
+    "MAX_TOTAL_VERTICES",
+    "SIMPLIFY_PX",
+    "MaskInstance",
+    "PolygonInstance",
+    "decode_mask_png",
+    "encode_mask_png",
+    "mask_for_storage",
+    "mask_summary",
+    "parse_polygon_instances",
+    "rasterize_instances",
+    "rasterize_polygons",
+    "trace_instances",
+    "trace_polygons",
+]
+
+#: Largest instance id of a uint8 mask.
+MAX_INSTANCE_ID = 255
+#: Most vertices accepted in one polygon ...
+MAX_POLYGON_VERTICES = 10_000
+#: ... and in all polygons of one request together.
+MAX_TOTAL_VERTICES = 100_000
+#: Polygon simplification tolerance of :func:`trace_polygons`, pixels (Douglas-Peucker).
+SIMPLIFY_PX = 1.0
+#: Fractional bits of the fixed-point vertices handed to cv2.fillPoly (1/256 px).
+_SHIFT = 8
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_COLOUR_TYPES = {0: "greyscale", 2: "RGB", 3: "palette", 4: "greyscale + alpha", 6: "RGBA"}
+
+Polygon = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PolygonInstance:
+    """One instance of a polygon request: ``id`` 1..255 and its polygons, each an (N, 2)
+    float64 array of [u, v] pixels (N >= 3)."""
+
+    id: int
+    polygons: tuple[Polygon, ...]
+
+
+@dataclass(frozen=True)
+class MaskInstance:
+    """One instance of a stored mask.
+
+    id: 1..255. pixels: pixel count. box: (x0, y0, x1, y1) pixels, x1 and y1 exclusive.
+    polygons: outer outlines, each a list of [u, v] pixels (>= 3 vertices), whose union
+    (:func:`rasterize_polygons`) is the instance when ``exact``; False when the instance
+    has holes (the union then fills them).
+    """
+
+    id: int
+    pixels: int
+    box: tuple[int, int, int, int]
+    polygons: tuple[tuple[tuple[float, float], ...], ...]
+    exact: bool
+
+    def to_json(self) -> dict[str, Any]:
+        return {"id": self.id, "pixels": self.pixels, "box": list(self.box),
+                "polygons": [[list(p) for p in poly] for poly in self.polygons],
+                "exact": self.exact}
+
+
+# ---------------------------------------------------------------- polygons -> mask
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def parse_polygon_instances(
+    items: Sequence[Mapping[str, Any]],
+    shape: tuple[int, int],
+    *,
+    max_vertices: int = MAX_POLYGON_VERTICES,
+    max_total_vertices: int = MAX_TOTAL_VERTICES,
+) -> tuple[PolygonInstance, ...]:
+    """Validate request instances ``[{"id": 1, "polygons": [[[u, v], ...], ...]}, ...]``
+    against an image of ``shape`` (H, W).
+
+    Rules (each violation raises MaskError naming the field): ids are integers 1..255,
+    none twice; an instance has at least one polygon; a polygon has 3..``max_vertices``
+    vertices, all of them ``[u, v]`` finite numbers inside the image (u in [-0.5, W - 0.5],
+    v in [-0.5, H - 0.5], the pixel edges); at most ``max_total_vertices`` in all; 255
+    is not the only id (a mask whose only value is 255 is binary and read back split).
+    """
+    h, w = int(shape[0]), int(shape[1])
+    seen: dict[int, int] = {}
+    total = 0
+    out = []
+    for i, item in enumerate(items):
+        where = f"instances[{i}]"
+        mid = item.get("id") if isinstance(item, Mapping) else None
+        if not isinstance(mid, int) or isinstance(mid, bool):
+            raise MaskError("must be an integer", field=f"{where}.id")
+        if not 1 <= mid <= MAX_INSTANCE_ID:
+            raise MaskError(f"{mid} is outside 1..{MAX_INSTANCE_ID}", field=f"{where}.id")
+        if mid in seen:
+            raise MaskError(f"instance {mid} is already given by instances[{seen[mid]}]",
+                            field=f"{where}.id")
+        seen[mid] = i
+        polys = item.get("polygons")
+        if not isinstance(polys, Sequence) or isinstance(polys, str) or not polys:
+            raise MaskError("needs at least one polygon", field=f"{where}.polygons")
+        parsed = []
+        for j, poly in enumerate(polys):
+            pw = f"{where}.polygons[{j}]"
+            if not isinstance(poly, Sequence) or isinstance(poly, str):
+                raise MaskError("must be a list of [u, v] vertices", field=pw)
+            if len(poly) < 3:
+                raise MaskError(f"a polygon needs at least 3 vertices, got {len(poly)}", field=pw)
+            if len(poly) > max_vertices:
+                raise MaskError(f"at most {max_vertices} vertices per polygon, got {len(poly)}",
+                                field=pw)
+            total += len(poly)
+            if total > max_total_vertices:
+                raise MaskError(f"at most {max_total_vertices} vertices in all polygons",
+                                field="instances")
+            for k, p in enumerate(poly):
+                if (not isinstance(p, Sequence) or isinstance(p, str) or len(p) != 2
+                        or not all(_is_number(c) for c in p)):
+                    raise MaskError("must be [u, v] numbers", field=f"{pw}[{k}]")
+                u, v = float(p[0]), float(p[1])
+                if not (math.isfinite(u) and math.isfinite(v)):
+                    raise MaskError("must be finite (no NaN or infinity)", field=f"{pw}[{k}]")
+                if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
+                    raise MaskError(
+                        f"[{u:g}, {v:g}] lies outside the {w}x{h} image "
+                        f"(u in [-0.5, {w - 0.5:g}], v in [-0.5, {h - 0.5:g}])", field=f"{pw}[{k}]")
+            parsed.append(np.asarray(poly, dtype=np.float64).reshape(-1, 2))
+        out.append(PolygonInstance(id=mid, polygons=tuple(parsed)))
+    if list(seen) == [MAX_INSTANCE_ID]:  # the design's binary form: read back split 1..K
+        raise MaskError(f"{MAX_INSTANCE_ID} as the only id reads back as a binary mask (split "
+                        f"into instances 1..K); use an id in 1..{MAX_INSTANCE_ID - 1}",
+                        field=f"instances[{seen[MAX_INSTANCE_ID]}].id")
+    return tuple(out)
+
+
+def _fixed(poly: npt.ArrayLike) -> npt.NDArray[np.int32]:
+    p = np.asarray(poly, dtype=np.float64).reshape(-1, 1, 2)
+    return np.round(p * (1 << _SHIFT)).astype(np.int32)
+
+
+def rasterize_polygons(
+    polygons: Sequence[npt.ArrayLike], shape: tuple[int, int]
+) -> npt.NDArray[np.bool_]:
+    """(H, W) bool: the union of ``polygons`` (each (N, 2) [u, v] pixels), each filled by
+    ``cv2.fillPoly`` on its own (so overlaps and self-overlaps never cancel)."""
+    out = np.zeros((int(shape[0]), int(shape[1])), dtype=np.uint8)
+    for poly in polygons:
+        if np.asarray(poly).size:
+            cv2.fillPoly(out, [_fixed(poly)], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    return out.astype(bool)
+
+
+def rasterize_instances(
+    instances: Sequence[PolygonInstance], shape: tuple[int, int]
+) -> npt.NDArray[np.uint8]:
+    """Instance mask (H, W) uint8 of validated instances (:func:`parse_polygon_instances`):
+    each instance's id where its polygons' union is, later instances over earlier ones."""
+    out = np.zeros((int(shape[0]), int(shape[1])), dtype=np.uint8)
+    for inst in instances:
+        for poly in inst.polygons:
+            cv2.fillPoly(out, [_fixed(poly)], int(inst.id), lineType=cv2.LINE_8, shift=_SHIFT)
+    return out
+
+
+def mask_for_storage(mask: npt.NDArray[Any], *, field: str = "mask") -> npt.NDArray[np.uint8]:
+    """The (H, W) uint8 form of an instance mask to write as ``masks/<stem>.png``.
+
+    Binary masks (only 0 and 255) are split into 8-connected instances first, as every
+    reader does (:func:`~glassrecon_core.matching.instance_ids`), so the stored ids are
+    the ones the app will read back. Raises MaskError when the ids do not fit 1..255.
+    """
+    ids = instance_ids(np.asarray(mask))
+    top = int(ids.max(initial=0))
+    if top > MAX_INSTANCE_ID or int(ids.min(initial=0)) < 0:
+        raise MaskError(f"instance ids must be 0..{MAX_INSTANCE_ID}; this mask has "
+                        f"{top} instances", field=field)
+    return ids.astype(np.uint8)
+
+
+# ---------------------------------------------------------------- PNG
+
+
+def decode_mask_png(data: bytes, shape: tuple[int, int], *, field: str = "png"
+                    ) -> npt.NDArray[np.uint8]:
+    """(H, W) uint8 values of an 8-bit greyscale PNG of exactly ``shape`` (H, W).
+
+    The header is checked before any pixel is decoded: not a PNG, a size other than the
+    image's, a bit depth other than 8 or a colour type other than greyscale raise
+    MaskError naming ``field`` and what was found."""
+    h, w = int(shape[0]), int(shape[1])
+    if not data.startswith(_PNG_SIGNATURE) or len(data) < 33 or data[12:16] != b"IHDR":
+        raise MaskError("not a PNG file", field=field)
+    pw, ph, depth, colour = struct.unpack(">IIBB", data[16:26])
+    if (pw, ph) != (w, h):
+        raise MaskError(f"the PNG is {pw}x{ph} but the image is {w}x{h}", field=field)
+    if depth != 8:
+        raise MaskError(f"the PNG must be 8-bit, got bit depth {depth}", field=field)
+    if colour != 0:
+        name = _COLOUR_TYPES.get(colour, "unknown")
+        raise MaskError(f"the PNG must be greyscale (colour type 0), got colour type "
+                        f"{colour} ({name})", field=field)
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None or img.ndim != 2 or img.dtype != np.uint8 or img.shape != (h, w):
+        raise MaskError("corrupt PNG (its pixels cannot be decoded)", field=field)
+    return np.ascontiguousarray(img)
+
+
+def encode_mask_png(mask: npt.NDArray[Any]) -> bytes:
+    """PNG bytes (8-bit greyscale) of an (H, W) mask with values 0..255."""
+    m = np.asarray(mask)
+    if m.ndim != 2 or int(m.min(initial=0)) < 0 or int(m.max(initial=0)) > 255:
+        raise MaskError(f"a mask PNG holds (H, W) values 0..255, got shape {m.shape}")
+    ok, buf = cv2.imencode(".png", m.astype(np.uint8))
+    if not ok:  # pragma: no cover - cv2 failure
+        raise MaskError("could not encode the mask PNG")
+    return bytes(buf.tobytes())
+
+
+# ---------------------------------------------------------------- mask -> polygons
+
+
+def _as_polygon(contour: npt.NDArray[Any]) -> npt.NDArray[np.float64]:
+    pts = np.asarray(contour, dtype=np.float64).reshape(-1, 2)
+    while pts.shape[0] < 3:  # a 1- or 2-pixel outline: repeat vertices (fillPoly draws it)
+        pts = np.concatenate([pts, pts[-1:]], axis=0)
+    return pts
+
+
+def trace_polygons(
+    binary: npt.NDArray[Any], *, simplify_px: float = SIMPLIFY_PX
+) -> tuple[list[npt.NDArray[np.float64]], bool]:
+    """Outer outlines of the pixels of ``binary`` (H, W) (any non-zero value) and whether
+    their union reproduces them exactly.
+
+    Each outline is an (N, 2) float64 array of [u, v] pixel centres, N >= 3
+    (``cv2.findContours``, external contours). They are simplified by ``simplify_px``
+    (Douglas-Peucker), or by half that, or not at all, whichever is the coarsest that still
+    rasterises (:func:`rasterize_polygons`) to exactly the same pixels. With holes no union
+    of outlines is exact: the outlines simplified by ``simplify_px`` and False are returned.
+    """
+    b = np.asarray(binary) != 0
+    if not b.any():
+        return [], True
+    rows, cols = np.nonzero(b)
+    y0, y1 = int(rows.min()), int(rows.max()) + 1
+    x0, x1 = int(cols.min()), int(cols.max()) + 1
+    crop = np.ascontiguousarray(b[y0:y1, x0:x1].astype(np.uint8))
+    contours, hierarchy = cv2.findContours(crop, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    outer = [c for c, hh in zip(contours, hierarchy[0], strict=True) if hh[3] < 0]
+    has_holes = len(outer) < len(contours)
+    offset = np.array([x0, y0], dtype=np.float64)
+    shape = crop.shape
+    tries = [simplify_px, simplify_px / 2, 0.0] if simplify_px > 0 else [0.0]
+    if has_holes:
+        tries = tries[:1]
+    polys: list[npt.NDArray[np.float64]] = []
+    for eps in tries:
+        polys = [_as_polygon(cv2.approxPolyDP(c, eps, True) if eps > 0 else c) for c in outer]
+        if has_holes:
+            break
+        if np.array_equal(rasterize_polygons(polys, shape), crop.astype(bool)):
+            return [p + offset for p in polys], True
+    return [p + offset for p in polys], False
+
+
+def trace_instances(
+    mask: npt.NDArray[np.integer[Any]], *, simplify_px: float = SIMPLIFY_PX
+) -> list[MaskInstance]:
+    """Every instance (id != 0) of an (H, W) id mask, sorted by id, with its pixel count,
+    box and outlines (:func:`trace_polygons`)."""
+    ids = np.asarray(mask)
+    out = []
+    for st in instance_stats(ids):
+        x0, y0, x1, y1 = st.bbox
+        polys, exact = trace_polygons(ids[y0:y1, x0:x1] == st.mask_id, simplify_px=simplify_px)
+        shift = np.array([x0, y0], dtype=np.float64)
+        out.append(MaskInstance(
+            id=st.mask_id, pixels=st.pixel_count, box=st.bbox, exact=exact,
+            polygons=tuple(tuple((float(u), float(v)) for u, v in (p + shift).tolist())
+                           for p in polys),
+        ))
+    return out
+
+
+def mask_summary(mask: npt.NDArray[np.integer[Any]] | None) -> dict[str, Any]:
+    """``{"count": K, "area": glass pixels, "instances": [{"id", "pixels", "box"}]}`` of an
+    (H, W) id mask (None: no mask, K = 0); for answers and the audit log."""
+    stats = instance_stats(np.asarray(mask)) if mask is not None else []
+    return {
+        "count": len(stats),
+        "area": int(sum(s.pixel_count for s in stats)),
+        "instances": [{"id": s.mask_id, "pixels": s.pixel_count, "box": list(s.bbox)}
+                      for s in stats],
+    }
