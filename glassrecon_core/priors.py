@@ -56,7 +56,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .dataset import write_npy
-from .errors import PriorError
+from .errors import GlassReconError, PriorError
 
 __all__ = [
     "CACHE_DIR",
@@ -77,6 +77,7 @@ __all__ = [
     "image_sha256",
     "model_input_hw",
     "model_sha256",
+    "onnx_session",
     "postprocess",
     "preprocess",
     "prior_cache_dir",
@@ -446,6 +447,48 @@ _FLOAT_TYPES = {"tensor(float)": np.float32, "tensor(float16)": np.float16}
 _INT_TYPES = {"tensor(int64)": np.int64, "tensor(int32)": np.int32}
 
 
+def onnx_session(
+    path: str | Path,
+    *,
+    providers: Sequence[str] | None = None,
+    threads: int | None = None,
+    error: type[GlassReconError] = PriorError,
+) -> Any:
+    """An ``onnxruntime.InferenceSession`` of the model file ``path``.
+
+    providers: execution providers (None: CUDA when onnxruntime offers it, then CPU).
+    threads: intra-op threads (None: onnxruntime's default). A missing onnxruntime, an
+    unavailable provider or a file that is not a loadable model raise ``error`` (one line
+    naming the file)."""
+    try:
+        import onnxruntime as ort
+    except ImportError:  # pragma: no cover - onnxruntime is a dependency
+        raise error(
+            f"{path}: onnxruntime is not installed (pip install onnxruntime, or "
+            "onnxruntime-gpu for CUDA)"
+        ) from None
+    available = list(ort.get_available_providers())
+    if providers is None:
+        chosen = [p for p in ("CUDAExecutionProvider", "CPUExecutionProvider") if p in available]
+    else:
+        chosen = list(providers)
+        missing = [p for p in chosen if p not in available]
+        if missing or not chosen:
+            raise error(
+                f"{path}: execution provider(s) {', '.join(missing) or '(none)'} not "
+                f"available; onnxruntime offers {', '.join(available)}"
+            )
+    opts = ort.SessionOptions()
+    opts.log_severity_level = 3
+    if threads is not None:
+        opts.intra_op_num_threads = int(threads)
+        opts.inter_op_num_threads = 1
+    try:
+        return ort.InferenceSession(str(path), sess_options=opts, providers=chosen)
+    except Exception as exc:  # onnxruntime raises its own (pybind) exception types
+        raise error(f"{path}: not a loadable ONNX model ({_one_line(exc)})") from None
+
+
 class OnnxDepthPrior:
     """A depth prior from a local ONNX export, run with onnxruntime.
 
@@ -490,33 +533,7 @@ class OnnxDepthPrior:
             raise PriorError(f"{path}: num_tokens must be >= 1, got {num_tokens}")
         self._check_input_size(input_size)
 
-        try:
-            import onnxruntime as ort
-        except ImportError:  # pragma: no cover - onnxruntime is a dependency
-            raise PriorError(
-                f"{path}: onnxruntime is not installed (pip install onnxruntime, or "
-                "onnxruntime-gpu for CUDA)"
-            ) from None
-        available = list(ort.get_available_providers())
-        if providers is None:
-            chosen = [p for p in ("CUDAExecutionProvider", "CPUExecutionProvider") if p in available]
-        else:
-            chosen = list(providers)
-            missing = [p for p in chosen if p not in available]
-            if missing or not chosen:
-                raise PriorError(
-                    f"{path}: execution provider(s) {', '.join(missing) or '(none)'} not "
-                    f"available; onnxruntime offers {', '.join(available)}"
-                )
-        opts = ort.SessionOptions()
-        opts.log_severity_level = 3
-        if threads is not None:
-            opts.intra_op_num_threads = int(threads)
-            opts.inter_op_num_threads = 1
-        try:
-            self._session = ort.InferenceSession(str(path), sess_options=opts, providers=chosen)
-        except Exception as exc:  # onnxruntime raises its own (pybind) exception types
-            raise PriorError(f"{path}: not a loadable ONNX model ({_one_line(exc)})") from None
+        self._session = onnx_session(path, providers=providers, threads=threads)
         self.providers: tuple[str, ...] = tuple(self._session.get_providers())
         self._inspect_inputs()
         self._inspect_outputs()
