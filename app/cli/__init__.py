@@ -25,6 +25,7 @@ _COMMAND_MODULES = (
     "app.cli.prior",
     "app.cli.server",
     "app.cli.nav",
+    "app.cli.masks",
 )
 
 

@@ -1,0 +1,42 @@
+"""``glassrecon masks import-coco|export-coco``."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pycocotools")
+
+from app.cli import main  # noqa: E402
+from glassrecon_core import dataset  # noqa: E402
+
+
+def test_export_then_import_into_a_dataset_without_masks(dataset_dir: Path, tmp_path: Path, capsys):
+    out = tmp_path / "glass.json"
+    assert main(["masks", "export-coco", str(dataset_dir), str(out)]) == 0
+    assert "instance(s)" in capsys.readouterr().out
+    assert main(["masks", "export-coco", str(dataset_dir), str(out)]) == 2  # exists
+    data = json.loads(out.read_text())
+    assert data["categories"][0]["name"] == "glass" and data["annotations"]
+
+    dst = tmp_path / "dst"
+    shutil.copytree(dataset_dir, dst, ignore=shutil.ignore_patterns("masks", ".glassrecon"))
+    assert main(["masks", "import-coco", str(dst), str(out), "--dry-run"]) == 0
+    assert not (dst / "masks").exists()
+    report = tmp_path / "report.json"
+    assert main(["masks", "import-coco", str(dst), str(out), "--report", str(report)]) == 0
+    for stem in dataset.list_stems(dataset_dir):
+        a = dataset.read_mask(dataset.sample_paths(dataset_dir, stem).mask)
+        b = dataset.read_mask(dataset.sample_paths(dst, stem).mask)
+        assert np.array_equal(a, b)
+    assert len(json.loads(report.read_text())["written"]) == 3
+    capsys.readouterr()
+    # again: every mask exists now, each image is reported and nothing is overwritten
+    assert main(["masks", "import-coco", str(dst), str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("use --overwrite") == 3
+    assert main(["masks", "import-coco", str(dst), str(out), "--category", "window"]) == 2
