@@ -24,6 +24,7 @@ from app.routes import include_routers
 from app.services import Services
 from app.services.annotations import AnnotationService
 from app.services.images import ImageService
+from app.services.masks import mask_service
 from app.services.samples import SampleIndex, SampleStore, StemLocks
 from app.settings import Settings
 from glassrecon_core import __version__
@@ -72,6 +73,7 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     st = settings if settings is not None else Settings(**overrides)
     services = build_services(st)
     services.index.refresh()
+    mask_service(services).reconcile_files()  # masks saved just before a crash, then their GT
     services.annotations.reconcile_files()
 
     @asynccontextmanager

@@ -246,3 +246,4 @@ class MetaOut(BaseModel):
     limits: dict[str, int]
     review_thresholds: dict[str, float]
     version: str
+    segmentation: bool = False

@@ -71,6 +71,11 @@ class Settings(BaseSettings):
     #: Default point budget per cloud in the 3D view (the page has a slider).
     viewer_point_budget: int = Field(default=500_000, ge=10_000, le=2_000_000)
 
+    #: Segment Anything ONNX exports (image encoder, prompt decoder) for the annotate page's
+    #: segment tool; both or neither (see docs/masks.md). None: segmentation is off.
+    sam_encoder: Path | None = None
+    sam_decoder: Path | None = None
+
     @field_validator("dataset")
     @classmethod
     def _dataset_exists(cls, value: Path) -> Path:
@@ -98,6 +103,20 @@ class Settings(BaseSettings):
         if self.static_dir is not None and not Path(self.static_dir).is_dir():
             raise ValueError(f"static folder not found: {self.static_dir}")
         return self
+
+    @model_validator(mode="after")
+    def _sam_models(self) -> Settings:
+        if (self.sam_encoder is None) != (self.sam_decoder is None):
+            raise ValueError("give both --sam-encoder and --sam-decoder, or neither")
+        for what, p in (("SAM encoder", self.sam_encoder), ("SAM decoder", self.sam_decoder)):
+            if p is not None and not Path(p).is_file():
+                raise ValueError(f"{what} model not found: {p}")
+        return self
+
+    @property
+    def segmentation_enabled(self) -> bool:
+        """Whether both SAM models are configured."""
+        return self.sam_encoder is not None and self.sam_decoder is not None
 
     @property
     def database_url(self) -> str:

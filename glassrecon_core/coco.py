@@ -176,7 +176,8 @@ def export_coco(
     if mode not in ("auto", "polygon", "rle"):
         raise GlassReconError(f"unknown segmentation mode {mode!r}: use auto, polygon or rle")
     r = Path(root)
-    images, annotations = [], []
+    images: list[dict[str, Any]] = []
+    annotations: list[dict[str, Any]] = []
     for image_id, stem in enumerate(stems if stems is not None else dataset.list_stems(r), start=1):
         paths = dataset.sample_paths(r, stem)
         has_mask = paths.mask.is_file()

@@ -160,6 +160,7 @@ def fit_instance(
     ring_px: int = tol.BORDER_RING_PX,
     boxes: Mapping[int, tuple[int, int, int, int]] | None = None,
     max_window_fraction: float = 0.6,
+    _has_glass: bool | None = None,
 ) -> InstanceFit:
     """Fit the plane of one instance from its clicks; never raises on bad clicks.
 
@@ -174,8 +175,13 @@ def fit_instance(
     ``mask_id``'s, plus a margin wider than the depth window and the ring) with shifted
     intrinsics: the same result, several times faster for live feedback. A window larger
     than ``max_window_fraction`` of the image is not worth it and the whole image is used.
+
+    A sample without any glass marked yet gives the warning ``no_instance`` (and no plane
+    target), never an error.
     """
-    if boxes is not None:
+    has_glass = _has_glass if _has_glass is not None else (
+        bool(boxes) if boxes is not None else bool(np.any(np.asarray(instances))))
+    if boxes is not None and has_glass:
         window = _fit_window(points_uv, boxes, np.shape(instances), mask_id=mask_id,
                              margin=max(window_px, ring_px) + 2, max_fraction=max_window_fraction)
         if window is not None:
@@ -187,7 +193,7 @@ def fit_instance(
             cropped = fit_instance(
                 np.asarray(depth_m)[y0:y1, x0:x1], np.asarray(instances)[y0:y1, x0:x1], sub,
                 np.asarray(points_uv, dtype=np.float64).reshape(-1, 2) - offset,
-                mask_id=mask_id, window_px=window_px, ring_px=ring_px)
+                mask_id=mask_id, window_px=window_px, ring_px=ring_px, _has_glass=True)
             return dataclasses.replace(cropped, points_uv=cropped.points_uv + offset)
     ids = np.asarray(instances)
     h, w = ids.shape
@@ -219,7 +225,10 @@ def fit_instance(
     matched_id: int | None = None
     hull_ratio: float | None = None
     ratios: dict[int, float] = {}
-    if n and inside_img.any():
+    if not has_glass:  # no mask yet: nothing to match, never an error
+        warnings.append(FitWarning(
+            "no_instance", "no glass is marked in this sample yet: draw the pane's mask first"))
+    elif n and inside_img.any():
         try:
             match = match_instance(pts[inside_img], ids)
             matched_id, ratios = match.mask_id, match.ratios
@@ -228,7 +237,8 @@ def fit_instance(
             warnings.append(FitWarning("low_hull_ratio", f"no glass instance matched: {msg}"))
     target = mask_id if mask_id else matched_id
     if mask_id and not np.any(ids == mask_id):
-        warnings.append(FitWarning("no_instance", f"instance {mask_id} is not in the mask"))
+        if has_glass:
+            warnings.append(FitWarning("no_instance", f"instance {mask_id} is not in the mask"))
         target = None
     if target is not None:
         hull_ratio = ratios.get(target, 0.0) if ratios else None

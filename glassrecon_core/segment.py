@@ -264,11 +264,11 @@ class SamSegmenter:
         self.encoder_input = enc_in[0].name
         self.input_size = _dim(shape[2]) or SAM_INPUT_SIZE
         if len(enc_out) < 1 or len(enc_out[0].shape) != 4:
-            outs = ", ".join(f"'{o.name}' {list(o.shape)}" for o in enc_out) or "none"
+            listed = ", ".join(f"'{o.name}' {list(o.shape)}" for o in enc_out) or "none"
             raise SegmentationError(
-                f"{self.encoder_path}: the encoder needs an output (1, 256, 64, 64), found {outs}")
+                f"{self.encoder_path}: the encoder needs an output (1, 256, 64, 64), found {listed}")
         self.encoder_output = enc_out[0].name
-        names = {i.name: i for i in self._decoder.get_inputs()}
+        names: dict[str, Any] = {i.name: i for i in self._decoder.get_inputs()}
         missing = [n for n in DECODER_INPUTS if n not in names]
         extra = [n for n in names if n not in DECODER_INPUTS]
         if missing or extra:
@@ -282,7 +282,7 @@ class SamSegmenter:
         self.mask_input_size = (_dim(mask_in[2]) or MASK_INPUT_SIZE,
                                 _dim(mask_in[3]) or MASK_INPUT_SIZE) if len(mask_in) == 4 \
             else (MASK_INPUT_SIZE, MASK_INPUT_SIZE)
-        outs = {o.name: o for o in self._decoder.get_outputs()}
+        outs: dict[str, Any] = {o.name: o for o in self._decoder.get_outputs()}
         if "masks" in outs and "iou_predictions" in outs:
             self.decoder_outputs = ["masks", "iou_predictions"]
         elif len(outs) >= 2:

@@ -1481,11 +1481,14 @@ def write_synthetic_dataset(
     config: SceneConfig = SceneConfig(),
     on_progress: Callable[[int, int], None] | None = None,
     unannotated: int = 0,
+    unmasked: int = 0,
 ) -> list[str]:
     """Generate ``count`` samples into dataset folder ``out`` (GlassRecon layout).
 
     unannotated: the last ``unannotated`` samples are written without annotation and GT
     (work for annotators, e.g. in the demo); their truth and priors are still written.
+    unmasked: the last ``unmasked`` samples are written without a glass mask too (and so
+    without annotation and GT): the annotator draws the glass.
 
     Sample i is ``generate_sample(sample_seed(seed, i), stem=f"synth_{i:04d}")``. Written:
     images, sensor_depths (uint16, ``config.depth_scale``), masks (ids), intrinsics (with
@@ -1501,6 +1504,9 @@ def write_synthetic_dataset(
     if isinstance(unannotated, bool) or not isinstance(unannotated, int) or not 0 <= unannotated <= count:
         raise GlassReconError(
             f"write_synthetic_dataset: unannotated must be an integer in 0..count, got {unannotated!r}")
+    if isinstance(unmasked, bool) or not isinstance(unmasked, int) or not 0 <= unmasked <= count:
+        raise GlassReconError(
+            f"write_synthetic_dataset: unmasked must be an integer in 0..count, got {unmasked!r}")
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     width = max(4, len(str(max(count - 1, 0))))
@@ -1514,8 +1520,10 @@ def write_synthetic_dataset(
     for i in range(count):
         stem = f"synth_{i:0{width}d}"
         s = generate_sample(sample_seed(seed, i), config=config, stem=stem)
-        if i >= count - unannotated:
-            write_sample(root, replace(s.sample, annotation=None, gt_depth_m=None))
+        if i >= count - max(unannotated, unmasked):
+            paths = write_sample(root, replace(s.sample, annotation=None, gt_depth_m=None))
+            if i >= count - unmasked:
+                paths.mask.unlink()
         else:
             write_sample(root, s.sample)
         write_prior(root, DEPTH_PRIOR_NAME, stem, s.prior_depth)

@@ -35,6 +35,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "or postgresql+psycopg://USER:PASSWORD@HOST/DB)")
     p.add_argument("--depth-scale", type=float, default=None,
                    help="sensor units per meter for every sample (overrides the intrinsics)")
+    p.add_argument("--sam-encoder", metavar="ENC.onnx", default=None,
+                   help="Segment Anything image encoder (ONNX) for the segment tool (docs/masks.md)")
+    p.add_argument("--sam-decoder", metavar="DEC.onnx", default=None,
+                   help="Segment Anything prompt decoder, as written by segment-anything's "
+                   "scripts/export_onnx_model.py")
     p.add_argument("--log-level", default="info",
                    choices=["critical", "error", "warning", "info", "debug"])
     p.set_defaults(func=_serve)
@@ -134,7 +139,8 @@ def _serve(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise CliError(f"--port must be 0..65535, got {args.port}")
     settings = _settings(dataset=existing_dir(args.dataset), db_url=args.db, host=args.host,
-                         port=args.port, depth_scale=args.depth_scale)
+                         port=args.port, depth_scale=args.depth_scale,
+                         sam_encoder=args.sam_encoder, sam_decoder=args.sam_decoder)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s: %(message)s")
     try:
         app = create_app(settings)

@@ -45,6 +45,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--no-noise", action="store_true", help="no sensor noise, holes or dropouts")
     p.add_argument("--unannotated", type=int, default=0, metavar="K",
                    help="write the last K samples without annotation and GT (work for annotators)")
+    p.add_argument("--unmasked", type=int, default=0, metavar="K",
+                   help="write the last K samples without a glass mask (nor annotation and GT): "
+                   "the annotator draws the glass in the browser")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty OUT")
     p.set_defaults(func=run_synth)
 
@@ -71,8 +74,11 @@ def run_synth(args: argparse.Namespace) -> int:
 
     if not 0 <= args.unannotated <= args.count:
         raise CliError(f"--unannotated must be between 0 and --count ({args.count}), got {args.unannotated}")
+    if not 0 <= args.unmasked <= args.count:
+        raise CliError(f"--unmasked must be between 0 and --count ({args.count}), got {args.unmasked}")
     stems = write_synthetic_dataset(out, count=args.count, seed=args.seed, config=config,
-                                    on_progress=tick, unannotated=args.unannotated)
+                                    on_progress=tick, unannotated=args.unannotated,
+                                    unmasked=args.unmasked)
     next(bar, None)  # let the bar close
     panes = [p for stem in stems for p in load_truth(out, stem).panes]
     kinds = {k: sum(p.kind == k for p in panes) for k in ("window", "door", "partition")}

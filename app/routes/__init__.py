@@ -20,6 +20,7 @@ ROUTERS = (
     "app.routes.meta",
     "app.routes.compare",
     "app.routes.nav",
+    "app.routes.masks",
     "app.routes.pages",  # last: its /{page} catch-all must not shadow the API
 )
 

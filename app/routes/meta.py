@@ -38,4 +38,5 @@ def meta(services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
                               "border_jump_mm": tol.REVIEW_BORDER_JUMP_MM,
                               "hull_ratio_min": tol.REVIEW_HULL_RATIO_MIN},
         "version": __version__,
+        "segmentation": st.segmentation_enabled,  # POST /api/samples/{stem}/segment works
     }

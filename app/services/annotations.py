@@ -147,9 +147,11 @@ class AnnotationService:
 
     # ------------------------------------------------------------ validation and fit
 
-    def parse(self, stem: str, items: Sequence[PointsLike]) -> Annotation:
+    def parse(self, stem: str, items: Sequence[PointsLike], *, known_ids: bool = True
+              ) -> Annotation:
         """Validate request instances against sample ``stem`` (points inside the image,
-        mask ids present, no id twice). Raises InvalidInput naming the field."""
+        mask ids present unless ``known_ids`` is False, no id twice). Raises InvalidInput
+        naming the field."""
         loaded = self.store.load(stem)
         h, w = loaded.sample.shape
         present = loaded.instance_ids
@@ -173,7 +175,7 @@ class AnnotationService:
                     )
             mask_id = item.mask_id or None
             if mask_id is not None:
-                if mask_id not in present:
+                if known_ids and mask_id not in present:
                     ids = ", ".join(str(k) for k in sorted(present)) or "none"
                     raise InvalidInput(
                         f"instances[{i}].mask_id",
@@ -191,8 +193,9 @@ class AnnotationService:
         return Annotation(instances=tuple(out))
 
     def fit(self, stem: str, items: Sequence[PointsLike]) -> list[dict[str, Any]]:
-        """Per-instance plane fits of the request's points; saves nothing."""
-        annotation = self.parse(stem, items)
+        """Per-instance plane fits of the request's points; saves nothing. An id that is
+        not (or not yet) in the mask is a ``no_instance`` warning, not an error."""
+        annotation = self.parse(stem, items, known_ids=False)
         loaded = self.store.load(stem)
         return [
             fit_to_json(fit_in_window(loaded, inst.points, mask_id=inst.mask_id), i)

@@ -149,6 +149,7 @@ class SampleStore:
             stem,
             depth_scale=self.depth_scale,
             default_depth_scale=self.default_depth_scale,
+            require_mask=False,  # no mask file yet: no glass marked (an empty mask)
         )
         summary = instance_summary(sample.mask)
         loaded = LoadedSample(
@@ -274,7 +275,7 @@ class SampleIndex:
             row = get_sample_row(s, stem)
             if row.mask_signature == sig:
                 return
-        mask = dataset.read_mask(p.mask)
+        mask = dataset.read_mask(p.mask) if p.mask.exists() else self.store.load(stem).sample.mask
         summary = instance_summary(mask)
         h, w = int(mask.shape[0]), int(mask.shape[1])
         with self.db.write() as s:

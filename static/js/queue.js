@@ -125,7 +125,8 @@ function renderRows(items) {
     status.append(statusBadge(s.status));
     const inst = document.createElement("td");
     inst.className = "num";
-    inst.textContent = s.instance_count ?? "—";
+    inst.textContent = s.instance_count === 0 ? "no glass marked" : s.instance_count ?? "—";
+    if (s.instance_count === 0) inst.title = "No glass mask yet: draw the panes on the annotate page";
     const ver = document.createElement("td");
     ver.className = "num";
     ver.textContent = String(s.version);

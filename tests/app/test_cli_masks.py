@@ -40,3 +40,15 @@ def test_export_then_import_into_a_dataset_without_masks(dataset_dir: Path, tmp_
     err = capsys.readouterr().err
     assert err.count("use --overwrite") == 3
     assert main(["masks", "import-coco", str(dst), str(out), "--category", "window"]) == 2
+
+
+def test_synth_unmasked_samples_have_no_mask_annotation_or_gt(tmp_path: Path) -> None:
+    out = tmp_path / "d"
+    assert main(["synth", str(out), "--count", "4", "--seed", "1", "--width", "64", "--height", "48",
+                 "--unannotated", "1", "--unmasked", "2"]) == 0
+    assert sorted(p.name for p in (out / "masks").iterdir()) == ["synth_0000.png", "synth_0001.png"]
+    assert sorted(p.name for p in (out / "annotations").iterdir()) == ["synth_0000.json", "synth_0001.json"]
+    # every sample still loads: the unmasked ones with an empty mask
+    s = dataset.load_sample(out, "synth_0003", require_mask=False)
+    assert not s.mask.any() and s.annotation is None and s.gt_depth_m is None
+    assert main(["synth", str(tmp_path / "e"), "--count", "2", "--seed", "1", "--unmasked", "3"]) == 2

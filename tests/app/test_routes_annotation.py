@@ -117,8 +117,6 @@ def test_fit_warnings(env: Env) -> None:
          "instances[0].points[0]"),
         (json.dumps({"instances": [{"mask_id": 1, "points": [[5, -1]]}]}).encode(),
          "instances[0].points[0]"),
-        (json.dumps({"instances": [{"mask_id": 9, "points": [[5, 5]]}]}).encode(),
-         "instances[0].mask_id"),
         (json.dumps({"instances": [{"mask_id": 1, "points": []},
                                    {"mask_id": 1, "points": []}]}).encode(),
          "instances[1].mask_id"),
@@ -130,6 +128,19 @@ def test_fit_bad_input_is_422_naming_the_field(env: Env, body: bytes, field: str
     assert r.status_code == 422, r.text
     out = r.json()
     assert out["field"] == field and out["detail"].startswith(field)
+
+
+def test_fit_unknown_instance_is_a_warning_save_is_422(env: Env) -> None:
+    # an instance drawn in the browser but not saved yet: its clicks still get a live fit
+    body = {"instances": [{"mask_id": 9, "points": [[5, 5], [20, 5], [5, 20]]}]}
+    r = env.client.post(FIT, json=body, headers=env.h("annotator"))
+    assert r.status_code == 200, r.text
+    (inst,) = r.json()["instances"]
+    assert "no_instance" in {w["code"] for w in inst["warnings"]} and not inst["ok"]
+    url = FIT.replace("/fit", "/annotation")
+    version = env.client.get(url, headers=env.h("annotator")).json()["version"]
+    r = env.client.put(url, json={**body, "version": version}, headers=env.h("annotator"))
+    assert r.status_code == 422 and r.json()["field"] == "instances[0].mask_id"
 
 
 def test_fit_edge_of_image_is_inside(env: Env) -> None:

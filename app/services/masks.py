@@ -1,0 +1,342 @@
+"""Glass masks edited in the browser: read (traced polygons), save (polygons or a PNG), and
+Segment Anything proposals.
+
+A mask save follows the annotation save protocol (:mod:`app.services.annotations`) and
+advances the same sample version:
+
+1. under the sample's :class:`~app.services.samples.StemLocks` lock, the body's
+   ``version`` is checked (stale: 409 with the current annotation and mask; an accepted
+   sample: admins only);
+2. the new mask is validated and rasterised (core :mod:`glassrecon_core.masks`), the
+   ground truth rebuilt from the saved clicks and the new mask, and the mask written to
+   ``.glassrecon/mask-pending/<stem>.<version>.png`` (the crash copy);
+3. one transaction bumps ``samples.version`` with ``UPDATE ... WHERE version = V AND
+   status = S``, refreshes the saved clicks' fits (clicks whose pane is gone get the
+   ``no_instance`` warning and no plane) and writes the audit entry ``mask.save`` with the
+   instance counts and areas before and after;
+4. after the commit ``masks/<stem>.png``, the annotation and the GT files are written
+   atomically and ``files_version`` is set; the crash copy is removed. A crash between 3
+   and 4 is repaired at startup (:meth:`MaskService.reconcile_files`, then the
+   annotations' own repair rewrites the GT).
+
+Status: an unlabeled sample becomes in_progress; an accepted one (only an admin may edit
+it) goes back to labeled, for a new review; others keep theirs.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import logging
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+import sqlalchemy as sa
+
+from app.errors import AppError, Conflict, InvalidInput, NotFound
+from app.models import Sample, utcnow
+from app.services import audit
+from app.services.annotations import (
+    AnnotationService,
+    _annotation_of_rows,
+    _Raced,
+    _row_values,
+    fit_to_json,
+)
+from app.services.samples import get_sample_row
+from app.services.users import UserInfo
+from glassrecon_core import dataset
+from glassrecon_core.errors import MaskError, SegmentationError
+from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
+from glassrecon_core.masks import (
+    decode_mask_png,
+    encode_mask_png,
+    mask_for_storage,
+    mask_summary,
+    parse_polygon_instances,
+    rasterize_instances,
+    trace_instances,
+    trace_polygons,
+)
+
+__all__ = ["PENDING_DIR", "MaskService", "SegmentationUnavailable", "mask_service"]
+
+log = logging.getLogger("glassrecon.app")
+
+#: Crash copies of masks being saved, relative to the app's folder (``.glassrecon``).
+PENDING_DIR = "mask-pending"
+SEGMENT_DISABLED = ("segmentation is not enabled on this server: start it with "
+                    "'glassrecon serve DATASET --sam-encoder ENC.onnx --sam-decoder DEC.onnx' "
+                    "(Segment Anything exported to ONNX, see docs/masks.md)")
+
+
+class SegmentationUnavailable(AppError):
+    """The configured segmentation models cannot be loaded (a server problem)."""
+
+    status_code = 503
+
+
+def _invalid(exc: MaskError) -> InvalidInput:
+    return InvalidInput(exc.field or "body", exc.reason)
+
+
+def _audit_form(version: int, status: str, summary: dict[str, Any]) -> dict[str, Any]:
+    return {"version": version, "status": status, "count": summary["count"],
+            "area": summary["area"],
+            "instances": [{"id": i["id"], "pixels": i["pixels"]} for i in summary["instances"]]}
+
+
+def _status_after_mask_edit(status: str) -> str:
+    return {"unlabeled": "in_progress", "accepted": "labeled"}.get(status, status)
+
+
+class MaskService:
+    """Masks of one dataset (see the module docstring). ``services``: the app's
+    :class:`~app.services.Services` (shares its store, locks and annotation service)."""
+
+    def __init__(self, services: Any) -> None:
+        self.settings = services.settings
+        self.db = services.db
+        self.store = services.store
+        self.index = services.index
+        self.annotations: AnnotationService = services.annotations
+        self.locks = self.annotations.locks
+        self.pending_dir = Path(self.settings.cache_dir) / PENDING_DIR
+        self._segmenter: Any = None
+        self._segmenter_lock = threading.Lock()
+
+    # ------------------------------------------------------------ read
+
+    def _mask_of(self, stem: str) -> tuple[Any, bool]:
+        loaded = self.store.load(stem)
+        return loaded.sample.mask, self.store.paths(stem).mask.is_file()
+
+    def state(self, stem: str) -> dict[str, Any]:
+        """``{"stem", "version", "status", "has_mask", "instances": [{"id", "pixels",
+        "box", "polygons", "exact"}]}``: the stored mask traced to polygons."""
+        with self.db.read() as s:
+            row = get_sample_row(s, stem)
+            version, status = row.version, row.status
+        mask, has_mask = self._mask_of(stem)
+        return {"stem": stem, "version": version, "status": status, "has_mask": has_mask,
+                "instances": [t.to_json() for t in trace_instances(mask)]}
+
+    # ------------------------------------------------------------ save
+
+    def _new_mask(self, shape: tuple[int, int], instances: Sequence[Any] | None,
+                  png: str | None) -> Any:
+        if (instances is None) == (png is None):
+            raise InvalidInput("instances", "give either instances (polygons) or png, not both")
+        try:
+            if instances is not None:
+                return rasterize_instances(parse_polygon_instances(list(instances), shape), shape)
+            assert png is not None
+            try:
+                data = base64.b64decode(png, validate=True)
+            except (binascii.Error, ValueError):
+                raise InvalidInput("png", "must be a base64-encoded PNG file") from None
+            return mask_for_storage(decode_mask_png(data, shape), field="png")
+        except MaskError as exc:
+            raise _invalid(exc) from None
+
+    def save(
+        self,
+        stem: str,
+        *,
+        version: int,
+        user: UserInfo,
+        instances: Sequence[dict[str, Any]] | None = None,
+        png: str | None = None,
+    ) -> dict[str, Any]:
+        """Save a new mask of ``stem`` edited from ``version``: ``instances`` ([{"id",
+        "polygons"}]) or ``png`` (base64 of an 8-bit greyscale PNG of the image's size).
+        Returns the new version, status and per-instance pixel count and box."""
+        with self.locks.hold(stem):
+            with self.db.read() as s:
+                self._check_editable(s, get_sample_row(s, stem), version, user)
+            loaded = self.store.load(stem)
+            smp = loaded.sample
+            new = self._new_mask(smp.shape, instances, png)
+            before = mask_summary(smp.mask if self.store.paths(stem).mask.is_file() else None)
+            after = mask_summary(new)
+            with self.db.read() as s:
+                ann = _annotation_of_rows(self.annotations._rows(s, get_sample_row(s, stem)))
+            gt = build_ground_truth(smp.depth_m, new.astype(np.int32), smp.intrinsics, ann)
+            fits = [fit_to_json(f, i) for i, f in enumerate(gt.instances)]
+            png_bytes = encode_mask_png(new)
+            pending = self.pending_dir / f"{stem}.{version + 1}.png"
+            with dataset.atomic_write(pending) as f:
+                f.write(png_bytes)
+            try:
+                status = self._commit(stem, fits, version=version, user=user,
+                                      before=before, after=after)
+            except _Raced:
+                pending.unlink(missing_ok=True)
+                with self.db.read() as s:
+                    self._check_editable(s, get_sample_row(s, stem), version, user)
+                raise Conflict(f"{stem!r} changed meanwhile; reload it") from None
+            except BaseException:
+                pending.unlink(missing_ok=True)
+                raise
+            self._write_files(stem, version + 1, png_bytes, ann, gt)
+            pending.unlink(missing_ok=True)
+        try:
+            self.index.ensure_instances(stem)  # sizes and instance counts of the sample list
+        except Exception as exc:  # the list catches up on its own; the save succeeded
+            log.warning("could not re-index the instances of %s: %s", stem, exc)
+        return {"stem": stem, "version": version + 1, "status": status, **after}
+
+    def _check_editable(self, s: Any, sample: Sample, version: int, user: UserInfo) -> None:
+        try:
+            self.annotations._check_editable(s, sample, version, user)
+        except Conflict as exc:
+            extra = dict(exc.extra)
+            if "current" in extra:  # stale: the current mask too, so nothing is lost
+                mask, has_mask = self._mask_of(sample.stem)
+                extra["current_mask"] = {
+                    "version": sample.version, "has_mask": has_mask,
+                    "instances": [t.to_json() for t in trace_instances(mask)]}
+            raise Conflict(exc.detail, **extra) from None
+
+    def _commit(self, stem: str, fits: list[dict[str, Any]], *, version: int, user: UserInfo,
+                before: dict[str, Any], after: dict[str, Any]) -> str:
+        """One transaction: version check-and-bump, the clicks' new fits, audit entry."""
+        with self.db.write() as s:
+            sample = get_sample_row(s, stem)
+            self._check_editable(s, sample, version, user)
+            old_status = sample.status
+            status = _status_after_mask_edit(old_status)
+            res = cast(sa.CursorResult[Any], s.execute(
+                sa.update(Sample)
+                .where(Sample.id == sample.id, Sample.version == version,
+                       Sample.status == old_status)
+                .values(version=version + 1, status=status, updated_at=utcnow(),
+                        updated_by_id=user.id)
+                .execution_options(synchronize_session=False)
+            ))
+            if res.rowcount != 1:
+                raise _Raced()
+            for row in self.annotations._rows(s, sample):
+                if row.position >= len(fits):
+                    continue
+                fit = fits[row.position]
+                vals = _row_values(fit)
+                vals.pop("points")
+                vals.pop("mask_id")  # the clicks keep the pane they were made for ...
+                if fit["mask_id"] is None:
+                    vals["plane"] = None  # ... but no plane applies to a pane that is gone
+                for k, v in vals.items():
+                    setattr(row, k, v)
+                row.version = version + 1
+            audit.record(s, action="mask.save", user_id=user.id, user_name=user.name,
+                         sample=sample, before=_audit_form(version, old_status, before),
+                         after=_audit_form(version + 1, status, after))
+        return status
+
+    def _write_files(self, stem: str, version: int, png_bytes: bytes, ann: Any, gt: Any) -> None:
+        paths = self.store.paths(stem)
+        with dataset.atomic_write(paths.mask) as f:
+            f.write(png_bytes)
+        self.store.forget(stem)
+        if ann.instances or paths.annotation.exists():
+            dataset.write_annotation(paths.annotation, ann)
+        write_ground_truth(self.store.root, stem, gt)
+        with self.db.write() as s:
+            s.execute(
+                sa.update(Sample)
+                .where(Sample.stem == stem, Sample.version == version)
+                .values(files_version=version)
+                .execution_options(synchronize_session=False)
+            )
+
+    def reconcile_files(self) -> list[str]:
+        """Apply crash copies of committed mask saves whose files were not written (before
+        :meth:`AnnotationService.reconcile_files` rebuilds their GT); drop the others.
+        Returns the stems whose mask was restored."""
+        if not self.pending_dir.is_dir():
+            return []
+        fixed = []
+        for p in sorted(self.pending_dir.glob("*.png")):
+            try:
+                stem, v = p.name[: -len(".png")].rsplit(".", 1)
+                version = int(v)
+                with self.db.read() as s:
+                    row = s.scalar(sa.select(Sample).where(Sample.stem == stem))
+                    applies = (row is not None and row.version == version
+                               and row.files_version != version)
+                if applies:
+                    with dataset.atomic_write(self.store.paths(stem).mask) as f:
+                        f.write(p.read_bytes())
+                    self.store.forget(stem)
+                    fixed.append(stem)
+                p.unlink(missing_ok=True)
+            except Exception as exc:  # one broken file must not stop the server
+                log.warning("could not apply the pending mask %s: %s", p, exc)
+        if fixed:
+            log.info("restored the masks of %d sample(s) saved before a crash", len(fixed))
+        return fixed
+
+    # ------------------------------------------------------------ segmentation
+
+    def segmenter(self) -> Any:
+        """The SAM runner (loaded on first use); NotFound when not configured."""
+        st = self.settings
+        if not st.segmentation_enabled:
+            raise NotFound(SEGMENT_DISABLED)
+        with self._segmenter_lock:
+            if self._segmenter is None:
+                from glassrecon_core.segment import SamSegmenter, segment_cache_dir
+
+                try:
+                    self._segmenter = SamSegmenter(st.sam_encoder, st.sam_decoder,
+                                                   cache_dir=segment_cache_dir(st.dataset))
+                except SegmentationError as exc:
+                    raise SegmentationUnavailable(f"segmentation models unusable: {exc}") from None
+                log.info("segmentation models loaded: %s", self._segmenter.describe())
+            return self._segmenter
+
+    def segment(self, stem: str, *, points: Sequence[Sequence[float]], labels: Sequence[int],
+                box: Sequence[float] | None) -> dict[str, Any]:
+        """A mask proposal for a prompt on ``stem``: ``{"polygons", "score", "pixels",
+        "box", "exact"}`` (polygons as :func:`~glassrecon_core.masks.trace_polygons`)."""
+        from glassrecon_core.segment import check_prompt
+
+        seg = self.segmenter()
+        with self.db.read() as s:
+            get_sample_row(s, stem)
+        rgb = self.store.load(stem).sample.rgb
+        try:
+            check_prompt(points, labels, box, rgb.shape[:2])
+        except MaskError as exc:
+            raise _invalid(exc) from None
+        try:
+            prop = seg.segment(rgb, points=np.asarray(points, dtype=np.float64).reshape(-1, 2),
+                               labels=np.asarray(labels, dtype=np.int64), box=box)
+        except SegmentationError as exc:
+            raise SegmentationUnavailable(str(exc)) from None
+        polys, exact = trace_polygons(prop.mask)
+        rows, cols = np.nonzero(prop.mask)
+        bbox = ([int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1]
+                if rows.size else None)
+        return {"polygons": [p.tolist() for p in polys], "score": prop.score,
+                "pixels": int(prop.mask.sum()), "box": bbox, "exact": exact}
+
+
+_MAKE_LOCK = threading.Lock()
+
+
+def mask_service(services: Any) -> MaskService:
+    """The app's :class:`MaskService`, made on first use and kept in
+    ``services.extra["masks"]``."""
+    svc = services.extra.get("masks")
+    if svc is None:
+        with _MAKE_LOCK:
+            svc = services.extra.get("masks")
+            if svc is None:
+                svc = MaskService(services)
+                services.extra["masks"] = svc
+    assert isinstance(svc, MaskService)
+    return svc
