@@ -6,10 +6,12 @@ import {
   showError, statusBadge, stemFromLocation, toast,
 } from "./api.js";
 import { CanvasView } from "./canvas_view.js";
-import { cssColor, overlayLayers } from "./colors.js";
+import { cssColor } from "./colors.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 import { instancesNear, loadMaskIds, loadSensorDepth, snapPoint } from "./depth.js";
 import { AnnotationModel } from "./editor.js";
+import { History } from "./history.js";
+import { MaskTools } from "./mask_tools.js";
 
 /** Clicks snap to valid depth outside the glass within this many image pixels. */
 export const SNAP_PX = 4;
@@ -58,6 +60,7 @@ const state = {
 };
 
 let view = null;
+let masks = null; // the mask tools (mask_tools.js): polygon, brush, eraser, segment
 
 // ------------------------------------------------------------------ loading
 
@@ -515,7 +518,7 @@ function saveState() {
   if (state.conflict) return "conflict";
   if (state.saving) return "saving";
   if (state.saveError) return "error";
-  return state.model.key() === state.savedKey ? "saved" : "unsaved";
+  return state.model.key() === state.savedKey && !masks?.dirty ? "saved" : "unsaved";
 }
 
 const SAVE_TEXT = {
@@ -560,13 +563,17 @@ async function save({ submit = null } = {}) {
   state.saving = true;
   renderSaveState();
   try {
-    const resp = await api(sampleUrl(state.stem, "/annotation"), {
-      method: "PUT", body: { version: state.version, instances, submit: wantSubmit },
-    });
-    state.version = resp.version;
+    // the mask first (the clicks may name instances it creates); both advance the version
+    if (masks?.dirty) await masks.save();
+    if (key !== state.savedKey || submit !== null || !masks) {
+      const resp = await api(sampleUrl(state.stem, "/annotation"), {
+        method: "PUT", body: { version: state.version, instances, submit: wantSubmit },
+      });
+      state.version = resp.version;
+      setStatus(resp.status);
+    }
     state.savedKey = key;
     state.saveError = null;
-    setStatus(resp.status);
     onSaved();
     return true;
   } catch (err) {
@@ -583,7 +590,7 @@ async function save({ submit = null } = {}) {
     const pending = state.savePending;
     state.savePending = null;
     if (pending && !state.conflict) save(pending);
-    else if (!state.conflict && !state.saveError && state.model.key() !== state.savedKey) scheduleSave();
+    else if (!state.conflict && !state.saveError && saveState() === "unsaved") scheduleSave();
   }
 }
 
@@ -642,6 +649,7 @@ function loadUnmatched(ann) {
 }
 
 async function reloadAnnotation() {
+  await masks?.reload();
   const ann = await api(sampleUrl(state.stem, "/annotation"));
   state.version = ann.version;
   setStatus(ann.status);
@@ -798,7 +806,18 @@ async function main() {
   $("review-link").href = pageUrl("review", state.stem, { status: "" });
   $("viser-link").href = `/viser/?stem=${encodeURIComponent(state.stem)}`;
   if (state.statusFilter) $("queue-link").href = `/queue?status=${encodeURIComponent(state.statusFilter)}`;
-  view = new CanvasView($("view"), delegate);
+  const history = new History();
+  masks = new MaskTools({
+    state, api, sampleUrl, toast, showError, snapPoint, snapPx: SNAP_PX, history,
+    hooks: {
+      select: (id) => { if (id !== null && id !== undefined) selectInstance(id); else renderInstances(); },
+      info: setSnapInfo,
+      changed: () => { renderInstances(); view.invalidate(); },
+      edited: () => { renderSaveState(); scheduleSave(); scheduleFit(); },
+      saved: (resp) => setStatus(resp.status),
+    },
+  });
+  view = new CanvasView($("view"), masks.wrap(delegate));
   wireControls();
 
   const [user, metaInfo, detail, ann] = await Promise.all([
@@ -817,6 +836,7 @@ async function main() {
 
   const ids = (detail.instances || []).map((i) => i.mask_id);
   state.model = new AnnotationModel(ids);
+  state.model.useHistory(history);
   loadUnmatched(ann);
   state.model.load(ann.instances.filter((i) => i.mask_id).map((i) => ({ mask_id: i.mask_id, points: i.points })));
   state.savedKey = state.model.key();
@@ -844,9 +864,10 @@ async function main() {
     state.backgrounds.set("rgb", entry);
     view.invalidate();
   });
-  const mask = loadMaskIds(detail).then((m) => {
+  const mask = loadMaskIds(detail).then(async (m) => {
     state.mask = m;
-    state.layers = overlayLayers(m);
+    masks.attach(view);
+    await masks.load(detail, m); // the overlay, editable (state.layers stays unused)
     view.invalidate();
   });
   const depth = loadSensorDepth(detail).then((d) => { state.depth = d; });
@@ -859,7 +880,8 @@ async function main() {
 }
 
 // for tests and the browser console
-window.glassrecon = { state, get view() { return view; }, save, SNAP_PX, RING_PX };
+window.glassrecon = { state, get view() { return view; }, get masks() { return masks; }, save,
+                     SNAP_PX, RING_PX };
 
 main().catch((err) => {
   $("loading").textContent = `Could not load the sample: ${err.message}`;

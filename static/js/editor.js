@@ -25,9 +25,28 @@ export class AnnotationModel {
     return new Map([...this.points].map(([id, pts]) => [id, pts.map((p) => [p[0], p[1]])]));
   }
 
+  /** Share `history` (history.js) with other models: one undo / redo for all. */
+  useHistory(history) { this.history = history; }
+
+  /** For a shared History: restore a snapshot taken by _snapshot(). */
+  _restore(snapshot, kind) {
+    this.points = new Map([...snapshot].map(([id, pts]) => [id, pts.map((p) => [p[0], p[1]])]));
+    this.ids = [...this.points.keys()];
+    this._coalesceKey = null;
+    this._emit(kind);
+  }
+
   /** Run `mutate` as one undoable edit. `coalesce`: a key that merges repeated edits
    * (e.g. nudges of the same point) made within a second into one undo step. */
   edit(mutate, { coalesce = null } = {}) {
+    if (this.history) {
+      const before = this._snapshot();
+      const result = mutate(this.points);
+      this.ids = [...this.points.keys()];
+      this.history.record(this, before, this._snapshot(), { coalesce });
+      this._emit("edit");
+      return result;
+    }
     const now = performance.now();
     const merge = coalesce !== null && coalesce === this._coalesceKey && now < this._coalesceUntil;
     const before = this._snapshot();
@@ -43,10 +62,11 @@ export class AnnotationModel {
     return result;
   }
 
-  get canUndo() { return this.undoStack.length > 0; }
-  get canRedo() { return this.redoStack.length > 0; }
+  get canUndo() { return this.history ? this.history.canUndo : this.undoStack.length > 0; }
+  get canRedo() { return this.history ? this.history.canRedo : this.redoStack.length > 0; }
 
   undo() {
+    if (this.history) return this.history.undo();
     if (!this.canUndo) return false;
     this.redoStack.push(this._snapshot());
     this.points = this.undoStack.pop();
@@ -56,6 +76,7 @@ export class AnnotationModel {
   }
 
   redo() {
+    if (this.history) return this.history.redo();
     if (!this.canRedo) return false;
     this.undoStack.push(this._snapshot());
     this.points = this.redoStack.pop();
@@ -77,14 +98,28 @@ export class AnnotationModel {
       this.points.get(id).push(...inst.points.map((p) => [Math.round(p[0]), Math.round(p[1])]));
     }
     if (keepHistory) {
-      this.undoStack.push(before);
+      if (this.history) this.history.record(this, before, this._snapshot());
+      else this.undoStack.push(before);
       this.redoStack = [];
     } else {
+      if (this.history) this.history.clear();
       this.undoStack = [];
       this.redoStack = [];
     }
     this._coalesceKey = null;
     this._emit("load");
+  }
+
+  /** Add instance `id` (no points) if it is not there: one undoable edit. */
+  addInstance(id) {
+    if (this.points.has(id)) return;
+    this.edit((pts) => { pts.set(id, []); });
+  }
+
+  /** Remove instance `id` and its points: one undoable edit. */
+  removeInstance(id) {
+    if (!this.points.has(id)) return;
+    this.edit((pts) => { pts.delete(id); });
   }
 
   get(id) { return this.points.get(id) || []; }
