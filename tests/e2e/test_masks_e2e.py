@@ -226,7 +226,8 @@ def test_polygon_on_a_sample_without_mask_drag_undo_save(page: Any, server: Serv
     page.wait_for_selector("#instances li.instance .metric-rms:not(:has-text('…'))")
     _save(page)
     status, ann = server.api("GET", f"/api/samples/{stem}/annotation")
-    assert status == 200 and ann["instances"][0]["mask_id"] == 1 and len(ann["instances"][0]["points"]) == len(pts)
+    assert status == 200 and ann["instances"][0]["mask_id"] == 1
+    assert len(ann["instances"][0]["points"]) == len(pts)
     page.screenshot(path=str(SCREENSHOTS / "masks-polygon.png"))
     assert not page.js_errors
 
@@ -283,11 +284,12 @@ def test_polygon_redraw_at_1280x1024_with_10_panes(page: Any, server: Server) ->
         x0, y0 = 40 + (k % 5) * 245, 60 + (k // 5) * 470
         panes.append({"id": k + 1, "polygons": [[[x0 + dx, y0 + dy] for dx, dy in shape]]})
     status, ann = server.api("GET", f"/api/samples/{BIG}/annotation")
-    status, out = server.api("PUT", f"/api/samples/{BIG}/mask", {"version": ann["version"], "instances": panes})
+    status, out = server.api("PUT", f"/api/samples/{BIG}/mask",
+                             {"version": ann["version"], "instances": panes})
     assert status == 200, out
     _open(page, BIG)
-    assert page.evaluate("() => [window.glassrecon.state.detail.width, window.glassrecon.state.detail.height]") \
-        == [1280, 1024]
+    size = page.evaluate("() => [\"width\", \"height\"].map((k) => window.glassrecon.state.detail[k])")
+    assert size == [1280, 1024]
     assert len(page.evaluate("() => window.glassrecon.masks.model.ids()")) == 10
     page.keyboard.press("1")
     page.keyboard.press("g")
@@ -319,8 +321,9 @@ def test_polygon_redraw_at_1280x1024_with_10_panes(page: Any, server: Server) ->
         "browser": "Debian Chromium headless, --disable-gpu",
         "drag_redraw_ms (recording only)": {"n": len(drag_ms), "median": statistics.median(drag_ms),
                                             "max": max(drag_ms)},
-        "edit_and_redraw_rasterised_ms": {"n": len(loop_ms), "median": statistics.median(loop_ms), "max": max(loop_ms),
-                               "p90": sorted(loop_ms)[int(0.9 * len(loop_ms))]},
+        "edit_and_redraw_rasterised_ms": {"n": len(loop_ms), "median": statistics.median(loop_ms),
+                                          "max": max(loop_ms),
+                                          "p90": sorted(loop_ms)[int(0.9 * len(loop_ms))]},
     }
     TIMING.parent.mkdir(parents=True, exist_ok=True)
     TIMING.write_text(json.dumps(result, indent=2))
