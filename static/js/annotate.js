@@ -814,7 +814,7 @@ async function main() {
       info: setSnapInfo,
       changed: () => { renderInstances(); view.invalidate(); },
       edited: () => { renderSaveState(); scheduleSave(); scheduleFit(); },
-      saved: (resp) => setStatus(resp.status),
+      saved: (resp) => { setStatus(resp.status); scheduleFit(); }, // the new panes fit now
     },
   });
   view = new CanvasView($("view"), masks.wrap(delegate));

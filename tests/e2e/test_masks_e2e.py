@@ -332,3 +332,45 @@ def test_polygon_redraw_at_1280x1024_with_10_panes(page: Any, server: Server) ->
     assert len(drag_ms) >= 10
     assert result["edit_and_redraw_rasterised_ms"]["median"] < 1000 / 60  # under one animation frame
     assert not page.js_errors
+
+
+def test_mask_modules_history_png_and_raster(page: Any) -> None:
+    page.goto("/login")
+    out = page.evaluate("""async () => {
+      const { History } = await import('/static/js/history.js');
+      const { AnnotationModel } = await import('/static/js/editor.js');
+      const { MaskModel, encodeGreyPng, rasterizePolygons } = await import('/static/js/mask_layer.js');
+      const { decodePng } = await import('/static/js/png.js');
+      const h = new History();
+      const pts = new AnnotationModel([1]); pts.useHistory(h);
+      const mask = new MaskModel(40, 30); mask.useHistory(h);
+      mask.addInstance(1, [[[2, 2], [20, 2], [20, 20]]]);
+      pts.addPoint(1, 5, 5);
+      h.group(() => { mask.removeInstance(1); pts.removeInstance(1); });
+      const afterDelete = [mask.ids(), pts.ids];
+      h.undo();  // the deletion, both models at once
+      const undone = [mask.ids(), pts.ids, pts.count(1)];
+      h.undo(); h.undo();
+      const empty = [mask.ids(), pts.total()];
+      h.redo(); h.redo();
+      const redone = [mask.ids(), pts.count(1)];
+      const data = new Uint8Array(40 * 30); data[7] = 3; data[40 * 29 + 39] = 200;
+      const png = await decodePng(await encodeGreyPng(40, 30, data));
+      const quad = [[10.2, 5], [60, 8], [40, 50], [5, 45]];
+      const ras = rasterizePolygons([quad], 80, 60, new Uint8Array(80 * 60));
+      return { afterDelete, undone, empty, redone,
+               png: [png.width, png.height, png.channels, Array.from(png.data)], raster: Array.from(ras) };
+    }""")
+    assert out["afterDelete"] == [[], []]
+    assert out["undone"] == [[1], [1], 1]
+    assert out["empty"] == [[], 0]
+    assert out["redone"] == [[1], 1]
+    w, h, ch, data = out["png"]
+    assert (w, h, ch) == (40, 30, 1) and data[7] == 3 and data[-1] == 200 and sum(data) == 203
+    # the browser's polygon raster differs from cv2.fillPoly only along the outline
+    ref = _fill([[10.2, 5], [60, 8], [40, 50], [5, 45]], (60, 80))
+    ras = np.array(out["raster"], np.uint8).reshape(60, 80)
+    diff = ras != ref
+    edge = cv2.dilate(ref, np.ones((3, 3), np.uint8)) != cv2.erode(ref, np.ones((3, 3), np.uint8))
+    assert not (diff & ~edge).any() and diff.sum() < 0.05 * ref.sum()
+    assert not page.js_errors
