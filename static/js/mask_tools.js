@@ -454,7 +454,7 @@ export class MaskTools {
       this.selVertex = null;
       const p = this._clampPoint(u, v);
       if (this.draft) this.draft.push(p); else this.draft = [p];
-      this.ctx.hooks.info?.(`polygon: ${this.draft.length} vertices (Enter or click the first to close, Esc cancels)`);
+      this.ctx.hooks.info?.(`polygon: ${this.draft.length} vertices (Enter closes, Esc cancels)`);
       this.view.invalidate();
     }
     void ev;

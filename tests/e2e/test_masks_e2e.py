@@ -147,7 +147,9 @@ def _open(page: Any, stem: str) -> None:
 
 
 def _screen(page: Any, u: float, v: float) -> tuple[float, float]:
-    pt = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [u, v])
+    # after two frames: a layout change (and the view's refit) has happened by then
+    pt = page.evaluate("""([u, v]) => new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(
+      () => ok(window.glassrecon.view.clientPoint(u, v)))))""", [u, v])
     return pt["x"], pt["y"]
 
 
