@@ -11,10 +11,11 @@ editor sends:
 - **PNG**: an 8-bit greyscale PNG of exactly the image's size whose values are the ids.
 
 :func:`trace_instances` goes back from a mask to polygons: the outer contours of each
-instance (``cv2.findContours``), simplified with ``cv2.approxPolyDP`` by
-:data:`SIMPLIFY_PX` where that keeps the instance's pixels exactly, less otherwise. An
-instance with holes cannot be written as a union of polygons; its outlines are returned
-with ``exact = False``.
+instance (``cv2.findContours``), simplified with ``cv2.approxPolyDP`` by :data:`SIMPLIFY_PX`
+(a few vertices per straight edge, what an editor wants), with ``exact`` saying whether
+their union gives back exactly the instance's pixels; ``exact=True`` asks for the coarsest
+simplification (``SIMPLIFY_PX``, half of it, none) that does. An instance with holes cannot
+be written as a union of polygons (``holes``).
 
 Every function is pure (arrays in, arrays out); bad input raises
 :class:`~glassrecon_core.errors.MaskError` whose ``field`` names the offending part.
@@ -42,6 +43,7 @@ __all__ = [
     "SIMPLIFY_PX",
     "MaskInstance",
     "PolygonInstance",
+    "check_keep",
     "decode_mask_png",
     "encode_mask_png",
     "mask_for_storage",
@@ -83,9 +85,9 @@ class MaskInstance:
     """One instance of a stored mask.
 
     id: 1..255. pixels: pixel count. box: (x0, y0, x1, y1) pixels, x1 and y1 exclusive.
-    polygons: outer outlines, each a list of [u, v] pixels (>= 3 vertices), whose union
-    (:func:`rasterize_polygons`) is the instance when ``exact``; False when the instance
-    has holes (the union then fills them).
+    polygons: outer outlines, each a list of [u, v] pixels (>= 3 vertices). exact: their
+    union (:func:`rasterize_polygons`) is exactly the instance. holes: the instance has holes
+    (the union fills them; never exact).
     """
 
     id: int
@@ -93,11 +95,12 @@ class MaskInstance:
     box: tuple[int, int, int, int]
     polygons: tuple[tuple[tuple[float, float], ...], ...]
     exact: bool
+    holes: bool = False
 
     def to_json(self) -> dict[str, Any]:
         return {"id": self.id, "pixels": self.pixels, "box": list(self.box),
                 "polygons": [[list(p) for p in poly] for poly in self.polygons],
-                "exact": self.exact}
+                "exact": self.exact, "holes": self.holes}
 
 
 # ---------------------------------------------------------------- polygons -> mask
@@ -192,12 +195,50 @@ def rasterize_polygons(
     return out.astype(bool)
 
 
+def check_keep(
+    keep: Sequence[Any], stored: npt.NDArray[np.integer[Any]] | None,
+    instances: Sequence[PolygonInstance] = (), *, field: str = "keep",
+) -> tuple[int, ...]:
+    """Validate ``keep``, ids of the stored (H, W) id mask to keep pixel for pixel: each
+    present in ``stored``, none twice, none also given as polygons. MaskError names
+    ``keep[i]``."""
+    present = set() if stored is None else {int(i) for i in np.unique(np.asarray(stored)) if i}
+    given = {inst.id for inst in instances}
+    out: list[int] = []
+    for i, k in enumerate(keep):
+        where = f"{field}[{i}]"
+        if not isinstance(k, int) or isinstance(k, bool):
+            raise MaskError("must be an integer", field=where)
+        if k not in present:
+            ids = ", ".join(str(x) for x in sorted(present)) or "none"
+            raise MaskError(f"instance {k} is not in the stored mask (ids: {ids})", field=where)
+        if k in out:
+            raise MaskError(f"instance {k} is listed twice", field=where)
+        if k in given:
+            raise MaskError(f"instance {k} is also given as polygons", field=where)
+        out.append(k)
+    return tuple(out)
+
+
 def rasterize_instances(
-    instances: Sequence[PolygonInstance], shape: tuple[int, int]
+    instances: Sequence[PolygonInstance],
+    shape: tuple[int, int],
+    *,
+    stored: npt.NDArray[np.integer[Any]] | None = None,
+    keep: Sequence[int] = (),
 ) -> npt.NDArray[np.uint8]:
     """Instance mask (H, W) uint8 of validated instances (:func:`parse_polygon_instances`):
-    each instance's id where its polygons' union is, later instances over earlier ones."""
+    each instance's id where its polygons' union is, later instances over earlier ones.
+
+    keep: ids of ``stored`` (an (H, W) id mask) copied first, pixel for pixel (instances an
+    editor did not touch); the polygons are drawn over them."""
     out = np.zeros((int(shape[0]), int(shape[1])), dtype=np.uint8)
+    if keep:
+        if stored is None:
+            raise MaskError("nothing stored to keep", field="keep")
+        src = np.asarray(stored)
+        for k in keep:
+            out[src == k] = int(k)
     for inst in instances:
         for poly in inst.polygons:
             cv2.fillPoly(out, [_fixed(poly)], int(inst.id), lineType=cv2.LINE_8, shift=_SHIFT)
@@ -269,20 +310,20 @@ def _as_polygon(contour: npt.NDArray[Any]) -> npt.NDArray[np.float64]:
 
 
 def trace_polygons(
-    binary: npt.NDArray[Any], *, simplify_px: float = SIMPLIFY_PX
-) -> tuple[list[npt.NDArray[np.float64]], bool]:
-    """Outer outlines of the pixels of ``binary`` (H, W) (any non-zero value) and whether
-    their union reproduces them exactly.
+    binary: npt.NDArray[Any], *, simplify_px: float = SIMPLIFY_PX, exact: bool = False
+) -> tuple[list[npt.NDArray[np.float64]], bool, bool]:
+    """Outer outlines of the pixels of ``binary`` (H, W) (any non-zero value), whether their
+    union reproduces them exactly, and whether they have holes.
 
     Each outline is an (N, 2) float64 array of [u, v] pixel centres, N >= 3
-    (``cv2.findContours``, external contours). They are simplified by ``simplify_px``
-    (Douglas-Peucker), or by half that, or not at all, whichever is the coarsest that still
-    rasterises (:func:`rasterize_polygons`) to exactly the same pixels. With holes no union
-    of outlines is exact: the outlines simplified by ``simplify_px`` and False are returned.
+    (``cv2.findContours``, external contours), simplified by ``simplify_px``
+    (Douglas-Peucker). With ``exact``, by half that or not at all where needed: the coarsest
+    that still rasterises (:func:`rasterize_polygons`) to exactly the same pixels. With holes
+    no union of outlines is exact (the outlines simplified by ``simplify_px`` are returned).
     """
     b = np.asarray(binary) != 0
     if not b.any():
-        return [], True
+        return [], True, False
     rows, cols = np.nonzero(b)
     y0, y1 = int(rows.min()), int(rows.max()) + 1
     x0, x1 = int(cols.min()), int(cols.max()) + 1
@@ -293,7 +334,7 @@ def trace_polygons(
     offset = np.array([x0, y0], dtype=np.float64)
     shape = crop.shape
     tries = [simplify_px, simplify_px / 2, 0.0] if simplify_px > 0 else [0.0]
-    if has_holes:
+    if has_holes or not exact:
         tries = tries[:1]
     polys: list[npt.NDArray[np.float64]] = []
     for eps in tries:
@@ -301,23 +342,24 @@ def trace_polygons(
         if has_holes:
             break
         if np.array_equal(rasterize_polygons(polys, shape), crop.astype(bool)):
-            return [p + offset for p in polys], True
-    return [p + offset for p in polys], False
+            return [p + offset for p in polys], True, False
+    return [p + offset for p in polys], False, has_holes
 
 
 def trace_instances(
-    mask: npt.NDArray[np.integer[Any]], *, simplify_px: float = SIMPLIFY_PX
+    mask: npt.NDArray[np.integer[Any]], *, simplify_px: float = SIMPLIFY_PX, exact: bool = False
 ) -> list[MaskInstance]:
     """Every instance (id != 0) of an (H, W) id mask, sorted by id, with its pixel count,
-    box and outlines (:func:`trace_polygons`)."""
+    box and outlines (:func:`trace_polygons`, ``exact`` as there)."""
     ids = np.asarray(mask)
     out = []
     for st in instance_stats(ids):
         x0, y0, x1, y1 = st.bbox
-        polys, exact = trace_polygons(ids[y0:y1, x0:x1] == st.mask_id, simplify_px=simplify_px)
+        polys, is_exact, holes = trace_polygons(ids[y0:y1, x0:x1] == st.mask_id,
+                                                simplify_px=simplify_px, exact=exact)
         shift = np.array([x0, y0], dtype=np.float64)
         out.append(MaskInstance(
-            id=st.mask_id, pixels=st.pixel_count, box=st.bbox, exact=exact,
+            id=st.mask_id, pixels=st.pixel_count, box=st.bbox, exact=is_exact, holes=holes,
             polygons=tuple(tuple((float(u), float(v)) for u, v in (p + shift).tolist())
                            for p in polys),
         ))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter, Depends, Query
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.auth import AnnotatorUser, CurrentUser
@@ -51,6 +51,9 @@ class MaskPut(_Strict):
     version: int = Field(ge=0, description="the version this edit started from")
     instances: list[MaskInstanceIn] | None = Field(
         default=None, max_length=255, description="the mask as polygons (or give png)")
+    keep: list[int] | None = Field(
+        default=None, max_length=255, description="with instances: ids of the stored mask kept "
+        "pixel for pixel (drawn first, the polygons over them): instances the editor did not touch")
     png: str | None = Field(
         default=None, description="base64 of an 8-bit greyscale PNG of the image's exact size, "
         "values = instance ids (0 = not glass); for brush edits")
@@ -62,8 +65,9 @@ class MaskInstanceOut(BaseModel):
     box: list[int] = Field(description="[x0, y0, x1, y1] pixels, x1 and y1 exclusive")
     polygons: list[list[list[float]]] = Field(
         default_factory=list, description="outer outlines [[u, v], ...] traced from the mask")
-    exact: bool = Field(default=True, description="false: the instance has holes, which the "
-                        "polygons' union fills")
+    exact: bool = Field(default=True, description="the polygons' union is exactly the instance")
+    holes: bool = Field(default=False, description="the instance has holes (which the polygons' "
+                        "union fills)")
 
 
 class MaskOut(BaseModel):
@@ -108,10 +112,14 @@ MasksDep = Annotated[MaskService, Depends(_masks)]
 
 
 @router.get("/{stem}/mask", response_model=MaskOut, responses=_ERR)
-def get_mask(stem: StemPath, masks: MasksDep, _user: CurrentUser) -> dict[str, Any]:
+def get_mask(
+    stem: StemPath, masks: MasksDep, _user: CurrentUser,
+    exact: Annotated[bool, Query(description="simplify less where needed for outlines whose "
+                                 "union is exactly each instance (more vertices)")] = False,
+) -> dict[str, Any]:
     """The stored glass mask: per instance its pixel count, box and outlines (OpenCV
     contours simplified to about 1 px) with the sample version."""
-    return masks.state(stem)
+    return masks.state(stem, exact=exact)
 
 
 @router.put("/{stem}/mask", response_model=MaskSaved, responses=_PUT_ERR)
@@ -119,7 +127,8 @@ def put_mask(stem: StemPath, body: MaskPut, masks: MasksDep, user: AnnotatorUser
     """Save the mask edited from ``version`` as polygons or a PNG; the sample version
     advances and its ground truth is regenerated. Nothing is written on a refusal."""
     instances = None if body.instances is None else [i.model_dump() for i in body.instances]
-    return masks.save(stem, version=body.version, user=user, instances=instances, png=body.png)
+    return masks.save(stem, version=body.version, user=user, instances=instances, png=body.png,
+                      keep=body.keep)
 
 
 @router.post("/{stem}/segment", response_model=SegmentOut,

@@ -52,6 +52,7 @@ from glassrecon_core import dataset
 from glassrecon_core.errors import MaskError, SegmentationError
 from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
 from glassrecon_core.masks import (
+    check_keep,
     decode_mask_png,
     encode_mask_png,
     mask_for_storage,
@@ -114,25 +115,31 @@ class MaskService:
         loaded = self.store.load(stem)
         return loaded.sample.mask, self.store.paths(stem).mask.is_file()
 
-    def state(self, stem: str) -> dict[str, Any]:
+    def state(self, stem: str, *, exact: bool = False) -> dict[str, Any]:
         """``{"stem", "version", "status", "has_mask", "instances": [{"id", "pixels",
-        "box", "polygons", "exact"}]}``: the stored mask traced to polygons."""
+        "box", "polygons", "exact", "holes"}]}``: the stored mask traced to polygons
+        (simplified by about 1 px; ``exact``: as finely as needed to be exact)."""
         with self.db.read() as s:
             row = get_sample_row(s, stem)
             version, status = row.version, row.status
         mask, has_mask = self._mask_of(stem)
         return {"stem": stem, "version": version, "status": status, "has_mask": has_mask,
-                "instances": [t.to_json() for t in trace_instances(mask)]}
+                "instances": [t.to_json() for t in trace_instances(mask, exact=exact)]}
 
     # ------------------------------------------------------------ save
 
-    def _new_mask(self, shape: tuple[int, int], instances: Sequence[Any] | None,
-                  png: str | None) -> Any:
+    def _new_mask(self, stored: Any, instances: Sequence[Any] | None,
+                  png: str | None, keep: Sequence[int] | None) -> Any:
+        shape = (int(stored.shape[0]), int(stored.shape[1]))
         if (instances is None) == (png is None):
             raise InvalidInput("instances", "give either instances (polygons) or png, not both")
         try:
             if instances is not None:
-                return rasterize_instances(parse_polygon_instances(list(instances), shape), shape)
+                parsed = parse_polygon_instances(list(instances), shape)
+                kept = check_keep(list(keep or ()), stored, parsed)
+                return rasterize_instances(parsed, shape, stored=stored, keep=kept)
+            if keep:
+                raise InvalidInput("keep", "keep goes with instances (polygons), not with png")
             assert png is not None
             try:
                 data = base64.b64decode(png, validate=True)
@@ -150,16 +157,18 @@ class MaskService:
         user: UserInfo,
         instances: Sequence[dict[str, Any]] | None = None,
         png: str | None = None,
+        keep: Sequence[int] | None = None,
     ) -> dict[str, Any]:
         """Save a new mask of ``stem`` edited from ``version``: ``instances`` ([{"id",
-        "polygons"}]) or ``png`` (base64 of an 8-bit greyscale PNG of the image's size).
+        "polygons"}], with ``keep``: ids of the stored mask kept pixel for pixel, drawn
+        first) or ``png`` (base64 of an 8-bit greyscale PNG of the image's size).
         Returns the new version, status and per-instance pixel count and box."""
         with self.locks.hold(stem):
             with self.db.read() as s:
                 self._check_editable(s, get_sample_row(s, stem), version, user)
             loaded = self.store.load(stem)
             smp = loaded.sample
-            new = self._new_mask(smp.shape, instances, png)
+            new = self._new_mask(smp.mask, instances, png, keep)
             before = mask_summary(smp.mask if self.store.paths(stem).mask.is_file() else None)
             after = mask_summary(new)
             with self.db.read() as s:
@@ -317,7 +326,7 @@ class MaskService:
                                labels=np.asarray(labels, dtype=np.int64), box=box)
         except SegmentationError as exc:
             raise SegmentationUnavailable(str(exc)) from None
-        polys, exact = trace_polygons(prop.mask)
+        polys, exact, _holes = trace_polygons(prop.mask)
         rows, cols = np.nonzero(prop.mask)
         bbox = ([int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1]
                 if rows.size else None)

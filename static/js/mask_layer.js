@@ -158,12 +158,13 @@ export class MaskModel {
   }
 
   /** Load the server's state (GET .../mask) and id map ({width, height, ids}). Instances
-   * whose polygons are exact open as polygons, the others (holes) as rasters. */
+   * open as their (simplified) outlines, those with holes as rasters; until edited, an
+   * instance keeps the stored pixels exactly (composite, raster copies, `keep` on save). */
   load(state, idsMap) {
     this.instances = new Map();
     this.serverIds = idsMap ? idsMap.ids : null;
     for (const inst of state.instances || []) {
-      if (inst.exact || !idsMap) {
+      if (!inst.holes || !idsMap) {
         this.instances.set(inst.id, { id: inst.id, kind: "poly", polygons: inst.polygons.map((p) => p.map((q) => [q[0], q[1]])), bitmap: null });
       } else {
         const bitmap = new Uint8Array(this.width * this.height);
@@ -355,12 +356,16 @@ export class MaskModel {
     return [...acc.values()].sort((a, b) => a.mask_id - b.mask_id);
   }
 
-  /** The PUT body (without version): polygons when every instance is one, else a PNG. */
+  /** The PUT body (without version): polygons when every instance is one (instances
+   * unchanged since loaded or saved as `keep`: their stored pixels stay exactly), else a
+   * PNG of the composite. */
   async requestBody() {
     const all = [...this.instances.values()];
     if (all.every((e) => e.kind === "poly")) {
-      return { instances: all.filter((e) => e.polygons.length)
-        .map((e) => ({ id: e.id, polygons: e.polygons.map((p) => p.map((q) => [q[0], q[1]])) })) };
+      const keep = all.filter((e) => this._fromServer(e)).map((e) => e.id);
+      const instances = all.filter((e) => !this._fromServer(e) && e.polygons.length)
+        .map((e) => ({ id: e.id, polygons: e.polygons.map((p) => p.map((q) => [q[0], q[1]])) }));
+      return keep.length ? { keep, instances } : { instances };
     }
     const png = await encodeGreyPng(this.width, this.height, this.composite().ids);
     return { png: base64Bytes(png) };

@@ -90,7 +90,7 @@ export class MaskTools {
     const saving = this.model._snapshot();
     const resp = await this.ctx.api(this.ctx.sampleUrl(this.state.stem, "/mask"), { method: "PUT", body });
     this.state.version = resp.version;
-    this.model.saved = saving;
+    this.model.setSaved(saving, null); // the stored pixels: unknown until reloaded
     this.ctx.hooks.saved?.(resp);
     try { // the stored pixels (the server rasterised the polygons): exact later rasters
       const ids = await loadMaskIds(this.state.detail);

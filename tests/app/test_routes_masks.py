@@ -41,7 +41,7 @@ def _put(env: Env, body: dict[str, Any], who: str = "annotator", stem: str = STE
 
 
 def test_get_traces_the_stored_mask_and_round_trips(env: Env) -> None:
-    r = env.client.get(URL, headers=env.h("reviewer"))
+    r = env.client.get(URL + "?exact=true", headers=env.h("reviewer"))
     assert r.status_code == 200, r.text
     out = r.json()
     before = _stored(env.root)
@@ -57,6 +57,31 @@ def test_get_traces_the_stored_mask_and_round_trips(env: Env) -> None:
     r = _put(env, body)
     assert r.status_code == 200, r.text
     assert np.array_equal(_stored(env.root), before)
+    # by default the outlines are simplified by about a pixel (fewer vertices to edit)
+    simple = env.client.get(URL, headers=env.h("reviewer")).json()["instances"]
+    assert sum(len(p) for i in simple for p in i["polygons"]) <= \
+        sum(len(p) for i in out["instances"] for p in i["polygons"])
+
+
+def test_keep_leaves_untouched_instances_pixel_for_pixel(env: Env) -> None:
+    before = _stored(env.root)
+    ids = sorted(int(i) for i in np.unique(before) if i)
+    assert len(ids) >= 2
+    changed, kept = ids[0], ids[1:]
+    r = _put(env, {"version": _version(env), "keep": kept,
+                   "instances": [{"id": changed, "polygons": [SQUARE]}]})
+    assert r.status_code == 200, r.text
+    after = _stored(env.root)
+    for k in kept:
+        assert np.array_equal(after == k, (before == k) & (after != changed))
+    assert int((after == changed).sum()) == 51 * 41
+    v = _version(env)
+    for body, field in [({"keep": [99], "instances": []}, "keep[0]"),
+                        ({"keep": [changed], "instances": [{"id": changed, "polygons": [SQUARE]}]},
+                         "keep[0]"),
+                        ({"keep": kept, "png": _png(after)}, "keep")]:
+        r = _put(env, {"version": v, **body})
+        assert r.status_code == 422 and r.json()["field"] == field, (body, r.text)
 
 
 def test_polygons_saved_and_read_back_give_the_same_mask(env: Env) -> None:
@@ -329,13 +354,13 @@ def test_segment_proposal_with_tiny_sam(sam_env: Env) -> None:
                         headers=env.h("reviewer"))
     assert r.status_code == 200, r.text
     out = r.json()
-    assert out["score"] == pytest.approx(sam_models.IOU) and out["exact"]
+    assert out["score"] == pytest.approx(sam_models.IOU)
     m = np.zeros((H, W), np.uint8)
     for p in out["polygons"]:
         cv2.fillPoly(m, [np.array(p, np.int32)], 1)
     vv, uu = np.nonzero(m)
     assert abs(uu.mean() - 80) < 1.5 and abs(vv.mean() - 60) < 1.5
-    assert m.sum() == out["pixels"]
+    assert int(m.sum()) == pytest.approx(out["pixels"], rel=0.05)  # outlines simplified by ~1 px
     assert _version(env) == version  # saves nothing
     again = env.client.post(url, json={"points": [[20, 20], [30, 30]], "labels": [1, 0]},
                             headers=env.h("annotator"))

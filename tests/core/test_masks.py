@@ -79,9 +79,9 @@ def test_trace_round_trip_exact_and_simplified():
     cv2.circle(m, (60, 40), 12, 7, -1)
     m[2, 2] = 9  # a single pixel
     m[55, 5:7] = 9  # and a 2-pixel line of the same instance
-    traced = M.trace_instances(m)
+    traced = M.trace_instances(m, exact=True)
     assert [t.id for t in traced] == [4, 7, 9]
-    assert all(t.exact for t in traced)
+    assert all(t.exact and not t.holes for t in traced)
     assert len(traced[0].polygons[0]) == 3  # the triangle needs only its corners
     back = M.rasterize_instances(_parse([{"id": t.id, "polygons": [list(map(list, p)) for p in t.polygons]}
                                          for t in traced]), SHAPE)
@@ -90,12 +90,25 @@ def test_trace_round_trip_exact_and_simplified():
     assert traced[1].box == (48, 28, 73, 53)
 
 
+def test_default_trace_is_simplified_by_about_a_pixel():
+    m = np.zeros(SHAPE, np.uint8)
+    cv2.circle(m, (40, 30), 20, 1, -1)
+    (exact,) = M.trace_instances(m, exact=True)
+    (simple,) = M.trace_instances(m)
+    assert len(simple.polygons[0]) < len(exact.polygons[0])
+    back = M.rasterize_polygons([np.array(p) for p in simple.polygons], SHAPE)
+    assert simple.exact == bool(np.array_equal(back, m == 1))
+    # any difference lies on the outline, within a pixel or so
+    ring = cv2.dilate(m, np.ones((5, 5), np.uint8)) != cv2.erode(m, np.ones((5, 5), np.uint8))
+    assert not ((back != (m == 1)) & ~ring).any()
+
+
 def test_holes_are_not_exact():
     m = np.zeros(SHAPE, np.uint8)
     m[10:40, 10:50] = 1
     m[20:30, 20:30] = 0
-    (t,) = M.trace_instances(m)
-    assert not t.exact
+    (t,) = M.trace_instances(m, exact=True)
+    assert not t.exact and t.holes
     assert t.pixels == 30 * 40 - 100
 
 
@@ -105,13 +118,15 @@ def test_holes_are_not_exact():
 def test_trace_is_exact_without_holes(points, mid):
     m = np.zeros(SHAPE, np.uint8)
     cv2.fillPoly(m, [np.array(points, np.int32)], mid)
-    polys, exact = M.trace_polygons(m == mid)
+    polys, exact, holes = M.trace_polygons(m == mid, exact=True)
     cc = cv2.findContours((m == mid).astype(np.uint8), cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)[1]
     has_holes = cc is not None and any(h[3] >= 0 for h in cc[0])
-    assert exact == (not has_holes)
+    assert exact == (not has_holes) and holes == has_holes
     if exact:
         assert np.array_equal(M.rasterize_polygons(polys, SHAPE), m == mid)
     assert all(p.shape[0] >= 3 for p in polys)
+    simple, simple_exact, _ = M.trace_polygons(m == mid)  # the default: honest about it
+    assert simple_exact == bool(np.array_equal(M.rasterize_polygons(simple, SHAPE), m == mid))
 
 
 def test_png_round_trip_and_checks():
@@ -132,6 +147,23 @@ def test_png_round_trip_and_checks():
         M.decode_mask_png(b"GIF89a....", SHAPE)
     with pytest.raises(MaskError, match="corrupt"):
         M.decode_mask_png(png[:40], SHAPE)
+
+
+def test_keep_copies_stored_instances_under_the_polygons():
+    stored = np.zeros(SHAPE, np.uint8)
+    cv2.circle(stored, (20, 20), 10, 3, -1)
+    stored[50:55, 60:70] = 5
+    tri = [{"id": 1, "polygons": [[[0, 0], [30, 0], [0, 30]]]}]
+    parsed = _parse(tri)
+    keep = M.check_keep([3], stored, parsed)
+    m = M.rasterize_instances(parsed, SHAPE, stored=stored, keep=keep)
+    assert not (m == 5).any()  # not kept: gone
+    assert np.array_equal((m == 3) | (m == 1), (stored == 3) | (m == 1))  # kept exactly, under 1
+    assert m[5, 5] == 1
+    for bad, field in [([4], "keep[0]"), ([3, 3], "keep[1]"), ([1], "keep[0]"), (["3"], "keep[0]")]:
+        with pytest.raises(MaskError) as exc:
+            M.check_keep(bad, stored, parsed)
+        assert exc.value.field == field
 
 
 def test_storage_form_splits_binary_masks():

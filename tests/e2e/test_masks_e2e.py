@@ -331,6 +331,12 @@ def test_polygon_redraw_at_1280x1024_with_10_panes(page: Any, server: Server) ->
     TIMING.write_text(json.dumps(result, indent=2))
     print("polygon redraw timing:", json.dumps(result))  # noqa: T201
     page.screenshot(path=str(SCREENSHOTS / "masks-10-panes.png"))
+    # saved: the nine panes not touched keep their stored pixels exactly ("keep")
+    before = server.stored(BIG)
+    _save(page)
+    after = server.stored(BIG)
+    assert np.array_equal(after >= 2, before >= 2) and np.array_equal(after[after >= 2], before[before >= 2])
+    assert not np.array_equal(after == 1, before == 1)
     assert len(drag_ms) >= 10
     assert result["edit_and_redraw_rasterised_ms"]["median"] < 1000 / 60  # under one animation frame
     assert not page.js_errors
