@@ -52,3 +52,14 @@ def test_synth_unmasked_samples_have_no_mask_annotation_or_gt(tmp_path: Path) ->
     s = dataset.load_sample(out, "synth_0003", require_mask=False)
     assert not s.mask.any() and s.annotation is None and s.gt_depth_m is None
     assert main(["synth", str(tmp_path / "e"), "--count", "2", "--seed", "1", "--unmasked", "3"]) == 2
+
+
+def test_serve_needs_both_sam_models(dataset_dir: Path, tmp_path: Path, capsys) -> None:
+    from tests import sam_models
+
+    enc = sam_models.encoder(tmp_path / "enc.onnx")
+    assert main(["serve", str(dataset_dir), "--sam-encoder", str(enc)]) == 2
+    assert "--sam-encoder and --sam-decoder" in capsys.readouterr().err
+    assert main(["serve", str(dataset_dir), "--sam-encoder", str(enc),
+                 "--sam-decoder", str(tmp_path / "missing.onnx")]) == 2
+    assert "SAM decoder model not found" in capsys.readouterr().err
