@@ -27,6 +27,7 @@ _COMMAND_MODULES = (
     "app.cli.nav",
     "app.cli.demo",
     "app.cli.importers",
+    "app.cli.masks",
 )
 
 

@@ -6,11 +6,13 @@ import {
   showError, statusBadge, stemFromLocation, toast,
 } from "./api.js";
 import { CanvasView } from "./canvas_view.js";
-import { cssColor, overlayLayers } from "./colors.js";
+import { cssColor } from "./colors.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 import { instancesNear, loadMaskIds, loadSensorDepth, snapPoint } from "./depth.js";
 import { AnnotationModel } from "./editor.js";
 import { carriedParams, viewerUrlFromPage } from "./request.js";
+import { History } from "./history.js";
+import { MaskTools } from "./mask_tools.js";
 
 /** Clicks snap to valid depth outside the glass within this many image pixels. */
 export const SNAP_PX = 4;
@@ -59,6 +61,7 @@ const state = {
 };
 
 let view = null;
+let masks = null; // the mask tools (mask_tools.js): polygon, brush, eraser, segment
 
 // ------------------------------------------------------------------ loading
 
@@ -516,7 +519,7 @@ function saveState() {
   if (state.conflict) return "conflict";
   if (state.saving) return "saving";
   if (state.saveError) return "error";
-  return state.model.key() === state.savedKey ? "saved" : "unsaved";
+  return state.model.key() === state.savedKey && !masks?.dirty ? "saved" : "unsaved";
 }
 
 const SAVE_TEXT = {
@@ -561,13 +564,17 @@ async function save({ submit = null } = {}) {
   state.saving = true;
   renderSaveState();
   try {
-    const resp = await api(sampleUrl(state.stem, "/annotation"), {
-      method: "PUT", body: { version: state.version, instances, submit: wantSubmit },
-    });
-    state.version = resp.version;
+    // the mask first (the clicks may name instances it creates); both advance the version
+    if (masks?.dirty) await masks.save();
+    if (key !== state.savedKey || submit !== null || !masks) {
+      const resp = await api(sampleUrl(state.stem, "/annotation"), {
+        method: "PUT", body: { version: state.version, instances, submit: wantSubmit },
+      });
+      state.version = resp.version;
+      setStatus(resp.status);
+    }
     state.savedKey = key;
     state.saveError = null;
-    setStatus(resp.status);
     onSaved();
     return true;
   } catch (err) {
@@ -584,7 +591,7 @@ async function save({ submit = null } = {}) {
     const pending = state.savePending;
     state.savePending = null;
     if (pending && !state.conflict) save(pending);
-    else if (!state.conflict && !state.saveError && state.model.key() !== state.savedKey) scheduleSave();
+    else if (!state.conflict && !state.saveError && saveState() === "unsaved") scheduleSave();
   }
 }
 
@@ -643,6 +650,7 @@ function loadUnmatched(ann) {
 }
 
 async function reloadAnnotation() {
+  await masks?.reload();
   const ann = await api(sampleUrl(state.stem, "/annotation"));
   state.version = ann.version;
   setStatus(ann.status);
@@ -800,7 +808,18 @@ async function main() {
   // the 3D view gets the prior and alignment request this page was opened with (if any)
   $("viser-link").href = viewerUrlFromPage(state.stem, location.search);
   if (state.statusFilter) $("queue-link").href = `/queue?status=${encodeURIComponent(state.statusFilter)}`;
-  view = new CanvasView($("view"), delegate);
+  const history = new History();
+  masks = new MaskTools({
+    state, api, sampleUrl, toast, showError, snapPoint, snapPx: SNAP_PX, history,
+    hooks: {
+      select: (id) => { if (id !== null && id !== undefined) selectInstance(id); else renderInstances(); },
+      info: setSnapInfo,
+      changed: () => { renderInstances(); view.invalidate(); },
+      edited: () => { renderSaveState(); scheduleSave(); scheduleFit(); },
+      saved: (resp) => { setStatus(resp.status); scheduleFit(); }, // the new panes fit now
+    },
+  });
+  view = new CanvasView($("view"), masks.wrap(delegate));
   wireControls();
 
   const [user, metaInfo, detail, ann] = await Promise.all([
@@ -819,6 +838,7 @@ async function main() {
 
   const ids = (detail.instances || []).map((i) => i.mask_id);
   state.model = new AnnotationModel(ids);
+  state.model.useHistory(history);
   loadUnmatched(ann);
   state.model.load(ann.instances.filter((i) => i.mask_id).map((i) => ({ mask_id: i.mask_id, points: i.points })));
   state.savedKey = state.model.key();
@@ -846,9 +866,10 @@ async function main() {
     state.backgrounds.set("rgb", entry);
     view.invalidate();
   });
-  const mask = loadMaskIds(detail).then((m) => {
+  const mask = loadMaskIds(detail).then(async (m) => {
     state.mask = m;
-    state.layers = overlayLayers(m);
+    masks.attach(view);
+    await masks.load(detail, m); // the overlay, editable (state.layers stays unused)
     view.invalidate();
   });
   const depth = loadSensorDepth(detail).then((d) => { state.depth = d; });
@@ -861,7 +882,8 @@ async function main() {
 }
 
 // for tests and the browser console
-window.glassrecon = { state, get view() { return view; }, save, SNAP_PX, RING_PX };
+window.glassrecon = { state, get view() { return view; }, get masks() { return masks; }, save,
+                     SNAP_PX, RING_PX };
 
 main().catch((err) => {
   $("loading").textContent = `Could not load the sample: ${err.message}`;
