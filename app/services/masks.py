@@ -47,10 +47,13 @@ from app.services.annotations import (
     fit_to_json,
 )
 from app.services.samples import get_sample_row
+from app.services.storage import guard_database_write, write_error
 from app.services.users import UserInfo
 from glassrecon_core import dataset
+from glassrecon_core.annotation import annotation_to_json
+from glassrecon_core.dataset import StagedFiles
 from glassrecon_core.errors import MaskError, SegmentationError
-from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
+from glassrecon_core.groundtruth import build_ground_truth
 from glassrecon_core.masks import (
     check_keep,
     decode_mask_png,
@@ -176,22 +179,35 @@ class MaskService:
             gt = build_ground_truth(smp.depth_m, new.astype(np.int32), smp.intrinsics, ann)
             fits = [fit_to_json(f, i) for i, f in enumerate(gt.instances)]
             png_bytes = encode_mask_png(new)
+            unchanged = f"nothing was saved; {stem!r} is still at version {version}"
+            # The crash copy first (applied at startup if the process dies between the
+            # commit and the renames), then every file staged: a write that fails here is
+            # 507/503 and nothing is committed (the save is one unit, as for annotations).
             pending = self.pending_dir / f"{stem}.{version + 1}.png"
-            with dataset.atomic_write(pending) as f:
-                f.write(png_bytes)
             try:
-                status = self._commit(stem, fits, version=version, user=user,
-                                      before=before, after=after)
-            except _Raced:
-                pending.unlink(missing_ok=True)
-                with self.db.read() as s:
-                    self._check_editable(s, get_sample_row(s, stem), version, user)
-                raise Conflict(f"{stem!r} changed meanwhile; reload it") from None
+                with dataset.atomic_write(pending) as f:
+                    f.write(png_bytes)
+            except OSError as exc:
+                raise write_error(exc, root=self.store.root, unchanged=unchanged) from exc
+            try:
+                with StagedFiles() as files:
+                    self._stage_files(files, stem, png_bytes, ann, gt, unchanged=unchanged)
+                    try:
+                        with guard_database_write(unchanged=unchanged):
+                            status = self._commit(stem, fits, version=version, user=user,
+                                                  before=before, after=after)
+                    except _Raced:
+                        with self.db.read() as s:
+                            self._check_editable(s, get_sample_row(s, stem), version, user)
+                        raise Conflict(f"{stem!r} changed meanwhile; reload it") from None
+                    published = self.annotations._publish(stem, version + 1, files)
+                    self.store.forget(stem)
             except BaseException:
-                pending.unlink(missing_ok=True)
+                if not self._committed(stem, version + 1):
+                    pending.unlink(missing_ok=True)
                 raise
-            self._write_files(stem, version + 1, png_bytes, ann, gt)
-            pending.unlink(missing_ok=True)
+            if published:
+                pending.unlink(missing_ok=True)
         try:
             self.index.ensure_instances(stem)  # sizes and instance counts of the sample list
         except Exception as exc:  # the list catches up on its own; the save succeeded
@@ -245,21 +261,30 @@ class MaskService:
                          after=_audit_form(version + 1, status, after))
         return status
 
-    def _write_files(self, stem: str, version: int, png_bytes: bytes, ann: Any, gt: Any) -> None:
+    def _stage_files(self, files: StagedFiles, stem: str, png_bytes: bytes, ann: Any, gt: Any,
+                     *, unchanged: str) -> None:
+        """Write the mask PNG, the annotation JSON (when there are clicks or a file), the GT
+        and the completed depth of ``stem`` to temporary files (fsynced); a failure is
+        507/503 whose detail names the file and ``unchanged``."""
         paths = self.store.paths(stem)
-        with dataset.atomic_write(paths.mask) as f:
-            f.write(png_bytes)
-        self.store.forget(stem)
-        if ann.instances or paths.annotation.exists():
-            dataset.write_annotation(paths.annotation, ann)
-        write_ground_truth(self.store.root, stem, gt)
-        with self.db.write() as s:
-            s.execute(
-                sa.update(Sample)
-                .where(Sample.stem == stem, Sample.version == version)
-                .values(files_version=version)
-                .execution_options(synchronize_session=False)
-            )
+        try:
+            files.stage(paths.mask, lambda f: f.write(png_bytes))
+            if ann.instances or paths.annotation.exists():
+                files.stage_json(paths.annotation, annotation_to_json(ann))
+            files.stage_npy(paths.gt, gt.gt_depth_m.astype(np.float32))
+            files.stage_npy(paths.completed, gt.completed_depth_m.astype(np.float32))
+        except OSError as exc:
+            raise write_error(exc, root=self.store.root, unchanged=unchanged) from exc
+
+    def _committed(self, stem: str, version: int) -> bool:
+        """Whether the database holds ``version`` of ``stem`` (best effort: True when it
+        cannot be read, so a crash copy is kept rather than lost)."""
+        try:
+            with self.db.read() as s:
+                row = s.scalar(sa.select(Sample).where(Sample.stem == stem))
+                return row is not None and row.version >= version
+        except Exception:
+            return True
 
     def reconcile_files(self) -> list[str]:
         """Apply crash copies of committed mask saves whose files were not written (before

@@ -27,9 +27,11 @@ REPO = Path(__file__).resolve().parents[2]
 ERROR_REF = {"$ref": "#/components/schemas/ErrorOut"}
 #: Operations that need a role (403 for others), and those whose body is versioned (409).
 ROLE_GATED = {("put", "/api/samples/{stem}/annotation"), ("post", "/api/samples/{stem}/review"),
+              ("put", "/api/samples/{stem}/mask"),
               ("get", "/api/users"), ("post", "/api/users"), ("patch", "/api/users/{name}"),
               ("post", "/api/users/{name}/token"), ("get", "/api/audit"), ("post", "/api/reindex")}
-VERSIONED = {("put", "/api/samples/{stem}/annotation"), ("post", "/api/samples/{stem}/review")}
+VERSIONED = {("put", "/api/samples/{stem}/annotation"), ("post", "/api/samples/{stem}/review"),
+             ("put", "/api/samples/{stem}/mask")}
 
 
 @pytest.fixture

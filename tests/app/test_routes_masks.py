@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import base64
+import errno
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -395,3 +397,43 @@ def test_openapi_lists_the_mask_routes_and_errors(env: Env) -> None:
     assert {"403", "409", "422"} <= set(put["responses"])
     assert "/api/samples/{stem}/segment" in spec["paths"]
     json.dumps(spec)
+
+
+# ------------------------------------------------------------------ storage faults
+
+
+@pytest.mark.parametrize(("code", "status", "where"), [
+    (errno.EROFS, 503, "/masks/"),            # the mask itself
+    (errno.ENOSPC, 507, "/depths_npy/"),      # a later file of the same save
+    (errno.EACCES, 503, "/mask-pending/"),    # the crash copy
+])
+def test_a_mask_save_that_cannot_be_written_commits_nothing(
+    env: Env, monkeypatch: pytest.MonkeyPatch, code: int, status: int, where: str
+) -> None:
+    """A mask save is one unit, like an annotation save: 503/507 naming the file, the
+    version and every file unchanged, no temporary file left, and the retry is 200."""
+    v = _version(env)
+    paths = dataset.sample_paths(env.root, STEM)
+    before = {p: p.read_bytes() for p in (paths.mask, paths.gt, paths.completed) if p.exists()}
+    real_open = os.open
+
+    def failing(path: Any, *args: Any, **kwargs: Any) -> Any:
+        p = os.fspath(path)
+        if where in p and p.endswith(".tmp"):
+            raise OSError(code, os.strerror(code), p)
+        return real_open(path, *args, **kwargs)
+
+    body = {"version": v, "instances": [{"id": 1, "polygons": [SQUARE]}]}
+    with monkeypatch.context() as m:
+        m.setattr(os, "open", failing)
+        r = _put(env, body)
+    assert r.status_code == status, r.text
+    assert "nothing was saved" in r.json()["detail"] and f"version {v}" in r.json()["detail"]
+    assert _version(env) == v
+    assert {p: p.read_bytes() for p in before} == before
+    assert not [p for p in env.root.rglob("*.tmp")]
+    assert not list((env.root / ".glassrecon" / "mask-pending").glob("*.png"))
+    r = _put(env, body)
+    assert r.status_code == 200, r.text  # not 409: the failed save committed nothing
+    assert r.json()["version"] == v + 1
+    assert _stored(env.root).max() == 1 and _stored(env.root)[30, 30] == 1
