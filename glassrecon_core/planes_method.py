@@ -11,10 +11,16 @@ itself wrong on the glass (it sees the garden through the window).
 
 Unlike the paper's methods it USES THE GLASS MASK (and the camera intrinsics): tables
 mark it (:data:`MASK_METHODS`, :func:`uses_glass_mask`, :data:`MASK_NOTE`).
+
+As an :class:`~glassrecon_core.request.AlignRequest`: its options are
+:class:`PlanesOptions` (the ``robust`` options plus ``min_confidence``), and the request's
+``use_mask`` decides only whether the robust fit leaves the glass pixels out (as for
+``robust``); the pane planes always use the mask, whatever ``use_mask`` says.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -23,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import tolerances as tol
-from .align import Alignment, Space, align
+from .align import Alignment, RobustOptions, Space, align
 from .camera import Intrinsics
 from .errors import AlignmentError
 from .rays import ray_plane_depth
@@ -33,6 +39,7 @@ __all__ = [
     "MASK_MARK",
     "MASK_METHODS",
     "MASK_NOTE",
+    "PlanesOptions",
     "PlanesResult",
     "align_planes",
     "apply_planes",
@@ -55,6 +62,23 @@ def uses_glass_mask(method: str) -> bool:
 def method_label(method: str) -> str:
     """``method``, marked with :data:`MASK_MARK` when it uses the glass mask."""
     return f"{method} {MASK_MARK}" if uses_glass_mask(method) else method
+
+
+@dataclass(frozen=True)
+class PlanesOptions(RobustOptions):
+    """Options of ``planes``: every :class:`~glassrecon_core.align.RobustOptions` field
+    (its robust fit, ``use_mask`` aside: the request's own field), plus min_confidence
+    [``tolerances.SUGGEST_CONFIDENT``]: a pane's suggested plane replaces the prior only
+    with at least this confidence (0..1)."""
+
+    min_confidence: float = tol.SUGGEST_CONFIDENT
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        v = self.min_confidence
+        if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
+                                       and 0.0 <= v <= 1.0):
+            raise AlignmentError(f"align: min_confidence must be a number in 0..1, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -119,6 +143,7 @@ def align_planes(
     the robust fit fails.
     """
     t0 = time.perf_counter()
+    PlanesOptions(min_confidence=min_confidence)  # its check: a number in 0..1
     if instances is None or intrinsics is None:
         raise AlignmentError(
             "method 'planes' needs the glass mask and the camera intrinsics of the sample "

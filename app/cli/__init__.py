@@ -26,6 +26,8 @@ _COMMAND_MODULES = (
     "app.cli.server",
     "app.cli.nav",
     "app.cli.demo",
+    "app.cli.importers",
+    "app.cli.masks",
     "app.cli.suggest",
 )
 

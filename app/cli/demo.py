@@ -69,9 +69,11 @@ def run_demo(args: argparse.Namespace) -> int:
         raise CliError(f"--port must be 1..65535 (the links name it), got {port}")
     data = Path(args.dataset).expanduser()
     if not (data / "images").is_dir():
-        # a third of the samples come without annotations: work for the demo annotator
+        # a third of the samples come without annotations, and the last two of those without
+        # glass masks too: work for the demo annotator (click frames; draw the glass)
+        unannotated = args.count // 3
         _run(["synth", str(data), "--count", str(args.count), "--seed", "0",
-              "--unannotated", str(args.count // 3)])
+              "--unannotated", str(unannotated), "--unmasked", str(min(unannotated, 2))])
     _run(["groundtruth", str(data)])
     print(f"[glassrecon] demo dataset ready in {data}", flush=True)  # noqa: T201
 

@@ -13,7 +13,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from app.cli.common import CliError, existing_dir
+from app.cli.common import CliError, clean_temps, existing_dir
 from app.errors import AppError
 
 __all__ = ["register"]
@@ -35,6 +35,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "or postgresql+psycopg://USER:PASSWORD@HOST/DB)")
     p.add_argument("--depth-scale", type=float, default=None,
                    help="sensor units per meter for every sample (overrides the intrinsics)")
+    p.add_argument("--sam-encoder", metavar="ENC.onnx", default=None,
+                   help="Segment Anything image encoder (ONNX) for the segment tool (docs/masks.md)")
+    p.add_argument("--sam-decoder", metavar="DEC.onnx", default=None,
+                   help="Segment Anything prompt decoder, as written by segment-anything's "
+                   "scripts/export_onnx_model.py")
     p.add_argument("--log-level", default="info",
                    choices=["critical", "error", "warning", "info", "debug"])
     p.set_defaults(func=_serve)
@@ -134,7 +139,8 @@ def _serve(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise CliError(f"--port must be 0..65535, got {args.port}")
     settings = _settings(dataset=existing_dir(args.dataset), db_url=args.db, host=args.host,
-                         port=args.port, depth_scale=args.depth_scale)
+                         port=args.port, depth_scale=args.depth_scale,
+                         sam_encoder=args.sam_encoder, sam_decoder=args.sam_decoder)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s: %(message)s")
     try:
         app = create_app(settings)
@@ -223,6 +229,8 @@ def _export(args: argparse.Namespace) -> int:
 
     root = existing_dir(args.dataset)
     settings = _settings(dataset=root, db_url=args.db)
+    clean_temps(settings.dataset)
+    clean_temps(args.out)
     services = build_services(settings)
     try:
         services.index.refresh()
@@ -231,6 +239,9 @@ def _export(args: argparse.Namespace) -> int:
         n = export.export_to_folder(items, settings.dataset, Path(args.out))
     except AppError as exc:
         raise CliError(exc.detail) from None
+    except OSError as exc:  # the output folder: full, read-only, not writable
+        raise CliError(f"could not write {exc.filename or args.out}: {exc.strerror or exc}; "
+                       "the export is incomplete (export.json is written last)") from None
     finally:
         services.db.dispose()
     print(f"exported {n} sample(s) to {args.out}")  # noqa: T201

@@ -18,12 +18,13 @@ from fastapi.responses import FileResponse, HTMLResponse, Response
 
 from app.deps import ServicesDep
 from app.errors import NotFound
+from app.security import inline_policy
 from glassrecon_core.dataset import validate_stem
 
 __all__ = ["LOGIN_PLACEHOLDER", "router"]
 
 router = APIRouter(include_in_schema=False)
-_PAGE_RE = re.compile(r"^[a-z][a-z0-9_-]{0,40}$")
+_PAGE_RE = re.compile(r"[a-z][a-z0-9_-]{0,40}")  # fullmatch
 
 LOGIN_PLACEHOLDER = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>GlassRecon: sign in</title>
@@ -56,6 +57,9 @@ document.getElementById("f").addEventListener("submit", (e) => {
 """
 
 
+_PLACEHOLDER_CSP = inline_policy(LOGIN_PLACEHOLDER)  # its inline script and style, no others
+
+
 def _page(services: ServicesDep, name: str) -> FsPath | None:
     static = services.settings.resolved_static_dir()
     if static is None:
@@ -68,7 +72,7 @@ def _login(services: ServicesDep) -> Response:
     page = _page(services, "login")
     if page is not None:
         return FileResponse(page, media_type="text/html")
-    return HTMLResponse(LOGIN_PLACEHOLDER)
+    return HTMLResponse(LOGIN_PLACEHOLDER, headers={"Content-Security-Policy": _PLACEHOLDER_CSP})
 
 
 @router.get("/")
@@ -117,7 +121,7 @@ def compare_page(stem: StemSegment, services: ServicesDep) -> Response:
 @router.get("/{page}")
 def page(page: Annotated[str, Path(max_length=64)], services: ServicesDep) -> Response:
     """``static/<page>.html`` (signed-in users only: the middleware checks)."""
-    p = _page(services, page) if _PAGE_RE.match(page) else None
+    p = _page(services, page) if _PAGE_RE.fullmatch(page) else None
     if p is None:
         raise NotFound(f"no page {page!r}")
     return FileResponse(p, media_type="text/html")

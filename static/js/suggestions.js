@@ -51,15 +51,21 @@ export class Suggestions {
     this.state = "loading"; // loading | ready | none | error
   }
 
-  /** Fetch the suggestions (never throws: a failure only means no ghosts). */
+  /**
+   * Fetch the suggestions (never throws: a failure only means no ghosts). Called again
+   * after a mask save (the suggestions follow the mask); only the latest answer counts.
+   */
   async load() {
+    const run = (this._run = (this._run || 0) + 1);
     try {
       const res = await api(sampleUrl(this.stem, "/suggest"), { method: "POST" });
+      if (run !== this._run) return this;
       this.threshold = res.confident_threshold ?? this.threshold;
       this.reason = res.reason || null;
       this.byId = new Map(res.instances.filter((s) => s.points.length).map((s) => [s.mask_id, s]));
       this.state = this.byId.size ? "ready" : "none";
     } catch (err) {
+      if (run !== this._run) return this;
       this.state = "error";
       this.reason = err.message;
       toast(`Suggestions unavailable: ${err.message}`, "info", 4000);

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +16,10 @@ from app.viewer.scene import PriorInput, SceneView, build_sample_scene, label_no
 from app.viewer.server import ALIGN_METHODS
 from glassrecon_core import dataset
 from glassrecon_core.annotation import Annotation
+from glassrecon_core.errors import AlignmentError
 from glassrecon_core.evaluate import evaluate_sample
 from glassrecon_core.planes_method import MASK_NOTE
+from glassrecon_core.request import AlignRequest
 from glassrecon_core.sequence import correct_frame
 from tests.app.conftest import STEMS, Env
 
@@ -41,30 +44,58 @@ def test_compare_offers_planes_and_matches_the_evaluation(env: Env) -> None:
 
 def test_benchmark_job_runs_planes(env: Env) -> None:
     r = env.client.post(f"/api/benchmark/{PRIOR}", headers=env.h("annotator"),
-                        json={"methods": ["robust", "planes"]})
+                        json={"methods": ["robust", "planes"],
+                              "options": {"planes": {"min_confidence": 0.5}}})
     assert r.status_code == 202, r.text
     jobs = env.services.extra["jobs"]
     jobs.wait(PRIOR, timeout=120)
     res = env.client.get(f"/api/benchmark/{PRIOR}/result.json", headers=env.h("annotator")).json()
     assert set(res["methods"]) == {"robust", "planes"}
+    # the job ran the planes request it recorded, and every statement marks the mask use
+    assert res["requests"]["planes"] == AlignRequest(
+        "planes", space="depth", options={"min_confidence": 0.5}).to_dict()
+    assert MASK_NOTE in res["job"]["mask_statement"] and "| planes † |" in res["table_markdown"]
+    ref = evaluate_sample(env.root, PRIOR, STEM, space="depth", requests=[
+        AlignRequest("planes", options={"min_confidence": 0.5})])
+    row = next(x for x in res["rows"] if x["stem"] == STEM and x["method"] == "planes")
+    assert row["absrel"] == ref.methods["planes"].all_m.absrel
+    bad = env.client.post(f"/api/benchmark/{PRIOR}", headers=env.h("annotator"),
+                          json={"methods": ["planes"], "options": {"planes": {"min_confidence": 2}}})
+    assert bad.status_code == 422 and bad.json()["field"] == "options.min_confidence"
 
 
 def test_eval_table_marks_planes(dataset_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["eval", str(dataset_dir), "--prior", PRIOR, "--methods", "robust,planes"]) == 0
     out = capsys.readouterr().out
     assert "| planes † |" in out and "| robust |" in out and MASK_NOTE in out
+    # its options go through the request like the others'
+    assert main(["eval", str(dataset_dir), "--prior", PRIOR, "--methods", "planes",
+                 "--option", "planes.min_confidence=0.5", "--json", str(dataset_dir / "e.json")]) == 0
+    rep = json.loads((dataset_dir / "e.json").read_text())
+    assert rep["requests"]["planes"]["options"] == {"min_confidence": 0.5}
+    assert main(["eval", str(dataset_dir), "--prior", PRIOR, "--methods", "planes",
+                 "--option", "planes.min_confidence=7"]) == 2
+    assert "options.min_confidence" in capsys.readouterr().err
 
 
 def test_correct_with_planes(dataset_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
     s = dataset.load_sample(dataset_dir, STEM)
     prior = dataset.read_prior(dataset_dir, PRIOR, STEM)
-    c = correct_frame(prior, s.depth_m, method="planes", instances=s.mask, intrinsics=s.intrinsics)
+    req = AlignRequest("planes", space="depth")  # blind robust fit; the planes use the mask
+    c = correct_frame(prior, s.depth_m, mask=s.mask, intrinsics=s.intrinsics, request=req)
     r = correct_frame(prior, s.depth_m, method="robust")
+    with pytest.raises(AlignmentError, match="glass mask and the camera intrinsics"):
+        correct_frame(prior, s.depth_m, mask=s.mask, request=req)
     assert c.alignment.method == "planes" and (c.alignment.scale, c.alignment.shift) == (
         r.alignment.scale, r.alignment.shift)
     np.testing.assert_array_equal(c.depth_m[s.mask == 0], r.depth_m[s.mask == 0])
-    assert main(["correct", str(dataset_dir), "--prior", PRIOR, "--method", "planes"]) == 0
-    assert "corrected 3 of 3 frames" in capsys.readouterr().out
+    assert main(["correct", str(dataset_dir), "--prior", PRIOR, "--method", "planes",
+                 "--option", "min_confidence=0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "corrected 3 of 3 frames" in out and "† glass mask used by the pane planes" in out
+    rec = json.loads((dataset_dir / "corrected_depths" / "correction.json").read_text())
+    assert rec["request"] == AlignRequest("planes", space="depth",
+                                          options={"min_confidence": 0.5}).to_dict()
 
 
 class _Handle:
@@ -102,8 +133,8 @@ def test_3d_view_offers_planes_and_labels_each_pane_with_its_source(dataset_dir:
         for i, inst in enumerate(insts))))
     info = dataset.read_prior_info(dataset_dir, PRIOR)
     prior = PriorInput(PRIOR, dataset.read_prior(dataset_dir, PRIOR, STEM), info.space)
-    sc = build_sample_scene(marked, prior=prior, prior_method="planes")
-    robust = build_sample_scene(marked, prior=prior, prior_method="robust")
+    sc = build_sample_scene(marked, prior=prior, request=AlignRequest("planes"))
+    robust = build_sample_scene(marked, prior=prior, request=AlignRequest("robust"))
     assert not any("prior" in n for n in sc.notes)
     assert sc.layer("prior") is not None and robust.layer("prior") is not None
     assert [p.source for p in sc.panes] == [
