@@ -11,10 +11,11 @@ glass mask was used, and links to the 3D view with the whole request.
 Results are cached on disk under ``DATASET/.glassrecon/align-cache/<prior>/<stem>/``: one
 ``<method>-<key>.npy`` (aligned depth, float32 meters) and ``.json`` (scale, shift,
 metrics, diagnostics) per key. The key hashes the sample, prior, the whole request (its
-space resolved), the code version (:data:`CODE_VERSION`: the core's version and a hash
-of every source file of the core package) and the signature of every input file
-(sensor depth, intrinsics, mask, GT, prior, prior.json), so a re-annotated sample, a new
-prior or a changed tolerance is never served stale. PNGs carry a strong ETag derived
+space resolved), the code version (:data:`CODE_VERSION`, from :mod:`app.services.cache`:
+the core's version and a hash of every source file of the core package) and the
+signature of every input file (sensor depth, intrinsics, mask, GT, prior, prior.json), so
+a re-annotated sample, a redrawn mask, a new prior or a changed tolerance is never served
+stale. PNGs carry a strong ETag derived
 from the key (answered 304 before anything is decoded) and sit in a small in-memory LRU.
 """
 
@@ -36,8 +37,8 @@ from urllib.parse import quote
 import numpy as np
 import numpy.typing as npt
 
-import glassrecon_core
 from app.errors import InvalidInput, NotFound
+from app.services.cache import CODE_VERSION, code_version, prune, read_json_entry
 from app.services.images import ImageResult, encode_png, etag_matches, etag_of
 from app.services.samples import SampleStore, StemLocks, file_signature
 from glassrecon_core import colormap, dataset, errormap, evaluate, metrics
@@ -66,29 +67,6 @@ log = logging.getLogger("glassrecon.app")
 CACHE_SUBDIR = "align-cache"
 #: Cached entries kept per (prior, sample, method); older ones are deleted.
 KEEP_PER_METHOD = 4
-
-
-def code_version(package_dir: Path | None = None, *, version: str | None = None) -> str:
-    """``VERSION+HASH``: the core package's version and a SHA-1 over every ``.py`` file
-    under ``package_dir`` (default: the installed glassrecon_core), sorted by relative
-    path, each hashed with its path and length, so that any change to any core source
-    (tolerances, dataset readers, metrics, alignment) gives another value."""
-    base = Path(package_dir) if package_dir is not None else Path(str(glassrecon_core.__file__)).parent
-    ver = glassrecon_core.__version__ if version is None else version
-    h = hashlib.sha1(ver.encode())
-    for p in sorted(p for p in base.rglob("*.py") if "__pycache__" not in p.parts):
-        try:
-            data = p.read_bytes()
-        except OSError:  # pragma: no cover - unreadable source: its name must do
-            data = b"unreadable"
-        h.update(p.relative_to(base).as_posix().encode() + b"\0")
-        h.update(len(data).to_bytes(8, "little") + data)
-    return f"{ver}+{h.hexdigest()[:12]}"
-
-
-#: Version of the code that produces cached results (core version + hash of all core
-#: sources), computed once per process.
-CODE_VERSION = code_version()
 
 
 def _num(v: float | None) -> float | None:
@@ -193,29 +171,18 @@ class CompareService:
             return MethodEntry(meta=meta, depth_m=depth, cached=False)
 
     def _read_entry(self, meta_p: Path, npy_p: Path) -> MethodEntry | None:
-        if not meta_p.is_file():
+        meta = read_json_entry(meta_p, CODE_VERSION, what="alignment cache")
+        if meta is None:
             return None
         try:
-            meta = json.loads(meta_p.read_text(encoding="utf-8"))
             depth = np.load(npy_p, allow_pickle=False)
         except (OSError, ValueError) as exc:
-            log.warning("ignoring a broken alignment cache entry %s: %s", meta_p, exc)
-            return None
-        if not isinstance(meta, dict) or meta.get("code_version") != CODE_VERSION:
+            log.warning("ignoring a broken alignment cache entry %s: %s", npy_p, exc)
             return None
         return MethodEntry(meta=meta, depth_m=depth.astype(np.float32, copy=False), cached=True)
 
     def _prune(self, d: Path, method: str) -> None:
-        def mtime(p: Path) -> int:
-            try:
-                return p.stat().st_mtime_ns
-            except OSError:
-                return 0
-
-        metas = sorted(d.glob(f"{method}-*.json"), key=mtime, reverse=True)
-        for old in metas[KEEP_PER_METHOD:]:
-            old.unlink(missing_ok=True)
-            old.with_suffix(".npy").unlink(missing_ok=True)
+        prune(d, f"{method}-*.json", KEEP_PER_METHOD, companions=(".npy",))
 
     def _compute(self, inp: _Inputs, request: AlignRequest, key: str
                  ) -> tuple[dict[str, Any], npt.NDArray[np.float32]]:

@@ -8,9 +8,12 @@ fit" the page shows with the ghost points). Nothing is saved to the dataset.
 
 Results are cached like the compare page's alignments (:mod:`app.services.compare`): on
 disk under ``DATASET/.glassrecon/suggest-cache/<stem>/<key>.json`` and in a small
-in-memory LRU, keyed by the stem, the code version (the core's version and the source of
-the modules that make a suggestion) and the (mtime, size) of the sensor depth, intrinsics
-and mask files plus the depth scale settings, so a changed file is never served stale.
+in-memory LRU, keyed by the stem, the code version (the core's version and a hash of every
+core source, as for the compare cache) and the signature (mtime, size, inode) of the
+RGB, sensor depth, intrinsics and mask files plus the depth scale settings, so a changed
+file is never served stale: a mask drawn in the browser (``PUT .../mask`` replaces
+``masks/<stem>.png``) gives a new key. A sample without a mask file answers an empty
+list with the reason, uncached.
 """
 
 from __future__ import annotations
@@ -24,11 +27,11 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
-import glassrecon_core
 from app.errors import NotFound
 from app.services.annotations import fit_in_window, fit_to_json
+from app.services.cache import CODE_VERSION, prune, read_json_entry
 from app.services.samples import SampleStore, StemLocks, file_signature
-from glassrecon_core import dataset, groundtruth, matching, planes, rays
+from glassrecon_core import dataset
 from glassrecon_core import suggest as suggest_mod
 from glassrecon_core import tolerances as tol
 
@@ -40,20 +43,6 @@ log = logging.getLogger("glassrecon.app")
 CACHE_SUBDIR = "suggest-cache"
 #: Cached files kept per sample; older ones are deleted.
 KEEP_PER_STEM = 2
-
-
-def _code_version() -> str:
-    h = hashlib.sha1(glassrecon_core.__version__.encode())
-    for mod in (suggest_mod, groundtruth, matching, planes, rays, tol):
-        try:
-            h.update(Path(str(mod.__file__)).read_bytes())
-        except OSError:  # pragma: no cover - a zipped install: the version must do
-            h.update(mod.__name__.encode())
-    return f"{glassrecon_core.__version__}+{h.hexdigest()[:12]}"
-
-
-#: Version of the code that produces cached suggestions (core version + source hash).
-CODE_VERSION = _code_version()
 
 
 class SuggestService:
@@ -118,17 +107,7 @@ class SuggestService:
         return self.cache_root / CACHE_SUBDIR / stem / f"{key}.json"
 
     def _read(self, stem: str, key: str) -> dict[str, Any] | None:
-        p = self._path(stem, key)
-        if not p.is_file():
-            return None
-        try:
-            data = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            log.warning("ignoring a broken suggestion cache entry %s: %s", p, exc)
-            return None
-        if not isinstance(data, dict) or data.get("code_version") != CODE_VERSION:
-            return None
-        return data
+        return read_json_entry(self._path(stem, key), CODE_VERSION, what="suggestion cache")
 
     def _compute(self, stem: str, key: str) -> dict[str, Any]:
         t0 = time.perf_counter()
@@ -153,15 +132,7 @@ class SuggestService:
         return body
 
     def _prune(self, stem: str) -> None:
-        def mtime(p: Path) -> int:
-            try:
-                return p.stat().st_mtime_ns
-            except OSError:
-                return 0
-
-        d = self.cache_root / CACHE_SUBDIR / stem
-        for old in sorted(d.glob("*.json"), key=mtime, reverse=True)[KEEP_PER_STEM:]:
-            old.unlink(missing_ok=True)
+        prune(self.cache_root / CACHE_SUBDIR / stem, "*.json", KEEP_PER_STEM)
 
 
 _MAKE_LOCK = threading.Lock()
