@@ -250,6 +250,7 @@ class MaskService:
                 fit = fits[row.position]
                 vals = _row_values(fit)
                 vals.pop("points")
+                vals.pop("source")  # the clicks keep where they came from (suggested, ...)
                 vals.pop("mask_id")  # the clicks keep the pane they were made for ...
                 if fit["mask_id"] is None:
                     vals["plane"] = None  # ... but no plane applies to a pane that is gone
