@@ -78,6 +78,31 @@ def test_suggest_is_cached_and_follows_the_files(env: Env) -> None:
     assert _suggest(env).json()["cached"] is False and svc.computed == 1
 
 
+def test_a_mask_drawn_in_the_browser_is_never_served_stale(env: Env) -> None:
+    """A mask save (PUT .../mask, one unit that bumps the version) invalidates the
+    suggestions: the cache is keyed on the mask file's signature."""
+    first = _suggest(env).json()
+    svc = env.services.extra["suggest"]
+    ids = [i["mask_id"] for i in first["instances"]]
+    assert len(ids) >= 2 and _suggest(env).json()["cached"] is True and svc.computed == 1
+    version = env.client.get(ANN, headers=env.h("annotator")).json()["version"]
+    square = [[10, 10], [60, 10], [60, 50], [10, 50]]  # a new pane where the first one was not
+    r = env.client.put(f"/api/samples/{STEM}/mask", headers=env.h("annotator"), json={
+        "version": version, "keep": ids[1:], "instances": [{"id": ids[0], "polygons": [square]}]})
+    assert r.status_code == 200, r.text
+    again = _suggest(env).json()
+    assert again["cached"] is False and svc.computed == 2
+    assert [i["mask_id"] for i in again["instances"]] == ids
+    moved = next(i for i in again["instances"] if i["mask_id"] == ids[0])
+    old = next(i for i in first["instances"] if i["mask_id"] == ids[0])
+    assert moved["points"] != old["points"]
+    assert all(10 - 20 <= u <= 60 + 20 and 10 - 20 <= v <= 50 + 20 for u, v in moved["points"])
+    # the other panes are the same suggestions as before
+    assert [i for i in again["instances"] if i["mask_id"] != ids[0]] == [
+        i for i in first["instances"] if i["mask_id"] != ids[0]]
+    assert _suggest(env).json()["cached"] is True and svc.computed == 2
+
+
 def test_suggest_without_mask_is_an_empty_list_with_a_reason(env: Env) -> None:
     (env.root / "masks" / f"{STEM}.png").unlink()
     r = _suggest(env)
@@ -138,6 +163,29 @@ def test_source_is_saved_read_written_and_exported(env: Env) -> None:
     with zipfile.ZipFile(io.BytesIO(z.content)) as zf:
         exported = json.loads(zf.read(f"annotations/{STEM}.json"))
     assert [i.get("source", "manual") for i in exported["instances"]] == [i["source"] for i in saved]
+
+
+def test_a_mask_save_keeps_the_source_of_the_saved_instances(env: Env) -> None:
+    """A mask save refits the saved clicks (one unit with the annotation); it must not
+    turn suggested or edited panes into manual ones, in the database or in the file."""
+    sug = [i for i in _suggest(env).json()["instances"] if i["points"]]
+    cur = env.client.get(ANN, headers=env.h("annotator")).json()
+    items = [{"mask_id": s["mask_id"], "points": s["points"], "source": "suggested"} for s in sug]
+    items[0]["source"] = "edited"
+    r = _save(env, items, cur["version"])
+    assert r.status_code == 200, r.text
+    want = [i["source"] for i in r.json()["instances"]]
+    assert want[0] == "edited" and set(want[1:]) == {"suggested"}
+    ids = [s["mask_id"] for s in sug]
+    r = env.client.put(f"/api/samples/{STEM}/mask", headers=env.h("annotator"), json={
+        "version": r.json()["version"], "keep": ids[1:],
+        "instances": [{"id": ids[0], "polygons": [[[10, 10], [60, 10], [60, 50], [10, 50]]]}]})
+    assert r.status_code == 200, r.text
+    got = env.client.get(ANN, headers=env.h("reviewer")).json()
+    assert got["version"] == r.json()["version"]
+    assert [i["source"] for i in got["instances"]] == want
+    ann = load_annotation(env.root / "annotations" / f"{STEM}.json")
+    assert [i.source for i in ann.instances] == want
 
 
 @pytest.mark.parametrize("source", ["machine", "", None, 1])

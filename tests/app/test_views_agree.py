@@ -136,3 +136,30 @@ def test_an_open_3d_tab_states_the_request_and_the_compare_absrel(env: Env) -> N
             assert "glass mask used" in panel(p)
     finally:
         viewer.stop()
+
+
+PLANES_CASES = [AlignRequest("planes", use_mask=u, seed=s) for u in (False, True) for s in (0, 7)] + [
+    AlignRequest("planes", options={"min_confidence": 0.5, "iterations": 8})]
+
+
+@pytest.mark.parametrize("req", PLANES_CASES, ids=lambda r: r.query_string())
+def test_planes_agrees_between_compare_and_3d_view_and_states_its_mask_use(
+        env: Env, req: AlignRequest) -> None:
+    """planes is a method of the request like the others: the same numbers in compare and
+    the 3D view, and every statement says it uses the glass mask (its use_mask: the fit)."""
+    m = _compare(env, req)
+    assert m["mask_statement"].startswith("† glass mask used by the pane planes")
+    assert ("robust fit blind" in m["mask_statement"]) is (not req.use_mask)
+    linked = _link_request(env, m["urls"]["viewer"])
+    assert linked == req
+    backend = ServicesBackend(env.services)
+    sc = build_sample_scene(backend.load(STEM), prior=backend.load_prior(STEM, PRIOR), request=linked)
+    score = sc.prior_score
+    assert score is not None and score.request == req.with_space("depth")
+    assert score.image.absrel == m["image"]["absrel"] and score.glass.absrel == m["glass"]["absrel"]
+    assert (score.scale, score.shift) == (m["scale"], m["shift"])
+    assert "† glass mask used by the pane planes" in score.text()
+    robust = _compare(env, AlignRequest("robust", seed=req.seed, use_mask=req.use_mask,
+                                        options={k: v for k, v in req.options.items()
+                                                 if k != "min_confidence"}))
+    assert (m["scale"], m["shift"]) == (robust["scale"], robust["shift"])  # its robust fit

@@ -17,6 +17,13 @@ from glassrecon_core.planes_method import (
     method_label,
     uses_glass_mask,
 )
+from glassrecon_core.request import (
+    AlignRequest,
+    AlignRequestError,
+    align_request,
+    mask_statement,
+    option_names,
+)
 from glassrecon_core.suggest import suggest_sample
 from glassrecon_core.synthetic import SceneConfig, generate_sample
 
@@ -93,3 +100,55 @@ def test_evaluate_dispatches_planes_and_tables_mark_it(see_through: object) -> N
     assert "†" not in format_table(summarize([r], ["robust"]))
     assert uses_glass_mask("planes") and not uses_glass_mask("robust")
     assert method_label("planes") == "planes †" and method_label("local") == "local"
+
+
+def test_planes_is_a_method_of_the_align_request(see_through: object) -> None:
+    s = see_through
+    smp = s.sample  # type: ignore[attr-defined]
+    # options: robust's (use_mask aside: the request's own field) plus min_confidence
+    assert set(option_names("planes")) == set(option_names("robust")) | {"min_confidence"}
+    req = AlignRequest("planes", seed=2, options={"min_confidence": 0.5, "iterations": 8})
+    assert AlignRequest.from_query(req.query_string()) == req
+    assert AlignRequest.from_path(req.query_string()).options == {"iterations": 8, "min_confidence": 0.5}
+    for bad, field in (({"min_confidence": 1.5}, "options.min_confidence"),
+                       ({"min_confidence": True}, "options.min_confidence"),
+                       ({"use_mask": True}, "options.use_mask"), ({"bogus": 1}, "options.bogus")):
+        with pytest.raises(AlignRequestError) as info:
+            AlignRequest("planes", options=bad)
+        assert info.value.field == field
+    # the request's call is align_planes: robust with the request's seed, options and mask use
+    a = align_request(s.prior_depth, smp.depth_m, req, glass_mask=smp.mask,  # type: ignore[attr-defined]
+                      prior_space="depth", intrinsics=smp.intrinsics)
+    b = align_planes(s.prior_depth, smp.depth_m, smp.mask, smp.intrinsics,  # type: ignore[attr-defined]
+                     seed=2, iterations=8, min_confidence=0.5).alignment
+    assert a.method == "planes" and (a.scale, a.shift) == (b.scale, b.shift)
+    np.testing.assert_array_equal(a.depth, b.depth)
+    # use_mask decides only the robust fit; the pane planes use the mask either way
+    masked = align_request(s.prior_depth, smp.depth_m, AlignRequest("planes", use_mask=True),  # type: ignore[attr-defined]
+                           glass_mask=smp.mask, prior_space="depth", intrinsics=smp.intrinsics)
+    rob = align(s.prior_depth, smp.depth_m, "robust", mask=smp.mask)  # type: ignore[attr-defined]
+    assert (masked.scale, masked.shift) == (rob.scale, rob.shift) and masked.diagnostics.mask_used
+    assert not a.diagnostics.mask_used
+    glass = smp.mask > 0
+    assert not np.array_equal(a.depth[glass], align(s.prior_depth, smp.depth_m,  # type: ignore[attr-defined]
+                                                    "robust", seed=2, iterations=8).depth[glass])
+    with pytest.raises(AlignmentError, match="glass mask and the camera intrinsics"):
+        align_request(s.prior_depth, smp.depth_m, AlignRequest("planes"), glass_mask=smp.mask,  # type: ignore[attr-defined]
+                      prior_space="depth")
+    with pytest.raises(AlignmentError, match="glass mask and the camera intrinsics"):
+        align_request(s.prior_depth, smp.depth_m, AlignRequest("planes"),  # type: ignore[attr-defined]
+                      prior_space="depth", intrinsics=smp.intrinsics)
+    with pytest.raises(AlignmentError, match="min_confidence"):
+        align_planes(s.prior_depth, smp.depth_m, smp.mask, smp.intrinsics, min_confidence=2.0)  # type: ignore[attr-defined]
+
+
+def test_every_statement_says_planes_uses_the_glass_mask() -> None:
+    for use_mask, used in ((False, None), (True, None), (True, True), (True, False), (False, False)):
+        text = mask_statement(use_mask, used, method="planes")
+        assert text.startswith("† glass mask used by the pane planes"), text
+        assert "not used (blind" not in text
+    assert "robust fit blind" in mask_statement(False, method="planes")
+    assert "mask given but not used" in mask_statement(True, False, method="planes")
+    assert mask_statement(False, method="robust") == mask_statement(False)
+    assert "† glass mask used by the pane planes" in AlignRequest("planes").describe()
+    assert "blind, as published" in AlignRequest("robust").describe()

@@ -32,11 +32,13 @@ _ROBUST = {"iterations": st.integers(1, 64), "inlier_threshold": st.floats(1e-3,
            "top_k": st.integers(1, 8), "polish_keep": st.floats(0, 1),
            "mask_min_valid": st.floats(0, 1)}
 
+_PLANES = {**_ROBUST, "min_confidence": st.floats(0, 1)}
+
 
 @st.composite
 def requests(draw: Any) -> AlignRequest:
     method = draw(st.sampled_from(METHODS))
-    table = {"local": _LOCAL, "robust": _ROBUST}.get(method, {})
+    table = {"local": _LOCAL, "robust": _ROBUST, "planes": _PLANES}.get(method, {})
     names = draw(st.lists(st.sampled_from(sorted(table)), unique=True)) if table else []
     options = {n: draw(table[n]) for n in names}
     return AlignRequest(method=method, space=draw(st.sampled_from(["auto", "depth", "disparity"])),

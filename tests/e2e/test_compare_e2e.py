@@ -176,6 +176,25 @@ def test_compare_carries_the_whole_request_and_states_the_mask(page: Any, server
     assert not page.js_errors, page.js_errors
 
 
+def test_compare_offers_planes_and_marks_its_mask_use(page: Any, server: Server) -> None:
+    from glassrecon_core.planes_method import MASK_NOTE
+
+    page.goto(f"/compare?stem={STEM}&prior={PRIOR}&methods=robust,planes&opt.planes.min_confidence=0.5")
+    page.wait_for_selector("body[data-ready='true']")
+    assert "planes †" in page.inner_text("#methods")
+    row = page.locator("#metrics-rows tr[data-method='planes']")
+    assert "†" in row.locator("td").first.inner_text()
+    title = row.locator("td").first.get_attribute("title")
+    assert title == "planes: † glass mask used by the pane planes (robust fit blind)"
+    assert page.inner_text("#request-info") == (
+        f"Seed 0 · glass mask not used (blind, as published) · {MASK_NOTE}")
+    assert row.locator("a.viewer-link").get_attribute("href") == (
+        f"/viser/?stem={STEM}&prior={PRIOR}&method=planes&space=auto&seed=0&use_mask=false"
+        "&opt.min_confidence=0.5")
+    assert page.locator("#error-tiles img[data-loaded='true']").count() == 2
+    assert not page.js_errors, page.js_errors
+
+
 REQUEST_JS = """async () => {
   const r = await import('/static/js/request.js');
   const req = r.requestFromParams('stem=s&prior=p&method=local&seed=4&use_mask=true'
@@ -184,12 +203,18 @@ REQUEST_JS = """async () => {
            page: r.viewerUrlFromPage('s', '?prior=p&method=global'), bare: r.viewerUrlFromPage('s', ''),
            opts: r.methodOptions('opt.robust.iterations=3&opt.robust.polish=ls&opt.x=1'),
            params: r.methodOptionParams({ robust: { polish: 'ls', iterations: 3 } }),
-           stmt: [r.maskStatement(false), r.maskStatement(true), r.maskStatement(true, false)] };
+           stmt: [r.maskStatement(false), r.maskStatement(true), r.maskStatement(true, false)],
+           stmtPlanes: [r.maskStatement(false, null, 'planes'), r.maskStatement(true, null, 'planes'),
+                        r.maskStatement(true, false, 'planes'), r.maskStatement(false, null, 'robust')],
+           names: r.METHOD_NAMES, maskMethods: r.MASK_METHODS, note: r.MASK_NOTE,
+           planes: r.requestFromParams('method=planes&use_mask=true&opt.min_confidence=0.5') };
 }"""
 
 
 def test_request_module_matches_the_core(page: Any) -> None:
     from app.services.compare import viewer_link
+    from glassrecon_core.align import METHODS
+    from glassrecon_core.planes_method import MASK_METHODS, MASK_NOTE
     from glassrecon_core.request import AlignRequest, mask_statement
 
     page.goto("/login")
@@ -203,6 +228,15 @@ def test_request_module_matches_the_core(page: Any) -> None:
     assert out["opts"] == {"robust": {"iterations": 3, "polish": "ls"}}
     assert out["params"] == {"opt.robust.iterations": "3", "opt.robust.polish": "ls"}
     assert out["stmt"] == [mask_statement(False), mask_statement(True), mask_statement(True, False)]
+    # planes: a method of the request that always uses the glass mask (marked †)
+    assert out["stmtPlanes"] == [mask_statement(False, method="planes"),
+                                 mask_statement(True, method="planes"),
+                                 mask_statement(True, False, method="planes"),
+                                 mask_statement(False, method="robust")]
+    assert tuple(out["names"]) == METHODS and set(out["maskMethods"]) == set(MASK_METHODS)
+    assert out["note"] == MASK_NOTE
+    assert AlignRequest.from_dict(out["planes"]) == AlignRequest(
+        "planes", use_mask=True, options={"min_confidence": 0.5})
 
 
 def test_benchmark_runs_and_fills_the_table(page: Any, server: Server) -> None:

@@ -189,6 +189,9 @@ def test_polygon_on_a_sample_without_mask_drag_undo_save(page: Any, server: Serv
     _open(page, stem)
     assert page.is_visible("#mask-hint") and "No glass marked" in page.inner_text("#mask-hint")
     assert page.evaluate("() => window.glassrecon.masks.model.ids()") == []
+    # no mask: no suggestion, and the reason says why
+    page.wait_for_selector("body[data-suggestions='none']")
+    assert "no glass mask" in page.evaluate("() => window.glassrecon.suggestions.reason")
     page.keyboard.press("g")
     assert page.get_attribute("#mask-tools [data-tool='polygon']", "aria-pressed") == "true"
     for u, v in PANE:
@@ -219,6 +222,13 @@ def test_polygon_on_a_sample_without_mask_drag_undo_save(page: Any, server: Serv
     status, got = server.api("GET", f"/api/samples/{stem}/mask")
     assert status == 200 and [i["id"] for i in got["instances"]] == [1]
     assert np.array_equal(server.stored(stem), _fill(PANE, (H, W)))
+    # the saved mask brings the new pane's suggestion (ghost points, one key to accept)
+    page.wait_for_selector("body[data-suggestions='ready']")
+    page.wait_for_selector(".instance[data-mask-id='1'] .suggestion")
+    status, sug = server.api("POST", f"/api/samples/{stem}/suggest")
+    assert status == 200 and sug["cached"] is True  # the page's request computed it
+    assert page.evaluate("() => window.glassrecon.suggestions.byId.get(1).points") == \
+        sug["instances"][0]["points"]
     # the outline gives the pane's frame points (pushed outward onto valid depth)
     page.keyboard.press("f")
     pts = page.evaluate("() => window.glassrecon.state.model.get(1)")
