@@ -90,9 +90,8 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
             worker.start()
         yield
         stop.set()
-        jobs = services.extra.get("jobs")
-        if jobs is not None:  # background benchmarks: stop their workers, mark them stopped
-            await asyncio.to_thread(jobs.shutdown)
+        # background benchmarks (workers stopped, jobs marked cancelled) and the 3D view
+        await asyncio.to_thread(services.shutdown)
         if worker is not None:
             worker.join(timeout=5)
         services.db.dispose()
@@ -127,7 +126,7 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     if st.viewer_enabled:
         from app.viewer import mount_viewer
 
-        mount_viewer(app, budget=st.viewer_point_budget)
+        mount_viewer(app)
     app.add_middleware(SecurityHeadersMiddleware)  # outermost: every answer gets them
 
     return app

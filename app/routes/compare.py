@@ -3,15 +3,12 @@
 ``POST /api/samples/{stem}/align`` aligns one sample with several methods (cached);
 its PNGs (aligned depth, relative error map) carry an ETag. ``/api/benchmark/{prior}``
 runs ``glassrecon eval`` as a background job (one per prior) and serves its result as
-JSON and CSV. Any signed-in user may do all of this.
-
-Every path here has three or more segments: ``/{page}/{stem}`` of the pages router
-(included earlier) would answer a two-segment GET such as ``/api/benchmark``.
+JSON and CSV. Any signed-in user may do all of this. The answers' models are the
+services' own (:mod:`app.services.compare`, :mod:`app.services.jobs`).
 """
 
 from __future__ import annotations
 
-import json
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Header, Path, Query, Request, Response
@@ -21,9 +18,9 @@ from app.auth import CurrentUser
 from app.deps import ServicesDep
 from app.routes.samples import StemPath
 from app.schemas import ErrorOut
-from app.services.compare import CompareService, compare_service, make_requests, query_request
+from app.services.compare import AlignResult, CompareService, make_requests, query_request
 from app.services.images import ImageResult
-from app.services.jobs import BenchmarkJobs, benchmark_jobs
+from app.services.jobs import BenchmarkJobs, BenchmarkReport, BenchmarkStatus
 from glassrecon_core.request import AlignRequest
 
 __all__ = ["router"]
@@ -43,11 +40,11 @@ MethodOptions = dict[str, Annotated[dict[str, OptionValue], Field(max_length=32)
 
 
 def _compare(services: ServicesDep) -> CompareService:
-    return compare_service(services)
+    return services.compare
 
 
 def _jobs(services: ServicesDep) -> BenchmarkJobs:
-    return benchmark_jobs(services)
+    return services.jobs
 
 
 CompareDep = Annotated[CompareService, Depends(_compare)]
@@ -102,9 +99,9 @@ def _png(result: ImageResult) -> Response:
     return Response(content=result.body, media_type=result.media_type, headers=headers)
 
 
-@router.post("/samples/{stem}/align", responses=_ERR)
+@router.post("/samples/{stem}/align", response_model=AlignResult, responses=_ERR)
 def align_sample(stem: StemPath, body: AlignIn, compare: CompareDep,
-                 _user: CurrentUser) -> dict[str, Any]:
+                 _user: CurrentUser) -> AlignResult:
     """Align the sample's prior with each method: scale, shift, AbsRel / delta1 over the
     image and over glass, seconds, cached, and the URLs of the aligned-depth and
     error-map PNGs (one error colour scale for all methods: ``error_range``), the 3D view
@@ -147,10 +144,10 @@ def error_map_png(
 # ---------------------------------------------------------------------- benchmark
 
 
-@router.post("/benchmark/{prior}", status_code=202,
+@router.post("/benchmark/{prior}", status_code=202, response_model=BenchmarkStatus,
              responses={409: {"model": ErrorOut}, **_ERR})
 def benchmark_start(prior: PriorPath, jobs: JobsDep, user: CurrentUser,
-                    body: BenchmarkIn | None = None) -> dict[str, Any]:
+                    body: BenchmarkIn | None = None) -> BenchmarkStatus:
     """Start evaluating every sample with GT and the prior (409 while a job of this prior
     runs). Poll ``GET /api/benchmark/{prior}`` for progress."""
     b = body or BenchmarkIn()
@@ -158,27 +155,28 @@ def benchmark_start(prior: PriorPath, jobs: JobsDep, user: CurrentUser,
                       use_mask=b.use_mask, options=b.options, user=user.name)
 
 
-@router.get("/benchmark/{prior}", responses=_ERR)
-def benchmark_status(prior: PriorPath, jobs: JobsDep, _user: CurrentUser) -> dict[str, Any]:
+@router.get("/benchmark/{prior}", response_model=BenchmarkStatus, responses=_ERR)
+def benchmark_status(prior: PriorPath, jobs: JobsDep, _user: CurrentUser) -> BenchmarkStatus:
     """The current or last job (status, total, done, skipped, eta_s) and last result."""
     return jobs.status(prior)
 
 
-@router.post("/benchmark/{prior}/cancel", responses={409: {"model": ErrorOut}, **_ERR})
-def benchmark_cancel(prior: PriorPath, jobs: JobsDep, _user: CurrentUser) -> dict[str, Any]:
+@router.post("/benchmark/{prior}/cancel", response_model=BenchmarkStatus,
+             responses={409: {"model": ErrorOut}, **_ERR})
+def benchmark_cancel(prior: PriorPath, jobs: JobsDep, _user: CurrentUser) -> BenchmarkStatus:
     """Stop the running job (samples in flight finish first)."""
     return jobs.cancel(prior)
 
 
-@router.get("/benchmark/{prior}/result.json", responses=_ERR)
-def benchmark_result(prior: PriorPath, jobs: JobsDep, _user: CurrentUser,
-                     download: bool = False) -> Response:
+@router.get("/benchmark/{prior}/result.json", response_model=BenchmarkReport, responses=_ERR)
+def benchmark_result(prior: PriorPath, jobs: JobsDep, _user: CurrentUser, response: Response,
+                     download: bool = False) -> BenchmarkReport:
     """The last completed result: Table I (``methods[M][all|easy|hard|glass]``), counts,
     per-sample ``samples`` and ``rows``, skipped samples. ``download=1``: as a file."""
-    data = json.dumps(jobs.result(prior), indent=1).encode()
-    headers = ({"Content-Disposition": f'attachment; filename="benchmark-{prior}.json"'}
-               if download else {})
-    return Response(content=data, media_type="application/json", headers=headers)
+    report = jobs.result(prior)
+    if download:
+        response.headers["Content-Disposition"] = f'attachment; filename="benchmark-{prior}.json"'
+    return report
 
 
 @router.get("/benchmark/{prior}/result.csv", responses=_ERR, response_class=Response)

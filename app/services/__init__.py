@@ -2,31 +2,94 @@
 
 Route handlers call one service function each; services raise :mod:`app.errors`
 exceptions (or core GlassReconErrors), never HTTP objects. :class:`Services` bundles the
-instances one server process shares (built by :func:`app.main.create_app`).
+instances one server process shares (built by :func:`app.main.build_services`).
+
+Adding a service is one method in :class:`Services`, decorated with :class:`lazy_service`
+(made on first use, once, from the other services and the settings)::
+
+    @lazy_service
+    def masks(self) -> MaskService:
+        \"\"\"Mask edits (app.services.masks).\"\"\"
+        from app.services.masks import MaskService
+
+        return MaskService(self.store, self.db)
+
+Routes then take it as ``services.masks`` (typed); a test may install its own with
+``services.masks = MaskService(...)``. A service with background work is also stopped in
+:meth:`Services.shutdown`.
 """
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Generic, TypeVar, overload
 
 if TYPE_CHECKING:
     from app.auth import Authenticator
     from app.db import Database
     from app.services.annotations import AnnotationService
+    from app.services.compare import CompareService
     from app.services.images import ImageService
+    from app.services.jobs import BenchmarkJobs
+    from app.services.nav import NavService
     from app.services.samples import SampleIndex, SampleStore
     from app.settings import Settings
+    from app.viewer.server import ViewerServer
 
-__all__ = ["Services"]
+__all__ = ["Services", "lazy_service"]
+
+S = TypeVar("S")
+
+
+class lazy_service(Generic[S]):  # noqa: N801 - a decorator, like functools.cached_property
+    """A :class:`Services` attribute made by the decorated method on first use: once per
+    Services, however many threads ask at the same time (the method runs under the
+    Services' lock and may use other services, lazy ones included). Assigning the
+    attribute installs an instance of one's own (tests: a thread executor, a fake)."""
+
+    def __init__(self, make: Callable[[Services], S]) -> None:
+        self.make = make
+        self.name = make.__name__
+        self.__doc__ = make.__doc__
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    @overload
+    def __get__(self, obj: None, owner: type | None = None) -> lazy_service[S]: ...
+
+    @overload
+    def __get__(self, obj: Services, owner: type | None = None) -> S: ...
+
+    def __get__(self, obj: Services | None, owner: type | None = None) -> S | lazy_service[S]:
+        if obj is None:
+            return self
+        made: dict[str, Any] = obj.__dict__
+        if self.name not in made:
+            with obj._lock:
+                if self.name not in made:
+                    made[self.name] = self.make(obj)
+        value: S = made[self.name]
+        return value
+
+    def __set__(self, obj: Services, value: S) -> None:
+        with obj._lock:
+            obj.__dict__[self.name] = value
+
+    def made(self, obj: Services) -> S | None:
+        """The instance of ``obj`` if it was made (or set) already, else None (nothing is made)."""
+        value: S | None = obj.__dict__.get(self.name)
+        return value
 
 
 @dataclass
 class Services:
     """Everything a request handler may need, one per app (``request.app.state.services``).
 
-    Later features (the 3D view, the compare page) add their own service objects to
-    ``extra`` under a name of their choice.
+    The fields are made by :func:`app.main.build_services`; the :class:`lazy_service`
+    properties below them on first use (see the module docstring to add one).
     """
 
     settings: Settings
@@ -36,4 +99,48 @@ class Services:
     annotations: AnnotationService
     images: ImageService
     auth: Authenticator
-    extra: dict[str, Any] = field(default_factory=dict)
+    _lock: threading.RLock = field(default_factory=threading.RLock, init=False, repr=False,
+                                   compare=False)
+
+    @lazy_service
+    def compare(self) -> CompareService:
+        """Alignments for the compare page (cache under ``DATASET/.glassrecon/align-cache``)."""
+        from app.services.compare import CompareService
+
+        return CompareService(self.store, self.settings.cache_dir,
+                              png_cache_size=self.settings.image_cache_size)
+
+    @lazy_service
+    def jobs(self) -> BenchmarkJobs:
+        """Background benchmark jobs (state under ``DATASET/.glassrecon/benchmark``)."""
+        from app.services.jobs import BenchmarkJobs
+
+        st = self.settings
+        return BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale,
+                             default_depth_scale=st.default_depth_scale)
+
+    @lazy_service
+    def nav(self) -> NavService:
+        """The served sequence's navigation maps and plans (``DATASET/nav/``)."""
+        from app.services.nav import NavService
+
+        return NavService(self.settings.dataset)
+
+    @lazy_service
+    def viewer(self) -> ViewerServer:
+        """The 3D view's viser server over these services (started on first connection;
+        reached through ``/viser`` once :func:`app.viewer.mount_viewer` mounted it)."""
+        from app.viewer.backend import ServicesBackend
+        from app.viewer.server import ViewerServer
+
+        return ViewerServer(ServicesBackend(self), budget=self.settings.viewer_point_budget)
+
+    def shutdown(self) -> None:
+        """Stop the background work of the services made so far: running benchmark jobs
+        (marked cancelled, waited for) and the 3D view's viser server."""
+        jobs = Services.jobs.made(self)
+        if jobs is not None:
+            jobs.shutdown()
+        viewer = Services.viewer.made(self)
+        if viewer is not None:
+            viewer.stop()

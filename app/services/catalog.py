@@ -7,6 +7,7 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
+from app import urls
 from app.db import Database
 from app.errors import InvalidInput
 from app.models import STATUSES, AuditEntry, Instance, Sample, User
@@ -88,23 +89,23 @@ def list_samples(
 
 
 def sample_urls(stem: str, priors: list[str], *, has_gt: bool, has_completed: bool) -> dict[str, str]:
-    base = f"/api/samples/{stem}"
-    urls = {
-        "rgb": f"{base}/rgb.png",
-        "mask": f"{base}/mask.png",
-        "depth_raw": f"{base}/depth/raw.png",
-        "sensor_depth": f"{base}/sensor_depth.png",
-        "annotation": f"{base}/annotation",
-        "fit": f"{base}/fit",
-        "review": f"{base}/review",
+    """The links of a sample's detail: its images and endpoints (from the routes' names)."""
+    out = {
+        "rgb": urls.sample_link("rgb", stem),
+        "mask": urls.sample_link("mask", stem),
+        "depth_raw": urls.depth_png(stem, "raw"),
+        "sensor_depth": urls.sample_link("sensor_depth", stem),
+        "annotation": urls.sample_link("get_annotation", stem),
+        "fit": urls.sample_link("fit", stem),
+        "review": urls.sample_link("review", stem),
     }
     if has_gt:
-        urls["depth_gt"] = f"{base}/depth/gt.png"
+        out["depth_gt"] = urls.depth_png(stem, "gt")
     if has_completed:
-        urls["depth_completed"] = f"{base}/depth/completed.png"
+        out["depth_completed"] = urls.depth_png(stem, "completed")
     for name in priors:
-        urls[f"depth_prior-{name}"] = f"{base}/depth/prior-{name}.png"
-    return urls
+        out[f"depth_prior-{name}"] = urls.depth_png(stem, f"prior-{name}")
+    return out
 
 
 def sample_detail(db: Database, store: SampleStore, index: SampleIndex, stem: str) -> dict[str, Any]:

@@ -16,6 +16,9 @@ of every source file of the core package) and the signature of every input file
 (sensor depth, intrinsics, mask, GT, prior, prior.json), so a re-annotated sample, a new
 prior or a changed tolerance is never served stale. PNGs carry a strong ETag derived
 from the key (answered 304 before anything is decoded) and sit in a small in-memory LRU.
+
+The answer is typed (:class:`AlignResult`, the route's response model); its links come
+from :mod:`app.urls` (the routes' names).
 """
 
 from __future__ import annotations
@@ -31,12 +34,13 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from urllib.parse import quote
 
 import numpy as np
 import numpy.typing as npt
+from pydantic import BaseModel, ConfigDict, Field
 
 import glassrecon_core
+from app import urls
 from app.errors import InvalidInput, NotFound
 from app.services.images import ImageResult, encode_png, etag_matches, etag_of
 from app.services.samples import SampleStore, StemLocks, file_signature
@@ -49,15 +53,21 @@ from glassrecon_core.request import AlignRequest, AlignRequestError, mask_statem
 __all__ = [
     "CACHE_SUBDIR",
     "CODE_VERSION",
+    "AlignResult",
     "CompareService",
+    "DiagnosticsOut",
     "MethodEntry",
+    "MethodFailure",
+    "MethodResult",
+    "MetricsOut",
+    "RangeOut",
+    "RequestOut",
+    "SensorOut",
     "check_methods",
     "check_prior",
     "code_version",
-    "compare_service",
     "make_requests",
     "query_request",
-    "viewer_link",
 ]
 
 log = logging.getLogger("glassrecon.app")
@@ -97,6 +107,123 @@ def _num(v: float | None) -> float | None:
 
 def _metrics_json(m: metrics.DepthMetrics) -> dict[str, Any]:
     return m.to_json()
+
+
+# ---------------------------------------------------------------------- answers
+
+#: A method option's value (as :class:`~glassrecon_core.request.AlignRequest` holds it).
+OptionValue = int | float | str | bool | None
+
+
+class RequestOut(BaseModel):
+    """An alignment request (:meth:`~glassrecon_core.request.AlignRequest.to_dict`)."""
+
+    method: str
+    space: str = Field(description="auto, depth or disparity")
+    seed: int
+    use_mask: bool
+    options: dict[str, OptionValue] = Field(description="the method's options by name")
+
+    @classmethod
+    def of(cls, request: AlignRequest) -> RequestOut:
+        return cls.model_validate(request.to_dict())
+
+
+class MetricsOut(BaseModel):
+    """AbsRel and delta1 over ``n`` pixels (null when n is 0)."""
+
+    absrel: float | None
+    delta1: float | None
+    n: int
+
+    @classmethod
+    def of(cls, m: metrics.DepthMetrics) -> MetricsOut:
+        return cls.model_validate(m.to_json())
+
+
+class DiagnosticsOut(BaseModel):
+    """How an alignment was obtained (:class:`~glassrecon_core.align.AlignDiagnostics`;
+    NaN is null; fields the core adds later pass through)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    n_valid: int
+    n_candidates: int
+    chosen_candidate: int
+    chosen_patch: int
+    inlier_fraction: float | None
+    inlier_threshold: float | None
+    fallback: str | None
+    score: float | None
+    seconds: float | None
+    mask_used: bool
+
+
+class _MethodBase(BaseModel):
+    method: str
+    request: RequestOut = Field(description="the request as given (space not resolved)")
+    use_mask: bool = Field(description="the request's use_mask")
+    mask_statement: str = Field(description="whether the glass mask was used, in words")
+
+
+class MethodResult(_MethodBase):
+    """One method's alignment: the fit, its metrics over the image and over glass (null
+    without GT), the alignment's seconds (when it was computed), whether it came from the
+    cache, and ``urls``: ``depth`` (aligned-depth PNG), ``error`` (error-map PNG, with GT
+    only) and ``viewer`` (the 3D view with the same request)."""
+
+    mask_used: bool = Field(description="whether the glass mask took part in the fit")
+    scale: float | None
+    shift: float | None
+    image: MetricsOut
+    glass: MetricsOut
+    seconds: float | None
+    cached: bool
+    diagnostics: DiagnosticsOut
+    urls: dict[str, str]
+
+
+class MethodFailure(_MethodBase):
+    """A method that cannot align this sample: why (``error``), and ``urls.viewer``."""
+
+    error: str
+    urls: dict[str, str]
+
+
+class SensorOut(BaseModel):
+    """The raw sensor depth's metrics against the GT (null without GT)."""
+
+    image: MetricsOut
+    glass: MetricsOut
+
+
+class RangeOut(BaseModel):
+    min: float
+    max: float
+    unit: str = Field(description="m, or relative")
+
+
+class AlignResult(BaseModel):
+    """``POST /api/samples/{stem}/align``: see :meth:`CompareService.align`."""
+
+    stem: str
+    prior: str
+    space: str = Field(description="the prior's space: depth or disparity")
+    metric: bool
+    seed: int | None = Field(description="the requests' seed (null when they differ)")
+    use_mask: bool | None = Field(description="the requests' use_mask (null when they differ)")
+    code_version: str
+    width: int
+    height: int
+    has_gt: bool
+    split: str | None = Field(description="easy or hard (null without GT)")
+    sensor_absrel: float | None
+    sensor: SensorOut
+    glass_pixels: int
+    depth_range: RangeOut = Field(description="colour range of the depth PNGs, meters")
+    error_range: RangeOut = Field(description="colour range of the error maps (shared)")
+    methods: list[MethodResult | MethodFailure]
+    urls: dict[str, str] = Field(description="rgb, mask, raw, gt (with GT), prior PNGs")
 
 
 @dataclass(frozen=True)
@@ -251,7 +378,7 @@ class CompareService:
                                f"is {shape[1]}x{shape[0]}")
         return gt
 
-    def align(self, stem: str, prior: str, requests: Sequence[AlignRequest]) -> dict[str, Any]:
+    def align(self, stem: str, prior: str, requests: Sequence[AlignRequest]) -> AlignResult:
         """Every request (one per method) on one sample (the body of
         ``POST /api/samples/{stem}/align``).
 
@@ -283,32 +410,31 @@ class CompareService:
             errors = [errormap.relative_error(e.depth_m, gt) for e in entries.values()
                       if isinstance(e, MethodEntry)]
         emax = errormap.shared_error_max(errors)
-        base = f"/api/samples/{stem}"
-        out_methods: list[dict[str, Any]] = []
+        rng = [("min", f"{lo:.6g}"), ("max", f"{hi:.6g}")]
+        out_methods: list[MethodResult | MethodFailure] = []
         for name, e in entries.items():
             req = by_method[name]
-            stated = {"request": req.to_dict(), "use_mask": req.use_mask}
+            viewer = urls.viewer_link(stem, prior, req)
             if isinstance(e, str):
-                out_methods.append({"method": name, "error": e, **stated,
-                                    "mask_statement": mask_statement(req.use_mask),
-                                    "urls": {"viewer": viewer_link(stem, prior, req)}})
+                out_methods.append(MethodFailure(
+                    method=name, error=e, request=RequestOut.of(req), use_mask=req.use_mask,
+                    mask_statement=mask_statement(req.use_mask), urls={"viewer": viewer}))
                 continue
             meta = e.meta
             used = bool(meta["diagnostics"].get("mask_used", False))
-            aurl = f"{base}/align/{prior}/{name}"
-            q = "&".join(f"{k}={v}" for k, v in req.to_query() if k != "method")
-            out_methods.append({
-                "method": name, **stated, "mask_used": used,
-                "mask_statement": mask_statement(req.use_mask, used),
-                "scale": meta["scale"], "shift": meta["shift"],
-                "image": meta["image"], "glass": meta["glass"], "seconds": meta["seconds"],
-                "cached": e.cached, "diagnostics": meta["diagnostics"],
-                "urls": {
-                    "depth": f"{aurl}/depth.png?{q}&min={lo:.6g}&max={hi:.6g}",
-                    **({"error": f"{aurl}/error.png?{q}&max={emax:g}"} if gt is not None else {}),
-                    "viewer": viewer_link(stem, prior, req),
-                },
-            })
+            q = [(k, v) for k, v in req.to_query() if k != "method"]
+            links = {"depth": urls.aligned_png(stem, prior, name, "depth", query=[*q, *rng])}
+            if gt is not None:
+                links["error"] = urls.aligned_png(stem, prior, name, "error",
+                                                  query=[*q, ("max", f"{emax:g}")])
+            links["viewer"] = viewer
+            out_methods.append(MethodResult(
+                method=name, request=RequestOut.of(req), use_mask=req.use_mask, mask_used=used,
+                mask_statement=mask_statement(req.use_mask, used),
+                scale=meta["scale"], shift=meta["shift"], image=meta["image"],
+                glass=meta["glass"], seconds=meta["seconds"], cached=e.cached,
+                diagnostics=meta["diagnostics"], urls=links,
+            ))
         sensor_all = sensor_glass = metrics.DepthMetrics(float("nan"), float("nan"), 0)
         split = None
         sensor_absrel = None
@@ -317,29 +443,26 @@ class CompareService:
             sensor_glass = metrics.depth_metrics(sample.depth_m, gt, region=sample.mask > 0)
             split = metrics.split_of(sample.depth_m, gt)
             sensor_absrel = _num(metrics.sensor_absrel(sample.depth_m, gt))
-        rng = f"min={lo:.6g}&max={hi:.6g}"
         seeds = {r.seed for r in by_method.values()}
         masks = {r.use_mask for r in by_method.values()}
-        return {
-            "stem": stem, "prior": prior, "space": inp.space, "metric": inp.metric,
-            "seed": seeds.pop() if len(seeds) == 1 else None,
-            "use_mask": masks.pop() if len(masks) == 1 else None,
-            "code_version": CODE_VERSION,
-            "width": sample.shape[1], "height": sample.shape[0],
-            "has_gt": gt is not None, "split": split, "sensor_absrel": sensor_absrel,
-            "sensor": {"image": _metrics_json(sensor_all), "glass": _metrics_json(sensor_glass)},
-            "glass_pixels": int((sample.mask > 0).sum()),
-            "depth_range": {"min": lo, "max": hi, "unit": "m"},
-            "error_range": {"min": 0.0, "max": emax, "unit": "relative"},
-            "methods": out_methods,
-            "urls": {
-                "rgb": f"{base}/rgb.png",
-                "mask": f"{base}/mask.png?style=overlay",
-                "raw": f"{base}/depth/raw.png?{rng}",
-                **({"gt": f"{base}/depth/gt.png?{rng}"} if gt is not None else {}),
-                "prior": f"{base}/depth/prior-{prior}.png",
-            },
-        }
+        inputs = {"rgb": urls.sample_link("rgb", stem),
+                  "mask": urls.sample_link("mask", stem, query=[("style", "overlay")]),
+                  "raw": urls.depth_png(stem, "raw", query=rng)}
+        if gt is not None:
+            inputs["gt"] = urls.depth_png(stem, "gt", query=rng)
+        inputs["prior"] = urls.depth_png(stem, f"prior-{prior}")
+        return AlignResult(
+            stem=stem, prior=prior, space=inp.space, metric=inp.metric,
+            seed=seeds.pop() if len(seeds) == 1 else None,
+            use_mask=masks.pop() if len(masks) == 1 else None,
+            code_version=CODE_VERSION, width=sample.shape[1], height=sample.shape[0],
+            has_gt=gt is not None, split=split, sensor_absrel=sensor_absrel,
+            sensor=SensorOut(image=MetricsOut.of(sensor_all), glass=MetricsOut.of(sensor_glass)),
+            glass_pixels=int((sample.mask > 0).sum()),
+            depth_range=RangeOut(min=lo, max=hi, unit="m"),
+            error_range=RangeOut(min=0.0, max=emax, unit="relative"),
+            methods=out_methods, urls=inputs,
+        )
 
     # ------------------------------------------------------------------ PNGs
 
@@ -460,13 +583,6 @@ def query_request(method: str, query: Iterable[tuple[str, str]]) -> AlignRequest
         raise _invalid(exc) from None
 
 
-def viewer_link(stem: str, prior: str, request: AlignRequest) -> str:
-    """The 3D view of ``stem`` with prior ``prior`` aligned as ``request`` says (the deep
-    link the viewer parses back into the same request)."""
-    return (f"/viser/?stem={quote(stem, safe='')}&prior={quote(prior, safe='')}&"
-            f"{request.query_string()}")
-
-
 def _check_range(vmin: float | None, vmax: float | None) -> None:
     if (vmin is None) != (vmax is None):
         raise InvalidInput("min" if vmin is None else "max", "give both min and max, or neither")
@@ -477,20 +593,3 @@ def _check_range(vmin: float | None, vmax: float | None) -> None:
 def _range_headers(lo: float, hi: float, unit: str) -> dict[str, str]:
     return {"X-Value-Min": f"{lo:.6g}", "X-Value-Max": f"{hi:.6g}", "X-Value-Unit": unit}
 
-
-_MAKE_LOCK = threading.Lock()
-
-
-def compare_service(services: Any) -> CompareService:
-    """The app's :class:`CompareService`, made on first use and kept in
-    ``services.extra["compare"]`` (cache under ``DATASET/.glassrecon/align-cache``)."""
-    svc = services.extra.get("compare")
-    if svc is None:
-        with _MAKE_LOCK:
-            svc = services.extra.get("compare")
-            if svc is None:
-                svc = CompareService(services.store, services.settings.cache_dir,
-                                     png_cache_size=services.settings.image_cache_size)
-                services.extra["compare"] = svc
-    assert isinstance(svc, CompareService)
-    return svc

@@ -22,6 +22,11 @@ State lives on disk under ``DATASET/.glassrecon/benchmark/<prior>/``:
 One job per prior at a time (409 otherwise); jobs of different priors run side by side.
 At most ``workers`` samples are in flight per job, so cancelling (or stopping the server)
 waits for at most that many samples.
+
+Typed throughout: the state is a :class:`JobState` (``job.json``; a file that does not
+parse as one is ignored, logged), the answers :class:`BenchmarkStatus` (its ``job`` a
+:class:`JobOut`: the state less heartbeat and pid, plus ``fraction``) and
+:class:`BenchmarkReport` (``result.json``), the response models of :mod:`app.routes.compare`.
 """
 
 from __future__ import annotations
@@ -50,8 +55,11 @@ from concurrent.futures import (
 from pathlib import Path
 from typing import Any, Literal
 
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from app import urls
 from app.errors import Conflict, InvalidInput, NotFound
-from app.services.compare import check_methods, check_prior, make_requests
+from app.services.compare import MetricsOut, RequestOut, check_methods, check_prior, make_requests
 from glassrecon_core import dataset
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluate import (
@@ -73,8 +81,12 @@ __all__ = [
     "ACTIVE",
     "BENCHMARK_SUBDIR",
     "BenchmarkJobs",
+    "BenchmarkReport",
+    "BenchmarkStatus",
+    "JobOut",
+    "JobState",
     "JobStatus",
-    "benchmark_jobs",
+    "ResultInfo",
     "csv_text",
 ]
 
@@ -85,6 +97,147 @@ ACTIVE: tuple[JobStatus, ...] = ("queued", "running")
 #: Folder under ``DATASET/.glassrecon`` holding the jobs' state and results.
 BENCHMARK_SUBDIR = "benchmark"
 _STATE_WRITE_INTERVAL_S = 0.25
+
+
+# ---------------------------------------------------------------------- models
+
+
+class _Job(BaseModel):
+    """The fields of a job that its state file and its answers share."""
+
+    id: str
+    prior: str
+    methods: list[str] = Field(default_factory=list)
+    space: str | None = Field(default=None, description="fitting space: depth or disparity")
+    metric: bool = False
+    seed: int = 0
+    use_mask: bool = False
+    mask_statement: str | None = None
+    requests: list[RequestOut] = Field(default_factory=list, description="one per method")
+    status: JobStatus
+    total: int = Field(default=0, description="samples with GT and the prior")
+    done: int = Field(default=0, description="samples evaluated or skipped")
+    skipped: int = 0
+    lacking: int = Field(default=0, description="samples without GT or the prior")
+    current: list[str] | None = Field(default=None, description="samples in flight")
+    user: str = ""
+    started_at: str | None = None
+    finished_at: str | None = None
+    updated_at: str | None = None
+    elapsed_s: float = 0.0
+    eta_s: float | None = None
+    error: str | None = None
+    message: str | None = None
+
+
+class JobOut(_Job):
+    """A job as the API shows it (``fraction``: done / total)."""
+
+    fraction: float
+
+
+class JobState(_Job):
+    """A job as ``job.json`` holds it: :class:`JobOut`'s fields less ``fraction``, plus the
+    runner's ``heartbeat`` (Unix time) and ``pid``. Older files lacking a field get its default."""
+
+    heartbeat: float | None = None
+    pid: int | None = None
+
+    def public(self) -> JobOut:
+        """The job as the API shows it (a copy)."""
+        fraction = round(self.done / self.total, 4) if self.total else 0.0
+        return JobOut(**self.model_dump(exclude={"heartbeat", "pid"}), fraction=fraction)
+
+
+class ResultInfo(BaseModel):
+    """The last completed result of a prior: its job, time, methods, sample count and
+    the URLs of its JSON and CSV (``urls.json``, ``urls.csv``)."""
+
+    job_id: str | None
+    finished_at: str | None
+    methods: list[str] | None
+    samples: int | None
+    urls: dict[str, str]
+
+
+class BenchmarkStatus(BaseModel):
+    """``GET /api/benchmark/{prior}``: the prior's space (null when its prior.json is
+    broken), the current or last job (null when none ever ran) and the last result
+    (null when none)."""
+
+    prior: str
+    space: str | None
+    metric: bool
+    job: JobOut | None
+    result: ResultInfo | None
+
+
+class ReportJob(BaseModel):
+    """The job a result came from."""
+
+    id: str
+    prior: str
+    methods: list[str]
+    space: str
+    metric: bool
+    seed: int
+    use_mask: bool
+    mask_statement: str
+    total: int
+    done: int
+    skipped: int
+    lacking: int
+    user: str
+    started_at: str | None
+    finished_at: str
+    seconds: float
+
+
+class SampleMethodOut(BaseModel):
+    """One method on one sample (NaN is null)."""
+
+    absrel: float | None
+    delta1: float | None
+    scale: float | None
+    shift: float | None
+    seconds: float | None
+    mask_used: bool
+
+
+class ReportSample(BaseModel):
+    """One sample: its stem, split and one :class:`SampleMethodOut` per method, under the
+    method's name."""
+
+    model_config = ConfigDict(extra="allow")
+    __pydantic_extra__: dict[str, SampleMethodOut] = Field(init=False)
+
+    stem: str
+    split: str | None
+
+
+class SkippedOut(BaseModel):
+    stem: str
+    reason: str
+
+
+CsvValue = str | int | float | bool | None
+
+
+class BenchmarkReport(BaseModel):
+    """``result.json``: Table I per method and group (``methods[M][all|easy|hard|glass]``),
+    the counts, per-sample values (``samples``) and CSV rows (``rows``, the columns of
+    ``glassrecon eval --csv``), skipped samples, the requests and the table as Markdown."""
+
+    job: ReportJob
+    title: str
+    groups: list[str]
+    counts: dict[str, int]
+    methods: dict[str, dict[str, MetricsOut]]
+    samples: list[ReportSample]
+    skipped: list[SkippedOut]
+    requests: dict[str, RequestOut] | None = None
+    rows: list[dict[str, CsvValue]]
+    table_markdown: str
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:
@@ -152,45 +305,45 @@ class BenchmarkJobs:
     def _dir(self, prior: str) -> Path:
         return self.state_root / prior
 
-    def _read_state(self, prior: str) -> dict[str, Any] | None:
+    def _read_state(self, prior: str) -> JobState | None:
         p = self._dir(prior) / "job.json"
         try:
-            data = json.loads(p.read_text(encoding="utf-8"))
+            return JobState.model_validate_json(p.read_bytes())
         except FileNotFoundError:
             return None
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError) as exc:  # ValidationError is a ValueError
             log.warning("ignoring unreadable benchmark state %s: %s", p, exc)
             return None
-        return data if isinstance(data, dict) else None
 
-    def _write_state(self, state: dict[str, Any]) -> None:
-        state["updated_at"] = _now_iso()
-        dataset.write_json(self._dir(state["prior"]) / "job.json", state)
+    def _write_state(self, state: JobState) -> None:
+        state.updated_at = _now_iso()
+        dataset.write_json(self._dir(state.prior) / "job.json", state.model_dump(mode="json"))
 
     def _check_prior(self, prior: str) -> None:
         check_prior(self.root, prior)
 
     # ------------------------------------------------------------------ status
 
-    def _live(self, prior: str, state: dict[str, Any] | None) -> dict[str, Any] | None:
+    def _live(self, prior: str, state: JobState | None) -> JobState | None:
         """``state`` with a dead job (no runner here, stale heartbeat) marked interrupted."""
-        if state is None or state.get("status") not in ACTIVE:
+        if state is None or state.status not in ACTIVE:
             return state
         run = self._runs.get(prior)
-        if run is not None and run.job_id == state.get("id"):
+        if run is not None and run.job_id == state.id:
             return state
-        beat = state.get("heartbeat")
-        if isinstance(beat, int | float) and time.time() - beat <= self.stale_after_s:
+        beat = state.heartbeat
+        if beat is not None and time.time() - beat <= self.stale_after_s:
             return state  # another process is running it
-        state = {**state, "status": "interrupted", "finished_at": state.get("finished_at"),
-                 "message": "the server stopped while this job was running; start it again"}
+        state = state.model_copy(update={
+            "status": "interrupted",
+            "message": "the server stopped while this job was running; start it again"})
         try:
             self._write_state(state)
         except OSError:  # pragma: no cover - read-only dataset
             pass
         return state
 
-    def status(self, prior: str) -> dict[str, Any]:
+    def status(self, prior: str) -> BenchmarkStatus:
         """The current or last job of ``prior`` (``job``: null when none ever ran) and
         the last completed result's job id and time (``result``: null when none)."""
         self._check_prior(prior)
@@ -198,26 +351,28 @@ class BenchmarkJobs:
             state = self._live(prior, self._read_state(prior))
         return self._status_of(prior, state)
 
-    def _status_of(self, prior: str, state: dict[str, Any] | None) -> dict[str, Any]:
+    def _status_of(self, prior: str, state: JobState | None) -> BenchmarkStatus:
+        space: str | None
         try:
             space, metric = resolve_space(self.root, prior, "auto")
         except GlassReconError:  # a broken prior.json: say so in the page, not as a 500
             space, metric = None, False
-        return {"prior": prior, "space": space, "metric": metric, "job": _public(state),
-                "result": self._result_info(prior)}
+        return BenchmarkStatus(prior=prior, space=space, metric=metric,
+                               job=None if state is None else state.public(),
+                               result=self._result_info(prior))
 
-    def _result_info(self, prior: str) -> dict[str, Any] | None:
+    def _result_info(self, prior: str) -> ResultInfo | None:
         p = self._dir(prior) / "result.json"
         if not p.is_file():
             return None
         try:
             job = json.loads(p.read_text(encoding="utf-8")).get("job", {})
-        except (OSError, ValueError, AttributeError):
+            return ResultInfo(job_id=job.get("id"), finished_at=job.get("finished_at"),
+                              methods=job.get("methods"), samples=job.get("done"),
+                              urls={"json": urls.benchmark_result(prior, "json"),
+                                    "csv": urls.benchmark_result(prior, "csv")})
+        except (OSError, ValueError, AttributeError):  # ValidationError is a ValueError
             return None
-        return {"job_id": job.get("id"), "finished_at": job.get("finished_at"),
-                "methods": job.get("methods"), "samples": job.get("done"),
-                "urls": {"json": f"/api/benchmark/{prior}/result.json",
-                         "csv": f"/api/benchmark/{prior}/result.csv"}}
 
     # ------------------------------------------------------------------ start / cancel
 
@@ -230,7 +385,7 @@ class BenchmarkJobs:
         use_mask: bool = False,
         options: dict[str, dict[str, Any]] | None = None,
         user: str = "",
-    ) -> dict[str, Any]:
+    ) -> BenchmarkStatus:
         """Start a job for ``prior``: one alignment request per method (default methods:
         global, local, robust, plus none for a metric prior) sharing seed and use_mask,
         ``options`` per method. Conflict (409) while one runs; NotFound for an unknown
@@ -247,43 +402,40 @@ class BenchmarkJobs:
             if self._closed:
                 raise Conflict("the server is shutting down")
             current = self._live(prior, self._read_state(prior))
-            if current is not None and current.get("status") in ACTIVE:
+            if current is not None and current.status in ACTIVE:
                 raise Conflict(
                     f"a benchmark of prior {prior!r} is already running "
-                    f"({current.get('done', 0)} of {current.get('total', '?')} samples)",
-                    job=_public(current))
-            state: dict[str, Any] = {
-                "id": uuid.uuid4().hex[:12], "prior": prior, "methods": list(chosen),
-                "space": space, "metric": metric, "seed": seed, "use_mask": use_mask,
-                "mask_statement": mask_statement(use_mask),
-                "requests": [r.with_space(space).to_dict() for r in requests],  # type: ignore[arg-type]
-                "status": "queued", "total": len(stems), "done": 0, "skipped": 0,
-                "lacking": len(lacking), "current": None, "user": user,
-                "started_at": _now_iso(), "finished_at": None, "elapsed_s": 0.0,
-                "eta_s": None, "heartbeat": time.time(), "pid": os.getpid(),
-                "error": None, "message": None,
-            }
+                    f"({current.done} of {current.total} samples)",
+                    job=current.public().model_dump(mode="json"))
+            state = JobState(
+                id=uuid.uuid4().hex[:12], prior=prior, methods=list(chosen), space=space,
+                metric=metric, seed=seed, use_mask=use_mask,
+                mask_statement=mask_statement(use_mask),
+                requests=[RequestOut.of(r.with_space(space)) for r in requests],
+                status="queued", total=len(stems), lacking=len(lacking), user=user,
+                started_at=_now_iso(), heartbeat=time.time(), pid=os.getpid(),
+            )
             self._write_state(state)
-            run = _Run(state["id"])
+            run = _Run(state.id)
             self._runs[prior] = run
             run.thread = threading.Thread(target=self._run, args=(state, stems, run),
                                           name=f"glassrecon-benchmark-{prior}", daemon=True)
             run.thread.start()
         return self._status_of(prior, state)
 
-    def cancel(self, prior: str) -> dict[str, Any]:
+    def cancel(self, prior: str) -> BenchmarkStatus:
         """Ask the running job of ``prior`` to stop (the samples in flight finish first).
         Conflict when none runs in this server."""
         self._check_prior(prior)
         with self._lock:
             run = self._runs.get(prior)
             state = self._live(prior, self._read_state(prior))
-            if run is None or state is None or state.get("status") not in ACTIVE:
+            if run is None or state is None or state.status not in ACTIVE:
                 raise Conflict(f"no benchmark of prior {prior!r} is running")
             run.stop.set()
         return self.status(prior)
 
-    def wait(self, prior: str, timeout: float | None = None) -> dict[str, Any]:
+    def wait(self, prior: str, timeout: float | None = None) -> BenchmarkStatus:
         """Block until this server's job of ``prior`` ends (or ``timeout`` s); its status."""
         run = self._runs.get(prior)
         if run is not None and run.thread is not None:
@@ -303,18 +455,20 @@ class BenchmarkJobs:
 
     # ------------------------------------------------------------------ results
 
-    def result(self, prior: str) -> dict[str, Any]:
+    def result(self, prior: str) -> BenchmarkReport:
         """The last completed job's report (``result.json``); NotFound when none."""
         self._check_prior(prior)
         p = self._dir(prior) / "result.json"
         try:
-            data = json.loads(p.read_text(encoding="utf-8"))
+            return BenchmarkReport.model_validate_json(p.read_bytes())
         except FileNotFoundError:
             raise NotFound(f"no benchmark result for prior {prior!r} yet: start one") from None
-        except (OSError, ValueError) as exc:
+        except ValidationError as exc:
+            why = f"{exc.error_count()} invalid value(s), the first at {_loc(exc)}"
+            raise NotFound(f"the benchmark result of prior {prior!r} is unreadable ({why}): "
+                           "start one again") from None
+        except OSError as exc:
             raise NotFound(f"the benchmark result of prior {prior!r} is unreadable ({exc})") from None
-        assert isinstance(data, dict)
-        return data
 
     def result_csv(self, prior: str) -> str:
         """The last completed job's per-sample rows as CSV; NotFound when none."""
@@ -333,8 +487,8 @@ class BenchmarkJobs:
         # spawn: forking a multi-threaded server is unsafe
         return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
 
-    def _run(self, state: dict[str, Any], stems: list[str], run: _Run) -> None:
-        prior = state["prior"]
+    def _run(self, state: JobState, stems: list[str], run: _Run) -> None:
+        prior = state.prior
         t0 = time.monotonic()
         results: list[SampleResult] = []
         skipped: list[SkippedSample] = []
@@ -346,11 +500,10 @@ class BenchmarkJobs:
             if not force and now - last_write < _STATE_WRITE_INTERVAL_S:
                 return
             done = len(results) + len(skipped)
-            state["done"], state["skipped"] = done, len(skipped)
-            state["elapsed_s"] = round(now - t0, 3)
-            state["eta_s"] = (round((now - t0) / done * (state["total"] - done), 1)
-                              if done else None)
-            state["heartbeat"] = time.time()
+            state.done, state.skipped = done, len(skipped)
+            state.elapsed_s = round(now - t0, 3)
+            state.eta_s = round((now - t0) / done * (state.total - done), 1) if done else None
+            state.heartbeat = time.time()
             try:
                 self._write_state(state)
             except OSError as exc:  # pragma: no cover - disk full
@@ -358,26 +511,26 @@ class BenchmarkJobs:
             last_write = now
 
         work = functools.partial(evaluate_sample_safe, str(self.root), prior,
-                                 requests=_requests(state), space=state["space"],
+                                 requests=_requests(state), space=state.space,
                                  depth_scale=self.depth_scale,
                                  default_depth_scale=self.default_depth_scale)
         try:
-            state["status"] = "running"
+            state.status = "running"
             save(force=True)
             self._evaluate_all(stems, work, run, state, results, skipped, save)
-            state["current"] = None
+            state.current = None
             if run.stop.is_set():
-                state.update(status="cancelled", finished_at=_now_iso(),
-                             message=f"cancelled after {len(results) + len(skipped)} of "
-                                     f"{state['total']} samples")
+                state.status, state.finished_at = "cancelled", _now_iso()
+                state.message = (f"cancelled after {len(results) + len(skipped)} of "
+                                 f"{state.total} samples")
             else:
                 self._write_result(state, results, skipped, time.monotonic() - t0)
-                state.update(status="done", finished_at=_now_iso(),
-                             message=None if results else "every sample was skipped")
+                state.status, state.finished_at = "done", _now_iso()
+                state.message = None if results else "every sample was skipped"
         except Exception as exc:  # the job must end with a status, never hang "running"
             log.exception("benchmark of prior %s failed", prior)
-            state.update(status="failed", finished_at=_now_iso(), current=None,
-                         error=f"{type(exc).__name__}: {exc}".splitlines()[0])
+            state.status, state.finished_at, state.current = "failed", _now_iso(), None
+            state.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
         finally:
             save(force=True)
             with self._lock:
@@ -385,7 +538,7 @@ class BenchmarkJobs:
                     del self._runs[prior]
 
     def _evaluate_all(self, stems: list[str], work: Callable[[str], Any], run: _Run,
-                      state: dict[str, Any], results: list[SampleResult],
+                      state: JobState, results: list[SampleResult],
                       skipped: list[SkippedSample], save: Callable[..., None]) -> None:
         """Evaluate ``stems`` with at most ``workers`` in flight until done or stopped.
         A worker process that dies (memory, signal) skips its samples and the pool is
@@ -407,7 +560,7 @@ class BenchmarkJobs:
                     pending[fut] = todo.pop()
                 if not pending and not broken:
                     break
-                state["current"] = sorted(pending.values())
+                state.current = sorted(pending.values())
                 finished, _ = wait(list(pending), timeout=self.heartbeat_s,
                                    return_when=FIRST_COMPLETED)
                 for fut in finished:
@@ -437,75 +590,51 @@ class BenchmarkJobs:
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def _write_result(self, state: dict[str, Any], results: list[SampleResult],
+    def _write_result(self, state: JobState, results: list[SampleResult],
                       skipped: list[SkippedSample], seconds: float) -> None:
         results.sort(key=lambda r: r.stem)
         skipped.sort(key=lambda s: s.stem)
-        summary = summarize(results, state["methods"])
-        title = (f"prior {state['prior']} ({state['space']}{', metric' if state['metric'] else ''}): "
+        summary = summarize(results, state.methods)
+        title = (f"prior {state.prior} ({state.space}{', metric' if state.metric else ''}): "
                  f"{len(results)} samples (easy {summary.n_easy}, hard {summary.n_hard}), "
                  f"{len(skipped)} skipped"
-                 + (f", {state['lacking']} without GT or prior" if state["lacking"] else ""))
+                 + (f", {state.lacking} without GT or prior" if state.lacking else ""))
         rows = csv_rows(results)
         report = report_json(summary, results, skipped, requests=_requests(state))
-        job = {k: state[k] for k in ("id", "prior", "methods", "space", "metric", "seed",
-                                     "use_mask", "total", "lacking", "user", "started_at")}
-        job["mask_statement"] = mask_statement(state["use_mask"])
-        job.update(done=len(results) + len(skipped), skipped=len(skipped),
-                   finished_at=_now_iso(), seconds=round(seconds, 3))
-        out = {
-            "job": job,
+        job = ReportJob(
+            **state.model_dump(include={"id", "prior", "methods", "space", "metric", "seed",
+                                        "use_mask", "total", "lacking", "user", "started_at"}),
+            mask_statement=mask_statement(state.use_mask), done=len(results) + len(skipped),
+            skipped=len(skipped), finished_at=_now_iso(), seconds=round(seconds, 3))
+        out = BenchmarkReport.model_validate({
+            "job": job.model_dump(),
             "title": title,
             "groups": list(GROUPS),
             "counts": {"all": summary.n_samples, "easy": summary.n_easy, "hard": summary.n_hard,
                        "glass": max((g["glass"].n for g in summary.methods.values()), default=0),
-                       "skipped": len(skipped), "lacking": state["lacking"]},
+                       "skipped": len(skipped), "lacking": state.lacking},
             **report,
             "rows": [{k: _clean(v) for k, v in row.items()} for row in rows],
             "table_markdown": format_table(summary, title=title),
-        }
-        d = self._dir(state["prior"])
-        dataset.write_json(d / "result.json", out)
+        })
+        d = self._dir(state.prior)
+        dataset.write_json(d / "result.json", out.model_dump(mode="json"))
         with dataset.atomic_write(d / "result.csv", "w") as f:
             f.write(csv_text(rows))
 
 
-def _requests(state: dict[str, Any]) -> list[AlignRequest]:
+def _requests(state: JobState) -> list[AlignRequest]:
     """The job's requests (older job files without them: from methods, seed, use_mask)."""
-    stored = state.get("requests")
-    if isinstance(stored, list) and stored:
-        return [AlignRequest.from_dict(d) for d in stored]
-    return list(make_requests(state["methods"], seed=state["seed"], use_mask=state["use_mask"]))
+    if state.requests:
+        return [AlignRequest.from_dict(r.model_dump()) for r in state.requests]
+    return list(make_requests(state.methods, seed=state.seed, use_mask=state.use_mask))
 
 
 def _clean(v: Any) -> Any:
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
-def _public(state: dict[str, Any] | None) -> dict[str, Any] | None:
-    if state is None:
-        return None
-    out = {k: v for k, v in state.items() if k not in ("heartbeat", "pid")}
-    total, done = state.get("total") or 0, state.get("done") or 0
-    out["fraction"] = round(done / total, 4) if total else 0.0
-    return out
-
-
-_MAKE_LOCK = threading.Lock()
-
-
-def benchmark_jobs(services: Any) -> BenchmarkJobs:
-    """The app's :class:`BenchmarkJobs`, made on first use and kept in
-    ``services.extra["jobs"]`` (state under ``DATASET/.glassrecon/benchmark``)."""
-    svc = services.extra.get("jobs")
-    if svc is None:
-        with _MAKE_LOCK:
-            svc = services.extra.get("jobs")
-            if svc is None:
-                st = services.settings
-                svc = BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale,
-                                    default_depth_scale=st.default_depth_scale)
-                services.extra["jobs"] = svc
-    assert isinstance(svc, BenchmarkJobs)
-    return svc
+def _loc(exc: ValidationError) -> str:
+    first = exc.errors()[0]["loc"]
+    return ".".join(str(p) for p in first) or "the top"
 

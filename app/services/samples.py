@@ -200,10 +200,6 @@ class SampleStore:
                                    f"sample is {sample.shape[1]}x{sample.shape[0]}")
         return dataclasses.replace(sample, annotation=annotation, gt_depth_m=gt)
 
-    def forget(self, stem: str) -> None:
-        with self._lock:
-            self._cache.pop(stem, None)
-
 
 def instance_summary(mask: Any) -> list[dict[str, Any]]:
     """Per instance id of an (H, W) int mask: ``{"mask_id", "pixel_count", "bbox"}`` with

@@ -8,7 +8,7 @@ package does not import viser; the viser server starts on the first connection.
 
 from __future__ import annotations
 
-from .relay import PREFIX, mount_viewer, viewer_of, viewer_url
+from .relay import PREFIX, mount_viewer, viewer_of
 from .server import ViewerServer
 
-__all__ = ["PREFIX", "ViewerServer", "mount_viewer", "viewer_of", "viewer_url"]
+__all__ = ["PREFIX", "ViewerServer", "mount_viewer", "viewer_of"]

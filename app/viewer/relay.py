@@ -31,8 +31,7 @@ import asyncio
 import contextlib
 import gzip
 import logging
-from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping
-from contextlib import asynccontextmanager
+from collections.abc import Awaitable, Callable, MutableMapping
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -43,13 +42,13 @@ from fastapi.responses import RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from app.auth import token_of
+from app.services import Services
 from app.services.users import UserInfo
-from glassrecon_core.dataset import validate_prior_name, validate_stem
+from glassrecon_core.dataset import validate_stem
 from glassrecon_core.errors import DatasetError
 from glassrecon_core.request import AlignRequest, AlignRequestError
 
 from .protocol import BLOCKED_CLIENT_MESSAGES, client_message_type
-from .scene import DEFAULT_BUDGET
 from .server import ViewerServer
 
 __all__ = [
@@ -59,7 +58,6 @@ __all__ = [
     "parse_deep_link",
     "router",
     "viewer_of",
-    "viewer_url",
 ]
 
 log = logging.getLogger("glassrecon.viewer")
@@ -77,20 +75,6 @@ router = APIRouter(include_in_schema=False)
 
 #: How often an open 3D view re-checks its token (seconds).
 REVALIDATE_S = 5.0
-
-
-def viewer_url(stem: str | None = None, *, prior: str | None = None,
-               request: AlignRequest | None = None) -> str:
-    """The page of the 3D view (of ``stem``; with ``prior`` aligned as ``request`` says),
-    relative to the app's root. The request travels as one path segment
-    (:meth:`~glassrecon_core.request.AlignRequest.query_string`): viser's client drops the
-    query when it opens its websocket, the path survives."""
-    if stem is None:
-        return f"{PREFIX}/"
-    path = f"{PREFIX}/sample/{validate_stem(stem)}/"
-    if prior is not None:
-        path += f"{validate_prior_name(prior)}/{(request or AlignRequest()).query_string()}/"
-    return path
 
 
 def parse_deep_link(query: str) -> tuple[str | None, str | None, AlignRequest | None]:
@@ -148,17 +132,16 @@ def viewer_of(app: Any) -> ViewerServer:
     return viewer
 
 
-def mount_viewer(app: FastAPI, *, budget: int = DEFAULT_BUDGET) -> ViewerServer:
+def mount_viewer(app: FastAPI) -> ViewerServer:
     """Add the 3D view to an app made by ``app.main.create_app``: the ``/viser`` routes,
-    the ``?token=`` middleware, a :class:`ViewerServer` over the app's services
-    (``app.state.viewer``, also ``services.extra["viewer"]``) started on first use and
-    stopped when the app shuts down. Call before the app starts serving."""
-    from .backend import ServicesBackend
-
+    the ``?token=`` middleware and the services' :class:`ViewerServer`
+    (:attr:`Services.viewer <app.services.Services.viewer>`, also ``app.state.viewer``),
+    started on first use and stopped with the services when the app shuts down
+    (:meth:`~app.services.Services.shutdown`). Call before the app starts serving."""
     services = app.state.services
-    viewer = ViewerServer(ServicesBackend(services), budget=budget)
+    assert isinstance(services, Services)
+    viewer = services.viewer
     app.state.viewer = viewer
-    services.extra["viewer"] = viewer
     # First in line: the app's pages router has a catch-all ``/{name}`` that would
     # answer ``/viser`` itself.
     n = len(app.router.routes)
@@ -167,18 +150,6 @@ def mount_viewer(app: FastAPI, *, budget: int = DEFAULT_BUDGET) -> ViewerServer:
     del app.router.routes[n:]
     app.router.routes[0:0] = mine
     app.add_middleware(TokenQueryMiddleware)
-
-    inner = app.router.lifespan_context
-
-    @asynccontextmanager
-    async def lifespan(a: Any) -> AsyncIterator[Any]:
-        async with inner(a) as state:
-            try:
-                yield state
-            finally:
-                await asyncio.to_thread(viewer.stop)
-
-    app.router.lifespan_context = lifespan
     return viewer
 
 

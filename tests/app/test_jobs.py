@@ -52,12 +52,12 @@ class Gate:
 def gated(env: Env, monkeypatch: pytest.MonkeyPatch) -> Iterator[Gate]:
     gate = Gate()
     monkeypatch.setattr(jobs_mod, "evaluate_sample_safe", gate)
-    env.services.extra["jobs"] = BenchmarkJobs(env.root, env.services.settings.cache_dir,
-                                               executor="thread", heartbeat_s=0.05)
+    env.services.jobs = BenchmarkJobs(env.root, env.services.settings.cache_dir,
+                                      executor="thread", heartbeat_s=0.05)
     yield gate
     for _ in range(10):
         gate.release.release()
-    env.services.extra["jobs"].shutdown()
+    env.services.jobs.shutdown()
 
 
 def test_job_runs_in_worker_processes_and_matches_eval(env: Env) -> None:
@@ -202,8 +202,8 @@ def test_errors(env: Env) -> None:
 
 
 def test_a_broken_sample_is_skipped(env: Env) -> None:
-    env.services.extra["jobs"] = BenchmarkJobs(env.root, env.services.settings.cache_dir,
-                                               executor="thread")
+    env.services.jobs = BenchmarkJobs(env.root, env.services.settings.cache_dir,
+                                      executor="thread")
     (env.root / "priors" / PRIOR / f"{STEMS[2]}.npy").write_bytes(b"garbage")
     env.client.post(BASE, json={"methods": ["global"]}, headers=env.h("annotator"))
     st = _wait_done(env)

@@ -102,7 +102,7 @@ def test_unknown_and_invalid_sample(env: Env) -> None:
 
 def test_second_call_is_a_cache_hit(env: Env) -> None:
     first = _align(env, {"prior": PRIOR, "methods": ALL3}).json()
-    svc = env.services.extra["compare"]
+    svc = env.services.compare
     assert (svc.computed, svc.hits) == (3, 0)
     second = _align(env, {"prior": PRIOR, "methods": ALL3}).json()
     assert [m["cached"] for m in second["methods"]] == [True, True, True]
@@ -190,7 +190,7 @@ def test_pngs_with_etag(env: Env) -> None:
 def test_png_before_align_computes_it(env: Env) -> None:
     r = env.client.get(f"{URL}/{PRIOR}/local/error.png?max=0.1", headers=env.h("annotator"))
     assert r.status_code == 200 and _png(r.content).shape == (H, W, 3)
-    assert env.services.extra["compare"].computed == 1
+    assert env.services.compare.computed == 1
     assert env.client.get(f"{URL}/{PRIOR}/local/error.png?max=0", headers=env.h("annotator")
                           ).status_code == 422
     assert env.client.get(f"{URL}/{PRIOR}/local/depth.png?min=3", headers=env.h("annotator")
@@ -313,7 +313,7 @@ def test_the_code_version_covers_every_core_source(tmp_path: Path) -> None:
 def test_the_cache_key_follows_the_code_version(env: Env, monkeypatch: pytest.MonkeyPatch) -> None:
     from glassrecon_core.request import AlignRequest
 
-    svc = compare_mod.compare_service(env.services)
+    svc = env.services.compare
     inp = svc._inputs(STEM, PRIOR)
     req = AlignRequest("global")
     key = svc._key(inp, req)

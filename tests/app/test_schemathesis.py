@@ -120,9 +120,7 @@ def test_schemathesis_finds_no_schema_violation(tmp_path: Path, synth_template: 
                 capture_output=True, text=True, timeout=TIMEOUT_S, cwd=tmp_path,
             )
     finally:
-        jobs = services.extra.get("jobs")
-        if jobs is not None:
-            jobs.shutdown()
+        services.shutdown()  # benchmark jobs the run started
         services.db.dispose()
     out = run.stdout + run.stderr
     (REPORTS / "output.txt").write_text(out)

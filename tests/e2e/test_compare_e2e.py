@@ -50,7 +50,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     repo = Path(__file__).resolve().parents[2]
     app = create_app(Settings(dataset=root, static_dir=repo / "static", index_masks_at_startup=False))
     services = app.state.services
-    services.extra["jobs"] = BenchmarkJobs(root, services.settings.cache_dir, workers=2)
+    services.jobs = BenchmarkJobs(root, services.settings.cache_dir, workers=2)
     token = add_user(services.db, "carol", "reviewer")[1]
     sock = _free_socket()
     srv = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
@@ -64,7 +64,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     try:
         yield Server(f"http://127.0.0.1:{sock.getsockname()[1]}", root, token, app)
     finally:
-        services.extra["jobs"].shutdown()
+        services.jobs.shutdown()
         srv.should_exit = True
         thread.join(timeout=10)
         sock.close()
@@ -189,7 +189,7 @@ REQUEST_JS = """async () => {
 
 
 def test_request_module_matches_the_core(page: Any) -> None:
-    from app.services.compare import viewer_link
+    from app.urls import viewer_link
     from glassrecon_core.request import AlignRequest, mask_statement
 
     page.goto("/login")
