@@ -26,6 +26,7 @@ __all__ = [
     "LoginRequest",
     "MetaOut",
     "PlaneOut",
+    "ReindexOut",
     "ReviewOut",
     "ReviewRequest",
     "ReviewResult",
@@ -252,6 +253,10 @@ class AuditPage(BaseModel):
     offset: int
     limit: int
     items: list[AuditEntryOut]
+
+
+class ReindexOut(BaseModel):
+    added: int = Field(description="samples new to the index")
 
 
 class MetaOut(BaseModel):

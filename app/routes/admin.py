@@ -8,7 +8,15 @@ from fastapi import APIRouter, Path, Query
 
 from app.auth import AdminUser, ReviewerUser
 from app.deps import ServicesDep
-from app.schemas import AuditPage, ErrorOut, UserCreate, UserOut, UserPatch, UserWithToken
+from app.schemas import (
+    AuditPage,
+    ErrorOut,
+    ReindexOut,
+    UserCreate,
+    UserOut,
+    UserPatch,
+    UserWithToken,
+)
 from app.services import catalog, users
 
 __all__ = ["router"]
@@ -65,7 +73,7 @@ def audit_log(
                               offset=offset, limit=limit)
 
 
-@router.post("/reindex")
-def reindex(services: ServicesDep, _admin: AdminUser) -> dict[str, int]:
+@router.post("/reindex", response_model=ReindexOut)
+def reindex(services: ServicesDep, _admin: AdminUser) -> ReindexOut:
     """Rescan the dataset folder now."""
-    return {"added": services.index.refresh()}
+    return ReindexOut(added=services.index.refresh())

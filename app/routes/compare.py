@@ -179,7 +179,9 @@ def benchmark_result(prior: PriorPath, jobs: JobsDep, _user: CurrentUser, respon
     return report
 
 
-@router.get("/benchmark/{prior}/result.csv", responses=_ERR, response_class=Response)
+@router.get("/benchmark/{prior}/result.csv", response_class=Response, responses={
+    200: {"content": {"text/csv": {}}, "description": "CSV, one row per sample and method"},
+    **_ERR})
 def benchmark_csv(prior: PriorPath, jobs: JobsDep, _user: CurrentUser) -> Response:
     """The last completed result, one row per sample and method (as ``eval --csv``)."""
     return Response(content=jobs.result_csv(prior), media_type="text/csv; charset=utf-8",

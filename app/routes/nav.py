@@ -41,13 +41,16 @@ def nav_overview(services: ServicesDep, _user: CurrentUser) -> NavOverview:
     return services.nav.overview()
 
 
-@router.get("/compare.png", response_class=FileResponse, responses=_404)
+@router.get("/compare.png", response_class=FileResponse, responses={
+    200: {"content": {"image/png": {}}, "description": "PNG image"}, **_404})
 def nav_compare(services: ServicesDep, _user: CurrentUser) -> FileResponse:
     """The side-by-side PNG written by ``glassrecon plan ... --compare``."""
     return _file(services.nav.compare_png())
 
 
-@router.get("/{name}/{file}", response_class=FileResponse, responses=_404)
+@router.get("/{name}/{file}", response_class=FileResponse, responses={
+    200: {"content": {media: {} for media in sorted(set(FILES.values()))},
+          "description": "the file, with its media type"}, **_404})
 def nav_file(name: NamePath, file: FilePath, services: ServicesDep, _user: CurrentUser) -> FileResponse:
     """One file of map ``name`` (see :data:`app.services.nav.FILES`)."""
     return _file(services.nav.file(name, file))

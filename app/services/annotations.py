@@ -69,8 +69,6 @@ __all__ = [
 
 log = logging.getLogger("glassrecon.app")
 
-EDITABLE_BY_ANNOTATOR = ("unlabeled", "in_progress", "labeled", "rejected")
-
 
 class PointsLike(Protocol):
     """One instance of a request body: ``mask_id`` (None or 0 = match by hull) and

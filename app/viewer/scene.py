@@ -373,11 +373,6 @@ class SceneView:
         self._groups: dict[str, Any] = {}
         self._nodes: list[Any] = []
 
-    @property
-    def node_names(self) -> list[str]:
-        """Names of the nodes this view added (for tests and diagnostics)."""
-        return [h.name for h in self._nodes]
-
     def clear(self) -> None:
         for h in reversed(self._nodes):
             h.remove()

@@ -2,7 +2,7 @@
 // live, autosave with optimistic versioning (409 = someone else saved first).
 
 import {
-  api, ApiError, initHeader, isTyping, meta, neighbour, pageUrl, ROLE_CAN, sampleUrl,
+  api, ApiError, initHeader, isTyping, neighbour, pageUrl, ROLE_CAN, sampleUrl,
   showError, statusBadge, stemFromLocation, toast,
 } from "./api.js";
 import { CanvasView } from "./canvas_view.js";
@@ -29,7 +29,6 @@ const state = {
   stem: null,
   detail: null,
   user: null,
-  meta: null,
   model: null,
   version: 0,
   status: "unlabeled",
@@ -803,11 +802,10 @@ async function main() {
   view = new CanvasView($("view"), delegate);
   wireControls();
 
-  const [user, metaInfo, detail, ann] = await Promise.all([
-    initHeader(), meta(), api(sampleUrl(state.stem)), api(sampleUrl(state.stem, "/annotation")),
+  const [user, detail, ann] = await Promise.all([
+    initHeader(), api(sampleUrl(state.stem)), api(sampleUrl(state.stem, "/annotation")),
   ]);
   state.user = user;
-  state.meta = metaInfo;
   state.detail = detail;
   state.version = ann.version;
   setStatus(ann.status);

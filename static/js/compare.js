@@ -12,10 +12,10 @@ import {
   api, initHeader, neighbour, pageUrl, sampleUrl, showError, stemFromLocation, toast,
 } from "./api.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
-import { maskStatement, methodOptionParams, methodOptions } from "./request.js";
+import { METHOD_NAMES, maskStatement, methodOptionParams, methodOptions } from "./request.js";
 
 const $ = (id) => document.getElementById(id);
-export const METHODS = ["global", "local", "robust", "none"];
+export const METHODS = METHOD_NAMES;
 const DEFAULT_METHODS = ["global", "local", "robust"];
 export const METHOD_LABELS = {
   global: "Global LS", local: "Local RANSAC", robust: "Robust (ours)", none: "None (metric prior)",

@@ -7,7 +7,6 @@
 // Pages that compare several methods keep per-method options as opt.METHOD.NAME.
 
 export const METHOD_NAMES = ["global", "local", "robust", "none"];
-export const SPACES = ["auto", "depth", "disparity"];
 export const OPTION_PREFIX = "opt.";
 const TRUE = ["true", "1", "yes", "on"];
 
