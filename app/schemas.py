@@ -1,5 +1,8 @@
 """Request and response bodies of the REST API (pydantic; they make the OpenAPI schema).
 
+The typed answers of compare, benchmark and navigation are their services' own result
+types (:mod:`app.services.compare`, :mod:`app.services.jobs`, :mod:`app.services.nav`).
+
 Request models are strict: no type coercion (``"1"`` is not an integer), no NaN or
 infinity, no unknown keys. A violation is a 422 whose ``detail`` names the field.
 """
