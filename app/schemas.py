@@ -1,5 +1,8 @@
 """Request and response bodies of the REST API (pydantic; they make the OpenAPI schema).
 
+The typed answers of compare, benchmark and navigation are their services' own result
+types (:mod:`app.services.compare`, :mod:`app.services.jobs`, :mod:`app.services.nav`).
+
 Request models are strict: no type coercion (``"1"`` is not an integer), no NaN or
 infinity, no unknown keys. A violation is a 422 whose ``detail`` names the field.
 """
@@ -26,6 +29,7 @@ __all__ = [
     "LoginRequest",
     "MetaOut",
     "PlaneOut",
+    "ReindexOut",
     "ReviewOut",
     "ReviewRequest",
     "ReviewResult",
@@ -252,6 +256,10 @@ class AuditPage(BaseModel):
     offset: int
     limit: int
     items: list[AuditEntryOut]
+
+
+class ReindexOut(BaseModel):
+    added: int = Field(description="samples new to the index")
 
 
 class MetaOut(BaseModel):
