@@ -26,7 +26,6 @@ from app.security import SecurityHeadersMiddleware
 from app.services import Services
 from app.services.annotations import AnnotationService
 from app.services.images import ImageService
-from app.services.masks import mask_service
 from app.services.samples import SampleIndex, SampleStore, StemLocks
 from app.services.storage import clean_temp_files
 from app.settings import Settings
@@ -79,7 +78,7 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     services = build_services(st)
     clean_temp_files(st.dataset)  # temporary files of writes a crash interrupted
     services.index.refresh()
-    mask_service(services).reconcile_files()  # masks saved just before a crash, then their GT
+    services.masks.reconcile_files()  # masks saved just before a crash, then their GT
     services.annotations.reconcile_files()
 
     @asynccontextmanager

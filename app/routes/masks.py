@@ -17,7 +17,7 @@ from app.auth import AnnotatorUser, CurrentUser
 from app.deps import ServicesDep
 from app.routes.samples import StemPath
 from app.schemas import ErrorOut
-from app.services.masks import MaskService, mask_service
+from app.services.masks import MaskService
 from glassrecon_core.masks import MAX_POLYGON_VERTICES, MAX_TOTAL_VERTICES
 from glassrecon_core.segment import MAX_PROMPT_POINTS
 
@@ -105,7 +105,7 @@ class SegmentOut(BaseModel):
 
 
 def _masks(services: ServicesDep) -> MaskService:
-    return mask_service(services)
+    return services.masks
 
 
 MasksDep = Annotated[MaskService, Depends(_masks)]

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from app.services.compare import CompareService
     from app.services.images import ImageService
     from app.services.jobs import BenchmarkJobs
+    from app.services.masks import MaskService
     from app.services.nav import NavService
     from app.services.samples import SampleIndex, SampleStore
     from app.settings import Settings
@@ -118,6 +119,14 @@ class Services:
         st = self.settings
         return BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale,
                              default_depth_scale=st.default_depth_scale)
+
+    @lazy_service
+    def masks(self) -> MaskService:
+        """Glass mask edits and Segment Anything proposals (crash copies under
+        ``DATASET/.glassrecon/mask-pending``)."""
+        from app.services.masks import MaskService
+
+        return MaskService(self)
 
     @lazy_service
     def nav(self) -> NavService:

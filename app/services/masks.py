@@ -31,7 +31,7 @@ import logging
 import threading
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import sqlalchemy as sa
@@ -66,7 +66,10 @@ from glassrecon_core.masks import (
     trace_polygons,
 )
 
-__all__ = ["PENDING_DIR", "MaskService", "SegmentationUnavailable", "mask_service"]
+if TYPE_CHECKING:
+    from app.services import Services
+
+__all__ = ["PENDING_DIR", "MaskService", "SegmentationUnavailable"]
 
 log = logging.getLogger("glassrecon.app")
 
@@ -101,7 +104,7 @@ class MaskService:
     """Masks of one dataset (see the module docstring). ``services``: the app's
     :class:`~app.services.Services` (shares its store, locks and annotation service)."""
 
-    def __init__(self, services: Any) -> None:
+    def __init__(self, services: Services) -> None:
         self.settings = services.settings
         self.db = services.db
         self.store = services.store
@@ -201,7 +204,6 @@ class MaskService:
                             self._check_editable(s, get_sample_row(s, stem), version, user)
                         raise Conflict(f"{stem!r} changed meanwhile; reload it") from None
                     published = self.annotations._publish(stem, version + 1, files)
-                    self.store.forget(stem)
             except BaseException:
                 if not self._committed(stem, version + 1):
                     pending.unlink(missing_ok=True)
@@ -304,7 +306,6 @@ class MaskService:
                 if applies:
                     with dataset.atomic_write(self.store.paths(stem).mask) as f:
                         f.write(p.read_bytes())
-                    self.store.forget(stem)
                     fixed.append(stem)
                 p.unlink(missing_ok=True)
             except Exception as exc:  # one broken file must not stop the server
@@ -318,7 +319,7 @@ class MaskService:
     def segmenter(self) -> Any:
         """The SAM runner (loaded on first use); NotFound when not configured."""
         st = self.settings
-        if not st.segmentation_enabled:
+        if not st.segmentation_enabled or st.sam_encoder is None or st.sam_decoder is None:
             raise NotFound(SEGMENT_DISABLED)
         with self._segmenter_lock:
             if self._segmenter is None:
@@ -357,20 +358,3 @@ class MaskService:
                 if rows.size else None)
         return {"polygons": [p.tolist() for p in polys], "score": prop.score,
                 "pixels": int(prop.mask.sum()), "box": bbox, "exact": exact}
-
-
-_MAKE_LOCK = threading.Lock()
-
-
-def mask_service(services: Any) -> MaskService:
-    """The app's :class:`MaskService`, made on first use and kept in
-    ``services.extra["masks"]``."""
-    svc = services.extra.get("masks")
-    if svc is None:
-        with _MAKE_LOCK:
-            svc = services.extra.get("masks")
-            if svc is None:
-                svc = MaskService(services)
-                services.extra["masks"] = svc
-    assert isinstance(svc, MaskService)
-    return svc

@@ -367,7 +367,7 @@ def test_segment_proposal_with_tiny_sam(sam_env: Env) -> None:
     again = env.client.post(url, json={"points": [[20, 20], [30, 30]], "labels": [1, 0]},
                             headers=env.h("annotator"))
     assert again.status_code == 200
-    seg = env.services.extra["masks"].segmenter()
+    seg = env.services.masks.segmenter()
     assert (seg.misses, seg.hits) == (1, 1)  # the image's embedding was computed once
     assert list((env.root / ".glassrecon" / "sam-cache").rglob("*.npy"))
     for body, field in [({"points": [[W + 5, 5]], "labels": [1]}, "points[0]"),
