@@ -24,7 +24,11 @@ Methods (``align(prior, raw, method, ...)``):
     cost of the relative residual (raw far behind the prediction costs a constant, raw
     in front of it costs more and more); the best few are refit on their inliers
     (LO-RANSAC) and the winner is polished towards the relative-L1 fit of the pixels it
-    explains. Uses ``mask`` (glass) to exclude pixels when given; needs none.
+    explains. Uses ``mask`` (glass) to exclude pixels when given; needs none. Range guard:
+    the returned scale is positive and never collapses the prior's range (see
+    :func:`range_ratio`); a winner that compresses the range below ``collapse_ratio`` of
+    the sensor's is kept only if it beats global least squares on the same one-sided
+    cost with a flat inner band (``collapse_band`` x tau), else least squares is used.
 ``none``
     The prior is already metric (depth, or disparity in 1/m): returned as is, scale 1,
     shift 0.
@@ -66,6 +70,7 @@ __all__ = [
     "fit_global",
     "local_candidates",
     "plain_local_loop",
+    "range_ratio",
     "valid_pixels",
 ]
 
@@ -92,7 +97,9 @@ class AlignDiagnostics:
     fallback: why another method's result was used (e.g. ``"global: no candidate"``),
     else None. score: the winner's score in the method's own terms (L1 meters for local,
     mean robust cost for robust, RMS for global; NaN for none). seconds: wall time.
-    mask_used: whether the glass mask excluded pixels.
+    mask_used: whether the glass mask excluded pixels. range_ratio: the aligned prior's
+    robust range over the sensor's, in the fitting space (:func:`range_ratio`; NaN for
+    none); robust never returns less than ``ALIGN_RANGE_MIN_RATIO`` (1e-4).
     """
 
     n_valid: int
@@ -106,6 +113,7 @@ class AlignDiagnostics:
     seconds: float = 0.0
     mask_used: bool = False
     n_exact_scored: int = 0
+    range_ratio: float = float("nan")
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -187,6 +195,15 @@ class RobustOptions:
     given; mask_min_valid [0.05]: fraction of the valid pixels that must remain outside
     the mask, else the mask is ignored. det_eps [1e-8]: draws whose normal matrix has
     |det| below this are skipped.
+    Range guard (docs/alignment.md, "Degenerate fits"): range_guard [True]; with it the
+    returned scale is positive and its :func:`range_ratio` is at least
+    ``ALIGN_RANGE_MIN_RATIO`` (1e-4; below it the scale is raised to that floor, pivoting
+    about the fit's inliers). A winner with range_ratio below collapse_ratio [0.1] is
+    compared with global least squares on the one-sided cost with a flat inner band:
+    |e| <= collapse_band [2] * tau costs 0, beyond it as above with tau replaced by
+    collapse_band * tau; least squares replaces it when it costs less
+    (``diagnostics.fallback`` = ``"global: range collapse"``). ``range_guard=False`` is
+    the unguarded method, kept for comparison only: it can return a scale <= 0.
     """
 
     rows: int = 8
@@ -209,6 +226,9 @@ class RobustOptions:
     use_mask: bool = True
     mask_min_valid: float = 0.05
     det_eps: float = tol.DET_EPS
+    range_guard: bool = True
+    collapse_ratio: float = tol.ALIGN_RANGE_SUSPECT_RATIO
+    collapse_band: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("rows", "cols", "iterations", "screen_pixels", "top_k", "refine_pixels",
@@ -235,6 +255,14 @@ class RobustOptions:
                 raise AlignmentError(f"align: {name} must be a number >= 1, got {v!r}")
         if not 0 <= self.polish_keep <= 1:
             raise AlignmentError(f"align: polish_keep must be in [0, 1], got {self.polish_keep!r}")
+        if not isinstance(self.range_guard, bool):
+            raise AlignmentError(f"align: range_guard must be True or False, got {self.range_guard!r}")
+        v = self.collapse_ratio
+        if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            raise AlignmentError(f"align: collapse_ratio must be a number >= 0, got {v!r}")
+        v = self.collapse_band
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise AlignmentError(f"align: collapse_band must be a positive number, got {v!r}")
 
 
 def _check_int(name: str, value: Any, minimum: int) -> None:
@@ -761,6 +789,75 @@ def _align_local(prep: _Prepared, opts: LocalOptions, space: Space, seed: int,
         chosen_patch=int(draws.patch[draw]), score=score, n_exact_scored=n_exact)
 
 
+# ----------------------------------------------------------------------------- range
+
+
+#: At most this many valid pixels (every k-th in raster order) give the range statistics.
+_RANGE_PIXELS = 16384
+
+
+def _range_unit(p: npt.NDArray[np.float64], y: npt.NDArray[np.float64]) -> float:
+    """The sensor's robust range over the prior's, in the fitting space: the scale at which
+    the aligned prior spans the sensor's range (> 0).
+
+    p, y: (N,) prior and target at the valid pixels. Over every k-th pixel,
+    k = ceil(N / 16384): range(x) = quantile(x, 1 - q) - quantile(x, q), q =
+    ALIGN_RANGE_QUANTILE (0.01); the target's range is at least ALIGN_RANGE_LEVEL_REL x
+    its median |value|; a prior whose robust range is 0 uses its full range over all N.
+    """
+    step = max(1, -(-p.size // _RANGE_PIXELS))
+    q = tol.ALIGN_RANGE_QUANTILE
+    ps, ys = p[::step], y[::step]
+    plo, phi = np.quantile(ps, [q, 1.0 - q])
+    ylo, yhi = np.quantile(ys, [q, 1.0 - q])
+    rp = float(phi - plo)
+    if not rp > 0:
+        rp = float(p.max() - p.min())
+    ry = max(float(yhi - ylo), tol.ALIGN_RANGE_LEVEL_REL * float(np.median(np.abs(ys))))
+    return ry / rp if rp > 0 and ry > 0 else 1.0
+
+
+def range_ratio(
+    prior: FloatArray,
+    raw_m: FloatArray,
+    scale: float,
+    *,
+    space: Space = "depth",
+    valid: npt.NDArray[np.bool_] | None = None,
+    mask: npt.NDArray[Any] | None = None,
+) -> float:
+    """How much of the sensor's depth range the aligned prior spans: a float, unitless.
+
+    prior: (H, W) float prior; raw_m: (H, W) float sensor depth, meters; scale: the
+    alignment's scale in the fitting space (depth: m per prior unit; disparity: 1/m per
+    prior unit); valid, mask: as :func:`align` (the fit's pixels, :func:`valid_pixels`).
+    Returns ``scale * range(prior) / range(target)`` over the valid pixels, target = raw
+    depth (depth space) or 1 / raw (disparity space), range = 99th minus 1st percentile
+    (every k-th valid pixel in raster order, k = ceil(n / 16384); the target's range is at
+    least 0.1 % of its median). 1 for a correct fit of an exact prior; about 0 for a
+    near-constant prediction; negative for a negative scale. ``robust`` never returns a
+    fit below ``ALIGN_RANGE_MIN_RATIO`` (1e-4): a fit below is *range-collapsing*.
+    Raises AlignmentError when fewer than 2 pixels are valid.
+    """
+    ok = valid_pixels(prior, raw_m, valid=valid, mask=mask)
+    if int(ok.sum()) < 2:
+        raise AlignmentError(f"align: {int(ok.sum())} valid pixel(s); need at least 2")
+    prep = _prepare(np.asarray(prior), np.asarray(raw_m), ok, space)
+    return float(scale) / _range_unit(prep.p, prep.y)
+
+
+def _flat_cost(e: npt.NDArray[np.float64], band: float, front_weight: float,
+               front_cap: float) -> float:
+    """Mean one-sided cost with a flat inner band (the range guard's tie-break): with
+    z = -e / band, 0 for |z| <= 1, 1 for z < -1 (raw behind), 1 + front_weight *
+    (min(z, front_cap) - 1) for z > 1 (raw in front). Unlike :func:`_robust_cost` it does
+    not reward a fit for being tighter than ``band`` on the pixels it explains."""
+    z = e * (-1.0 / band)
+    c = (np.abs(z) > 1.0).astype(np.float64)
+    c += front_weight * (np.minimum(np.maximum(z, 1.0), front_cap) - 1.0)
+    return float(c.mean())
+
+
 # ----------------------------------------------------------------------------- robust
 
 
@@ -788,8 +885,8 @@ def _robust_linear(prep: _Prepared, space: Space, sel: npt.NDArray[np.int64] | s
     return p * r, r, -1.0
 
 
-def _align_robust(prep: _Prepared, opts: RobustOptions, space: Space, seed: int
-                  ) -> tuple[float, float, AlignDiagnostics]:
+def _align_robust(prep: _Prepared, opts: RobustOptions, space: Space, seed: int,
+                  unit: float) -> tuple[float, float, AlignDiagnostics]:
     n = int(prep.p.size)
     tau = float(opts.inlier_threshold)
     rng = np.random.default_rng(seed)
@@ -798,9 +895,10 @@ def _align_robust(prep: _Prepared, opts: RobustOptions, space: Space, seed: int
                                seed=rng)
     s, t, keep = local_candidates(prep.prior, prep.raw_img, draws, space=space,
                                   det_eps=opts.det_eps)
+    gfit: tuple[float, float] | None = None
     try:  # the global fit joins the pool (draw index -1)
-        gs, gt = fit_global(prep.p, prep.y)
-        s, t, keep = np.append(s, gs), np.append(t, gt), np.append(keep, -1)
+        gfit = fit_global(prep.p, prep.y)
+        s, t, keep = np.append(s, gfit[0]), np.append(t, gfit[1]), np.append(keep, -1)
     except AlignmentError:
         if s.size == 0:
             raise
@@ -877,10 +975,33 @@ def _align_robust(prep: _Prepared, opts: RobustOptions, space: Space, seed: int
             if not cost_new <= cost:
                 break
             (bs, bt), e, cost, refined = fit, e_new, cost_new, True
+    fallback = None
+    if opts.range_guard:
+        # 4. range guard (docs/alignment.md, "Degenerate fits"): on a scene dominated by one
+        # flat surface, a near-constant prediction fits that surface better than the prior
+        # can (the prior's own distortion costs the correct fit there) and leaves the rest
+        # behind it at cost 1: it can win the one-sided cost. A winner that compresses the
+        # prior's range must also beat least squares without that reward (flat inner band).
+        floor = tol.ALIGN_RANGE_MIN_RATIO * unit
+        if not bs >= opts.collapse_ratio * unit and gfit is not None and gfit[0] >= floor:
+            flat = opts.collapse_band * tau
+            ge = _rel_residual_at(gfit[0], gfit[1], prep, space, every)
+            if (_flat_cost(ge, flat, opts.front_weight, opts.front_cap)
+                    < _flat_cost(e, flat, opts.front_weight, opts.front_cap)):
+                (bs, bt), e, draw, refined = gfit, ge, -1, False
+                fallback = "global: range collapse"
+        if not bs >= floor:  # never a non-positive or range-collapsing scale
+            inl = np.abs(e) <= tau
+            pivot = float(np.median(prep.p[every[inl]] if inl.any() else prep.p[every]))
+            bt, bs = bt + (bs - floor) * pivot, floor
+            fallback, refined = "robust: scale raised to the range floor", True
+            e = _rel_residual_at(bs, bt, prep, space, every)
+        if fallback is not None:
+            cost = float(_robust_cost(e, *cost_args).mean())
     patch = int(draws.patch[draw]) if draw >= 0 else -1
     return bs, bt, AlignDiagnostics(
         n_valid=n, n_candidates=n_cand, chosen_candidate=-1 if refined else draw,
-        chosen_patch=patch, score=cost, inlier_threshold=tau,
+        chosen_patch=patch, score=cost, inlier_threshold=tau, fallback=fallback,
         n_exact_scored=int(min(opts.top_k, n_cand)))
 
 
@@ -990,6 +1111,7 @@ def align(
             + (" and outside the glass mask" if use_mask else "")
         )
     prep = _prepare(p_img, r_img, ok, space)
+    unit = _range_unit(prep.p, prep.y)
     tau = ropts.inlier_threshold if ropts is not None else tol.ALIGN_DIAG_INLIER_REL
     if method == "global":
         s, t = _global_or_raise(prep)
@@ -1000,11 +1122,12 @@ def align(
         s, t, diag = _align_local(prep, lopts, space, seed, draws)
     else:
         assert ropts is not None
-        s, t, diag = _align_robust(prep, ropts, space, seed)
+        s, t, diag = _align_robust(prep, ropts, space, seed, unit)
     depth = apply_alignment(p_img, s, t, space=space)
     diag = AlignDiagnostics(**{**asdict(diag),
                                "inlier_fraction": _inlier_fraction(s, t, prep, space, tau),
                                "inlier_threshold": tau, "mask_used": bool(use_mask),
+                               "range_ratio": float(s) / unit,
                                "seconds": time.perf_counter() - t_start})
     return Alignment(float(s), float(t), depth, method, space, diag)
 

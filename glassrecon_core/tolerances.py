@@ -81,3 +81,19 @@ REVIEW_RMS_MM = 10.0
 REVIEW_BORDER_JUMP_MM = 30.0
 #: ... or its clicks' intersection-over-hull with the pane is below this.
 REVIEW_HULL_RATIO_MIN = 0.5
+
+# ---- alignment range guard (align.py: range_ratio, robust)
+__all__ += ["ALIGN_RANGE_QUANTILE", "ALIGN_RANGE_LEVEL_REL", "ALIGN_RANGE_MIN_RATIO",
+            "ALIGN_RANGE_SUSPECT_RATIO"]
+#: Alignment: the robust range of a quantity over the valid pixels is its (1 - q) quantile
+#: minus its q quantile, q = this (1 %: a minority surface of a few % still counts).
+ALIGN_RANGE_QUANTILE = 0.01
+#: Alignment: the sensor's robust range counts as at least this fraction of its median level
+#: (a flat, noise-free wall still has a positive range, so the scale floor stays positive).
+ALIGN_RANGE_LEVEL_REL = 1e-3
+#: Alignment (robust): a scale whose aligned prior spans less than this fraction of the
+#: sensor's robust range (in the fitting space) is range-collapsing and never returned.
+ALIGN_RANGE_MIN_RATIO = 1e-4
+#: Alignment (robust): a winner below this range ratio must beat global least squares on the
+#: flat-band one-sided cost to be kept (default of RobustOptions.collapse_ratio).
+ALIGN_RANGE_SUSPECT_RATIO = 0.1

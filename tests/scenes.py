@@ -101,3 +101,109 @@ def write_foreign_dataset(
         (root / "annotations" / f"{stem}.json").write_text(json.dumps({"instances": inst}))
         scenes[stem] = sc
     return scenes
+
+
+# ----------------------------------------------------------------------------- a wall
+
+
+@dataclass
+class WallScene:
+    """A fronto-parallel wall filling the view with a large glass pane in it.
+
+    prior_depth, prior_disparity: (H, W) float32 relative priors (depth-like, disparity-like),
+    each an unknown positive affine map of a distorted version of the true depth.
+    raw_m: (H, W) float32 sensor depth, meters, 0 = no reading. gt_m: (H, W) float32
+    ground truth, meters (the pane's plane on glass, the sensor elsewhere; 0 = none).
+    glass: (H, W) bool pane pixels. wall_m: the wall's distance, meters.
+    """
+
+    prior_depth: np.ndarray
+    prior_disparity: np.ndarray
+    raw_m: np.ndarray
+    gt_m: np.ndarray
+    glass: np.ndarray
+    wall_m: float
+
+
+def _smooth_field(rng: np.random.Generator, shape: tuple[int, int], cells: int) -> np.ndarray:
+    """Low-frequency random field (H, W) float64 with max |value| 1."""
+    h, w = shape
+    gy = max(2, int(round(cells * h / max(h, w))) + 1)
+    gx = max(2, int(round(cells * w / max(h, w))) + 1)
+    f = cv2.resize(rng.standard_normal((gy, gx)).astype(np.float32), (w, h),
+                   interpolation=cv2.INTER_CUBIC).astype(np.float64)
+    return f / max(float(np.abs(f).max()), 1e-12)
+
+
+def _distorted_prior(true_m: np.ndarray, space: str, lowfreq: float,
+                     rng: np.random.Generator) -> np.ndarray:
+    """A prior as a network errs (as glassrecon_core.synthetic's "typical" prior): blurred
+    depth edges, a monotone bend (power 0.7..1.3), low-frequency multiplicative distortion of
+    relative amplitude ``lowfreq``, local bumps (2 %) and pixel noise (0.5 %), then an
+    unknown positive affine map (scale log-uniform in [0.05, 20])."""
+    h, w = true_m.shape
+    x = true_m if space == "depth" else 1.0 / true_m
+    x = cv2.GaussianBlur(x.astype(np.float32), (0, 0), sigmaX=max(2.0 * w / 640, 0.3))
+    xn = x.astype(np.float64) / float(np.median(x))
+    bent = xn ** (1.0 + rng.uniform(0.1, 0.3) * (1 if rng.random() < 0.5 else -1))
+    bent *= 1.0 + lowfreq * _smooth_field(rng, (h, w), 2)
+    bent *= 1.0 + 0.02 * _smooth_field(rng, (h, w), 5)
+    bent *= 1.0 + 0.005 * rng.standard_normal((h, w))
+    scale = float(np.exp(rng.uniform(np.log(0.05), np.log(20.0))))
+    return (scale * bent + scale * rng.uniform(-0.5, 0.5) * float(bent.min())).astype(np.float32)
+
+
+def make_wall_scene(seed: int = 0, *, kind: str = "door", width: int = 320,
+                    height: int = 240) -> WallScene:
+    """A scene whose valid sensor pixels are dominated by ONE fronto-parallel surface.
+
+    A wall 2-4.5 m away fills the view; a pane of 25-49 % of the image sits in it (its
+    ground truth is the wall's plane). ``kind="door"``: the pane returns nothing and a
+    doorway at one side (5-20 % of the image, lower 70 %) shows a corridor receding from
+    0.3-1 m to 2.3-6 m behind the wall: the valid pixels are the wall and, behind it, the
+    corridor. This is the degenerate case of issue 12: a constant prediction at the wall's
+    distance fits the wall better than the (distorted) prior can and pays only the
+    saturated cost on the corridor, so the unguarded one-sided cost prefers it to the
+    correct fit. ``kind="window"``: no doorway; the pane is see-through to a background 3-8 m
+    behind (capped at 9.9 m): the scene really is flat, so a near-constant fit is correct
+    here and least squares is far off (the guard must not switch to it).
+    Kinect-like noise (sigma 0.77 mm + 0.73 mm x z^2), 1/4000 m quantisation, 1 % holes.
+    Deterministic in ``seed``; (height, width) images.
+    """
+    if kind not in ("door", "window"):
+        raise ValueError(f"make_wall_scene: kind must be 'door' or 'window', got {kind!r}")
+    rng = np.random.default_rng(seed)
+    h, w = height, width
+    wall_m = float(rng.uniform(2.0, 4.5))
+    lowfreq = float(rng.uniform(0.03, 0.08))
+    u = np.mgrid[0:h, 0:w][1].astype(np.float64)
+    true = np.full((h, w), wall_m)
+    door = np.zeros((h, w), bool)
+    if kind == "door":
+        dw = int(round(w * rng.uniform(0.05, 0.2) / 0.7))
+        left = bool(rng.random() < 0.5)
+        door[int(0.3 * h):, :dw] = True
+        if not left:
+            door = door[:, ::-1]
+        along = (u if left else w - 1 - u)[door] / max(dw - 1, 1)  # 0 at the jamb
+        true[door] = wall_m + rng.uniform(0.3, 1.0) + rng.uniform(2.0, 5.0) * along
+    glass = np.zeros((h, w), bool)
+    pw, ph = rng.uniform(0.5, 0.7), rng.uniform(0.5, 0.7)
+    u0 = int((0.5 - pw / 2 + rng.uniform(-0.05, 0.05)) * w)
+    v0 = int((0.45 - ph / 2) * h)
+    glass[v0:v0 + int(ph * h), u0:u0 + int(pw * w)] = True
+    glass &= ~door
+    raw = true + rng.standard_normal((h, w)) * (0.00077 + 0.00073 * true * true)
+    if kind == "window":
+        behind = np.minimum(wall_m + rng.uniform(3.0, 8.0) + 2.0 * _smooth_field(rng, (h, w), 4), 9.9)
+        raw[glass] = behind[glass]
+    else:
+        raw[glass] = 0.0
+    raw = np.round(raw * 4000) / 4000
+    raw[rng.random((h, w)) < 0.01] = 0.0
+    gt = np.where(raw > 0, raw, 0.0)
+    gt[glass] = true[glass]
+    return WallScene(prior_depth=_distorted_prior(true, "depth", lowfreq, rng),
+                     prior_disparity=_distorted_prior(true, "disparity", lowfreq, rng),
+                     raw_m=raw.astype(np.float32), gt_m=gt.astype(np.float32), glass=glass,
+                     wall_m=wall_m)
