@@ -15,31 +15,46 @@ Run:  .venv/bin/python benchmarks/bench_align.py            (defaults: ~2-3 min,
    easy (small glass, no return), small glass (any failure), large see-through glass,
    large mixed (see-through + missing), several panes (3-5, medium coverage); both priors
    (depth-space and disparity-space). AbsRel / delta1 over the image and over glass, and
-   all suites pooled, split easy / hard by the sensor's AbsRel (<= 0.03 easy).
-4. ``--ablation``: variants of ``robust`` on the same suites at 320x240 (16 samples).
-5. ``--breakdown``: a hand-made affine scene with a growing see-through pane (random
+   these five suites pooled, split easy / hard by the sensor's AbsRel (<= 0.03 easy).
+   Two more suites (tests/scenes.py ``make_wall_scene``, issue 12), not pooled: a
+   fronto-parallel wall dominating the valid pixels around a no-return pane with a doorway
+   behind (the degenerate trap), and a flat wall with a see-through window (a truly flat
+   scene: a near-constant fit is right there).
+4. Ratio to the oracle, per sample: method AbsRel / oracle AbsRel, the oracle being least
+   squares of scale and shift against the ground truth over its valid pixels in the
+   prior's space (the best affine alignment). Mean and WORST per suite, for global, local,
+   robust with its range guard off (``range_guard=False``: the method before issue 12)
+   and robust, side by side on the same samples.
+5. ``--ablation``: variants of ``robust`` on the same suites at 320x240 (16 samples).
+6. ``--breakdown``: a hand-made affine scene with a growing see-through pane (random
    or coherent background behind it), mean relative depth error per method.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import statistics
 import sys
 import time
 import tracemalloc
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from glassrecon_core import tolerances as tol
 from glassrecon_core.align import Method, Space, align, plain_local_loop
 from glassrecon_core.evaluate import SampleResult, evaluate_arrays, summarize
 from glassrecon_core.metrics import depth_metrics
 from glassrecon_core.synthetic import SceneConfig, generate_sample
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the regression scenes
+from tests.scenes import make_wall_scene  # noqa: E402
 
 METHODS: tuple[Method, ...] = ("global", "local", "robust")
 SPACES: tuple[Space, ...] = ("depth", "disparity")
@@ -50,6 +65,12 @@ SUITES: dict[str, dict[str, Any]] = {
     "large mixed": dict(coverage="large", failure="mixed"),
     "several panes (3-5)": dict(n_panes=(3, 5), coverage="medium"),
 }
+#: Issue 12 (tests/scenes.py make_wall_scene kinds); reported per suite, not pooled.
+WALL_SUITES: dict[str, str] = {
+    "wall + doorway (no-return pane)": "door",
+    "flat wall, see-through window": "window",
+}
+ALL_SUITES: tuple[str, ...] = (*SUITES, *WALL_SUITES)
 
 
 @dataclass
@@ -66,6 +87,15 @@ def make_case(seed: int, config: SceneConfig) -> Case:
     assert s.sample.gt_depth_m is not None
     return Case(s.prior_depth, s.prior_disparity, s.sample.depth_m, s.sample.gt_depth_m,
                 s.sample.mask)
+
+
+def suite_case(name: str, k: int, i: int, seed: int, width: int, height: int) -> Case:
+    """Sample ``i`` of suite ``name`` (index ``k`` in ALL_SUITES), seeded as before."""
+    s = seed + 1000 * (k + 1) + i
+    if name in SUITES:
+        return make_case(s, SceneConfig(width=width, height=height, **SUITES[name]))
+    w = make_wall_scene(s, kind=WALL_SUITES[name], width=width, height=height)
+    return Case(w.prior_depth, w.prior_disparity, w.raw_m, w.gt_m, w.glass.astype(np.int32))
 
 
 def timed(f: Callable[[], Any], repeats: int) -> tuple[float, Any]:
@@ -88,17 +118,17 @@ def peak_mib(f: Callable[[], Any]) -> float:
 
 def speed(args: argparse.Namespace) -> list[str]:
     lines = ["## Speed and memory (plain loop vs vectorised, same process, same draws)", "",
-             "| size | samples | plain loop | local | robust | global | plain/local | "
-             "plain/robust | local == plain | peak MiB plain / local / robust / global | "
-             "C x N float64 matrix |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|"]
+             "| size | samples | plain loop | local | robust | robust, no range guard | global | "
+             "plain/local | plain/robust | guard cost (robust / unguarded) | local == plain | "
+             "peak MiB plain / local / robust / global | C x N float64 matrix |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---:|"]
     sizes = [(640, 480, args.speed_samples)]
     if args.big_samples > 0:
         sizes.append((1280, 1024, args.big_samples))
     for w, h, n in sizes:
         cfg = SceneConfig(width=w, height=h, coverage="medium")
-        t_m: dict[str, list[float]] = {m: [] for m in ("plain", *METHODS)}
-        ratio: dict[str, list[float]] = {"local": [], "robust": []}
+        t_m: dict[str, list[float]] = {m: [] for m in ("plain", *METHODS, "unguarded")}
+        ratio: dict[str, list[float]] = {"local": [], "robust": [], "guard": []}
         same, peaks, n_cand = [], {m: 0.0 for m in ("plain", *METHODS)}, 0
         for i in range(n):
             c = make_case(args.seed + 500 + i, cfg)
@@ -113,6 +143,11 @@ def speed(args: argparse.Namespace) -> list[str]:
                 if m == "local":
                     same.append(a.diagnostics.chosen_candidate == ref.diagnostics.chosen_candidate
                                 and (a.scale, a.shift) == (ref.scale, ref.shift))
+                if m == "robust":  # the same call without the range guard, right after
+                    tu, _ = timed(partial(align, c.prior_depth, c.raw, m, seed=i, range_guard=False),
+                                  args.repeats)
+                    t_m["unguarded"].append(tu)
+                    ratio["guard"].append(t / tu)
             if i == 0:
                 peaks["plain"] = peak_mib(partial(plain_local_loop, c.prior_depth, c.raw))
                 for m in METHODS:
@@ -122,8 +157,10 @@ def speed(args: argparse.Namespace) -> list[str]:
         mat = n_cand * w * h * 8 / 2**20
         lines.append(
             f"| {w}x{h} | {n} | {med['plain'] * 1e3:.0f} ms | {med['local'] * 1e3:.1f} ms | "
-            f"{med['robust'] * 1e3:.1f} ms | {med['global'] * 1e3:.1f} ms | "
+            f"{med['robust'] * 1e3:.1f} ms | {med['unguarded'] * 1e3:.1f} ms | "
+            f"{med['global'] * 1e3:.1f} ms | "
             f"{statistics.median(ratio['local']):.0f}x | {statistics.median(ratio['robust']):.0f}x | "
+            f"{statistics.median(ratio['guard']):.2f} | "
             f"{'yes' if all(same) else 'NO'} ({sum(same)}/{len(same)}) | "
             f"{peaks['plain']:.0f} / {peaks['local']:.0f} / {peaks['robust']:.0f} / "
             f"{peaks['global']:.0f} | {mat:,.0f} MiB |")
@@ -134,33 +171,57 @@ def _fmt(v: float) -> str:
     return "-" if not math.isfinite(v) else f"{v:.3f}"
 
 
+RATIO_COLUMNS: tuple[str, ...] = ("global", "local", "robust, no range guard (before)", "robust")
+
+
 def accuracy(args: argparse.Namespace) -> list[str]:
     lines: list[str] = []
     pooled: dict[str, list[SampleResult]] = {"depth": [], "disparity": []}
     per_suite: dict[tuple[str, str], list[SampleResult]] = {}
-    for k, (name, kw) in enumerate(SUITES.items()):
-        cfg = SceneConfig(width=args.width, height=args.height, **kw)
+    # (suite, space, column) -> per-sample AbsRel / oracle AbsRel
+    ratios: dict[tuple[str, str, str], list[float]] = {}
+    for k, name in enumerate(ALL_SUITES):
         for i in range(args.samples):
-            c = make_case(args.seed + 1000 * (k + 1) + i, cfg)
+            c = suite_case(name, k, i, args.seed, args.width, args.height)
             for space, prior in zip(SPACES, (c.prior_depth, c.prior_disp), strict=True):
                 r = evaluate_arrays(prior, c.raw, c.gt, c.mask, methods=METHODS, space=space,
                                     stem=f"{k}_{i}", seed=i)
                 per_suite.setdefault((name, space), []).append(r)
-                pooled[space].append(r)
+                if name in SUITES:
+                    pooled[space].append(r)
+                oracle = depth_metrics(align(prior, c.gt, "global", space=space).depth, c.gt).absrel
+                before = align(prior, c.raw, "robust", space=space, seed=i, range_guard=False)
+                got = {m: r.methods[m].all_m.absrel for m in METHODS}
+                got[RATIO_COLUMNS[2]] = depth_metrics(before.depth, c.gt).absrel
+                for col in RATIO_COLUMNS:
+                    ratios.setdefault((name, space, col), []).append(got[col] / oracle)
         print(f"  accuracy suite {name}: {args.samples} samples", file=sys.stderr)
+    for space in ("depth", "disparity"):
+        lines += ["", f"## Ratio to the oracle, {space}-space prior ({args.width}x{args.height}, "
+                  f"{args.samples} samples per suite): mean / WORST per-sample AbsRel / oracle "
+                  "AbsRel", "",
+                  "| suite | " + " | ".join(RATIO_COLUMNS) + " |",
+                  "|---|" + "---:|" * len(RATIO_COLUMNS)]
+        for name in (*ALL_SUITES, "all suites"):
+            cells = []
+            for col in RATIO_COLUMNS:
+                v = ([x for n_ in ALL_SUITES for x in ratios[(n_, space, col)]]
+                     if name == "all suites" else ratios[(name, space, col)])
+                cells.append(f"{statistics.mean(v):.2f} / **{max(v):.2f}**")
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
     for space in ("depth", "disparity"):
         lines += ["", f"## Accuracy per suite, {space}-space prior "
                   f"({args.width}x{args.height}, {args.samples} samples per suite)", "",
                   "| suite | hard | " + " | ".join(f"{m} AbsRel / δ1 / glass AbsRel" for m in METHODS)
                   + " |", "|---|---:|" + "---|" * len(METHODS)]
-        for name in SUITES:
+        for name in ALL_SUITES:
             res = per_suite[(name, space)]
             s = summarize(res, METHODS)
             cells = [f"{_fmt(s.methods[m]['all'].absrel)} / {_fmt(s.methods[m]['all'].delta1)} / "
                      f"{_fmt(s.methods[m]['glass'].absrel)}" for m in METHODS]
             lines.append(f"| {name} | {s.n_hard}/{s.n_samples} | " + " | ".join(cells) + " |")
         s = summarize(pooled[space], METHODS)
-        lines += ["", f"All suites pooled, {space}-space prior, split by the sensor's AbsRel "
+        lines += ["", f"The first five suites pooled, {space}-space prior, split by the sensor's AbsRel "
                   f"(easy {s.n_easy}, hard {s.n_hard}):", "",
                   "| method | All AbsRel | All δ1 | Easy AbsRel | Easy δ1 | Hard AbsRel | Hard δ1 | "
                   "Glass AbsRel | Glass δ1 |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -182,31 +243,68 @@ ABLATION: dict[str, tuple[Method, dict[str, Any], bool]] = {
     "tau = 0.10": ("robust", {"inlier_threshold": 0.10}, False),
     "published draws (4x4 x 100 x 10)": ("robust", {"rows": 4, "cols": 4, "iterations": 100,
                                                     "sample_size": 10}, False),
+    "no range guard (before issue 12)": ("robust", {"range_guard": False}, False),
+    "range guard: collapse band 1 tau": ("robust", {"collapse_band": 1.0}, False),
+    "range guard: collapse band 3 tau": ("robust", {"collapse_band": 3.0}, False),
+    "range guard: collapse ratio 0.3": ("robust", {"collapse_ratio": 0.3}, False),
+    "range guard: collapse ratio 1e9 (always compare with LS)": ("robust", {"collapse_ratio": 1e9},
+                                                                 False),
+    "range guard: collapse ratio 0 (LS only for a negative winner; floor)":
+        ("robust", {"collapse_ratio": 0.0}, False),
+    "range guard: floor 1e-3 instead of 1e-4": ("robust", {}, False),
     "oracle: global LS with the true glass mask removed": ("global", {}, True),
 }
+#: Ablation variants that change a tolerance (glassrecon_core.tolerances) for their runs.
+ABLATION_TOL: dict[str, dict[str, float]] = {
+    "range guard: floor 1e-3 instead of 1e-4": {"ALIGN_RANGE_MIN_RATIO": 1e-3},
+}
+
+
+@contextlib.contextmanager
+def tolerances(overrides: dict[str, float]) -> Iterator[None]:
+    """Temporarily set tolerances (align reads them at call time)."""
+    old = {k: getattr(tol, k) for k in overrides}
+    try:
+        for k, v in overrides.items():
+            setattr(tol, k, v)
+        yield
+    finally:
+        for k, v in old.items():
+            setattr(tol, k, v)
 
 
 def ablation(args: argparse.Namespace) -> list[str]:
     n, w, h = args.ablation_samples, 320, 240
-    cases = {name: [make_case(args.seed + 1000 * (k + 1) + i, SceneConfig(width=w, height=h, **kw))
-                    for i in range(n)] for k, (name, kw) in enumerate(SUITES.items())}
+    cases = {name: [suite_case(name, k, i, args.seed, w, h) for i in range(n)]
+             for k, name in enumerate(ALL_SUITES)}
     print(f"  ablation: {n} samples per suite generated", file=sys.stderr)
     lines: list[str] = []
     for space in SPACES:
-        lines += ["", f"## Ablation of robust, {space}-space prior ({w}x{h}, {n} samples per "
-                  "suite, mean AbsRel over the image)", "",
-                  "| variant | " + " | ".join(SUITES) + " |", "|---|" + "---:|" * len(SUITES)]
+        oracle = {name: [depth_metrics(align(c.prior_depth if space == "depth" else c.prior_disp,
+                                             c.gt, "global", space=space).depth, c.gt).absrel
+                         for c in cases[name]] for name in ALL_SUITES}
+        head = "| variant | " + " | ".join(ALL_SUITES) + " |"
+        rule = "|---|" + "---:|" * len(ALL_SUITES)
+        means, worst = [head, rule], [head, rule]
         for vname, (method, opts, use_mask) in ABLATION.items():
-            cells = []
-            for name in SUITES:
+            c_mean, c_worst = [], []
+            for name in ALL_SUITES:
                 ab = []
                 for i, c in enumerate(cases[name]):
                     prior = c.prior_depth if space == "depth" else c.prior_disp
-                    a = align(prior, c.raw, method, space=space, seed=i,
-                              mask=c.mask if use_mask else None, **opts)
+                    with tolerances(ABLATION_TOL.get(vname, {})):
+                        a = align(prior, c.raw, method, space=space, seed=i,
+                                  mask=c.mask if use_mask else None, **opts)
                     ab.append(depth_metrics(a.depth, c.gt).absrel)
-                cells.append(f"{statistics.mean(ab):.3f}")
-            lines.append(f"| {vname} | " + " | ".join(cells) + " |")
+                ratio = [x / o for x, o in zip(ab, oracle[name], strict=True)]
+                c_mean.append(f"{statistics.mean(ab):.3f}")
+                c_worst.append(f"{statistics.mean(ratio):.2f} / {max(ratio):.2f}")
+            means.append(f"| {vname} | " + " | ".join(c_mean) + " |")
+            worst.append(f"| {vname} | " + " | ".join(c_worst) + " |")
+        lines += ["", f"## Ablation of robust, {space}-space prior ({w}x{h}, {n} samples per "
+                  "suite, mean AbsRel over the image)", "", *means,
+                  "", f"Same runs, mean / worst per-sample AbsRel / oracle AbsRel ({space}):", "",
+                  *worst]
     return lines
 
 

@@ -793,27 +793,30 @@ def _align_local(prep: _Prepared, opts: LocalOptions, space: Space, seed: int,
 
 
 #: At most this many valid pixels (every k-th in raster order) give the range statistics.
-_RANGE_PIXELS = 16384
+_RANGE_PIXELS = 8192
 
 
 def _range_unit(p: npt.NDArray[np.float64], y: npt.NDArray[np.float64]) -> float:
     """The sensor's robust range over the prior's, in the fitting space: the scale at which
     the aligned prior spans the sensor's range (> 0).
 
-    p, y: (N,) prior and target at the valid pixels. Over every k-th pixel,
-    k = ceil(N / 16384): range(x) = quantile(x, 1 - q) - quantile(x, q), q =
-    ALIGN_RANGE_QUANTILE (0.01); the target's range is at least ALIGN_RANGE_LEVEL_REL x
-    its median |value|; a prior whose robust range is 0 uses its full range over all N.
+    p, y: (N,) prior and target at the valid pixels. Over every k-th pixel (m of them),
+    k = ceil(N / 8192): range(x) = x_(hi) - x_(lo), the order statistics (0-based, sorted)
+    lo = floor(q (m - 1)), hi = ceil((1 - q) (m - 1)), q = ALIGN_RANGE_QUANTILE (0.01). The
+    target's range counts as at least ALIGN_RANGE_LEVEL_REL x max(|y_(lo)|, |y_(hi)|); a
+    prior whose range is 0 there uses its full range over all N (1.0 if that is 0 too).
     """
     step = max(1, -(-p.size // _RANGE_PIXELS))
-    q = tol.ALIGN_RANGE_QUANTILE
     ps, ys = p[::step], y[::step]
-    plo, phi = np.quantile(ps, [q, 1.0 - q])
-    ylo, yhi = np.quantile(ys, [q, 1.0 - q])
-    rp = float(phi - plo)
+    m = ps.size
+    q = tol.ALIGN_RANGE_QUANTILE
+    lo, hi = int(math.floor(q * (m - 1))), int(math.ceil((1.0 - q) * (m - 1)))
+    pk, yk = np.partition(ps, (lo, hi)), np.partition(ys, (lo, hi))
+    rp = float(pk[hi] - pk[lo])
     if not rp > 0:
         rp = float(p.max() - p.min())
-    ry = max(float(yhi - ylo), tol.ALIGN_RANGE_LEVEL_REL * float(np.median(np.abs(ys))))
+    ylo, yhi = float(yk[lo]), float(yk[hi])
+    ry = max(yhi - ylo, tol.ALIGN_RANGE_LEVEL_REL * max(abs(ylo), abs(yhi)))
     return ry / rp if rp > 0 and ry > 0 else 1.0
 
 
@@ -833,10 +836,11 @@ def range_ratio(
     prior unit); valid, mask: as :func:`align` (the fit's pixels, :func:`valid_pixels`).
     Returns ``scale * range(prior) / range(target)`` over the valid pixels, target = raw
     depth (depth space) or 1 / raw (disparity space), range = 99th minus 1st percentile
-    (every k-th valid pixel in raster order, k = ceil(n / 16384); the target's range is at
-    least 0.1 % of its median). 1 for a correct fit of an exact prior; about 0 for a
-    near-constant prediction; negative for a negative scale. ``robust`` never returns a
-    fit below ``ALIGN_RANGE_MIN_RATIO`` (1e-4): a fit below is *range-collapsing*.
+    (order statistics of every k-th valid pixel in raster order, k = ceil(n / 8192); the
+    target's range is at least 0.1 % of its level). 1 for a correct fit of an exact
+    prior; about 0 for a near-constant prediction; negative for a negative scale.
+    ``robust`` never returns a fit below ``ALIGN_RANGE_MIN_RATIO`` (1e-4): a fit below is
+    *range-collapsing*.
     Raises AlignmentError when fewer than 2 pixels are valid.
     """
     ok = valid_pixels(prior, raw_m, valid=valid, mask=mask)

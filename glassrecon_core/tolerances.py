@@ -88,8 +88,9 @@ __all__ += ["ALIGN_RANGE_QUANTILE", "ALIGN_RANGE_LEVEL_REL", "ALIGN_RANGE_MIN_RA
 #: Alignment: the robust range of a quantity over the valid pixels is its (1 - q) quantile
 #: minus its q quantile, q = this (1 %: a minority surface of a few % still counts).
 ALIGN_RANGE_QUANTILE = 0.01
-#: Alignment: the sensor's robust range counts as at least this fraction of its median level
-#: (a flat, noise-free wall still has a positive range, so the scale floor stays positive).
+#: Alignment: the sensor's robust range counts as at least this fraction of its level
+#: (the larger |value| of its two order statistics): a flat, noise-free wall still has a
+#: positive range, so the scale floor stays positive.
 ALIGN_RANGE_LEVEL_REL = 1e-3
 #: Alignment (robust): a scale whose aligned prior spans less than this fraction of the
 #: sensor's robust range (in the fitting space) is range-collapsing and never returned.
