@@ -99,7 +99,8 @@ class AlignDiagnostics:
     mean robust cost for robust, RMS for global; NaN for none). seconds: wall time.
     mask_used: whether the glass mask excluded pixels. range_ratio: the aligned prior's
     robust range over the sensor's, in the fitting space (:func:`range_ratio`; NaN for
-    none); robust never returns less than ``ALIGN_RANGE_MIN_RATIO`` (1e-4).
+    none); robust (with its default range guard) never returns less than
+    ``ALIGN_RANGE_MIN_RATIO`` (1e-4), nor a scale <= 0.
     """
 
     n_valid: int
