@@ -26,7 +26,6 @@ from app.security import SecurityHeadersMiddleware
 from app.services import Services
 from app.services.annotations import AnnotationService
 from app.services.images import ImageService
-from app.services.masks import mask_service
 from app.services.samples import SampleIndex, SampleStore, StemLocks
 from app.services.storage import clean_temp_files
 from app.settings import Settings
@@ -79,7 +78,7 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     services = build_services(st)
     clean_temp_files(st.dataset)  # temporary files of writes a crash interrupted
     services.index.refresh()
-    mask_service(services).reconcile_files()  # masks saved just before a crash, then their GT
+    services.masks.reconcile_files()  # masks saved just before a crash, then their GT
     services.annotations.reconcile_files()
 
     @asynccontextmanager
@@ -92,9 +91,8 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
             worker.start()
         yield
         stop.set()
-        jobs = services.extra.get("jobs")
-        if jobs is not None:  # background benchmarks: stop their workers, mark them stopped
-            await asyncio.to_thread(jobs.shutdown)
+        # background benchmarks (workers stopped, jobs marked cancelled) and the 3D view
+        await asyncio.to_thread(services.shutdown)
         if worker is not None:
             worker.join(timeout=5)
         services.db.dispose()
@@ -129,7 +127,7 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     if st.viewer_enabled:
         from app.viewer import mount_viewer
 
-        mount_viewer(app, budget=st.viewer_point_budget)
+        mount_viewer(app)
     app.add_middleware(SecurityHeadersMiddleware)  # outermost: every answer gets them
 
     return app

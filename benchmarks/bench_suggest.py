@@ -49,6 +49,7 @@ from glassrecon_core.dataset import Sample, write_sample
 from glassrecon_core.evaluate import evaluate_method
 from glassrecon_core.groundtruth import build_ground_truth
 from glassrecon_core.planes_method import MASK_NOTE, method_label
+from glassrecon_core.request import AlignRequest
 from glassrecon_core.suggest import SampleSuggestions, suggest_sample
 from glassrecon_core.synthetic import Pane, SceneConfig, SyntheticSample, generate_sample
 
@@ -175,8 +176,8 @@ def _compare_methods(s: SyntheticSample, sug: SampleSuggestions, res: SuiteResul
     out = {}
     for m in ("robust", "planes"):
         _, r = evaluate_method(s.prior_depth, smp.depth_m, smp.gt_depth_m, smp.mask,
-                               method=m, space="depth", stem=smp.stem, seed=0,  # type: ignore[arg-type]
-                               intrinsics=smp.intrinsics)
+                               AlignRequest(m, space="depth", seed=0),  # type: ignore[arg-type]
+                               space="depth", stem=smp.stem, intrinsics=smp.intrinsics)
         out[m] = (r.all_m.absrel, r.glass.absrel)
     res.robust.append(out["robust"])
     res.planes.append(out["planes"])

@@ -11,7 +11,7 @@ from app.auth import CurrentUser
 from app.deps import ServicesDep
 from app.routes.samples import StemPath
 from app.schemas import ErrorOut, InstanceFitOut, PlaneOut
-from app.services.suggest import SuggestService, suggest_service
+from app.services.suggest import SuggestService
 
 __all__ = ["router"]
 
@@ -59,7 +59,7 @@ class SuggestOut(BaseModel):
 
 
 def _service(services: ServicesDep) -> SuggestService:
-    return suggest_service(services)
+    return services.suggest
 
 
 SuggestDep = Annotated[SuggestService, Depends(_service)]

@@ -35,7 +35,7 @@ from glassrecon_core import dataset
 from glassrecon_core import suggest as suggest_mod
 from glassrecon_core import tolerances as tol
 
-__all__ = ["CACHE_SUBDIR", "CODE_VERSION", "SuggestService", "suggest_service"]
+__all__ = ["CACHE_SUBDIR", "CODE_VERSION", "SuggestService"]
 
 log = logging.getLogger("glassrecon.app")
 
@@ -133,20 +133,3 @@ class SuggestService:
 
     def _prune(self, stem: str) -> None:
         prune(self.cache_root / CACHE_SUBDIR / stem, "*.json", KEEP_PER_STEM)
-
-
-_MAKE_LOCK = threading.Lock()
-
-
-def suggest_service(services: Any) -> SuggestService:
-    """The app's :class:`SuggestService`, made on first use and kept in
-    ``services.extra["suggest"]`` (cache under ``DATASET/.glassrecon/suggest-cache``)."""
-    svc = services.extra.get("suggest")
-    if svc is None:
-        with _MAKE_LOCK:
-            svc = services.extra.get("suggest")
-            if svc is None:
-                svc = SuggestService(services.store, services.settings.cache_dir)
-                services.extra["suggest"] = svc
-    assert isinstance(svc, SuggestService)
-    return svc

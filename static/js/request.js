@@ -16,7 +16,6 @@ export const MASK_METHODS = ["planes"];
 export const MASK_NOTE = "† uses the glass mask (the paper's methods do not)";
 /** True for a method that always uses the glass mask. */
 export function usesGlassMask(method) { return MASK_METHODS.includes(method); }
-export const SPACES = ["auto", "depth", "disparity"];
 export const OPTION_PREFIX = "opt.";
 const TRUE = ["true", "1", "yes", "on"];
 

@@ -47,7 +47,7 @@ def test_benchmark_job_runs_planes(env: Env) -> None:
                         json={"methods": ["robust", "planes"],
                               "options": {"planes": {"min_confidence": 0.5}}})
     assert r.status_code == 202, r.text
-    jobs = env.services.extra["jobs"]
+    jobs = env.services.jobs
     jobs.wait(PRIOR, timeout=120)
     res = env.client.get(f"/api/benchmark/{PRIOR}/result.json", headers=env.h("annotator")).json()
     assert set(res["methods"]) == {"robust", "planes"}

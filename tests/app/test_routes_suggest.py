@@ -62,7 +62,7 @@ def test_suggest_contract_any_role_and_saves_nothing(env: Env) -> None:
 
 def test_suggest_is_cached_and_follows_the_files(env: Env) -> None:
     first = _suggest(env).json()
-    svc = env.services.extra["suggest"]
+    svc = env.services.suggest
     assert svc.computed == 1
     again = _suggest(env).json()
     assert again["cached"] is True and svc.computed == 1
@@ -82,7 +82,7 @@ def test_a_mask_drawn_in_the_browser_is_never_served_stale(env: Env) -> None:
     """A mask save (PUT .../mask, one unit that bumps the version) invalidates the
     suggestions: the cache is keyed on the mask file's signature."""
     first = _suggest(env).json()
-    svc = env.services.extra["suggest"]
+    svc = env.services.suggest
     ids = [i["mask_id"] for i in first["instances"]]
     assert len(ids) >= 2 and _suggest(env).json()["cached"] is True and svc.computed == 1
     version = env.client.get(ANN, headers=env.h("annotator")).json()["version"]
