@@ -76,4 +76,7 @@ def test_the_annotation_page_asks_only_for_what_it_reads(session: Any,
     _, answers = _load(session, live_server, f"/annotate/{STEM}", "ann", "body[data-ready='true']")
     api = {urlsplit(url).path for _, url in answers if "/api/" in url}
     assert f"/api/samples/{STEM}" in api and f"/api/samples/{STEM}/annotation" in api
-    assert "/api/meta" not in api  # it never read it
+    # it reads /api/meta once: the mask tools show whether Segment is on (meta.segmentation);
+    # without it Segment is greyed out even with SAM models configured (test_masks_e2e)
+    assert sum(urlsplit(url).path == "/api/meta" for _, url in answers) == 1
+    assert f"/api/samples/{STEM}/suggest" in api  # the ghost points
