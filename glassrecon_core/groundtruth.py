@@ -26,8 +26,8 @@ import numpy.typing as npt
 from . import tolerances as tol
 from .annotation import Annotation
 from .camera import Intrinsics, backproject_pixels
-from .dataset import COMPLETED_DIR, GT_DIR, validate_stem, write_npy
 from .errors import DegenerateGeometryError, MatchError
+from .io.dataset import COMPLETED_DIR, GT_DIR, validate_stem, write_npy
 from .matching import match_instance, ring_mask
 from .planes import Plane, fit_plane
 from .rays import ray_plane_depth, ray_plane_depth_pixels

@@ -16,8 +16,8 @@ import numpy.typing as npt
 
 from . import tolerances as tol
 from .camera import Intrinsics, backproject, pixel_rays
-from .colormap import colorize
 from .errors import GlassReconError
+from .evaluation.colormap import colorize
 from .planes import Plane
 from .rays import ray_plane_depth_pixels
 
@@ -27,6 +27,7 @@ __all__ = [
     "PanePolygon",
     "budget_stride",
     "depth_cloud",
+    "depth_to_point_cloud",
     "error_colors",
     "grid_select",
     "pane_polygon",
@@ -178,6 +179,27 @@ def depth_cloud(
         error_m=error,
         pixels=np.stack([uu, vv], axis=1).astype(np.int32),
     )
+
+
+def depth_to_point_cloud(
+    depth_m: npt.NDArray[np.floating[Any]],
+    intrinsics: Intrinsics,
+    *,
+    rgb: npt.NDArray[np.uint8] | None = None,
+    stride: int = 1,
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8]]:
+    """Points and colours of every valid pixel on the grid of rows and columns
+    ``0, stride, 2 stride, ...`` (uniform downsampling; :func:`depth_cloud` of that grid).
+
+    depth_m: (H, W) float, meters (<= 0 or non-finite = invalid). rgb: (H, W, 3) uint8 or
+    None (grey). Returns points (N, 3) float32 meters, camera frame (x right, y down, z
+    forward), and colours (N, 3) uint8, in raster order.
+    """
+    if isinstance(stride, bool) or not isinstance(stride, int | np.integer) or stride < 1:
+        raise GlassReconError(f"depth_to_point_cloud: stride must be an integer >= 1, got {stride!r}")
+    grid = grid_select(np.ones(intrinsics.shape, dtype=bool), stride=stride)
+    cloud = depth_cloud(depth_m, intrinsics, select=grid, rgb=rgb)
+    return cloud.points_m, cloud.rgb
 
 
 def robust_bounds(

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from .errors import GlassReconError
+from glassrecon_core.errors import GlassReconError
 
 __all__ = [
     "colorbar",

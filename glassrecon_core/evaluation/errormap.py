@@ -1,6 +1,6 @@
 """Relative error maps of an aligned depth against ground truth, for people to look at.
 
-:func:`relative_error` is the per-pixel term of AbsRel (:mod:`glassrecon_core.metrics`):
+:func:`relative_error` is the per-pixel term of AbsRel (:mod:`glassrecon_core.evaluation.metrics`):
 ``|pred - gt| / gt`` over pixels with valid GT, a non-positive or non-finite prediction
 counting as a miss with error 1.0, so ``rel[valid].mean()`` is exactly the image's AbsRel.
 :func:`error_image` colours it (TURBO, as every scalar map here: 0 dark blue, ``vmax`` and
@@ -20,9 +20,10 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from . import tolerances as tol
+from glassrecon_core import tolerances as tol
+from glassrecon_core.errors import GlassReconError
+
 from .colormap import colorize
-from .errors import GlassReconError
 
 __all__ = [
     "DEFAULT_ERROR_MAX",
@@ -76,7 +77,7 @@ def relative_error(
 
     pred_m: (H, W) float, meters (0, negative or non-finite = no prediction: a miss where
     GT is valid). gt_m: (H, W) float, meters; valid where finite and > 1e-6. Same rule as
-    :func:`glassrecon_core.metrics.depth_metrics`.
+    :func:`glassrecon_core.evaluation.metrics.depth_metrics`.
     """
     pred = _image2d("prediction", pred_m).astype(np.float64)
     gt = _image2d("ground truth", gt_m).astype(np.float64)

@@ -16,7 +16,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from . import tolerances as tol
+from glassrecon_core import tolerances as tol
 
 __all__ = [
     "DepthMetrics",

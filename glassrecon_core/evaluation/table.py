@@ -3,7 +3,7 @@
 Per sample (:func:`evaluate_arrays`, :func:`evaluate_sample`): align the prior to the
 sensor depth with each method, then AbsRel / delta1 against the ground truth over the
 whole image and over glass pixels (mask > 0); the sample is *easy* or *hard* by the
-sensor's own AbsRel (<= 0.03 easy, :func:`~glassrecon_core.metrics.split_of`).
+sensor's own AbsRel (<= 0.03 easy, :func:`~glassrecon_core.evaluation.metrics.split_of`).
 Aggregation (:func:`summarize`): per-image metrics averaged over images, for All / Easy /
 Hard and Glass. :func:`report_json`, :func:`format_table` and :func:`csv_rows` render
 the result. Everything here is pure (paths in, dataclasses out); the CLI and the web app
@@ -26,8 +26,9 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from .align import METHODS, AlignDiagnostics, Alignment, Method, Space
-from .dataset import (
+from glassrecon_core.align import METHODS, AlignDiagnostics, Alignment, Method, Space
+from glassrecon_core.errors import AlignmentError, DatasetError, GlassReconError
+from glassrecon_core.io.dataset import (
     DEFAULT_DEPTH_SCALE,
     list_stems,
     load_sample,
@@ -36,9 +37,9 @@ from .dataset import (
     read_prior_info,
     sample_paths,
 )
-from .errors import AlignmentError, DatasetError, GlassReconError
+from glassrecon_core.request import AlignRequest, align_request, requests_for
+
 from .metrics import DepthMetrics, Split, depth_metrics, mean_metrics, sensor_absrel, split_of
-from .request import AlignRequest, align_request, requests_for
 
 __all__ = [
     "GROUPS",
@@ -273,7 +274,7 @@ def evaluate_sample(
 ) -> SampleResult:
     """Load sample ``stem`` of dataset ``root`` and its prior, then :func:`evaluate_arrays`
     (``requests``, or ``methods`` with seed / use_mask / options).
-    depth_scale / default_depth_scale: as :func:`~glassrecon_core.dataset.load_sample`.
+    depth_scale / default_depth_scale: as :func:`~glassrecon_core.io.dataset.load_sample`.
     Raises DatasetError when the sample has no GT or its files are unreadable."""
     sample = load_sample(root, stem, depth_scale=depth_scale,
                          default_depth_scale=default_depth_scale, require_mask=False)

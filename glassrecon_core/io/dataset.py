@@ -40,10 +40,10 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from .annotation import Annotation, annotation_to_json, load_annotation
-from .camera import Intrinsics, load_intrinsics
-from .errors import DatasetError, IntrinsicsError
-from .matching import instance_ids
+from glassrecon_core.annotation import Annotation, annotation_to_json, load_annotation
+from glassrecon_core.camera import Intrinsics, load_intrinsics
+from glassrecon_core.errors import DatasetError, IntrinsicsError
+from glassrecon_core.matching import instance_ids
 
 __all__ = [
     "DEFAULT_DEPTH_SCALE",
@@ -54,6 +54,7 @@ __all__ = [
     "TEMP_NAME_RE",
     "WriteFailed",
     "atomic_write",
+    "create_temp",
     "PriorInfo",
     "list_priors",
     "list_stems",
@@ -278,10 +279,10 @@ class WriteFailed(OSError):
         return Path(str(self.filename))
 
 
-def _create_temp(path: Path, suffix: str = ".tmp") -> tuple[int, Path]:
-    """Create ``.NAME.RANDOM.tmp`` beside ``path`` exclusively, with the mode a plain
-    ``open()`` gives a new file (unlike ``mkstemp``, which forces 0600). Returns the open
-    file descriptor (write-only) and the path."""
+def create_temp(path: Path, suffix: str = ".tmp") -> tuple[int, Path]:
+    """Create ``.NAME.RANDOM<suffix>`` (:data:`TEMP_NAME_RE`) beside ``path`` exclusively,
+    with the mode a plain ``open()`` gives a new file (unlike ``mkstemp``, which forces
+    0600). Returns the open file descriptor (write-only) and the path."""
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) \
         | getattr(os, "O_BINARY", 0)
     for _ in range(100):
@@ -308,7 +309,7 @@ def atomic_write(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
     gets the mode a plain ``open()`` would give it (``0o666`` less the umask)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = _create_temp(p)
+    fd, tmp = create_temp(p)
     try:
         with os.fdopen(fd, mode) as f:
             yield f
@@ -355,7 +356,7 @@ class StagedFiles:
         tmp: Path | None = None
         try:
             p.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = _create_temp(p)
+            fd, tmp = create_temp(p)
             with os.fdopen(fd, mode) as f:
                 write(f)
                 f.flush()

@@ -1,4 +1,5 @@
-"""Coloured point clouds from depth maps, written as PLY (via trimesh)."""
+"""Point clouds written as binary PLY (via trimesh); the points themselves come from
+:func:`~glassrecon_core.pointcloud.depth_to_point_cloud`."""
 
 from __future__ import annotations
 
@@ -8,39 +9,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from .camera import Intrinsics, backproject
 from .dataset import atomic_write
 
-__all__ = ["depth_to_point_cloud", "write_ply"]
-
-
-def depth_to_point_cloud(
-    depth_m: npt.NDArray[np.floating[Any]],
-    intrinsics: Intrinsics,
-    *,
-    rgb: npt.NDArray[np.uint8] | None = None,
-    stride: int = 1,
-) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8]]:
-    """Points and colours of every valid pixel.
-
-    depth_m: (H, W) float, meters (<= 0 or non-finite = invalid). rgb: (H, W, 3) uint8 or
-    None (grey). stride: keep every ``stride``-th row and column (uniform downsampling).
-    Returns points (N, 3) float32 meters, camera frame (x right, y down, z forward), and
-    colours (N, 3) uint8.
-    """
-    if stride < 1:
-        raise ValueError(f"depth_to_point_cloud: stride must be >= 1, got {stride}")
-    points, valid = backproject(np.asarray(depth_m), intrinsics)
-    sel = np.zeros_like(valid)
-    sel[::stride, ::stride] = True
-    sel &= valid
-    if rgb is None:
-        colours = np.full((int(sel.sum()), 3), 180, dtype=np.uint8)
-    else:
-        if rgb.shape[:2] != valid.shape:
-            raise ValueError(f"depth_to_point_cloud: rgb {rgb.shape} and depth {valid.shape} differ")
-        colours = np.asarray(rgb, dtype=np.uint8)[sel]
-    return points[sel], colours
+__all__ = ["write_ply"]
 
 
 def write_ply(

@@ -32,9 +32,10 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from . import dataset
-from .errors import DatasetError, GlassReconError
-from .masks import MAX_INSTANCE_ID, encode_mask_png, mask_for_storage
+from glassrecon_core.errors import DatasetError, GlassReconError
+from glassrecon_core.io import dataset
+
+from .polygons import MAX_INSTANCE_ID, encode_mask_png, mask_for_storage
 
 __all__ = [
     "DEFAULT_CATEGORY",

@@ -33,8 +33,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from .errors import MaskError
-from .matching import instance_ids, instance_stats
+from glassrecon_core.errors import MaskError
+from glassrecon_core.matching import instance_ids, instance_stats
 
 __all__ = [
     "MAX_INSTANCE_ID",

@@ -38,9 +38,9 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from .dataset import write_npy
-from .errors import MaskError, SegmentationError
-from .priors import IMAGENET_MEAN, IMAGENET_STD, image_sha256, model_sha256, onnx_session
+from glassrecon_core.errors import MaskError, SegmentationError
+from glassrecon_core.io.dataset import write_npy
+from glassrecon_core.priors import IMAGENET_MEAN, IMAGENET_STD, image_sha256, model_sha256, onnx_session
 
 __all__ = [
     "CACHE_DIR",

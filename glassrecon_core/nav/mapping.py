@@ -45,9 +45,9 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from .camera import Intrinsics, pixel_rays
-from .dataset import _create_temp, atomic_write
-from .errors import DatasetError, GlassReconError
+from glassrecon_core.camera import Intrinsics, pixel_rays
+from glassrecon_core.errors import DatasetError, GlassReconError
+from glassrecon_core.io.dataset import atomic_write, create_temp
 
 __all__ = [
     "COLOURS",
@@ -319,7 +319,7 @@ class FusedMap:
             geom = self._vol.extract_point_cloud(weight_threshold=self.min_weight).to_legacy()
         else:
             raise MapError(f"PLY kind must be mesh or points, got {kind!r}")
-        fd, tmp_path = _create_temp(p, suffix=".tmp.ply")  # the mode open() gives, not 0600
+        fd, tmp_path = create_temp(p, suffix=".tmp.ply")  # the mode open() gives, not 0600
         os.close(fd)
         tmp = str(tmp_path)
         try:

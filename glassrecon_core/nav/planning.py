@@ -9,7 +9,7 @@ blocked cells impassable, so the result is the shortest 8-connected path. With
 ``smooth=True`` (default) it is then shortened by line-of-sight shortcuts (a segment is
 kept only if every cell it crosses is free), which removes the 8-connected zig-zags.
 
-Coordinates: map frame meters (see :mod:`glassrecon_core.mapping`); start and goal
+Coordinates: map frame meters (see :mod:`glassrecon_core.nav.mapping`); start and goal
 snap to the centres of their cells.
 """
 
@@ -26,9 +26,10 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from . import tolerances as tol
-from .dataset import atomic_write
-from .errors import GlassReconError
+from glassrecon_core import tolerances as tol
+from glassrecon_core.errors import GlassReconError
+from glassrecon_core.io.dataset import atomic_write
+
 from .mapping import COLOURS, OccupancyGrid, render_occupancy
 
 __all__ = [
@@ -203,7 +204,7 @@ def draw_plan(
 ) -> npt.NDArray[np.uint8]:
     """RGB image uint8 of the map (free white, unknown grey, occupied black, inflated
     light red) with the path (red), start (green) and goal (blue). overlays: (polygon
-    (N, 2) map meters, colour name in :data:`~glassrecon_core.mapping.COLOURS`) outlines,
+    (N, 2) map meters, colour name in :data:`~glassrecon_core.nav.mapping.COLOURS`) outlines,
     e.g. the true glass. title: a caption strip above (with the path length)."""
     img = render_occupancy(grid, scale=scale, inflated=None if plan is None else plan.blocked)
     img = np.ascontiguousarray(img)

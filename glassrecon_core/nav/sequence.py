@@ -35,9 +35,10 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from . import tolerances as tol
-from .align import Alignment, Method, Space
-from .dataset import (
+from glassrecon_core import tolerances as tol
+from glassrecon_core.align import Alignment, Method, Space
+from glassrecon_core.errors import DatasetError, GlassReconError
+from glassrecon_core.io.dataset import (
     atomic_write,
     list_stems,
     load_sample,
@@ -49,8 +50,7 @@ from .dataset import (
     write_depth_png,
     write_json,
 )
-from .errors import DatasetError, GlassReconError
-from .request import AlignRequest, align_request
+from glassrecon_core.request import AlignRequest, align_request
 
 __all__ = [
     "CORRECTED_DIR",

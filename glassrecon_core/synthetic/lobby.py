@@ -9,20 +9,21 @@ stands in the south half and a bench in the north half. The camera (1.2 m high, 
 8 degrees down) looks through the door and partition, walks east, passes through the
 opening and turns back to look at the glass from behind.
 
-Rendering, sensor and priors are those of :mod:`glassrecon_core.synthetic` (its ray
-caster, shading, Kinect-like sensor with see-through / no-return glass, and the two
-distorted relative priors), applied per frame with the frame's own noise and prior
+Rendering, sensor, ground truth and priors are those of the single samples (the ray
+caster :mod:`.raycast`, :mod:`.shading`, the Kinect-like :mod:`.sensor` with see-through /
+no-return glass, :func:`~.sample.glass_ground_truth` and the two distorted relative priors
+of :mod:`.prior_model`), applied per frame with the frame's own noise and prior
 distortion (each frame's prior has its own unknown affine map, like a network run per
 frame).
 
 World frame (meters): x east, y north, z up (floor at z = 0), right-handed. Poses are
 ``T_world_camera`` (4, 4) float64 mapping camera-frame points (OpenCV: x right, y down,
 z forward) to world. The generator's internal frame (x right, y up, z forward, as in
-:mod:`~glassrecon_core.synthetic`) maps to this one by swapping its y and z axes.
+:mod:`.world`) maps to this one by swapping its y and z axes.
 
 Written by :func:`write_synthetic_sequence` (a dataset in the GlassRecon layout plus
-poses): images, sensor_depths, masks, intrinsics, evaluation_depths (GT: the glass plane
-on glass, sensor depth elsewhere), priors/synthetic-depth and priors/synthetic-disparity
+poses): images, sensor_depths, masks, intrinsics, evaluation_depths (GT: the ray-plane
+depth of the glass on glass, sensor depth elsewhere), priors/synthetic-depth and priors/synthetic-disparity
 (with prior.json), ``groundtruth.txt`` + ``rgb.txt`` (TUM RGB-D) and
 ``nav_scene.json`` (:class:`NavLayout`: glass and opening footprints, start, goal).
 """
@@ -32,34 +33,34 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from .camera import Intrinsics
-from .dataset import PriorInfo, Sample, write_json, write_prior, write_prior_info, write_sample
-from .errors import DatasetError, GlassReconError
-from .sequence import write_poses
-from .synthetic import (
-    DEPTH_PRIOR_NAME,
-    DISPARITY_PRIOR_NAME,
-    Failure,
-    PriorQuality,
-    _Box,
-    _make_prior,
-    _mask_ids,
-    _Mats,
-    _PaneGeom,
-    _render_geometry,
-    _render_rgb,
-    _rot_x,
-    _rot_y,
-    _Scene,
-    _sensor_depth,
+from glassrecon_core.camera import Intrinsics
+from glassrecon_core.errors import DatasetError, GlassReconError
+from glassrecon_core.io.dataset import (
+    DEFAULT_DEPTH_SCALE,
+    PriorInfo,
+    Sample,
+    write_json,
+    write_prior,
+    write_prior_info,
+    write_sample,
 )
+from glassrecon_core.nav.sequence import write_poses
+from glassrecon_core.planes import Plane
+
+from .prior_model import PRIOR_QUALITIES, PriorQuality, make_prior
+from .raycast import render_geometry
+from .sample import glass_ground_truth, mask_ids
+from .sensor import sensor_depth
+from .shading import render_rgb
+from .world import FAILURES, Box, Failure, MaterialSet, PaneGeom, Scene, camera_plane, rot_x, rot_y
+from .writer import DEPTH_PRIOR_NAME, DISPARITY_PRIOR_NAME
 
 __all__ = [
     "LAYOUT_FILE",
@@ -102,7 +103,7 @@ class SequenceConfig:
     failure: Failure = "see_through"
     noise: bool = True
     prior_quality: PriorQuality = "typical"
-    depth_scale: float = 4000.0
+    depth_scale: float = DEFAULT_DEPTH_SCALE
     camera_height_m: float = 1.2
     fps: float = 10.0
 
@@ -113,10 +114,10 @@ class SequenceConfig:
                 raise GlassReconError(f"SequenceConfig.{name} must be an integer in [48, 4096], got {v!r}")
         if not (isinstance(self.hfov_deg, int | float) and 40 <= self.hfov_deg <= 120):
             raise GlassReconError(f"SequenceConfig.hfov_deg must be in [40, 120], got {self.hfov_deg!r}")
-        if self.failure not in ("see_through", "no_return", "mixed"):
+        if self.failure not in FAILURES:
             raise GlassReconError(
                 f"SequenceConfig.failure must be see_through, no_return or mixed, got {self.failure!r}")
-        if self.prior_quality not in ("good", "typical", "poor"):
+        if self.prior_quality not in PRIOR_QUALITIES:
             raise GlassReconError(
                 f"SequenceConfig.prior_quality must be good, typical or poor, got {self.prior_quality!r}")
         if not (isinstance(self.depth_scale, int | float) and math.isfinite(self.depth_scale)
@@ -245,18 +246,18 @@ def _rect(x0: float, y0: float, x1: float, y1: float) -> _F64:
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
 
 
-def _wall_box(x0: float, x1: float, z0: float, z1: float, wall_y: float, mat: int) -> _Box:
+def _wall_box(x0: float, x1: float, z0: float, z1: float, wall_y: float, mat: int) -> Box:
     """An axis-aligned piece of the dividing wall, world x in [x0, x1], height [z0, z1]
     (generator frame: x, y up, z = world y)."""
-    return _Box(np.array([(x0 + x1) / 2, (z0 + z1) / 2, wall_y]),
+    return Box(np.array([(x0 + x1) / 2, (z0 + z1) / 2, wall_y]),
                 np.array([(x1 - x0) / 2, (z1 - z0) / 2, _WALL_T / 2]), 0.0, (mat,) * 6)
 
 
-def _lobby(rng: np.random.Generator, config: SequenceConfig) -> tuple[_Scene, NavLayout]:
+def _lobby(rng: np.random.Generator, config: SequenceConfig) -> tuple[Scene, NavLayout]:
     w, h = config.width, config.height
     f = (w / 2) / math.tan(math.radians(config.hfov_deg) / 2)
     intr = Intrinsics(fx=f, fy=f, cx=(w - 1) / 2, cy=(h - 1) / 2, width=w, height=h)
-    mats = _Mats(rng)
+    mats = MaterialSet(rng)
     width = 6.0 + rng.uniform(-0.2, 0.5)
     length = 8.0 + rng.uniform(-0.2, 0.5)
     ceil = rng.uniform(2.7, 3.0)
@@ -280,7 +281,7 @@ def _lobby(rng: np.random.Generator, config: SequenceConfig) -> tuple[_Scene, Na
     m_desk = mats.add([0.55, 0.38, 0.22], tex="wood", scale=0.1, jitter=0.1)
     m_bench = mats.add([0.20, 0.32, 0.50], jitter=0.1)
     # generator frame: x = world x, y = up, z = world y; room from (0, 0, 0)
-    room = _Box(np.array([width / 2, ceil / 2, length / 2]), np.array([width / 2, ceil / 2, length / 2]),
+    room = Box(np.array([width / 2, ceil / 2, length / 2]), np.array([width / 2, ceil / 2, length / 2]),
                 0.0, (m_wall, m_wall, m_floor, m_ceil, m_wall2, m_wall2), inside=True)
     pieces = [
         _wall_box(0.0, door_x0, 0.0, ceil, wall_y, m_div),
@@ -291,23 +292,23 @@ def _lobby(rng: np.random.Generator, config: SequenceConfig) -> tuple[_Scene, Na
         _wall_box(open_x0, open_x1, open_h, ceil, wall_y, m_div),
         _wall_box(open_x1, width, 0.0, ceil, wall_y, m_div),
     ]
-    desk = _Box(np.array([0.36, 0.5, rng.uniform(1.9, 2.2)]), np.array([0.35, 0.5, 0.6]), 0.0, (m_desk,) * 6)
-    bench = _Box(np.array([rng.uniform(part_x0 + 0.2, open_x0), 0.225, length - 0.45]),
+    desk = Box(np.array([0.36, 0.5, rng.uniform(1.9, 2.2)]), np.array([0.35, 0.5, 0.6]), 0.0, (m_desk,) * 6)
+    bench = Box(np.array([rng.uniform(part_x0 + 0.2, open_x0), 0.225, length - 0.45]),
                  np.array([0.8, 0.225, 0.25]), 0.0, (m_bench,) * 6)
     tint = np.array([0.50, 0.66, 0.68]) * rng.uniform(0.9, 1.1, 3)
     ex, ey = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     panes = (
-        _PaneGeom("door", np.array([(door_x0 + door_x1) / 2, _FRAME_W + door_h / 2, wall_y]), ex, ey,
+        PaneGeom("door", np.array([(door_x0 + door_x1) / 2, _FRAME_W + door_h / 2, wall_y]), ex, ey,
                   (door_x1 - door_x0) / 2 - _FRAME_W, door_h / 2, _FRAME_W, m_frame, config.failure,
                   tint=tint, alpha=float(rng.uniform(0.12, 0.25))),
-        _PaneGeom("partition", np.array([(part_x0 + part_x1) / 2, _FRAME_W + part_h / 2, wall_y]), ex, ey,
+        PaneGeom("partition", np.array([(part_x0 + part_x1) / 2, _FRAME_W + part_h / 2, wall_y]), ex, ey,
                   (part_x1 - part_x0) / 2 - _FRAME_W, part_h / 2, _FRAME_W, m_frame, config.failure,
                   tint=tint, alpha=float(rng.uniform(0.12, 0.25))),
     )
     light = np.array([width / 2 + rng.uniform(-0.5, 0.5), ceil - 0.4, wall_y + rng.uniform(-1.0, 1.0)])
     sun = np.array([0.0, 1.0, 0.0])
     # supports (half walls under raised partitions) must be empty: panes stand on the floor
-    scene = _Scene(intr, np.zeros(3), np.eye(3), room, (*pieces, desk, bench), (), panes,
+    scene = Scene(intr, np.zeros(3), np.eye(3), room, (*pieces, desk, bench), (), panes,
                    tuple(mats.items), light, sun, (0.0, width, ceil, 0.0, length))
     half_t = _WALL_T / 2
     glass = tuple(
@@ -363,7 +364,7 @@ def _trajectory(keys: _F64, n: int) -> _F64:
 def _pose(x: float, y: float, yaw: float, height: float, pitch_deg: float) -> tuple[_F64, _F64, _F64]:
     """Generator-frame (cam_pos, r_wc) and the world ``T_world_camera`` (4, 4)."""
     flip = np.diag([1.0, -1.0, 1.0])  # camera (y down) -> generator (y up)
-    r_wc = _rot_y(yaw) @ _rot_x(-math.radians(pitch_deg)) @ flip
+    r_wc = rot_y(yaw) @ rot_x(-math.radians(pitch_deg)) @ flip
     cam = np.array([x, height, y])
     t = np.eye(4)
     t[:3, :3] = _SWAP_YZ @ r_wc
@@ -393,18 +394,17 @@ def generate_sequence(seed: int, *, frames: int, config: SequenceConfig = Sequen
         rng = np.random.default_rng(child)
         cam, r_wc, t_wc = _pose(float(poses[i, 0]), float(poses[i, 1]), float(poses[i, 2]),
                                 float(heights[i]), float(pitches[i]))
-        view = _Scene(scene.intr, cam, r_wc, scene.room, scene.furniture, scene.outdoor, scene.panes,
-                      scene.materials, scene.light, scene.sun, scene.room_dims)
-        geo = _render_geometry(view, scene.intr)
-        sensor = _sensor_depth(geo, view, rng, config.noise, config.depth_scale)
-        rgb = _render_rgb(view, geo, rng, config.noise)
-        mask, _ids = _mask_ids(geo.glass, n_panes)
+        view = replace(scene, cam_pos=cam, r_wc=r_wc)
+        geo = render_geometry(view, scene.intr)
+        sensor = sensor_depth(geo, view, rng, config.noise, config.depth_scale)
+        rgb = render_rgb(view, geo, rng, config.noise)
+        mask, ids = mask_ids(geo.glass, n_panes)
         true = geo.t.astype(np.float32)
-        gt = np.where(geo.glass >= 0, true, sensor).astype(np.float32)
-        gt = np.where(np.isfinite(gt) & (gt > 0), gt, 0.0).astype(np.float32)
-        p_depth, _, _ = _make_prior(geo.t, geo.behind_t, geo.glass, n_panes, config.prior_quality, "depth",
+        gt = glass_ground_truth(sensor, mask, scene.intr,
+                                {ids[k]: Plane(*camera_plane(p, view)) for k, p in enumerate(view.panes)})
+        p_depth, _, _ = make_prior(geo.t, geo.behind_t, geo.glass, n_panes, config.prior_quality, "depth",
                                     rng)
-        p_disp, _, _ = _make_prior(geo.t, geo.behind_t, geo.glass, n_panes, config.prior_quality,
+        p_disp, _, _ = make_prior(geo.t, geo.behind_t, geo.glass, n_panes, config.prior_quality,
                                    "disparity", rng)
         sample = Sample(stem=f"{stem_prefix}{i:0{width}d}", rgb=rgb, depth_m=sensor, mask=mask,
                         intrinsics=scene.intr, depth_scale=float(config.depth_scale), gt_depth_m=gt)
@@ -431,7 +431,7 @@ def write_synthetic_sequence(
     seq = generate_sequence(seed, frames=frames, config=config)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
-    extra = {"generator": "glassrecon_core.synthetic_sequence", "seed": int(seed),
+    extra = {"generator": "glassrecon_core.synthetic.lobby", "seed": int(seed),
              "prior_quality": config.prior_quality}
     write_prior_info(root, PriorInfo(name=DEPTH_PRIOR_NAME, space="depth", model="synthetic", extra=extra))
     write_prior_info(root, PriorInfo(name=DISPARITY_PRIOR_NAME, space="disparity", model="synthetic",

@@ -22,9 +22,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from glassrecon_core.dataset import list_stems, load_sample, read_depth_png, sample_paths
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.sequence import CORRECTED_DIR, TUM_RGB, corrected_depth_path
+from glassrecon_core.io.dataset import list_stems, load_sample, read_depth_png, sample_paths
+from glassrecon_core.nav.sequence import CORRECTED_DIR, TUM_RGB, corrected_depth_path
 
 from .layout import IMPORT_FILE, BagsExtraMissing, RecordingError, read_import_record
 

@@ -3,7 +3,7 @@
 A frame is ``images/<stem>.png|.jpg``, ``sensor_depths/<stem>.png`` (uint16, the frame's
 ``depth_scale``), ``intrinsics/<stem>.json`` (with ``depth_scale`` and, when known, the
 distortion) and, when poses were asked for, ``poses/<stem>.txt`` (T_world_camera, the format
-:func:`glassrecon_core.sequence.read_poses` reads). Every file is written atomically and the
+:func:`glassrecon_core.nav.sequence.read_poses` reads). Every file is written atomically and the
 image last, so a frame interrupted half-way is not listed (``list_stems`` reads images/) and is
 written again by the next run. ``import.json`` records where the frames came from.
 """
@@ -20,9 +20,9 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core.camera import Intrinsics
-from glassrecon_core.dataset import atomic_write, sample_paths, validate_stem, write_depth_png, write_json
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.sequence import POSES_DIR, write_poses
+from glassrecon_core.io.dataset import atomic_write, sample_paths, validate_stem, write_depth_png, write_json
+from glassrecon_core.nav.sequence import POSES_DIR, write_poses
 
 __all__ = [
     "IMPORT_FILE",

@@ -10,7 +10,7 @@ arrived yet. Memory does not grow with the bag.
 Colour: ``sensor_msgs/Image`` rgb8, bgr8, rgba8, bgra8, mono8; ``sensor_msgs/CompressedImage``
 jpeg or png (kept as the bag's own bytes). Depth: ``sensor_msgs/Image`` 16UC1 (millimeters,
 written at depth_scale 1000, bit for bit) and 32FC1 (meters, written at the project default
-:data:`glassrecon_core.dataset.DEFAULT_DEPTH_SCALE`), and image_transport's
+:data:`glassrecon_core.io.dataset.DEFAULT_DEPTH_SCALE`), and image_transport's
 ``compressedDepth`` PNG (a 12-byte header, then a PNG of 16UC1 millimeters or of quantised
 inverse depth for 32FC1). Depth must be registered to colour: same size and frame.
 """
@@ -34,8 +34,8 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core.camera import Intrinsics
-from glassrecon_core.dataset import DEFAULT_DEPTH_SCALE, list_stems
 from glassrecon_core.errors import GlassReconError, IntrinsicsError
+from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE, list_stems
 
 from .layout import (
     BagsExtraMissing,
@@ -499,7 +499,7 @@ def import_rosbag(
     """Import colour + registered depth (+ poses) of ``bag`` into dataset folder ``out``.
 
     Each colour frame kept by ``start_s``/``end_s`` (seconds from the bag's start, bag time),
-    ``every`` and ``hz`` (see :func:`~glassrecon_core.importers.pairing.thin`) is paired with
+    ``every`` and ``hz`` (see :func:`~glassrecon_core.io.importers.pairing.thin`) is paired with
     the nearest depth frame within ``max_dt_s`` seconds (header stamps); frames without one are
     counted as unpaired. Stems are the colour stamps (:func:`~.layout.stamp_stem`).
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from glassrecon_core.sequence import quaternion_to_matrix
+from glassrecon_core.nav.sequence import quaternion_to_matrix
 
 from .layout import RecordingError
 

@@ -27,9 +27,9 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core.camera import Intrinsics, load_intrinsics
-from glassrecon_core.dataset import list_stems, validate_stem
 from glassrecon_core.errors import DatasetError, GlassReconError, IntrinsicsError
-from glassrecon_core.sequence import matrix_to_quaternion, parse_tum_trajectory
+from glassrecon_core.io.dataset import list_stems, validate_stem
+from glassrecon_core.nav.sequence import matrix_to_quaternion, parse_tum_trajectory
 
 from .layout import (
     ImportReport,
