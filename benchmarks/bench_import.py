@@ -107,7 +107,7 @@ _MEASURE = r"""
 import json, resource, sys, time, tracemalloc
 from pathlib import Path
 import cv2, numpy, rosbags.highlevel, rosbags.image
-from glassrecon_core.importers.rosbag import import_rosbag
+from glassrecon_core.io.importers.rosbag import import_rosbag
 bag, out, trace = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 if trace:
@@ -155,7 +155,7 @@ def main() -> None:
     ap.add_argument("--tmp", default=None, help="folder for the bags (default: a temporary folder)")
     args = ap.parse_args()
     sys.path.insert(0, str(REPO))
-    from glassrecon_core.importers.rosbag import import_rosbag
+    from glassrecon_core.io.importers.rosbag import import_rosbag
 
     root = Path(tempfile.mkdtemp(prefix="bench_import_", dir=args.tmp))
     ext = ".bag" if args.kind == "ros1" else ""

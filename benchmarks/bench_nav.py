@@ -25,10 +25,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from glassrecon_core.mapping import FusedMap, occupancy_grid
-from glassrecon_core.planning import plan_path
-from glassrecon_core.sequence import correct_sequence, load_frame, load_sequence
-from glassrecon_core.synthetic_sequence import SequenceConfig, load_layout, write_synthetic_sequence
+from glassrecon_core.nav.mapping import FusedMap, occupancy_grid
+from glassrecon_core.nav.planning import plan_path
+from glassrecon_core.nav.sequence import correct_sequence, load_frame, load_sequence
+from glassrecon_core.synthetic.lobby import SequenceConfig, load_layout, write_synthetic_sequence
 
 
 def _median_ms(xs: list[float]) -> float:

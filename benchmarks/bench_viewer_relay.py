@@ -27,7 +27,7 @@ from app.services.users import add_user
 from app.viewer import mount_viewer
 from app.viewer.scene import CAMERA_NODE, PriorInput, build_sample_scene
 from app.viewer.testing import ViserProbe, serve_in_thread
-from glassrecon_core import dataset
+from glassrecon_core.io import dataset
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
 

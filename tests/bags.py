@@ -100,7 +100,7 @@ class BagOut:
                                                roi=roi, **kw)
 
     def transform(self, stamp_ns: int, parent: str, child: str, T: np.ndarray) -> Any:  # noqa: N803
-        from glassrecon_core.sequence import matrix_to_quaternion
+        from glassrecon_core.nav.sequence import matrix_to_quaternion
 
         t = self.ts.types
         q = matrix_to_quaternion(T[:3, :3])
@@ -114,7 +114,7 @@ class BagOut:
         return self.ts.types["tf2_msgs/msg/TFMessage"](transforms=transforms)
 
     def odometry(self, stamp_ns: int, parent: str, child: str, T: np.ndarray) -> Any:  # noqa: N803
-        from glassrecon_core.sequence import matrix_to_quaternion
+        from glassrecon_core.nav.sequence import matrix_to_quaternion
 
         t = self.ts.types
         q = matrix_to_quaternion(T[:3, :3])

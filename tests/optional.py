@@ -14,7 +14,7 @@ from types import ModuleType
 
 import pytest
 
-from glassrecon_core.mapping import OPEN3D_SYSTEM_LIBRARIES, missing_system_library
+from glassrecon_core.nav.mapping import OPEN3D_SYSTEM_LIBRARIES, missing_system_library
 
 __all__ = ["import_or_skip"]
 

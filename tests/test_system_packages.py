@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from app.cli import main
-from glassrecon_core.mapping import OPEN3D_SYSTEM_LIBRARIES, missing_system_library, open3d_load_error
+from glassrecon_core.nav.mapping import OPEN3D_SYSTEM_LIBRARIES, missing_system_library, open3d_load_error
 from tests.optional import import_or_skip
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,6 +1,6 @@
 """Alignment commands: ``align`` (one prior to one sensor depth) and ``eval`` (every
 method on a dataset, the paper's Table I). Parsing and printing only: the work is in
-:mod:`glassrecon_core.align` and :mod:`glassrecon_core.evaluate`."""
+:mod:`glassrecon_core.align` and :mod:`glassrecon_core.evaluation.table`."""
 
 from __future__ import annotations
 
@@ -15,10 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from glassrecon_core import dataset as ds
 from glassrecon_core.align import METHODS, align
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.evaluate import (
+from glassrecon_core.evaluation.table import (
     CSV_FIELDS,
     SampleResult,
     SkippedSample,
@@ -31,6 +30,7 @@ from glassrecon_core.evaluate import (
     resolve_space,
     summarize,
 )
+from glassrecon_core.io import dataset as ds
 from glassrecon_core.request import AlignRequest, mask_statement, parse_option, requests_for
 
 from .common import CliError, existing_dir, progress

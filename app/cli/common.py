@@ -9,7 +9,7 @@ from typing import TypeVar
 
 from tqdm import tqdm
 
-from glassrecon_core.dataset import TEMP_GRACE_S, remove_stale_temps
+from glassrecon_core.io.dataset import TEMP_GRACE_S, remove_stale_temps
 
 __all__ = ["CliError", "clean_temps", "existing_dir", "output_dir", "progress"]
 

@@ -7,10 +7,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from glassrecon_core import dataset as ds
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.export import depth_to_point_cloud, write_ply
 from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
+from glassrecon_core.io import dataset as ds
+from glassrecon_core.io.ply import write_ply
+from glassrecon_core.pointcloud import depth_to_point_cloud
 
 from .common import CliError, clean_temps, existing_dir, progress
 

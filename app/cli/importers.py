@@ -1,6 +1,6 @@
 """Recording commands: ``import rosbag`` (ROS 1 / ROS 2 bags), ``import tum`` (TUM RGB-D
 folders) into the dataset layout, and ``export-bag`` (corrected depth back into a bag).
-Parsing and printing only: the work is in :mod:`glassrecon_core.importers`."""
+Parsing and printing only: the work is in :mod:`glassrecon_core.io.importers`."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import argparse
 import sys
 from typing import Any
 
-from glassrecon_core.importers.layout import ImportReport
+from glassrecon_core.io.importers.layout import ImportReport
 
 from .common import progress
 
@@ -156,7 +156,7 @@ def _summary(kind: str, rep: ImportReport) -> None:
 
 
 def run_import_rosbag(args: argparse.Namespace) -> int:
-    from glassrecon_core.importers.rosbag import import_rosbag, require_rosbags
+    from glassrecon_core.io.importers.rosbag import import_rosbag, require_rosbags
 
     require_rosbags()
     bar = _Bar("import rosbag (messages)")
@@ -175,7 +175,7 @@ def run_import_rosbag(args: argparse.Namespace) -> int:
 
 
 def run_import_tum(args: argparse.Namespace) -> int:
-    from glassrecon_core.importers.tum import import_tum
+    from glassrecon_core.io.importers.tum import import_tum
 
     bar = _Bar("import tum")
     try:
@@ -188,8 +188,8 @@ def run_import_tum(args: argparse.Namespace) -> int:
 
 
 def run_export_bag(args: argparse.Namespace) -> int:
-    from glassrecon_core.importers.bagexport import export_depth_bag
-    from glassrecon_core.importers.rosbag import require_rosbags
+    from glassrecon_core.io.importers.bagexport import export_depth_bag
+    from glassrecon_core.io.importers.rosbag import require_rosbags
 
     require_rosbags()
     bar = _Bar("export-bag")

@@ -8,8 +8,8 @@ import json
 import sys
 from pathlib import Path
 
-from glassrecon_core import dataset
-from glassrecon_core.coco import DEFAULT_CATEGORY, export_coco, import_coco, read_coco
+from glassrecon_core.io import dataset
+from glassrecon_core.masks.coco import DEFAULT_CATEGORY, export_coco, import_coco, read_coco
 
 from .common import CliError, existing_dir
 

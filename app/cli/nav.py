@@ -1,8 +1,8 @@
 """Navigation commands: ``synth-seq`` (a synthetic glass-lobby sequence), ``correct``
 (corrected depth per frame), ``map`` (TSDF map, PLY and a ROS map_server occupancy grid)
 and ``plan`` (shortest path for a round robot, drawn over the map). Parsing and printing
-only: the work is in :mod:`glassrecon_core.sequence`, :mod:`~glassrecon_core.mapping`,
-:mod:`~glassrecon_core.planning` and :mod:`~glassrecon_core.synthetic_sequence`."""
+only: the work is in :mod:`glassrecon_core.nav.sequence`, :mod:`~glassrecon_core.nav.mapping`,
+:mod:`~glassrecon_core.nav.planning` and :mod:`~glassrecon_core.synthetic.lobby`."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from glassrecon_core.align import METHODS
-from glassrecon_core.dataset import write_json
+from glassrecon_core.io.dataset import write_json
+from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
 from glassrecon_core.request import AlignRequest, mask_statement, parse_option
-from glassrecon_core.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
 from .common import CliError, existing_dir, output_dir, progress
@@ -144,7 +144,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run_synth_seq(args: argparse.Namespace) -> int:
-    from glassrecon_core.synthetic_sequence import SequenceConfig, write_synthetic_sequence
+    from glassrecon_core.synthetic.lobby import SequenceConfig, write_synthetic_sequence
 
     if args.frames < 1:
         raise CliError(f"--frames must be at least 1, got {args.frames}")
@@ -191,7 +191,7 @@ def correct_request(args: argparse.Namespace) -> AlignRequest:
 
 def run_correct(args: argparse.Namespace) -> int:
     root = existing_dir(args.sequence, "sequence")
-    from glassrecon_core.dataset import list_stems
+    from glassrecon_core.io.dataset import list_stems
 
     request = correct_request(args)
     stems = list_stems(root)
@@ -228,14 +228,14 @@ def _floor(value: str) -> float | Literal["auto"]:
 def run_map(args: argparse.Namespace) -> int:
     import time
 
-    from glassrecon_core.mapping import (
+    from glassrecon_core.nav.mapping import (
         FusedMap,
         occupancy_grid,
         render_occupancy,
         require_open3d,
         write_occupancy_map,
     )
-    from glassrecon_core.planning import write_png
+    from glassrecon_core.nav.planning import write_png
 
     require_open3d()  # first: a missing library (or the nav extra) is named before any work
     root = existing_dir(args.sequence, "sequence")
@@ -285,8 +285,8 @@ def run_map(args: argparse.Namespace) -> int:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    from glassrecon_core.mapping import load_occupancy_map
-    from glassrecon_core.planning import compose_side_by_side, draw_plan, plan_path, write_plan, write_png
+    from glassrecon_core.nav.mapping import load_occupancy_map
+    from glassrecon_core.nav.planning import compose_side_by_side, draw_plan, plan_path, write_plan, write_png
 
     if args.out and len(args.maps) > 1:
         raise CliError("--out names one path PNG: give one map, or use --compare for several")
@@ -295,7 +295,7 @@ def run_plan(args: argparse.Namespace) -> int:
     overlays: list[tuple[Any, str]] = []
     start, goal = args.start, args.goal
     if args.scene:
-        from glassrecon_core.synthetic_sequence import load_layout
+        from glassrecon_core.synthetic.lobby import load_layout
 
         lay = load_layout(args.scene)
         overlays = [(g.polygon_xy, "glass") for g in lay.glass]

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from glassrecon_core import dataset as ds
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.io import dataset as ds
 from glassrecon_core.priors import PRESETS, OnnxDepthPrior
 
 from .common import CliError, clean_temps, existing_dir, progress

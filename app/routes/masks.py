@@ -19,7 +19,7 @@ from app.routes.samples import StemPath
 from app.schemas import ErrorOut
 from app.services.masks import MaskService, mask_service
 from glassrecon_core.masks import MAX_POLYGON_VERTICES, MAX_TOTAL_VERTICES
-from glassrecon_core.segment import MAX_PROMPT_POINTS
+from glassrecon_core.masks.segment import MAX_PROMPT_POINTS
 
 __all__ = ["router"]
 

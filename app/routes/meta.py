@@ -12,8 +12,9 @@ from app.models import ROLES, STATUSES
 from app.schemas import MetaOut
 from app.services.images import DEPTH_KINDS
 from app.services.reviews import REJECT_REASONS
-from glassrecon_core import __version__, dataset
+from glassrecon_core import __version__
 from glassrecon_core import tolerances as tol
+from glassrecon_core.io import dataset
 
 __all__ = ["router"]
 

@@ -26,7 +26,7 @@ from app.auth import CurrentUser
 from app.deps import ServicesDep
 from app.errors import NotFound
 from app.schemas import ErrorOut
-from glassrecon_core.sequence import NAV_DIR
+from glassrecon_core.nav.sequence import NAV_DIR
 
 __all__ = ["FILES", "router"]
 

@@ -19,7 +19,7 @@ from fastapi.responses import FileResponse, HTMLResponse, Response
 from app.deps import ServicesDep
 from app.errors import NotFound
 from app.security import inline_policy
-from glassrecon_core.dataset import validate_stem
+from glassrecon_core.io.dataset import validate_stem
 
 __all__ = ["LOGIN_PLACEHOLDER", "router"]
 

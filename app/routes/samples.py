@@ -15,7 +15,7 @@ __all__ = ["STEM_PATTERN", "StemPath", "router"]
 
 router = APIRouter(prefix="/api/samples", tags=["samples"])
 
-#: A sample name as ``glassrecon_core.dataset.validate_stem`` accepts it (a letter or digit,
+#: A sample name as ``glassrecon_core.io.dataset.validate_stem`` accepts it (a letter or digit,
 #: then letters, digits, ``._-``, never ``..``), written without look-arounds so that
 #: pydantic, JSON Schema and schemathesis read it alike.
 STEM_PATTERN = r"^[A-Za-z0-9](?:\.?[A-Za-z0-9_-])*\.?$"

@@ -10,7 +10,7 @@ committed and no file changed (409 stale, 422 invalid, 503/507 storage):
 2. the ground truth is computed (core :func:`~glassrecon_core.groundtruth.build_ground_truth`);
 3. the new ``annotations/<stem>.json``, ``evaluation_depths/depths_npy/<stem>.npy`` and
    ``completed_depths/<stem>.npy`` are written to temporary files beside them and fsynced
-   (:class:`~glassrecon_core.dataset.StagedFiles`). If one cannot be written (disk full:
+   (:class:`~glassrecon_core.io.dataset.StagedFiles`). If one cannot be written (disk full:
    507; read-only, permission, a file where a folder should be: 503) the temporary files
    are removed and nothing is committed: the version is unchanged and a retry after the
    fault is cleared succeeds;
@@ -51,13 +51,13 @@ from app.services.samples import LoadedSample, SampleStore, StemLocks, get_sampl
 from app.services.storage import guard_database_write, write_error
 from app.services.users import UserInfo
 from glassrecon_core.annotation import Annotation, InstanceAnnotation, annotation_to_json
-from glassrecon_core.dataset import StagedFiles
 from glassrecon_core.groundtruth import (
     GroundTruth,
     InstanceFit,
     build_ground_truth,
     fit_instance,
 )
+from glassrecon_core.io.dataset import StagedFiles
 
 __all__ = [
     "AnnotationService",

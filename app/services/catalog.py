@@ -12,7 +12,7 @@ from app.errors import InvalidInput
 from app.models import STATUSES, AuditEntry, Instance, Sample, User
 from app.services.reviews import latest_reviews
 from app.services.samples import SampleIndex, SampleStore, get_sample_row
-from glassrecon_core import dataset
+from glassrecon_core.io import dataset
 
 __all__ = ["audit_page", "list_samples", "sample_detail", "sample_urls"]
 

@@ -2,9 +2,9 @@
 
 :meth:`CompareService.align` aligns a sample's precomputed prior to its sensor depth as
 each :class:`~glassrecon_core.request.AlignRequest` says (one per method, through
-:func:`glassrecon_core.evaluate.evaluate_method`, the call ``glassrecon eval``, the
+:func:`glassrecon_core.evaluation.table.evaluate_method`, the call ``glassrecon eval``, the
 benchmark jobs and the 3D view make, so the same request gives the same numbers there)
-and scores it against the ground truth (:func:`glassrecon_core.metrics.depth_metrics`,
+and scores it against the ground truth (:func:`glassrecon_core.evaluation.metrics.depth_metrics`,
 over the image and over glass). Each method's answer states its request and whether the
 glass mask was used, and links to the 3D view with the whole request.
 
@@ -40,10 +40,12 @@ import glassrecon_core
 from app.errors import InvalidInput, NotFound
 from app.services.images import ImageResult, encode_png, etag_matches, etag_of
 from app.services.samples import SampleStore, StemLocks, file_signature
-from glassrecon_core import colormap, dataset, errormap, evaluate, metrics
 from glassrecon_core.align import Method
 from glassrecon_core.errors import DatasetError, GlassReconError
-from glassrecon_core.evaluate import evaluate_method
+from glassrecon_core.evaluation import colormap, errormap, metrics
+from glassrecon_core.evaluation import table as evaluate
+from glassrecon_core.evaluation.table import evaluate_method
+from glassrecon_core.io import dataset
 from glassrecon_core.request import AlignRequest, AlignRequestError, mask_statement, requests_for
 
 __all__ = [
@@ -384,7 +386,7 @@ class CompareService:
                   vmax: float | None = None, outline: bool = True,
                   if_none_match: str | None = None) -> ImageResult:
         """The relative error map |pred - GT| / GT of ``request``, TURBO from 0 to ``vmax``
-        (default :data:`~glassrecon_core.errormap.DEFAULT_ERROR_MAX`), no GT black, glass
+        (default :data:`~glassrecon_core.evaluation.errormap.DEFAULT_ERROR_MAX`), no GT black, glass
         outlined in white (``outline``). NotFound when the sample has no ground truth."""
         top = errormap.DEFAULT_ERROR_MAX if vmax is None else float(vmax)
         if not (math.isfinite(top) and top > 0):
@@ -422,7 +424,7 @@ def check_prior(root: Path, name: str) -> None:
 
 
 def check_methods(methods: Sequence[str] | None, *, metric: bool) -> list[Method]:
-    """Methods validated by :func:`glassrecon_core.evaluate.parse_methods` (duplicates
+    """Methods validated by :func:`glassrecon_core.evaluation.table.parse_methods` (duplicates
     removed; ``none`` only for a metric prior), else InvalidInput naming ``methods``.
     None: the default, global, local, robust (plus none for a metric prior)."""
     if methods is None:

@@ -31,8 +31,8 @@ from app.errors import InvalidInput, StorageUnavailable
 from app.models import STATUSES, InstanceAnnotationRow, Review, Sample, User
 from app.services.annotations import AnnotationService
 from app.services.storage import write_error
-from glassrecon_core import dataset
 from glassrecon_core.annotation import Annotation, InstanceAnnotation, annotation_to_json
+from glassrecon_core.io import dataset
 
 __all__ = ["ExportItem", "collect", "export_to_folder", "export_to_zip"]
 

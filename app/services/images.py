@@ -3,7 +3,7 @@ prior-NAME) and the colour bar, as PNG bytes with a strong ETag.
 
 The ETag is derived from the source files' (name, mtime, size) and the request's
 parameters, so a matching ``If-None-Match`` is answered 304 before anything is decoded.
-Encoded PNGs are kept in a small LRU. Colour mapping is :mod:`glassrecon_core.colormap`.
+Encoded PNGs are kept in a small LRU. Colour mapping is :mod:`glassrecon_core.evaluation.colormap`.
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ import numpy.typing as npt
 
 from app.errors import InvalidInput, NotFound
 from app.services.samples import SampleStore, file_signature
-from glassrecon_core import colormap, dataset
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.evaluation import colormap
+from glassrecon_core.io import dataset
 
 __all__ = ["DEPTH_KINDS", "ImageResult", "ImageService", "encode_png", "etag_matches", "etag_of"]
 

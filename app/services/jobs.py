@@ -2,9 +2,10 @@
 
 A job evaluates every sample that has ground truth and the prior with one
 :class:`~glassrecon_core.request.AlignRequest` per method (the requests the compare page
-and the 3D view take; :func:`glassrecon_core.evaluate.evaluate_sample_safe`, in worker
-processes, as the CLI's ``--workers``), then aggregates them (:func:`~glassrecon_core.evaluate.summarize`,
-:func:`~glassrecon_core.evaluate.report_json`, :func:`~glassrecon_core.evaluate.csv_rows`):
+and the 3D view take; :func:`glassrecon_core.evaluation.table.evaluate_sample_safe`, in worker
+processes, as the CLI's ``--workers``), then aggregates them
+(:func:`~glassrecon_core.evaluation.table.summarize`,
+:func:`~glassrecon_core.evaluation.table.report_json`, :func:`~glassrecon_core.evaluation.table.csv_rows`):
 the same numbers as ``glassrecon eval DATASET --prior NAME``.
 
 State lives on disk under ``DATASET/.glassrecon/benchmark/<prior>/``:
@@ -52,9 +53,8 @@ from typing import Any, Literal
 
 from app.errors import Conflict, InvalidInput, NotFound
 from app.services.compare import check_methods, check_prior, make_requests
-from glassrecon_core import dataset
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.evaluate import (
+from glassrecon_core.evaluation.table import (
     CSV_FIELDS,
     GROUPS,
     SampleResult,
@@ -67,6 +67,7 @@ from glassrecon_core.evaluate import (
     resolve_space,
     summarize,
 )
+from glassrecon_core.io import dataset
 from glassrecon_core.request import AlignRequest, mask_statement
 
 __all__ = [
@@ -88,8 +89,8 @@ _STATE_WRITE_INTERVAL_S = 0.25
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:
-    """The per-sample rows (:func:`~glassrecon_core.evaluate.csv_rows`) as CSV text,
-    columns :data:`~glassrecon_core.evaluate.CSV_FIELDS` (as ``glassrecon eval --csv``)."""
+    """The per-sample rows (:func:`~glassrecon_core.evaluation.table.csv_rows`) as CSV text,
+    columns :data:`~glassrecon_core.evaluation.table.CSV_FIELDS` (as ``glassrecon eval --csv``)."""
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(CSV_FIELDS), lineterminator="\n")
     w.writeheader()

@@ -48,9 +48,9 @@ from app.services.annotations import (
 )
 from app.services.samples import get_sample_row
 from app.services.users import UserInfo
-from glassrecon_core import dataset
 from glassrecon_core.errors import MaskError, SegmentationError
 from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
+from glassrecon_core.io import dataset
 from glassrecon_core.masks import (
     check_keep,
     decode_mask_png,
@@ -297,7 +297,7 @@ class MaskService:
             raise NotFound(SEGMENT_DISABLED)
         with self._segmenter_lock:
             if self._segmenter is None:
-                from glassrecon_core.segment import SamSegmenter, segment_cache_dir
+                from glassrecon_core.masks.segment import SamSegmenter, segment_cache_dir
 
                 try:
                     self._segmenter = SamSegmenter(st.sam_encoder, st.sam_decoder,
@@ -311,7 +311,7 @@ class MaskService:
                 box: Sequence[float] | None) -> dict[str, Any]:
         """A mask proposal for a prompt on ``stem``: ``{"polygons", "score", "pixels",
         "box", "exact"}`` (polygons as :func:`~glassrecon_core.masks.trace_polygons`)."""
-        from glassrecon_core.segment import check_prompt
+        from glassrecon_core.masks.segment import check_prompt
 
         seg = self.segmenter()
         with self.db.read() as s:

@@ -5,7 +5,7 @@ become new rows, vanished ones are marked ``present = False``) and imports annot
 that already exist on disk (``annotations/<stem>.json``: status ``labeled``, version 1).
 It rescans when the images/ or annotations/ folder changed, at most every
 ``reindex_interval_s``. :class:`SampleStore` loads samples through
-:func:`glassrecon_core.dataset.load_sample` and keeps the last few decoded (LRU), keyed
+:func:`glassrecon_core.io.dataset.load_sample` and keeps the last few decoded (LRU), keyed
 by the signatures (name, mtime, size, inode) of every file a sample is read from: RGB,
 sensor depth, mask and intrinsics, and also the annotation and the GT, so an annotation
 saved while the server runs is what the next load returns (only the annotation and GT
@@ -37,9 +37,9 @@ from app.db import Database
 from app.errors import InvalidInput, NotFound
 from app.models import Instance, InstanceAnnotationRow, Sample, utcnow
 from app.services import audit
-from glassrecon_core import dataset
 from glassrecon_core.annotation import load_annotation
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.io import dataset
 from glassrecon_core.matching import instance_stats
 
 __all__ = [

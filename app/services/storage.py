@@ -18,7 +18,7 @@ from pathlib import Path
 from sqlalchemy.exc import OperationalError, ProgrammingError
 
 from app.errors import AppError, InsufficientStorage, StorageUnavailable
-from glassrecon_core import dataset
+from glassrecon_core.io import dataset
 
 __all__ = ["clean_temp_files", "database_write_error", "guard_database_write",
            "write_error"]
@@ -82,7 +82,7 @@ def guard_database_write(*, unchanged: str) -> Iterator[None]:
 
 def clean_temp_files(root: Path, *, older_than_s: float = dataset.TEMP_GRACE_S) -> list[Path]:
     """Remove the temporary files of interrupted writes under the dataset ``root``
-    (:func:`glassrecon_core.dataset.remove_stale_temps`: only the project's own
+    (:func:`glassrecon_core.io.dataset.remove_stale_temps`: only the project's own
     ``.NAME.RANDOM.tmp`` files, older than ``older_than_s``) and log each one removed."""
     try:
         removed = dataset.remove_stale_temps(root, older_than_s=older_than_s)

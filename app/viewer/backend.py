@@ -16,8 +16,8 @@ from typing import Any, Literal, Protocol
 from app.auth import REVIEW
 from app.services import Services
 from app.services.users import UserInfo
-from glassrecon_core import dataset
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.io import dataset
 
 from .scene import PriorInput
 

@@ -44,8 +44,8 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from app.auth import token_of
 from app.services.users import UserInfo
-from glassrecon_core.dataset import validate_prior_name, validate_stem
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.io.dataset import validate_prior_name, validate_stem
 from glassrecon_core.request import AlignRequest, AlignRequestError
 
 from .protocol import BLOCKED_CLIENT_MESSAGES, client_message_type

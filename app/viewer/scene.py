@@ -5,7 +5,7 @@ viser): the point clouds of the raw sensor depth, of the ground truth and of an 
 prior (one shared pixel-grid stride keeps each within the point budget), each fitted
 pane as a polygon on its plane, the clicked points in 3D, and what the camera frustum
 needs. The prior is aligned as an :class:`~glassrecon_core.request.AlignRequest` says,
-through :func:`glassrecon_core.evaluate.evaluate_method` (the call the compare page and
+through :func:`glassrecon_core.evaluation.table.evaluate_method` (the call the compare page and
 ``glassrecon eval`` make), and scored against the same GT file, so the AbsRel the 3D view
 states (:class:`PriorScore`) is the compare page's for the same request.
 :class:`SceneView` puts a SampleScene into a viser ``SceneApi`` (a client's own
@@ -39,12 +39,13 @@ import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
 from glassrecon_core.camera import Intrinsics, backproject_pixels
-from glassrecon_core.colormap import instance_colors
-from glassrecon_core.dataset import Sample
+from glassrecon_core.conventions import sensor_valid
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.evaluate import evaluate_method, parse_methods
-from glassrecon_core.groundtruth import build_ground_truth, sensor_valid
-from glassrecon_core.metrics import DepthMetrics
+from glassrecon_core.evaluation.colormap import instance_colors
+from glassrecon_core.evaluation.metrics import DepthMetrics
+from glassrecon_core.evaluation.table import evaluate_method, parse_methods
+from glassrecon_core.groundtruth import build_ground_truth
+from glassrecon_core.io.dataset import Sample
 from glassrecon_core.planes import Plane
 from glassrecon_core.pointcloud import (
     Cloud,

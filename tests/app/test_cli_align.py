@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from glassrecon_core import dataset as ds
+from glassrecon_core.io import dataset as ds
 
 H, W = 60, 80
 

@@ -10,7 +10,7 @@ import pytest
 import trimesh
 
 from app.cli import main
-from glassrecon_core import dataset as ds
+from glassrecon_core.io import dataset as ds
 from tests.scenes import write_foreign_dataset
 
 

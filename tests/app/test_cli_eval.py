@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from glassrecon_core import dataset as ds
-from glassrecon_core.evaluate import CSV_FIELDS, evaluate_sample, summarize
+from glassrecon_core.evaluation.table import CSV_FIELDS, evaluate_sample, summarize
+from glassrecon_core.io import dataset as ds
 
 STEMS = ["synth_0000", "synth_0001", "synth_0002"]  # tests/app/conftest.py
 METRIC_KEYS = {"absrel", "delta1", "n"}
@@ -140,8 +140,8 @@ def test_eval_wrong_prior_shape_is_skipped(dataset_dir: Path, capsys: pytest.Cap
 
 def test_core_helpers_parse_and_format() -> None:
     from glassrecon_core.errors import GlassReconError
-    from glassrecon_core.evaluate import EvalSummary, format_table, parse_methods
-    from glassrecon_core.metrics import DepthMetrics
+    from glassrecon_core.evaluation.metrics import DepthMetrics
+    from glassrecon_core.evaluation.table import EvalSummary, format_table, parse_methods
 
     assert parse_methods("global, robust,global") == ("global", "robust")
     assert parse_methods(["none", "local"], metric=True) == ("none", "local")

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from glassrecon_core.dataset import (
+from glassrecon_core.io.dataset import (
     PriorInfo,
     list_stems,
     load_sample,
@@ -20,7 +20,7 @@ from glassrecon_core.dataset import (
     write_prior,
     write_prior_info,
 )
-from glassrecon_core.sequence import load_sequence
+from glassrecon_core.nav.sequence import load_sequence
 from tests.bags import DEPTH, INFO, KINDS, RGB, Kind, write_rgbd_bag
 from tests.core.test_importers_tum import make_tum
 

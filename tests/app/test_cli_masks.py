@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("pycocotools")
 
 from app.cli import main  # noqa: E402
-from glassrecon_core import dataset  # noqa: E402
+from glassrecon_core.io import dataset  # noqa: E402
 
 
 def test_export_then_import_into_a_dataset_without_masks(dataset_dir: Path, tmp_path: Path, capsys):

@@ -10,15 +10,9 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from glassrecon_core.dataset import list_stems, load_sample, read_depth_png
-from glassrecon_core.mapping import (
-    FREE,
-    OCCUPIED,
-    OccupancyGrid,
-    load_occupancy_map,
-    write_occupancy_map,
-)
-from glassrecon_core.synthetic_sequence import load_layout
+from glassrecon_core.io.dataset import list_stems, load_sample, read_depth_png
+from glassrecon_core.nav.mapping import FREE, OCCUPIED, OccupancyGrid, load_occupancy_map, write_occupancy_map
+from glassrecon_core.synthetic.lobby import load_layout
 from tests.optional import import_or_skip
 
 import_or_skip("open3d")

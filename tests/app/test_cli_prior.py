@@ -12,7 +12,7 @@ import numpy.typing as npt
 import pytest
 
 from app.cli import main
-from glassrecon_core import dataset as ds
+from glassrecon_core.io import dataset as ds
 from glassrecon_core.priors import OnnxDepthPrior, PriorMap
 from tests import onnx_models as om
 

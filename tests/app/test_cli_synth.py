@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from glassrecon_core.dataset import list_priors, list_stems, load_sample
+from glassrecon_core.io.dataset import list_priors, list_stems, load_sample
 from glassrecon_core.synthetic import load_truth
 
 

@@ -16,7 +16,7 @@ import pytest
 
 from app.services import jobs as jobs_mod
 from app.services.jobs import BenchmarkJobs
-from glassrecon_core.evaluate import evaluate_sample, summarize
+from glassrecon_core.evaluation.table import evaluate_sample, summarize
 from tests.app.conftest import STEMS, Env
 
 PRIOR = "synthetic-depth"

@@ -18,8 +18,8 @@ from app.auth import is_public
 from app.routes.samples import STEM_PATTERN
 from app.schemas import ErrorOut
 from app.security import PAGE_POLICY, VIEWER_POLICY
-from glassrecon_core.dataset import validate_stem
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.io.dataset import validate_stem
 
 from .conftest import STEMS, Env, instances_of
 

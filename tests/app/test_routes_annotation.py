@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from glassrecon_core.annotation import load_annotation
-from glassrecon_core.dataset import load_sample, read_gt, write_depth_png
 from glassrecon_core.groundtruth import build_ground_truth
+from glassrecon_core.io.dataset import load_sample, read_gt, write_depth_png
 
 from .conftest import STEMS, Env, H, W, instances_of
 

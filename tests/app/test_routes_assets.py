@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from glassrecon_core.dataset import load_sample
+from glassrecon_core.io.dataset import load_sample
 
 from .conftest import STEMS, Env, H, W
 

@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 from app.services import compare as compare_mod
-from glassrecon_core import dataset, errormap
 from glassrecon_core.align import Method
-from glassrecon_core.evaluate import evaluate_sample
+from glassrecon_core.evaluation import errormap
+from glassrecon_core.evaluation.table import evaluate_sample
+from glassrecon_core.io import dataset
 from tests.app.conftest import STEMS, Env, H, W
 
 STEM = STEMS[1]

@@ -11,7 +11,7 @@ import numpy as np
 
 from app.cli import main
 from glassrecon_core.annotation import load_annotation
-from glassrecon_core.dataset import load_sample
+from glassrecon_core.io.dataset import load_sample
 
 from .conftest import STEMS, Env
 

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from glassrecon_core import dataset
+from glassrecon_core.io import dataset
 from glassrecon_core.masks import MAX_POLYGON_VERTICES
 from tests import sam_models
 from tests.app.conftest import STEMS, Env, H, W, make_env

@@ -26,7 +26,7 @@ import pytest
 import sqlalchemy as sa
 
 from app.models import AuditEntry, Sample
-from glassrecon_core import dataset
+from glassrecon_core.io import dataset
 
 from .conftest import STEMS, Env, instances_of
 

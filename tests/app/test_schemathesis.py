@@ -98,7 +98,7 @@ def test_schemathesis_finds_no_schema_violation(tmp_path: Path, synth_template: 
     from app.main import create_app
     from app.services.users import add_user
     from app.viewer.testing import serve_in_thread
-    from glassrecon_core import dataset
+    from glassrecon_core.io import dataset
 
     root = tmp_path / "dataset"
     shutil.copytree(synth_template, root)

@@ -21,8 +21,8 @@ from app.services import reviews, users
 from app.services.annotations import AnnotationService
 from app.services.samples import SampleIndex, SampleStore, StemLocks
 from glassrecon_core.annotation import load_annotation
-from glassrecon_core.dataset import read_gt
 from glassrecon_core.groundtruth import build_ground_truth
+from glassrecon_core.io.dataset import read_gt
 
 from .conftest import STEMS
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from app.cli import main
-from glassrecon_core import dataset
+from glassrecon_core.io import dataset
 
 from .conftest import STEMS, Env, instances_of
 

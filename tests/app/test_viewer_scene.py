@@ -15,10 +15,11 @@ from app.viewer.scene import (
     build_sample_scene,
     default_point_size,
 )
-from glassrecon_core import dataset
 from glassrecon_core.camera import backproject
+from glassrecon_core.conventions import sensor_valid
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.groundtruth import build_ground_truth, sensor_valid
+from glassrecon_core.groundtruth import build_ground_truth
+from glassrecon_core.io import dataset
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
 W, H = 320, 240

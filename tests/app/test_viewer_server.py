@@ -28,8 +28,8 @@ from app.viewer.scene import (
 )
 from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe
-from glassrecon_core import dataset
 from glassrecon_core.groundtruth import build_ground_truth
+from glassrecon_core.io import dataset
 from glassrecon_core.request import AlignRequest
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 

@@ -21,10 +21,10 @@ from app.viewer.backend import ServicesBackend
 from app.viewer.scene import SampleScene, build_sample_scene
 from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe
-from glassrecon_core import dataset
 from glassrecon_core.annotation import annotation_to_json, load_annotation
-from glassrecon_core.evaluate import evaluate_sample
+from glassrecon_core.evaluation.table import evaluate_sample
 from glassrecon_core.groundtruth import build_ground_truth
+from glassrecon_core.io import dataset
 from glassrecon_core.request import AlignRequest
 from tests.app.conftest import STEMS, Env, make_env
 
@@ -183,7 +183,7 @@ def test_the_store_follows_annotation_and_gt_files_even_within_one_clock_tick(
 
     from app.services.samples import SampleStore
     from glassrecon_core.annotation import Annotation, InstanceAnnotation
-    from glassrecon_core.dataset import write_annotation
+    from glassrecon_core.io.dataset import write_annotation
 
     store = SampleStore(dataset_dir)
     paths = dataset.sample_paths(dataset_dir, STEM)

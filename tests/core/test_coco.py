@@ -1,4 +1,4 @@
-"""glassrecon_core.coco: COCO instance segmentation in and out (pycocotools)."""
+"""glassrecon_core.masks.coco: COCO instance segmentation in and out (pycocotools)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,9 @@ pytest.importorskip("pycocotools")
 
 from pycocotools.coco import COCO  # noqa: E402
 
-from glassrecon_core import coco, dataset  # noqa: E402
 from glassrecon_core.errors import GlassReconError  # noqa: E402
+from glassrecon_core.io import dataset
+from glassrecon_core.masks import coco  # noqa: E402
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset  # noqa: E402
 
 W, H = 96, 72

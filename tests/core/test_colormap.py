@@ -7,7 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from glassrecon_core.colormap import (
+from glassrecon_core.errors import GlassReconError
+from glassrecon_core.evaluation.colormap import (
     colorbar,
     colorize,
     colorize_depth,
@@ -15,7 +16,6 @@ from glassrecon_core.colormap import (
     instance_overlay,
     value_range,
 )
-from glassrecon_core.errors import GlassReconError
 
 
 def _turbo(i: int) -> list[int]:

@@ -7,7 +7,6 @@ import cv2
 import numpy as np
 import pytest
 
-from glassrecon_core import dataset as ds
 from glassrecon_core.annotation import (
     Annotation,
     InstanceAnnotation,
@@ -16,6 +15,7 @@ from glassrecon_core.annotation import (
 )
 from glassrecon_core.camera import Intrinsics
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.io import dataset as ds
 from tests.scenes import write_foreign_dataset
 
 

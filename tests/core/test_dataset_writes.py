@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from glassrecon_core import dataset
-from glassrecon_core.dataset import StagedFiles, WriteFailed
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.io import dataset
+from glassrecon_core.io.dataset import StagedFiles, WriteFailed
 
 
 @pytest.fixture

@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from glassrecon_core import errormap
-from glassrecon_core.colormap import colorize
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.metrics import depth_metrics
+from glassrecon_core.evaluation import errormap
+from glassrecon_core.evaluation.colormap import colorize
+from glassrecon_core.evaluation.metrics import depth_metrics
 
 
 def _pair(seed: int = 0, shape: tuple[int, int] = (30, 40)) -> tuple[np.ndarray, np.ndarray]:

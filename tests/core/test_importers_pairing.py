@@ -10,10 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.importers.layout import RecordingError, stamp_stem
-from glassrecon_core.importers.pairing import associate, thin
-from glassrecon_core.importers.transforms import TfTree, Trajectory, pose_matrix, slerp
-from glassrecon_core.sequence import matrix_to_quaternion, quaternion_to_matrix
+from glassrecon_core.io.importers.layout import RecordingError, stamp_stem
+from glassrecon_core.io.importers.pairing import associate, thin
+from glassrecon_core.io.importers.transforms import TfTree, Trajectory, pose_matrix, slerp
+from glassrecon_core.nav.sequence import matrix_to_quaternion, quaternion_to_matrix
 
 
 def test_associate_nearest_within_max_dt() -> None:

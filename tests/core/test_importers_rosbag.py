@@ -15,10 +15,10 @@ import pytest
 pytest.importorskip("rosbags")
 pytest.importorskip("rosbags.image")
 
-from glassrecon_core.dataset import list_stems, load_sample, read_rgb  # noqa: E402
-from glassrecon_core.importers.layout import RecordingError, stamp_stem  # noqa: E402
-from glassrecon_core.importers.rosbag import import_rosbag  # noqa: E402
-from glassrecon_core.sequence import load_sequence, read_poses  # noqa: E402
+from glassrecon_core.io.dataset import list_stems, load_sample, read_rgb  # noqa: E402
+from glassrecon_core.io.importers.layout import RecordingError, stamp_stem  # noqa: E402
+from glassrecon_core.io.importers.rosbag import import_rosbag  # noqa: E402
+from glassrecon_core.nav.sequence import load_sequence, read_poses  # noqa: E402
 from tests.bags import (  # noqa: E402
     DEPTH,
     INFO,

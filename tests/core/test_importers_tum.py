@@ -11,10 +11,10 @@ import cv2
 import numpy as np
 import pytest
 
-from glassrecon_core.dataset import list_stems, load_sample
-from glassrecon_core.importers.layout import RecordingError
-from glassrecon_core.importers.tum import FREIBURG, guess_freiburg, import_tum, read_tum_list
-from glassrecon_core.sequence import load_sequence, matrix_to_quaternion, read_poses
+from glassrecon_core.io.dataset import list_stems, load_sample
+from glassrecon_core.io.importers.layout import RecordingError
+from glassrecon_core.io.importers.tum import FREIBURG, guess_freiburg, import_tum, read_tum_list
+from glassrecon_core.nav.sequence import load_sequence, matrix_to_quaternion, read_poses
 
 W, H = 64, 48
 

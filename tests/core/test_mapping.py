@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from glassrecon_core.errors import DatasetError
-from glassrecon_core.mapping import (
+from glassrecon_core.nav.mapping import (
     FREE,
     OCCUPIED,
     PGM_FREE,
@@ -25,9 +25,9 @@ from glassrecon_core.mapping import (
     up_rotation,
     write_occupancy_map,
 )
-from glassrecon_core.planning import plan_path
-from glassrecon_core.sequence import correct_sequence, load_frame, load_sequence
-from glassrecon_core.synthetic_sequence import SequenceConfig, load_layout, write_synthetic_sequence
+from glassrecon_core.nav.planning import plan_path
+from glassrecon_core.nav.sequence import correct_sequence, load_frame, load_sequence
+from glassrecon_core.synthetic.lobby import SequenceConfig, load_layout, write_synthetic_sequence
 from tests.optional import import_or_skip
 
 
@@ -112,7 +112,7 @@ def lobby(tmp_path_factory: pytest.TempPathFactory, o3d: object) -> Path:
 
 
 def _fuse(root: Path, depth: str, **kw: object) -> object:
-    from glassrecon_core.mapping import FusedMap
+    from glassrecon_core.nav.mapping import FusedMap
 
     seq = load_sequence(root)
     fm = FusedMap(voxel_m=0.04, **kw)  # type: ignore[arg-type]
@@ -123,7 +123,7 @@ def _fuse(root: Path, depth: str, **kw: object) -> object:
 
 
 def test_glass_door_open_in_raw_map_closed_in_corrected(lobby: Path, tmp_path: Path) -> None:
-    from glassrecon_core.mapping import occupancy_grid
+    from glassrecon_core.nav.mapping import occupancy_grid
 
     lay = load_layout(lobby)
     results = {}
@@ -157,7 +157,7 @@ def test_glass_door_open_in_raw_map_closed_in_corrected(lobby: Path, tmp_path: P
 
 
 def test_fused_map_exports_ply_and_finds_the_floor(lobby: Path, tmp_path: Path, o3d: Any) -> None:
-    from glassrecon_core.mapping import estimate_floor, occupancy_grid
+    from glassrecon_core.nav.mapping import estimate_floor, occupancy_grid
 
     fm = _fuse(lobby, "raw")
     mesh_p = fm.write_ply(tmp_path / "mesh.ply", kind="mesh")  # type: ignore[attr-defined]
@@ -179,7 +179,7 @@ def test_fused_map_exports_ply_and_finds_the_floor(lobby: Path, tmp_path: Path, 
 
 
 def test_fusion_validates_inputs(lobby: Path) -> None:
-    from glassrecon_core.mapping import FusedMap
+    from glassrecon_core.nav.mapping import FusedMap
 
     with pytest.raises(MapError, match="voxel size"):
         FusedMap(voxel_m=0.0)
@@ -192,7 +192,7 @@ def test_fusion_validates_inputs(lobby: Path) -> None:
 
 
 def test_drop_depth_edges_removes_smeared_edges_only() -> None:
-    from glassrecon_core.mapping import drop_depth_edges
+    from glassrecon_core.nav.mapping import drop_depth_edges
 
     d = np.full((10, 12), 2.0, dtype=np.float32)
     d[:, 6:] = 6.0

@@ -3,7 +3,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from glassrecon_core.metrics import DepthMetrics, depth_metrics, mean_metrics, sensor_absrel, split_of
+from glassrecon_core.evaluation.metrics import (
+    DepthMetrics,
+    depth_metrics,
+    mean_metrics,
+    sensor_absrel,
+    split_of,
+)
 
 
 def test_perfect_prediction() -> None:

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from glassrecon_core.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from glassrecon_core.planning import PlanningError, compose_side_by_side, draw_plan, inflate, plan_path
+from glassrecon_core.nav.mapping import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from glassrecon_core.nav.planning import PlanningError, compose_side_by_side, draw_plan, inflate, plan_path
 from tests.optional import import_or_skip
 
 import_or_skip("skimage")

@@ -8,8 +8,8 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from glassrecon_core.camera import Intrinsics
-from glassrecon_core.colormap import colorize
 from glassrecon_core.errors import GlassReconError
+from glassrecon_core.evaluation.colormap import colorize
 from glassrecon_core.planes import Plane
 from glassrecon_core.pointcloud import (
     NO_REFERENCE_RGB,

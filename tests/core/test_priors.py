@@ -16,6 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from glassrecon_core.conventions import Space
 from glassrecon_core.errors import GlassReconError, PriorError
 from glassrecon_core.priors import (
     DA3_SIZE,
@@ -27,7 +28,6 @@ from glassrecon_core.priors import (
     OnnxDepthPrior,
     PriorCache,
     PriorMap,
-    Space,
     image_sha256,
     model_input_hw,
     model_sha256,

@@ -1,4 +1,4 @@
-"""glassrecon_core.segment with tiny SAM-signature ONNX models (tests/sam_models.py)."""
+"""glassrecon_core.masks.segment with tiny SAM-signature ONNX models (tests/sam_models.py)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from glassrecon_core import segment as S
 from glassrecon_core.errors import MaskError, SegmentationError
+from glassrecon_core.masks import segment as S
 from tests import sam_models
 
 

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from glassrecon_core.camera import backproject
-from glassrecon_core.dataset import list_stems, load_sample, read_depth_png
 from glassrecon_core.errors import DatasetError, GlassReconError
-from glassrecon_core.sequence import (
+from glassrecon_core.io.dataset import list_stems, load_sample, read_depth_png
+from glassrecon_core.nav.sequence import (
     CORRECTED_DIR,
     correct_frame,
     correct_sequence,
@@ -26,7 +26,7 @@ from glassrecon_core.sequence import (
     read_poses,
     write_poses,
 )
-from glassrecon_core.synthetic_sequence import (
+from glassrecon_core.synthetic.lobby import (
     SequenceConfig,
     generate_sequence,
     load_layout,
@@ -243,7 +243,7 @@ def test_correct_sequence_takes_one_align_request(small_seq: Path, tmp_path: Pat
     assert info["use_mask"] is True and info["seed"] == 3
     stem = rep.written[0]
     s = load_sample(small_seq, stem)
-    from glassrecon_core.dataset import read_prior
+    from glassrecon_core.io.dataset import read_prior
 
     a = align_request(read_prior(small_seq, "synthetic-depth", stem), s.depth_m, req,
                       glass_mask=s.mask, prior_space="depth")

@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from glassrecon_core.camera import pixel_rays
-from glassrecon_core.dataset import list_stems, load_sample, read_prior, read_prior_info
 from glassrecon_core.errors import GlassReconError
+from glassrecon_core.io.dataset import list_stems, load_sample, read_prior, read_prior_info
 from glassrecon_core.synthetic import (
     COVERAGE_BANDS,
     DEPTH_PRIOR_NAME,

@@ -75,7 +75,7 @@ def chromium(import_server: LiveServer) -> Iterator[Any]:
 
 def test_imported_samples_in_the_queue_and_annotate_page(chromium: Any, import_server: LiveServer,
                                                          screenshot_dir: Path) -> None:
-    from glassrecon_core.dataset import list_stems
+    from glassrecon_core.io.dataset import list_stems
 
     shots = screenshot_dir
     stems = list_stems(import_server.dataset)

@@ -64,7 +64,7 @@ def test_png_decoder_rejects_garbage(page: Any) -> None:
 
 
 def test_instance_colours_match_the_core(page: Any) -> None:
-    from glassrecon_core.colormap import instance_colors
+    from glassrecon_core.evaluation.colormap import instance_colors
 
     got = page.evaluate("""async () => {
       const { instanceColor } = await import('/static/js/colors.js');
@@ -133,7 +133,7 @@ def test_snapping_and_ring_selection(page: Any) -> None:
 
 def test_sensor_depth_in_the_browser_matches_the_dataset(session: Any, live_server: LiveServer
                                                          ) -> None:
-    from glassrecon_core.dataset import load_sample
+    from glassrecon_core.io.dataset import load_sample
 
     s: Session = session("ann")
     s.page.goto("/login")
@@ -161,7 +161,7 @@ def test_sensor_depth_in_the_browser_matches_the_dataset(session: Any, live_serv
 def test_depth_recovered_from_the_colour_image_is_within_its_step(session: Any, live_server: LiveServer
                                                                    ) -> None:
     """The fallback when no exact sensor depth is served: invert the TURBO colours."""
-    from glassrecon_core.dataset import load_sample
+    from glassrecon_core.io.dataset import load_sample
 
     s: Session = session("ann")
     s.page.goto("/login")

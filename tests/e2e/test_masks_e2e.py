@@ -55,7 +55,7 @@ class Server:
 
 def _upscale(root: Path, stem: str) -> None:
     """Sample ``stem`` at twice the size (1280x1024): nearest-neighbour RGB and depth."""
-    from glassrecon_core import dataset
+    from glassrecon_core.io import dataset
 
     p = dataset.sample_paths(root, stem)
     for path in (p.rgb, p.sensor_depth):

@@ -85,7 +85,7 @@ def glass_distances(server: LiveServer, stem: str) -> tuple[Any, Any, dict[int, 
     import cv2
     import numpy as np
 
-    from glassrecon_core.dataset import load_sample
+    from glassrecon_core.io.dataset import load_sample
 
     s = load_sample(server.dataset, stem)
     ids = [int(k) for k in np.unique(s.mask) if k]
