@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from .errors import IntrinsicsError
+from .errors import GlassReconError, IntrinsicsError
 
 __all__ = [
     "Intrinsics",
@@ -269,11 +269,11 @@ def pixel_rays(
             axis=-1,
         )
     if u is None or v is None:
-        raise ValueError("pixel_rays: give both u and v, or neither")
+        raise GlassReconError("pixel_rays: give both u and v, or neither")
     uu = np.asarray(u, dtype=np.float64).reshape(-1)
     vv = np.asarray(v, dtype=np.float64).reshape(-1)
     if uu.shape != vv.shape:
-        raise ValueError(f"pixel_rays: u and v differ in length ({uu.size} vs {vv.size})")
+        raise GlassReconError(f"pixel_rays: u and v differ in length ({uu.size} vs {vv.size})")
     return np.stack(
         [(uu - intrinsics.cx) / intrinsics.fx, (vv - intrinsics.cy) / intrinsics.fy, np.ones_like(uu)],
         axis=-1,
@@ -287,7 +287,7 @@ def backproject_pixels(
     rays = pixel_rays(intrinsics, u, v)
     z = np.asarray(depth_m, dtype=np.float64).reshape(-1)
     if z.shape[0] != rays.shape[0]:
-        raise ValueError(f"backproject_pixels: {rays.shape[0]} pixels but {z.shape[0]} depths")
+        raise GlassReconError(f"backproject_pixels: {rays.shape[0]} pixels but {z.shape[0]} depths")
     return rays * z[:, None]
 
 
@@ -301,7 +301,7 @@ def backproject(
     """
     depth = np.asarray(depth_m)
     if depth.shape != intrinsics.shape:
-        raise ValueError(
+        raise GlassReconError(
             f"backproject: depth is {depth.shape[1] if depth.ndim == 2 else '?'}x"
             f"{depth.shape[0]} but intrinsics are {intrinsics.width}x{intrinsics.height}"
         )

@@ -26,6 +26,7 @@ import numpy.typing as npt
 from . import tolerances as tol
 from .annotation import Annotation
 from .camera import Intrinsics, backproject_pixels
+from .conventions import finite_or_none, sensor_valid
 from .errors import DegenerateGeometryError, MatchError
 from .io.dataset import COMPLETED_DIR, GT_DIR, validate_stem, write_npy
 from .matching import match_instance, ring_mask
@@ -39,15 +40,8 @@ __all__ = [
     "build_ground_truth",
     "fit_instance",
     "point_depths",
-    "sensor_valid",
     "write_ground_truth",
 ]
-
-
-def sensor_valid(depth_m: npt.NDArray[np.floating[Any]]) -> npt.NDArray[np.bool_]:
-    """(H, W) bool: sensor depth in (0.01, 100) m and finite (the authors' validity rule)."""
-    d = np.asarray(depth_m)
-    return np.isfinite(d) & (d > tol.DEPTH_VALID_MIN_M) & (d < tol.DEPTH_VALID_MAX_M)
 
 
 def point_depths(
@@ -141,7 +135,7 @@ class InstanceFit:
             "points": self.points_uv.tolist(),
             "point_depths_m": self.point_depths_m.tolist(),
             "plane": None if self.plane is None else self.plane.to_json(),
-            "residuals_m": [None if not np.isfinite(r) else float(r) for r in self.residuals_m],
+            "residuals_m": [finite_or_none(r) for r in self.residuals_m],
             "rms_m": self.rms_m,
             "border_jump_m": self.border_jump_m,
             "warnings": [w.to_json() for w in self.warnings],

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from . import tolerances as tol
 from .camera import Intrinsics, backproject, pixel_rays
+from .conventions import gt_valid
 from .errors import GlassReconError
 from .evaluation.colormap import colorize
 from .planes import Plane
@@ -171,7 +171,7 @@ def depth_cloud(
         if ref.shape != d.shape:
             raise GlassReconError(f"depth_cloud: reference {ref.shape} and depth {d.shape} differ")
         r = ref[vv, uu]
-        ok = np.isfinite(r) & (r > tol.GT_VALID_MIN_M)
+        ok = gt_valid(r)
         error[ok] = np.abs(d[vv, uu][ok].astype(np.float32) - r[ok])
     return Cloud(
         points_m=np.ascontiguousarray(points[vv, uu]),

@@ -13,6 +13,7 @@ import numpy.typing as npt
 
 from . import tolerances as tol
 from .camera import Intrinsics, pixel_rays
+from .errors import GlassReconError
 from .planes import Plane
 
 __all__ = ["ray_plane_depth", "ray_plane_depth_pixels"]
@@ -49,7 +50,7 @@ def ray_plane_depth(
         return _depth_from_rays(pixel_rays(intrinsics), plane).astype(np.float32)
     m = np.asarray(mask, dtype=bool)
     if m.shape != intrinsics.shape:
-        raise ValueError(
+        raise GlassReconError(
             f"ray_plane_depth: mask is {m.shape[1] if m.ndim == 2 else '?'}x{m.shape[0]} "
             f"but intrinsics are {intrinsics.width}x{intrinsics.height}"
         )

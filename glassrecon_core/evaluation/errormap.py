@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from glassrecon_core import tolerances as tol
+from glassrecon_core.conventions import gt_valid
 from glassrecon_core.errors import GlassReconError
 
 from .colormap import colorize
@@ -84,7 +84,7 @@ def relative_error(
     if pred.shape != gt.shape:
         raise GlassReconError(f"errormap: prediction {pred.shape} and ground truth {gt.shape} differ")
     with np.errstate(invalid="ignore"):
-        valid = np.isfinite(gt) & (gt > tol.GT_VALID_MIN_M)
+        valid = gt_valid(gt)
         hit = np.isfinite(pred) & (pred > 0)
     miss = valid & ~hit
     rel = np.zeros(gt.shape, dtype=np.float64)

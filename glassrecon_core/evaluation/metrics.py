@@ -17,6 +17,8 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
+from glassrecon_core.conventions import finite_or_none, gt_valid
+from glassrecon_core.errors import GlassReconError
 
 __all__ = [
     "DepthMetrics",
@@ -41,14 +43,10 @@ class DepthMetrics:
 
     def to_json(self) -> dict[str, float | int | None]:
         return {
-            "absrel": None if np.isnan(self.absrel) else float(self.absrel),
-            "delta1": None if np.isnan(self.delta1) else float(self.delta1),
+            "absrel": finite_or_none(self.absrel),
+            "delta1": finite_or_none(self.delta1),
             "n": self.n,
         }
-
-
-def _valid_gt(gt: npt.NDArray[Any]) -> npt.NDArray[np.bool_]:
-    return np.isfinite(gt) & (gt > tol.GT_VALID_MIN_M)
 
 
 def depth_metrics(
@@ -67,12 +65,12 @@ def depth_metrics(
     pred = np.asarray(pred_m, dtype=np.float64)
     gt = np.asarray(gt_m, dtype=np.float64)
     if pred.shape != gt.shape:
-        raise ValueError(f"depth_metrics: prediction {pred.shape} and GT {gt.shape} differ in shape")
-    valid = _valid_gt(gt)
+        raise GlassReconError(f"depth_metrics: prediction {pred.shape} and GT {gt.shape} differ in shape")
+    valid = gt_valid(gt)
     if region is not None:
         reg = np.asarray(region)
         if reg.shape != gt.shape:
-            raise ValueError(f"depth_metrics: region {reg.shape} and GT {gt.shape} differ")
+            raise GlassReconError(f"depth_metrics: region {reg.shape} and GT {gt.shape} differ")
         valid &= reg != 0
     n = int(valid.sum())
     if n == 0:
@@ -94,7 +92,7 @@ def sensor_absrel(
     published easy/hard criterion). NaN if none."""
     raw = np.asarray(raw_m, dtype=np.float64)
     gt = np.asarray(gt_m, dtype=np.float64)
-    both = _valid_gt(gt) & np.isfinite(raw) & (raw > 0)
+    both = gt_valid(gt) & np.isfinite(raw) & (raw > 0)
     if not both.any():
         return float("nan")
     return float((np.abs(gt[both] - raw[both]) / gt[both]).mean())

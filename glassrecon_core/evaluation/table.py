@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core.align import METHODS, AlignDiagnostics, Alignment, Method, Space
+from glassrecon_core.conventions import finite_or_none
 from glassrecon_core.errors import AlignmentError, DatasetError, GlassReconError
 from glassrecon_core.io.dataset import (
     DEFAULT_DEPTH_SCALE,
@@ -320,10 +321,6 @@ def summarize(results: Iterable[SampleResult], methods: Sequence[str]) -> EvalSu
                        n_hard=sum(r.split == "hard" for r in res))
 
 
-def _num(v: float) -> float | None:
-    return None if v is None or not math.isfinite(v) else float(v)
-
-
 def report_json(summary: EvalSummary, results: Iterable[SampleResult],
                 skipped: Iterable[SkippedSample], *,
                 requests: Sequence[AlignRequest] | None = None) -> dict[str, Any]:
@@ -335,9 +332,9 @@ def report_json(summary: EvalSummary, results: Iterable[SampleResult],
     for r in results:
         row: dict[str, Any] = {"stem": r.stem, "split": r.split}
         for m, mr in r.methods.items():
-            row[m] = {"absrel": _num(mr.all_m.absrel), "delta1": _num(mr.all_m.delta1),
-                      "scale": _num(mr.scale), "shift": _num(mr.shift),
-                      "seconds": _num(mr.seconds), "mask_used": mr.diagnostics.mask_used}
+            row[m] = {"absrel": finite_or_none(mr.all_m.absrel), "delta1": finite_or_none(mr.all_m.delta1),
+                      "scale": finite_or_none(mr.scale), "shift": finite_or_none(mr.shift),
+                      "seconds": finite_or_none(mr.seconds), "mask_used": mr.diagnostics.mask_used}
         samples.append(row)
     out: dict[str, Any] = {
         "methods": {m: {g: groups[g].to_json() for g in GROUPS}
@@ -398,11 +395,13 @@ def csv_rows(results: Iterable[SampleResult]) -> list[dict[str, Any]]:
     for r in results:
         for m, mr in r.methods.items():
             rows.append({
-                "stem": r.stem, "split": r.split, "sensor_absrel": _num(r.sensor_absrel),
-                "method": m, "absrel": _num(mr.all_m.absrel), "delta1": _num(mr.all_m.delta1),
-                "glass_absrel": _num(mr.glass.absrel), "glass_delta1": _num(mr.glass.delta1),
+                "stem": r.stem, "split": r.split, "sensor_absrel": finite_or_none(r.sensor_absrel),
+                "method": m, "absrel": finite_or_none(mr.all_m.absrel),
+                "delta1": finite_or_none(mr.all_m.delta1),
+                "glass_absrel": finite_or_none(mr.glass.absrel),
+                "glass_delta1": finite_or_none(mr.glass.delta1),
                 "scale": mr.scale, "shift": mr.shift, "seconds": mr.seconds,
-                "inlier_fraction": _num(mr.diagnostics.inlier_fraction),
+                "inlier_fraction": finite_or_none(mr.diagnostics.inlier_fraction),
                 "fallback": mr.diagnostics.fallback or "",
                 "use_mask": mr.request.use_mask if mr.request is not None else "",
                 "mask_used": mr.diagnostics.mask_used,

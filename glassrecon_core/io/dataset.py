@@ -34,7 +34,7 @@ from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Literal
+from typing import IO, Any
 
 import cv2
 import numpy as np
@@ -42,6 +42,7 @@ import numpy.typing as npt
 
 from glassrecon_core.annotation import Annotation, annotation_to_json, load_annotation
 from glassrecon_core.camera import Intrinsics, load_intrinsics
+from glassrecon_core.conventions import SPACES, Space
 from glassrecon_core.errors import DatasetError, IntrinsicsError
 from glassrecon_core.matching import instance_ids
 
@@ -608,7 +609,7 @@ class PriorInfo:
     whether they are metric depth (then usable unaligned, method ``none``)."""
 
     name: str
-    space: Literal["depth", "disparity"]
+    space: Space
     model: str = ""
     metric: bool = False
     extra: Mapping[str, Any] = field(default_factory=dict)
@@ -649,7 +650,7 @@ def read_prior_info(root: str | Path, name: str) -> PriorInfo:
     if not isinstance(data, Mapping):
         raise DatasetError(f"{p}: prior.json must be a JSON object")
     space = data.get("space")
-    if space not in ("depth", "disparity"):
+    if space not in SPACES:
         raise DatasetError(f"{p}: 'space' must be \"depth\" or \"disparity\", got {space!r}")
     metric = data.get("metric", False)
     if not isinstance(metric, bool):

@@ -37,6 +37,7 @@ import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
 from glassrecon_core.align import Alignment, Method, Space
+from glassrecon_core.conventions import finite_or_none, sensor_valid
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.io.dataset import (
     atomic_write,
@@ -469,7 +470,7 @@ def correct_frame(
     kept = np.zeros(d.shape, dtype=bool)
     if keep_raw:
         raw = np.asarray(raw_m, dtype=np.float32)
-        valid = np.isfinite(raw) & (raw > tol.DEPTH_VALID_MIN_M) & (raw < tol.DEPTH_VALID_MAX_M)
+        valid = sensor_valid(raw)
         kept = valid & ((d <= 0) | (raw <= d * np.float32(1.0 + tol.KEEP_RAW_BEHIND_REL)))
         d = np.where(kept, raw, d).astype(np.float32)
     return CorrectedFrame(depth_m=d, alignment=a, kept_raw=kept)
@@ -544,7 +545,7 @@ def correct_sequence(
             write_depth_png(corrected_depth_path(r, stem, out_dir=out), c.depth_m, s.depth_scale)
             d = c.alignment.diagnostics
             fits[stem] = {"scale": c.alignment.scale, "shift": c.alignment.shift,
-                          "inlier_fraction": d.inlier_fraction if math.isfinite(d.inlier_fraction) else None,
+                          "inlier_fraction": finite_or_none(d.inlier_fraction),
                           "kept_raw_fraction": float(c.kept_raw.mean()),
                           "mask_used": float(d.mask_used)}
             written.append(stem)
