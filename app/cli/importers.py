@@ -156,7 +156,8 @@ def _summary(kind: str, rep: ImportReport) -> None:
 
 
 def run_import_rosbag(args: argparse.Namespace) -> int:
-    from glassrecon_core.io.importers.rosbag import import_rosbag, require_rosbags
+    from glassrecon_core.io.importers.rosbag import import_rosbag
+    from glassrecon_core.io.importers.rosmsg import require_rosbags
 
     require_rosbags()
     bar = _Bar("import rosbag (messages)")
@@ -189,7 +190,7 @@ def run_import_tum(args: argparse.Namespace) -> int:
 
 def run_export_bag(args: argparse.Namespace) -> int:
     from glassrecon_core.io.importers.bagexport import export_depth_bag
-    from glassrecon_core.io.importers.rosbag import require_rosbags
+    from glassrecon_core.io.importers.rosmsg import require_rosbags
 
     require_rosbags()
     bar = _Bar("export-bag")

@@ -20,25 +20,21 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import struct
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
-from glassrecon_core.camera import Intrinsics
-from glassrecon_core.errors import GlassReconError, IntrinsicsError
-from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE, list_stems
+from glassrecon_core.errors import GlassReconError
+from glassrecon_core.io.dataset import list_stems
 
 from .layout import (
-    BagsExtraMissing,
     ImportReport,
     RecordingError,
     frame_present,
@@ -48,36 +44,34 @@ from .layout import (
     write_import_record,
 )
 from .pairing import associate, thin
+from .rosmsg import (
+    CAMERA_INFO,
+    COMPRESSED,
+    IMAGE,
+    IntrinsicsSource,
+    camera_info_intrinsics,
+    decode_colour,
+    decode_depth,
+    header_stamp_ns,
+    msg_stamp_ns,
+    require_rosbags,
+    transform_tq,
+)
 from .transforms import TfTree, Trajectory
 
 __all__ = [
     "ALIGNED_DEPTH_TOPICS",
-    "COLOUR_ENCODINGS",
-    "DEPTH_ENCODINGS",
     "BagInfo",
-    "ColourImage",
-    "DepthImage",
-    "IntrinsicsSource",
     "bag_info",
-    "camera_info_intrinsics",
-    "decode_colour",
-    "decode_depth",
     "import_rosbag",
     "open_bag",
-    "require_rosbags",
     "resolve_bag_path",
 ]
 
-IMAGE = "sensor_msgs/msg/Image"
-COMPRESSED = "sensor_msgs/msg/CompressedImage"
-CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 ODOMETRY = "nav_msgs/msg/Odometry"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 TF_TOPIC, TF_STATIC_TOPIC = "/tf", "/tf_static"
 
-COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
-#: depth encoding -> sensor units per meter written to the dataset
-DEPTH_ENCODINGS: dict[str, float] = {"16UC1": 1000.0, "32FC1": DEFAULT_DEPTH_SCALE}
 #: Where the usual drivers publish depth registered to the colour camera.
 ALIGNED_DEPTH_TOPICS = (
     "/camera/aligned_depth_to_color/image_raw (RealSense, align_depth.enable:=true)",
@@ -85,38 +79,12 @@ ALIGNED_DEPTH_TOPICS = (
     "/depth_to_rgb/image_raw (Azure Kinect)",
     "/zed/zed_node/depth/depth_registered (ZED)",
 )
-#: image_transport compressedDepth: int32 format, float32 depthQuantA, float32 depthQuantB
-_CDEPTH_HEADER = struct.Struct("<iff")
-_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 #: Messages read around a --start/--end window so that pairs and transforms at its edges exist.
 _WINDOW_MARGIN_NS = 2_000_000_000
 
-IntrinsicsSource = Literal["K", "P"]
-_U8 = npt.NDArray[np.uint8]
-_F32 = npt.NDArray[np.float32]
 
 
 # ----------------------------------------------------------------------------- rosbags
-
-
-@dataclass(frozen=True)
-class _Rosbags:
-    AnyReader: Any  # noqa: N815
-    image_to_cvimage: Callable[..., Any]
-    compressed_image_to_cvimage: Callable[..., Any]
-
-
-def require_rosbags() -> _Rosbags:
-    """The rosbags reader and rosbags-image converters; BagsExtraMissing (one line naming the
-    extra) when either package is not installed."""
-    try:
-        from rosbags.highlevel import AnyReader
-        from rosbags.image import compressed_image_to_cvimage, image_to_cvimage
-    except ImportError as exc:
-        raise BagsExtraMissing(
-            "ROS bag support needs the optional extra 'bags' (rosbags, rosbags-image): "
-            f"pip install 'glassrecon[bags]' ({exc.name or exc} is missing)") from None
-    return _Rosbags(AnyReader, image_to_cvimage, compressed_image_to_cvimage)
 
 
 def resolve_bag_path(bag: str | Path) -> Path:
@@ -193,254 +161,6 @@ def bag_info(reader: Any, path: Path) -> BagInfo:
     start = int(reader.start_time) if topics and reader.message_count else 0
     end = int(reader.end_time) if topics and reader.message_count else 0
     return BagInfo(path, "ros2" if reader.is2 else "ros1", storage, topics, start, end)
-
-
-# ----------------------------------------------------------------------------- decoding
-
-
-@dataclass(frozen=True)
-class ColourImage:
-    """One colour frame: image (H, W, 3) uint8 BGR or (H, W) grey; encoded: the bytes to
-    store (the bag's own for CompressedImage, else None: encode ``image`` as PNG); ext: the
-    file extension of ``encoded``; encoding: what the message said."""
-
-    image: _U8
-    encoded: bytes | None
-    ext: str
-    encoding: str
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """(width, height), pixels."""
-        return int(self.image.shape[1]), int(self.image.shape[0])
-
-    def file_bytes(self) -> tuple[bytes, str]:
-        """(bytes, extension) of the image file to write."""
-        if self.encoded is not None:
-            return self.encoded, self.ext
-        ok, buf = cv2.imencode(".png", self.image)
-        if not ok:  # pragma: no cover - cv2 failure
-            raise RecordingError("could not encode a colour image as PNG")
-        return buf.tobytes(), ".png"
-
-
-@dataclass(frozen=True)
-class DepthImage:
-    """One depth frame: depth_m (H, W) float32 meters, 0 = none; depth_scale: the units per
-    meter to write it in (exact for 16UC1 millimeters); encoding: what the message said."""
-
-    depth_m: _F32
-    depth_scale: float
-    encoding: str
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """(width, height), pixels."""
-        return int(self.depth_m.shape[1]), int(self.depth_m.shape[0])
-
-
-def _unpadded(msg: Any, bytes_per_pixel: int) -> Any:
-    """The Image message with row padding (``step`` > width * bpp) removed."""
-    row = int(msg.width) * bytes_per_pixel
-    step = int(msg.step)
-    data = np.asarray(msg.data, dtype=np.uint8)
-    if step == row or step == 0:
-        return msg
-    if step < row or data.size < step * int(msg.height):
-        raise RecordingError(f"image data of {data.size} bytes does not hold {msg.height} rows of "
-                             f"step {step} (width {msg.width})")
-    data = np.ascontiguousarray(data[: step * int(msg.height)].reshape(int(msg.height), step)[:, :row])
-    return dataclasses.replace(msg, data=data.reshape(-1), step=row)
-
-
-def _check_image_size(msg: Any, bpp: int, topic: str) -> None:
-    need = int(msg.width) * int(msg.height) * bpp
-    have = int(np.asarray(msg.data).size)
-    if int(msg.width) <= 0 or int(msg.height) <= 0:
-        raise RecordingError(f"{topic}: image has no pixels ({msg.width}x{msg.height})")
-    if have < need:
-        raise RecordingError(f"{topic}: image data is {have} bytes, {msg.width}x{msg.height} "
-                             f"{msg.encoding} needs {need}")
-
-
-def _compression(fmt: str) -> tuple[str, str]:
-    """(original encoding or '', compression) of a CompressedImage ``format`` such as
-    ``jpeg``, ``rgb8; jpeg compressed bgr8`` or ``16UC1; compressedDepth png``."""
-    f = fmt.strip()
-    if ";" in f:
-        enc, rest = (s.strip() for s in f.split(";", 1))
-    else:
-        enc, rest = "", f
-    words = rest.split()
-    return enc, (" ".join(words[:2]) if words[:1] == ["compressedDepth"] else (words[0] if words else ""))
-
-
-def decode_colour(msg: Any, *, msgtype: str, topic: str) -> ColourImage:
-    """Decode a colour message (sensor_msgs Image or CompressedImage). RecordingError naming
-    the encoding and the topic when it is not a supported colour encoding."""
-    rb = require_rosbags()
-    if msgtype == IMAGE:
-        enc = str(msg.encoding)
-        if enc not in COLOUR_ENCODINGS:
-            raise RecordingError(f"{topic}: unsupported colour encoding '{enc}' "
-                                 f"(supported: {', '.join(COLOUR_ENCODINGS)}, or CompressedImage jpeg/png)")
-        bpp = {"mono8": 1, "rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4}[enc]
-        _check_image_size(msg, bpp, topic)
-        m = _unpadded(msg, bpp)
-        try:
-            img = rb.image_to_cvimage(m, "mono8" if enc == "mono8" else "bgr8")
-        except Exception as exc:  # noqa: BLE001
-            raise RecordingError(f"{topic}: cannot convert a {enc} image ({exc})") from None
-        return ColourImage(np.ascontiguousarray(img, dtype=np.uint8), None, ".png", enc)
-    if msgtype == COMPRESSED:
-        fmt = str(msg.format)
-        _, comp = _compression(fmt)
-        comp = comp.lower()
-        if comp not in ("jpeg", "jpg", "png"):
-            raise RecordingError(f"{topic}: unsupported colour format '{fmt}' (supported: jpeg, png)")
-        data = np.asarray(msg.data, dtype=np.uint8)
-        try:
-            img = rb.compressed_image_to_cvimage(msg)
-        except Exception:  # noqa: BLE001 - rosbags-image asserts on undecodable data
-            img = None
-        if img is None or np.asarray(img).size == 0:
-            raise RecordingError(f"{topic}: a {comp} image could not be decoded (corrupt data)")
-        img = np.asarray(img)
-        if img.dtype != np.uint8:
-            img = (img / 257.0).round().astype(np.uint8)
-        if img.ndim == 3 and img.shape[2] == 4:
-            img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
-        return ColourImage(np.ascontiguousarray(img), data.tobytes(), ".png" if comp == "png" else ".jpg",
-                           fmt)
-    raise RecordingError(f"{topic}: is {msgtype}, a colour topic must be {IMAGE} or {COMPRESSED}")
-
-
-def _decode_compressed_depth(msg: Any, topic: str) -> DepthImage:
-    fmt = str(msg.format)
-    enc, comp = _compression(fmt)
-    if not comp.startswith("compressedDepth"):
-        raise RecordingError(f"{topic}: unsupported depth format '{fmt}' (a depth CompressedImage must be "
-                             "image_transport's compressedDepth png)")
-    method = comp.split()[1].lower() if len(comp.split()) > 1 else "png"
-    if method != "png":
-        raise RecordingError(f"{topic}: unsupported depth format '{fmt}' (compressedDepth {method}; "
-                             "supported: compressedDepth png)")
-    if enc not in DEPTH_ENCODINGS:
-        raise RecordingError(f"{topic}: unsupported depth encoding '{enc or fmt}' in compressedDepth "
-                             f"(supported: {', '.join(DEPTH_ENCODINGS)})")
-    data = bytes(np.asarray(msg.data, dtype=np.uint8).tobytes())
-    if data[:8] == _PNG_MAGIC:  # very old publishers wrote no header
-        png, qa, qb = data, 0.0, 0.0
-    elif len(data) > _CDEPTH_HEADER.size and data[_CDEPTH_HEADER.size:_CDEPTH_HEADER.size + 8] == _PNG_MAGIC:
-        _, qa, qb = _CDEPTH_HEADER.unpack_from(data, 0)
-        png = data[_CDEPTH_HEADER.size:]
-    else:
-        raise RecordingError(f"{topic}: compressedDepth data is not a PNG after its 12-byte header")
-    raw = cv2.imdecode(np.frombuffer(png, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    if raw is None or raw.ndim != 2 or raw.dtype != np.uint16:
-        raise RecordingError(f"{topic}: compressedDepth PNG could not be decoded as 16-bit depth")
-    if enc == "16UC1":
-        return DepthImage((raw.astype(np.float32) / np.float32(1000.0)), DEPTH_ENCODINGS[enc], enc)
-    if not (math.isfinite(qa) and math.isfinite(qb)) or qa == 0:
-        raise RecordingError(f"{topic}: compressedDepth 32FC1 header has no valid quantisation "
-                             f"(depthQuantA={qa}, depthQuantB={qb})")
-    v = raw.astype(np.float32)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.float32(qa) / (v - np.float32(qb))
-    d = np.where((raw > 0) & np.isfinite(d) & (d > 0), d, 0.0).astype(np.float32)
-    return DepthImage(d, DEPTH_ENCODINGS[enc], enc)
-
-
-def decode_depth(msg: Any, *, msgtype: str, topic: str) -> DepthImage:
-    """Decode a depth message: Image 16UC1 (mm) or 32FC1 (m), or a compressedDepth PNG
-    CompressedImage. RecordingError naming the encoding and the topic otherwise."""
-    rb = require_rosbags()
-    if msgtype == COMPRESSED:
-        return _decode_compressed_depth(msg, topic)
-    if msgtype != IMAGE:
-        raise RecordingError(f"{topic}: is {msgtype}, a depth topic must be {IMAGE} or {COMPRESSED} "
-                             "(compressedDepth)")
-    enc = str(msg.encoding)
-    if enc not in DEPTH_ENCODINGS:
-        raise RecordingError(f"{topic}: unsupported depth encoding '{enc}' "
-                             f"(supported: {', '.join(DEPTH_ENCODINGS)}, or compressedDepth png)")
-    bpp = 2 if enc == "16UC1" else 4
-    _check_image_size(msg, bpp, topic)
-    arr = np.asarray(rb.image_to_cvimage(_unpadded(msg, bpp)))
-    if enc == "16UC1":
-        d = arr.astype(np.float32) / np.float32(1000.0)
-    else:
-        d = arr.astype(np.float32)
-        d = np.where(np.isfinite(d) & (d > 0), d, 0.0).astype(np.float32)
-    return DepthImage(np.ascontiguousarray(d), DEPTH_ENCODINGS[enc], enc)
-
-
-def camera_info_intrinsics(
-    msg: Any, *, topic: str, source: IntrinsicsSource = "K"
-) -> tuple[Intrinsics, dict[str, Any]]:
-    """Intrinsics of a ``sensor_msgs/CameraInfo`` (its K, or the top-left 3x3 of P for
-    rectified images) and the extra JSON keys kept with them: distortion model and
-    coefficients, the source topic. RecordingError when uncalibrated (K all zero)."""
-    def field(*names: str) -> Any:
-        for n in names:
-            if hasattr(msg, n):
-                return getattr(msg, n)
-        return None
-
-    k = np.asarray(field("k", "K"), dtype=np.float64).reshape(-1)
-    p = np.asarray(field("p", "P"), dtype=np.float64).reshape(-1)
-    d = np.asarray(field("d", "D") if field("d", "D") is not None else [], dtype=np.float64).reshape(-1)
-    w, h = int(msg.width), int(msg.height)
-    if source == "P":
-        if p.size != 12 or not p.any():
-            raise RecordingError(f"{topic}: camera info has no projection matrix P")
-        mat = p.reshape(3, 4)[:, :3]
-    else:
-        if k.size != 9 or not k.any():
-            raise RecordingError(f"{topic}: camera info is uncalibrated (K is all zeros)")
-        mat = k.reshape(3, 3)
-    if w <= 0 or h <= 0:
-        raise RecordingError(f"{topic}: camera info has no image size ({w}x{h})")
-    try:
-        intr = Intrinsics.from_matrix(mat, w, h)
-    except IntrinsicsError as exc:
-        raise RecordingError(f"{topic}: {exc}") from None
-    extra: dict[str, Any] = {
-        "distortion_model": str(field("distortion_model") or ""),
-        "distortion": [float(v) for v in d],
-        "intrinsics_from": f"{topic} ({source})",
-    }
-    return intr, extra
-
-
-# ----------------------------------------------------------------------------- stamps
-
-
-def _header_stamp_ns(raw: bytes | memoryview, *, cdr: bool) -> int | None:
-    """The header stamp (ns) of a serialized message whose first field is a std_msgs/Header,
-    read without deserializing (ROS 1: seq, secs, nsecs; CDR: 4-byte encapsulation, sec,
-    nanosec). None when the bytes are too short."""
-    b = memoryview(raw)
-    if len(b) < 12:
-        return None
-    if cdr:
-        order = "<" if b[1] & 1 else ">"
-        sec, nsec = struct.unpack_from(order + "iI", b, 4)
-    else:
-        sec, nsec = struct.unpack_from("<II", b, 4)
-    if nsec >= 1_000_000_000 or sec < 0:
-        return None
-    return int(sec) * 1_000_000_000 + int(nsec)
-
-
-def _msg_stamp_ns(msg: Any) -> int:
-    st = msg.header.stamp
-    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
-
-
-def _t_q(tf: Any) -> tuple[list[float], list[float]]:
-    t, q = tf.translation, tf.rotation
-    return [float(t.x), float(t.y), float(t.z)], [float(q.x), float(q.y), float(q.z), float(q.w)]
 
 
 # ----------------------------------------------------------------------------- import
@@ -593,10 +313,10 @@ def import_rosbag(
                 s = colour if topic == rgb_topic else depth
                 if s.first is None:
                     s.first = deser(raw, conn.msgtype)
-                    raw_stamps_ok[topic] = _header_stamp_ns(raw, cdr=cdr) == _msg_stamp_ns(s.first)
-                st = _header_stamp_ns(raw, cdr=cdr) if raw_stamps_ok[topic] else None
+                    raw_stamps_ok[topic] = header_stamp_ns(raw, cdr=cdr) == msg_stamp_ns(s.first)
+                st = header_stamp_ns(raw, cdr=cdr) if raw_stamps_ok[topic] else None
                 if st is None:
-                    st = _msg_stamp_ns(deser(raw, conn.msgtype))
+                    st = msg_stamp_ns(deser(raw, conn.msgtype))
                 s.stamps.append(st)
                 s.bag_ns.append(int(t_bag))
             elif topic == odom_topic:
@@ -606,12 +326,12 @@ def import_rosbag(
                     odom_frames = frames
                 if frames == odom_frames:
                     pose = m.pose.pose
-                    odom.add(_msg_stamp_ns(m) / 1e9, [pose.position.x, pose.position.y, pose.position.z],
+                    odom.add(msg_stamp_ns(m) / 1e9, [pose.position.x, pose.position.y, pose.position.z],
                              [pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w])
             elif topic == TF_TOPIC:
                 for tr in deser(raw, conn.msgtype).transforms:
-                    t, q = _t_q(tr.transform)
-                    tree.add(tr.header.frame_id, tr.child_frame_id, _msg_stamp_ns(tr) / 1e9, t, q,
+                    t, q = transform_tq(tr.transform)
+                    tree.add(tr.header.frame_id, tr.child_frame_id, msg_stamp_ns(tr) / 1e9, t, q,
                              static=False)
         for conn, _t_bag, raw in messages(conns_b, None, None):
             tick()
@@ -620,7 +340,7 @@ def import_rosbag(
                     cam_info = deser(raw, conn.msgtype)
             else:
                 for tr in deser(raw, conn.msgtype).transforms:
-                    t, q = _t_q(tr.transform)
+                    t, q = transform_tq(tr.transform)
                     tree.add(tr.header.frame_id, tr.child_frame_id, 0.0, t, q, static=True)
 
         # ------------------------------------------------ checks
