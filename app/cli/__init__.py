@@ -3,6 +3,10 @@
 Each module in ``_COMMAND_MODULES`` defines ``register(subparsers)`` which adds its
 subcommands and sets ``func(args) -> int`` on them. Errors of the GlassRecon family and
 :class:`~app.cli.common.CliError` become a one-line message on stderr and exit code 2.
+
+Building the parser imports only the core: the web stack (the ``server`` extra) is imported
+by the commands that need it (``serve``, ``users``, ``export``, ``demo``) when they run, and
+when it is not installed they say so in one line naming the extra (exit code 2).
 """
 
 from __future__ import annotations
@@ -16,7 +20,13 @@ from glassrecon_core.errors import GlassReconError
 
 from .common import CliError
 
-__all__ = ["build_parser", "main"]
+__all__ = ["SERVER_PACKAGES", "build_parser", "main"]
+
+#: Import names of the packages the ``server`` extra brings (pyproject.toml).
+SERVER_PACKAGES = frozenset({
+    "fastapi", "starlette", "uvicorn", "sqlalchemy", "alembic", "pydantic", "pydantic_settings",
+    "viser", "multipart", "python_multipart", "websockets", "msgspec", "swagger_ui_bundle",
+})
 
 _COMMAND_MODULES = (
     "app.cli.data",
@@ -50,6 +60,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (GlassReconError, CliError) as exc:
         print(f"glassrecon {args.command}: error: {exc}", file=sys.stderr)  # noqa: T201
+        return 2
+    except ModuleNotFoundError as exc:
+        missing = (exc.name or "").split(".")[0]
+        if missing not in SERVER_PACKAGES:
+            raise
+        print(f"glassrecon {args.command}: error: this command needs the web server's packages "  # noqa: T201
+              f"({missing} is not installed): pip install 'glassrecon[server]'", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"glassrecon {args.command}: interrupted", file=sys.stderr)  # noqa: T201

@@ -33,7 +33,7 @@ from glassrecon_core.evaluation.table import (
 from glassrecon_core.io import dataset as ds
 from glassrecon_core.request import AlignRequest, mask_statement, parse_option, requests_for
 
-from .common import CliError, existing_dir, progress
+from .common import CliError, add_depth_scale, existing_dir, progress
 
 __all__ = ["register", "run_align", "run_eval"]
 
@@ -52,8 +52,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a.add_argument("--prior", required=True, help="prior .npy (H, W)")
     a.add_argument("--out", required=True, help="output .npy (float32 meters) or .png (uint16, "
                    "same units as the input PNG)")
-    a.add_argument("--depth-scale", type=float, default=ds.DEFAULT_DEPTH_SCALE,
-                   help="sensor units per meter of PNG depth (default 4000)")
+    add_depth_scale(a, per=None)
     a.add_argument("--space", choices=("depth", "disparity"), default="depth",
                    help="what the prior is (default depth)")
     a.add_argument("--method", choices=METHODS, default="robust",
@@ -82,8 +81,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.add_argument("--csv", dest="csv_out", help="write per-sample rows as CSV here")
     e.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     e.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
-    e.add_argument("--depth-scale", type=float, default=None,
-                   help="sensor units per meter (default: per-sample JSON, else 4000)")
+    add_depth_scale(e)
     e.add_argument("--use-mask", action="store_true",
                    help="give the glass masks to the aligners (default: blind, as published)")
     e.add_argument("--option", action="append", default=[], metavar="METHOD.NAME=VALUE",

@@ -1,7 +1,9 @@
-"""Shared pieces of the command-line interface: errors, progress bars, path checks."""
+"""Shared pieces of the command-line interface: errors, progress bars, path checks, the
+``--depth-scale`` flag."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -9,9 +11,9 @@ from typing import TypeVar
 
 from tqdm import tqdm
 
-from glassrecon_core.io.dataset import TEMP_GRACE_S, remove_stale_temps
+from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE, TEMP_GRACE_S, remove_stale_temps
 
-__all__ = ["CliError", "clean_temps", "existing_dir", "output_dir", "progress"]
+__all__ = ["CliError", "add_depth_scale", "clean_temps", "existing_dir", "output_dir", "progress"]
 
 T = TypeVar("T")
 
@@ -25,6 +27,23 @@ def progress(items: Iterable[T], *, desc: str, total: int | None = None) -> Iter
     and GLASSRECON_NO_PROGRESS is set; tqdm itself handles non-tty output)."""
     yield from tqdm(items, desc=desc, total=total, unit="sample", file=sys.stderr, leave=False,
                     dynamic_ncols=True, mininterval=0.5)
+
+
+def add_depth_scale(parser: argparse.ArgumentParser, *, per: str | None = "sample") -> None:
+    """Add ``--depth-scale`` (sensor units per meter of uint16 depth PNGs) to ``parser``, its
+    help built from :data:`~glassrecon_core.io.dataset.DEFAULT_DEPTH_SCALE`.
+
+    per: what states its own ``depth_scale`` in its intrinsics JSON ("sample", "frame"): the
+    flag defaults to None (that JSON's value, else the default) and overrides it when given.
+    None: a bare PNG file with no JSON; the flag defaults to DEFAULT_DEPTH_SCALE."""
+    default = f"{DEFAULT_DEPTH_SCALE:g}"
+    if per is None:
+        parser.add_argument("--depth-scale", type=float, default=DEFAULT_DEPTH_SCALE,
+                            help=f"sensor units per meter of the PNG depth (default {default})")
+    else:
+        parser.add_argument("--depth-scale", type=float, default=None,
+                            help=f"sensor units per meter for every {per} (default: the {per}'s "
+                                 f"intrinsics JSON, else {default})")
 
 
 def existing_dir(path: str | Path, what: str = "dataset") -> Path:

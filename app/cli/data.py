@@ -13,7 +13,7 @@ from glassrecon_core.io import dataset as ds
 from glassrecon_core.io.ply import write_ply
 from glassrecon_core.pointcloud import depth_to_point_cloud
 
-from .common import CliError, clean_temps, existing_dir, progress
+from .common import CliError, add_depth_scale, clean_temps, existing_dir, progress
 
 __all__ = ["register"]
 
@@ -31,8 +31,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("dataset", help="dataset folder (design layout)")
     p.add_argument("--out", help="write GT into this folder (same layout) instead of DATASET")
-    p.add_argument("--depth-scale", type=float, default=None,
-                   help="sensor units per meter (default: per-sample JSON, else 4000)")
+    add_depth_scale(p)
     p.add_argument("--stems", nargs="*", help="only these samples")
     p.set_defaults(func=_groundtruth)
 
@@ -46,7 +45,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="which depth to back-project (default: gt)")
     e.add_argument("--out", required=True, help="output .ply file")
     e.add_argument("--stride", type=int, default=1, help="keep every N-th row/column")
-    e.add_argument("--depth-scale", type=float, default=None, help="sensor units per meter")
+    add_depth_scale(e)
     e.set_defaults(func=_export_ply)
 
 

@@ -17,7 +17,7 @@ from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequenc
 from glassrecon_core.request import AlignRequest, mask_statement, parse_option
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
-from .common import CliError, existing_dir, output_dir, progress
+from .common import CliError, add_depth_scale, existing_dir, output_dir, progress
 
 __all__ = ["register", "run_correct", "run_map", "run_plan", "run_synth_seq"]
 
@@ -79,8 +79,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
     c.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                    help="an option of the alignment method, e.g. iterations=32 (repeatable)")
-    c.add_argument("--depth-scale", type=float, default=None,
-                   help="sensor units per meter (default: per-frame JSON, else 4000)")
+    add_depth_scale(c, per="frame")
     c.set_defaults(func=run_correct)
 
     m = sub.add_parser(
@@ -112,8 +111,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     m.add_argument("--extent", type=float, nargs=4, default=None, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
                    help="fix the grid's extent, map meters (default: what was observed)")
     m.add_argument("--device", default="CPU:0", help="Open3D device (default CPU:0; CUDA:0 on a GPU)")
-    m.add_argument("--depth-scale", type=float, default=None,
-                   help="sensor units per meter (default: per-frame JSON, else 4000)")
+    add_depth_scale(m, per="frame")
     m.set_defaults(func=run_map)
 
     p = sub.add_parser(

@@ -1,4 +1,8 @@
-"""``glassrecon serve``, ``glassrecon users ...`` and ``glassrecon export``."""
+"""``glassrecon serve``, ``glassrecon users ...`` and ``glassrecon export``.
+
+These need the web stack (the ``server`` extra: FastAPI, SQLAlchemy, pydantic, viser ...); it
+is imported when a command runs, never when the parser is built, so the core-only commands
+work without it."""
 
 from __future__ import annotations
 
@@ -11,10 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pydantic import ValidationError
-
-from app.cli.common import CliError, clean_temps, existing_dir
-from app.errors import AppError
+from app.cli.common import CliError, add_depth_scale, clean_temps, existing_dir
 
 __all__ = ["register"]
 
@@ -33,8 +34,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--db", metavar="URL", default=None,
                    help="database URL (default sqlite at DATASET/.glassrecon/annotations.db; "
                    "or postgresql+psycopg://USER:PASSWORD@HOST/DB)")
-    p.add_argument("--depth-scale", type=float, default=None,
-                   help="sensor units per meter for every sample (overrides the intrinsics)")
+    add_depth_scale(p)
     p.add_argument("--sam-encoder", metavar="ENC.onnx", default=None,
                    help="Segment Anything image encoder (ONNX) for the segment tool (docs/masks.md)")
     p.add_argument("--sam-decoder", metavar="DEC.onnx", default=None,
@@ -99,6 +99,8 @@ def _open(args: argparse.Namespace) -> Any:
 
 
 def _settings(**kwargs: Any) -> Any:
+    from pydantic import ValidationError
+
     from app.settings import Settings
 
     try:
@@ -134,6 +136,7 @@ def _is_loopback(host: str) -> bool:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from app.errors import AppError
     from app.main import create_app
 
     if not 0 <= args.port <= 65535:
@@ -180,6 +183,8 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _with_db(args: argparse.Namespace, action: Any) -> Any:
     """Run ``action(db)`` on the command's database; app errors become one-line CLI errors."""
+    from app.errors import AppError
+
     db = _open(args)
     try:
         return action(db)
@@ -224,6 +229,7 @@ def _users_list(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
+    from app.errors import AppError
     from app.main import build_services
     from app.services import export
 
