@@ -17,8 +17,9 @@ COPY scripts/system-packages scripts/system-packages.txt scripts/
 RUN scripts/system-packages --strict nav && rm -rf /var/lib/apt/lists/*
 
 # 2. Python dependencies, from pyproject.toml alone: this layer is rebuilt only when it changes.
-#    The extras are the demo's (scripts/demo installs the same: DEMO_EXTRAS).
-ARG EXTRAS=postgres,nav
+#    The extras are the demo's (scripts/demo installs the same: DEMO_EXTRAS): the web app
+#    (server), PostgreSQL and the navigation stack.
+ARG EXTRAS=server,postgres,nav
 COPY pyproject.toml ./
 COPY scripts/requirements scripts/
 RUN scripts/requirements "$EXTRAS" > /tmp/requirements.txt \
