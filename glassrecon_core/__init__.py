@@ -34,10 +34,12 @@ from .align import (
     METHODS,
     AlignDiagnostics,
     Alignment,
+    AlignRequest,
     LocalOptions,
     Method,
     RobustOptions,
     align,
+    align_request,
     apply_alignment,
     valid_pixels,
 )
@@ -81,7 +83,6 @@ from .io import (
 from .planes import Plane, PlaneFit, fit_plane
 from .priors import DepthPrior, OnnxDepthPrior, PriorCache, PriorMap
 from .rays import ray_plane_depth
-from .request import AlignRequest, align_request
 
 __all__ = [
     "METHODS",

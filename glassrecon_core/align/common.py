@@ -1,46 +1,21 @@
-"""Affine alignment of a relative depth prior to metric sensor depth.
+"""What every alignment method shares: the method names (:data:`Method`), the result
+(:class:`Alignment`, :class:`AlignDiagnostics`), the options of ``local`` and ``robust``, the
+fit's valid pixels, the prepared inputs, relative residuals and :func:`apply_alignment`.
 
-Methods (``align(prior, raw, method, ...)``):
+Valid pixels: raw depth in the open interval (0.01, 100) m
+(:func:`~glassrecon_core.conventions.sensor_valid`), both raw and prior finite, and (when
+given) ``valid`` true and ``mask == 0``. Output depth: (H, W) float32 meters, 0 where the
+prior is not finite or the aligned depth is not positive and finite.
 
-``global``
-    Closed-form least squares of ``s * prior + t`` against the target over every valid
-    pixel (MiDaS). Biased by glass: see-through and missing returns all vote.
-``local``
-    The published local RANSAC, as in the authors' release: a 4x4 grid (rows and columns
-    beyond ``4 * (H // 4)``, ``4 * (W // 4)`` are never sampled); per patch 100 draws of
-    10 valid pixels without replacement; a 2x2 least-squares fit per draw (draws with
-    ``|det| < 1e-8`` of the normal matrix are skipped); every candidate is scored by
-    ``sum |s * prior + t - target|`` over ALL valid pixels of the image and the lowest
-    wins (first in draw order on ties); patches with fewer than 10 valid pixels are
-    skipped; no candidate at all -> global least squares. Vectorised: the exact L1 score
-    of every candidate is bounded from a bucketed reference residual (``_select_l1``),
-    only the candidates that could still win are summed exactly, and the finalists are
-    rescored with the arithmetic of :func:`plain_local_loop`, so both pick the same
-    candidate from the same draws (:func:`draw_local_samples`).
-``robust``
-    Ours (see docs/alignment.md). Glass never returns a surface in front of itself: on
-    glass the raw depth is missing or BEHIND the true surface. Candidates come from
-    small local draws; each is scored on a pixel subsample with a one-sided truncated
-    cost of the relative residual (raw far behind the prediction costs a constant, raw
-    in front of it costs more and more); the best few are refit on their inliers
-    (LO-RANSAC) and the winner is polished towards the relative-L1 fit of the pixels it
-    explains. Uses ``mask`` (glass) to exclude pixels when given; needs none.
-``none``
-    The prior is already metric (depth, or disparity in 1/m): returned as is, scale 1,
-    shift 0.
-
-``space="disparity"``: the prior is a disparity-like quantity; it is fitted against
-``1 / raw`` and the result inverted back; disparity <= ``DISPARITY_EPS`` gives depth 0.
-
-Valid pixels: raw depth in the open interval (0.01, 100) m, both raw and prior finite,
-and (when given) ``valid`` true and ``mask == 0``. Output depth: (H, W) float32 meters,
-0 where the prior is not finite or the aligned depth is not positive and finite.
+Residuals, one convention everywhere: the residual is target minus prediction, and the
+relative residual in the fitting space is ``e = (raw - pred) / raw`` (depth space) or
+``e = pred_disp * raw - 1`` (disparity space, the same to first order): ``e > 0`` means the
+raw return lies BEHIND the prediction (what glass does), ``e < 0`` in front of it.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal, get_args
@@ -48,31 +23,34 @@ from typing import Any, Literal, get_args
 import numpy as np
 import numpy.typing as npt
 
-from . import tolerances as tol
-from .errors import AlignmentError
+from glassrecon_core import tolerances as tol
+from glassrecon_core.conventions import SPACES, Space, finite_or_none, sensor_valid
+from glassrecon_core.errors import AlignmentError
 
 __all__ = [
+    "METHODS",
+    "SPACES",
     "AlignDiagnostics",
     "Alignment",
-    "LocalDraws",
+    "FloatArray",
     "LocalOptions",
     "Method",
+    "Prepared",
     "RobustOptions",
     "Space",
-    "align",
     "apply_alignment",
-    "draw_local_samples",
-    "fit_draws",
-    "fit_global",
-    "local_candidates",
-    "plain_local_loop",
+    "as_image",
+    "gather",
+    "inlier_fraction",
+    "parse_options",
+    "prepare",
+    "rel_residual",
     "valid_pixels",
 ]
 
+#: The alignment methods (``align(prior, raw, method)``).
 Method = Literal["global", "local", "robust", "none"]
-Space = Literal["depth", "disparity"]
 METHODS: tuple[str, ...] = get_args(Method)
-SPACES: tuple[str, ...] = get_args(Space)
 
 FloatArray = npt.NDArray[np.floating[Any]]
 
@@ -108,11 +86,8 @@ class AlignDiagnostics:
     n_exact_scored: int = 0
 
     def to_json(self) -> dict[str, Any]:
-        d = asdict(self)
-        for k, v in d.items():
-            if isinstance(v, float) and not math.isfinite(v):
-                d[k] = None
-        return d
+        """The fields as JSON (NaN as null)."""
+        return {k: finite_or_none(v) if isinstance(v, float) else v for k, v in asdict(self).items()}
 
 
 @dataclass(frozen=True)
@@ -162,7 +137,7 @@ class LocalOptions:
 @dataclass(frozen=True)
 class RobustOptions:
     """Parameters of ``robust`` (ours); defaults in brackets. Residuals are relative, in
-    the fitting space: depth ``e = (raw - pred) / raw``, disparity
+    the fitting space (:func:`rel_residual`): depth ``e = (raw - pred) / raw``, disparity
     ``e = pred_disp * raw - 1``; e > 0 means the raw return lies BEHIND the prediction
     (what glass does), e < 0 in front of it.
 
@@ -242,7 +217,9 @@ def _check_int(name: str, value: Any, minimum: int) -> None:
         raise AlignmentError(f"align: {name} must be an integer >= {minimum}, got {value!r}")
 
 
-def _options(cls: type[Any], method: str, options: Mapping[str, Any]) -> Any:
+def parse_options(cls: type[Any], method: str, options: Mapping[str, Any]) -> Any:
+    """``cls(**options)`` (:class:`LocalOptions` or :class:`RobustOptions`) for ``method``;
+    AlignmentError naming unknown or bad options."""
     names = {f.name for f in fields(cls)}
     unknown = sorted(set(options) - names)
     if unknown:
@@ -259,7 +236,8 @@ def _options(cls: type[Any], method: str, options: Mapping[str, Any]) -> Any:
 # ----------------------------------------------------------------------------- inputs
 
 
-def _as_image(name: str, a: Any) -> npt.NDArray[Any]:
+def as_image(name: str, a: Any) -> npt.NDArray[Any]:
+    """``a`` as a non-empty numeric (H, W) array; AlignmentError naming ``name`` otherwise."""
     arr = np.asarray(a)
     if arr.ndim != 2:
         raise AlignmentError(f"align: {name} must be a 2-D (H, W) array, got shape {arr.shape}")
@@ -285,29 +263,23 @@ def valid_pixels(
     (0.01, 100) m, the prior is finite, ``valid`` (if given) is true and ``mask`` (if
     given) is 0.
     """
-    p = _as_image("prior", prior)
-    r = _as_image("raw depth", raw_m)
+    p = as_image("prior", prior)
+    r = as_image("raw depth", raw_m)
     if p.shape != r.shape:
         raise AlignmentError(f"align: prior is {p.shape[1]}x{p.shape[0]} but raw depth is "
                              f"{r.shape[1]}x{r.shape[0]}")
-    with np.errstate(invalid="ignore"):
-        ok = (r > tol.DEPTH_VALID_MIN_M) & (r < tol.DEPTH_VALID_MAX_M) & np.isfinite(p)
+    ok = sensor_valid(r) & np.isfinite(p)
     if valid is not None:
-        v = _as_image("valid", valid)
+        v = as_image("valid", valid)
         if v.shape != r.shape:
             raise AlignmentError(f"align: valid mask {v.shape} and raw depth {r.shape} differ")
         ok &= v.astype(bool)
     if mask is not None:
-        m = _as_image("mask", mask)
+        m = as_image("mask", mask)
         if m.shape != r.shape:
             raise AlignmentError(f"align: glass mask {m.shape} and raw depth {r.shape} differ")
         ok &= m == 0
     return np.asarray(ok, dtype=bool)
-
-
-def _target(raw_flat: npt.NDArray[np.float64], space: Space) -> npt.NDArray[np.float64]:
-    """Target values in the fitting space for valid raw depth (meters)."""
-    return raw_flat if space == "depth" else 1.0 / raw_flat
 
 
 def apply_alignment(
@@ -335,360 +307,19 @@ def apply_alignment(
     return out
 
 
-# ----------------------------------------------------------------------------- global
-
-
-def _dot(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> float:
-    """Single-threaded dot product (einsum: no BLAS threads, which stall on busy hosts
-    and oversubscribe worker processes)."""
-    return float(np.einsum("i,i->", a, b))
-
-
-def fit_global(
-    prior_v: npt.NDArray[np.float64],
-    target_v: npt.NDArray[np.float64],
-    *,
-    weights: npt.NDArray[np.float64] | None = None,
-) -> tuple[float, float]:
-    """Closed-form (weighted) least squares of ``s * prior + t`` against ``target``.
-
-    prior_v, target_v: (N,) float64 over valid pixels (prior units; target in the fitting
-    space). weights: optional (N,) positive. Centred normal equations for accuracy.
-    Raises AlignmentError when fewer than 2 pixels or the prior is constant over them.
-    """
-    n = prior_v.size
-    if n < 2:
-        raise AlignmentError(f"align: need at least 2 valid pixels, got {n}")
-    w = np.ones(n) if weights is None else weights
-    wsum = float(w.sum())
-    if not (wsum > 0 and math.isfinite(wsum)):
-        raise AlignmentError("align: least-squares weights must be positive and finite")
-    pm = _dot(w, prior_v) / wsum
-    ym = _dot(w, target_v) / wsum
-    dp = prior_v - pm
-    wdp = w * dp
-    spp = _dot(wdp, dp)
-    spy = _dot(wdp, target_v - ym)
-    scale_ref = max(float(np.abs(prior_v).max()), tol.DET_EPS)
-    if not spp > (tol.PRIOR_CONSTANT_REL * scale_ref) ** 2 * wsum:
-        raise AlignmentError(
-            f"align: the prior is constant over the {n} valid pixels; scale and shift "
-            "are undetermined"
-        )
-    s = spy / spp
-    return float(s), float(ym - s * pm)
-
-
-# ----------------------------------------------------------------------------- draws
-
-
-@dataclass(frozen=True)
-class LocalDraws:
-    """Random pixel draws of the local RANSAC.
-
-    indices: (C, M) int64 flat pixel indices (row * W + col) into the (H, W) image, one
-    row per draw, distinct within a row. patch: (C,) int32 patch id (row-major) of each
-    draw. shape: (H, W). n_patches_skipped: patches with too few valid pixels.
-    """
-
-    indices: npt.NDArray[np.int64]
-    patch: npt.NDArray[np.int32]
-    shape: tuple[int, int]
-    n_patches_skipped: int = 0
-
-
-def _draw_rows(rng: np.random.Generator, n: int, k: int, m: int) -> npt.NDArray[np.int64]:
-    """k rows of m distinct integers in [0, n), each row uniform over distinct tuples."""
-    if n < 4 * m * m:
-        base = np.broadcast_to(np.arange(n, dtype=np.int64), (k, n))
-        return np.ascontiguousarray(rng.permuted(base, axis=1)[:, :m])
-    out = rng.integers(0, n, size=(k, m), dtype=np.int64)
-    while True:  # rejection of rows with a repeat: exact and, for n >= 4 m^2, fast
-        srt = np.sort(out, axis=1)
-        bad = (srt[:, 1:] == srt[:, :-1]).any(axis=1)
-        nb = int(bad.sum())
-        if nb == 0:
-            return out
-        out[bad] = rng.integers(0, n, size=(nb, m), dtype=np.int64)
-
-
-def draw_local_samples(
-    valid: npt.NDArray[np.bool_],
-    *,
-    rows: int = 4,
-    cols: int = 4,
-    iterations: int = 100,
-    sample_size: int = 10,
-    min_patch_valid: int | None = None,
-    seed: int | np.random.Generator = 0,
-) -> LocalDraws:
-    """Draws of the local RANSAC, shared by the vectorised and the plain implementation.
-
-    valid: (H, W) bool. The image is cut into ``rows x cols`` patches of ``H // rows`` by
-    ``W // cols`` pixels (remainder rows / columns are never sampled, as in the release);
-    for each patch in row-major order with at least ``max(sample_size, min_patch_valid)``
-    valid pixels, ``iterations`` draws of ``sample_size`` distinct valid pixels. Same
-    seed, same draws.
-    """
-    v = np.asarray(valid, dtype=bool)
-    if v.ndim != 2:
-        raise AlignmentError(f"align: valid mask must be (H, W), got {v.shape}")
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    H, W = v.shape
-    rs, cs = H // rows, W // cols
-    need = max(sample_size, min_patch_valid or 0)
-    idx_parts: list[npt.NDArray[np.int64]] = []
-    patch_parts: list[npt.NDArray[np.int32]] = []
-    skipped = 0
-    for r in range(rows):
-        for c in range(cols):
-            if rs == 0 or cs == 0:
-                skipped += 1
-                continue
-            loc = np.flatnonzero(v[r * rs:(r + 1) * rs, c * cs:(c + 1) * cs])
-            if loc.size < need:
-                skipped += 1
-                continue
-            pick = loc[_draw_rows(rng, int(loc.size), iterations, sample_size)]
-            glob = (r * rs + pick // cs) * W + (c * cs + pick % cs)
-            idx_parts.append(glob.astype(np.int64))
-            patch_parts.append(np.full(iterations, r * cols + c, dtype=np.int32))
-    if idx_parts:
-        indices = np.concatenate(idx_parts)
-        patch = np.concatenate(patch_parts)
-    else:
-        indices = np.zeros((0, sample_size), dtype=np.int64)
-        patch = np.zeros(0, dtype=np.int32)
-    return LocalDraws(indices=indices, patch=patch, shape=(H, W), n_patches_skipped=skipped)
-
-
-def _gather(prior_flat: npt.NDArray[Any], raw_flat: npt.NDArray[Any], idx: npt.NDArray[np.int64],
-            space: Space) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+def gather(prior_flat: npt.NDArray[Any], raw_flat: npt.NDArray[Any], idx: npt.NDArray[np.int64],
+           space: Space) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Prior and target (fitting space) at flat pixel indices, as float64."""
     p = prior_flat[idx].astype(np.float64)
     r = raw_flat[idx].astype(np.float64)
     return p, (r if space == "depth" else 1.0 / r)
 
 
-def fit_draws(
-    prior: FloatArray,
-    raw_m: FloatArray,
-    indices: npt.NDArray[np.int64],
-    *,
-    space: Space = "depth",
-    det_eps: float = tol.DET_EPS,
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
-    """2x2 least squares per draw (vectorised).
-
-    prior: (H, W) float prior; raw_m: (H, W) float sensor depth, meters (valid at every
-    drawn pixel). indices: (C, M) flat pixel indices (:class:`LocalDraws`). Fits
-    ``s * prior + t`` to raw (depth space) or 1 / raw (disparity space) in float64.
-    Returns scale (C,), shift (C,) and ok (C,) bool; ok is False where |det| of the
-    normal matrix [[sum p^2, sum p], [sum p, M]] is < det_eps (scale and shift are then
-    0). Sums run in column order: the same arithmetic as the plain loop's per-draw fit.
-    """
-    c, m = indices.shape
-    p, y = _gather(np.asarray(prior).ravel(), np.asarray(raw_m).ravel(), indices, space)
-    a00 = p[:, 0] * p[:, 0]
-    a01 = p[:, 0].copy()
-    b0 = p[:, 0] * y[:, 0]
-    b1 = y[:, 0].copy()
-    for k in range(1, m):
-        a00 = a00 + p[:, k] * p[:, k]
-        a01 = a01 + p[:, k]
-        b0 = b0 + p[:, k] * y[:, k]
-        b1 = b1 + y[:, k]
-    a11 = float(m)
-    det = a00 * a11 - a01 * a01
-    ok = np.abs(det) >= det_eps
-    safe = np.where(ok, det, 1.0)
-    s = np.where(ok, (a11 * b0 - a01 * b1) / safe, 0.0)
-    t = np.where(ok, (a00 * b1 - a01 * b0) / safe, 0.0)
-    ok &= np.isfinite(s) & np.isfinite(t)
-    return s, t, ok
-
-
-def _fit_one(p: npt.NDArray[np.float64], y: npt.NDArray[np.float64],
-             det_eps: float) -> tuple[float, float] | None:
-    """One draw's 2x2 least squares, scalar arithmetic in the same order as fit_draws."""
-    a00 = float(p[0]) * float(p[0])
-    a01 = float(p[0])
-    b0 = float(p[0]) * float(y[0])
-    b1 = float(y[0])
-    for k in range(1, p.size):
-        pk, yk = float(p[k]), float(y[k])
-        a00 = a00 + pk * pk
-        a01 = a01 + pk
-        b0 = b0 + pk * yk
-        b1 = b1 + yk
-    a11 = float(p.size)
-    det = a00 * a11 - a01 * a01
-    if abs(det) < det_eps:
-        return None
-    s = (a11 * b0 - a01 * b1) / det
-    t = (a00 * b1 - a01 * b0) / det
-    if not (math.isfinite(s) and math.isfinite(t)):
-        return None
-    return s, t
-
-
-def _l1_error(s: float, t: float, p: npt.NDArray[np.float64], y: npt.NDArray[np.float64]) -> float:
-    """sum |s * p + t - y| over the valid pixels: THE score of the published method.
-    Shared by the plain loop and the vectorised selection (identical arithmetic)."""
-    return float(np.abs(s * p + t - y).sum())
-
-
-# ----------------------------------------------------------------------------- exact L1 selection
-
-
-def _cum0(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """Prefix sums with a leading 0: out[k] = sum of x[:k]."""
-    out = np.empty(x.size + 1)
-    out[0] = 0.0
-    np.cumsum(x, out=out[1:])
-    return out
-
-
-def _select_l1(
-    s: npt.NDArray[np.float64],
-    t: npt.NDArray[np.float64],
-    p: npt.NDArray[np.float64],
-    y: npt.NDArray[np.float64],
-    *,
-    groups: int = 64,
-    bins: int = 256,
-    screen_pixels: int = 256,
-    chunk_elems: int = 1 << 20,
-) -> tuple[int, float, int]:
-    """Index of the candidate with the lowest ``sum |s_c p + t_c - y|`` (first on ties),
-    its score, and how many candidates needed explicit residual windows.
-
-    s, t: (C,) candidates; p, y: (N,) float64 valid pixels. Exact: returns what
-    ``argmin([_l1_error(s_c, t_c, p, y) for c])`` returns, in O(N + C * groups) memory
-    (never a C x N matrix):
-
-    1. reference c0 = best candidate on a fixed random pixel subsample; residuals
-       e0 = s0 p + t0 - y;
-    2. pixels are bucketed into ``groups`` uniform bins of p times ``bins`` uniform bins
-       of e0 (clipped at +-R, R = 8 x median |e0|) and laid out bucket by bucket (one
-       radix sort), with prefix sums of e0, |e0| and p. For candidate c the deviation
-       d = (s - s0) p + (t - t0) lies in [dlo, dhi] over a group's p range, so every
-       pixel in an e0 bin below bin(-dhi) has e = e0 + d < 0 and every pixel in a bin
-       above bin(-dlo) has e > 0 (bin() is monotone): their sum |e| is exact from prefix
-       sums. Only the buckets between (a narrow window for candidates near c0) are
-       uncertain, bounded by |sum e| <= sum |e| <= sum |e0| + n max |d|;
-    3. candidates whose lower bound exceeds the best upper bound are dropped; the others
-       get their windows summed explicitly (vectorised, chunked);
-    4. all within a rounding margin of the best are rescored with :func:`_l1_error`
-       (the plain loop's arithmetic) and the lowest, first in index order, wins.
-    """
-    c_total = s.size
-    n = p.size
-    if c_total == 1:
-        return 0, _l1_error(float(s[0]), float(t[0]), p, y), 0
-    p1 = float(np.abs(p).sum())
-    y1 = float(np.abs(y).sum())
-    # every computed bound / score below is within `margin` of the true value
-    margin = tol.ALIGN_SCORE_REL_EPS * (np.abs(s) * p1 + np.abs(t) * n + y1)
-    # 1. reference on a fixed random subsample
-    sub_idx = np.random.default_rng(0).integers(0, n, size=min(n, screen_pixels))
-    ps, ys = p[sub_idx], y[sub_idx]
-    sub = np.empty(c_total)
-    chunk = max(1, chunk_elems // max(ps.size, 1))
-    for a in range(0, c_total, chunk):
-        b = min(c_total, a + chunk)
-        sub[a:b] = np.abs(s[a:b, None] * ps[None, :] + (t[a:b, None] - ys[None, :])).sum(axis=1)
-    c0 = int(np.argmin(sub))
-    s0, t0 = float(s[c0]), float(t[c0])
-    e0 = s0 * p + t0 - y
-    # 2. buckets: group by p, bin by e0
-    g, nb = max(1, min(groups, n // 256)), bins
-    pmin, pmax = float(p.min()), float(p.max())
-    gscale = g / (pmax - pmin) if pmax > pmin else 0.0
-    gid = np.minimum(((p - pmin) * gscale).astype(np.int64), g - 1)
-    ae_sub = np.abs(e0[sub_idx])
-    R = 8.0 * float(np.median(ae_sub)) if ae_sub.size else 1.0
-    if not (R > 0 and math.isfinite(R)):
-        R = max(float(np.abs(e0).max()), 1e-12)
-    escale = nb / (2.0 * R)
-
-    def ebin(v: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
-        # monotone in v (IEEE add / multiply by a positive constant, floor, clip)
-        return np.clip(np.floor((v + R) * escale), 0, nb - 1).astype(np.int64)
-
-    key = (gid * nb + ebin(e0)).astype(np.uint16 if g * nb <= 1 << 16 else np.int64)
-    order = np.argsort(key, kind="stable")  # radix sort for uint16
-    cell_start = np.zeros(g * nb + 1, dtype=np.int64)
-    np.cumsum(np.bincount(key, minlength=g * nb), out=cell_start[1:])
-    del key, gid
-    E = e0[order]
-    P = p[order]
-    del order, e0
-    cE, cP, cA = _cum0(E), _cum0(P), _cum0(np.abs(E))
-    gs = cell_start[0:g * nb:nb]  # (g,) group starts / ends
-    ge = cell_start[nb:g * nb + 1:nb]
-    nonempty = ge > gs
-    pl = np.zeros(g)
-    ph = np.zeros(g)
-    for gi in np.flatnonzero(nonempty):
-        seg = P[gs[gi]:ge[gi]]
-        pl[gi], ph[gi] = seg.min(), seg.max()
-    ds = (s - s0)[None, :]
-    dt = (t - t0)[None, :]
-    d1 = ds * pl[:, None] + dt
-    d2 = ds * ph[:, None] + dt
-    dlo, dhi = np.minimum(d1, d2), np.maximum(d1, d2)  # (g, C)
-    base = (np.arange(g) * nb)[:, None]
-    i1 = cell_start[base + ebin(-dhi)]  # first uncertain pixel per (group, candidate)
-    i2 = cell_start[base + ebin(-dlo) + 1]  # one past the last
-    st, en = gs[:, None], ge[:, None]
-    neg = -((cE[i1] - cE[st]) + ds * (cP[i1] - cP[st]) + dt * (i1 - st))
-    pos = (cE[en] - cE[i2]) + ds * (cP[en] - cP[i2]) + dt * (en - i2)
-    known = (neg + pos).sum(axis=0)
-    w_n = i2 - i1
-    w_sum = (cE[i2] - cE[i1]) + ds * (cP[i2] - cP[i1]) + dt * w_n
-    w_abs = cA[i2] - cA[i1]
-    w_dmax = np.maximum(np.abs(dlo), np.abs(dhi))
-    lb = known + np.abs(w_sum).sum(axis=0)
-    ub = known + (w_abs + w_n * w_dmax).sum(axis=0)
-    best_ub = float(np.min(ub + 2.0 * margin))
-    alive = np.flatnonzero(lb - 2.0 * margin <= best_ub)
-    # 3. explicit windows of the surviving candidates, chunked by window size
-    exact = np.full(c_total, np.inf)
-    w_tot = w_n[:, alive].sum(axis=0)
-    a = 0
-    while a < alive.size:
-        b = a + 1
-        tot = int(w_tot[a])
-        while b < alive.size and tot + int(w_tot[b]) <= chunk_elems:
-            tot += int(w_tot[b])
-            b += 1
-        cs = alive[a:b]
-        lens = w_n[:, cs].T.ravel()  # candidate-major
-        first = i1[:, cs].T.ravel()
-        owner = np.repeat(np.repeat(np.arange(cs.size), g), lens)
-        offs = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens)
-        idx = np.repeat(first, lens) + offs
-        vals = np.abs(E[idx] + (s[cs] - s0)[owner] * P[idx] + (t[cs] - t0)[owner])
-        exact[cs] = known[cs] + np.bincount(owner, weights=vals, minlength=cs.size)
-        a = b
-    # 4. confirm with the plain score
-    best_i = int(np.argmin(exact))
-    best = float(exact[best_i])
-    finalists = np.flatnonzero(exact <= best + 2.0 * margin[best_i] + 2.0 * margin)
-    win, win_score = -1, math.inf
-    for cf in finalists:  # index order: strict < keeps the first on ties
-        v = _l1_error(float(s[cf]), float(t[cf]), p, y)
-        if v < win_score:
-            win, win_score = int(cf), v
-    return win, win_score, int(alive.size)
-
-
-# ----------------------------------------------------------------------------- local
-
-
 @dataclass(frozen=True)
-class _Prepared:
+class Prepared:
+    """The inputs of one fit: the images as given and, at the valid pixels (raster order),
+    the prior, the target in the fitting space and the raw depth (meters), float64."""
+
     prior: npt.NDArray[Any]  # (H, W) as given
     raw_img: npt.NDArray[Any]  # (H, W) as given, meters
     valid: npt.NDArray[np.bool_]  # (H, W)
@@ -697,369 +328,34 @@ class _Prepared:
     raw: npt.NDArray[np.float64]  # raw depth (m) at valid pixels
 
 
-def _prepare(prior: npt.NDArray[Any], raw_m: npt.NDArray[Any], valid: npt.NDArray[np.bool_],
-             space: Space) -> _Prepared:
+def prepare(prior: npt.NDArray[Any], raw_m: npt.NDArray[Any], valid: npt.NDArray[np.bool_],
+            space: Space) -> Prepared:
+    """The :class:`Prepared` inputs of ``prior`` and ``raw_m`` (H, W) at ``valid`` (H, W)."""
     vidx = np.flatnonzero(valid)
-    p, y = _gather(prior.ravel(), raw_m.ravel(), vidx, space)
+    p, y = gather(prior.ravel(), raw_m.ravel(), vidx, space)
     r = y if space == "depth" else raw_m.ravel()[vidx].astype(np.float64)
-    return _Prepared(prior=prior, raw_img=raw_m, valid=valid, p=p, y=y, raw=r)
+    return Prepared(prior=prior, raw_img=raw_m, valid=valid, p=p, y=y, raw=r)
 
 
-def _inlier_fraction(s: float, t: float, prep: _Prepared, space: Space, tau: float) -> float:
+def inlier_fraction(s: float, t: float, prep: Prepared, space: Space, tau: float) -> float:
+    """Fraction of the valid pixels whose |relative residual| is <= ``tau`` (NaN if none)."""
     if prep.p.size == 0:
         return float("nan")
-    e = _rel_residual(s, t, prep, space)
+    e = rel_residual(s, t, prep, space)
     return float((np.abs(e) <= tau).mean())
 
 
-def _rel_residual(s: float, t: float, prep: _Prepared, space: Space) -> npt.NDArray[np.float64]:
-    """Relative residual e in the fitting space; e > 0: raw behind the prediction."""
-    pred = s * prep.p + t
-    if space == "depth":
-        return 1.0 - pred / prep.raw
-    return pred * prep.raw - 1.0
-
-
-def local_candidates(
-    prior: FloatArray,
-    raw_m: FloatArray,
-    draws: LocalDraws,
-    *,
-    space: Space = "depth",
-    det_eps: float = tol.DET_EPS,
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.int64]]:
-    """Candidates (scale, shift) of the draws whose fit is not skipped, and their draw
-    indices (so ``chosen_candidate`` refers to the draw order). prior, raw_m: (H, W)."""
-    if draws.indices.shape[0] == 0:
-        e = np.zeros(0)
-        return e, e, np.zeros(0, dtype=np.int64)
-    s, t, ok = fit_draws(prior, raw_m, draws.indices, space=space, det_eps=det_eps)
-    keep = np.flatnonzero(ok)
-    return s[keep], t[keep], keep.astype(np.int64)
-
-
-def _global_or_raise(prep: _Prepared) -> tuple[float, float]:
-    return fit_global(prep.p, prep.y)
-
-
-def _align_local(prep: _Prepared, opts: LocalOptions, space: Space, seed: int,
-                 draws: LocalDraws | None) -> tuple[float, float, AlignDiagnostics]:
-    if draws is None:
-        draws = draw_local_samples(prep.valid, rows=opts.rows, cols=opts.cols,
-                                   iterations=opts.iterations, sample_size=opts.sample_size,
-                                   min_patch_valid=opts.min_patch_valid, seed=seed)
-    s, t, keep = local_candidates(prep.prior, prep.raw_img, draws, space=space,
-                                  det_eps=opts.det_eps)
-    if s.size == 0:
-        gs, gt = _global_or_raise(prep)
-        return gs, gt, AlignDiagnostics(n_valid=int(prep.p.size), n_candidates=0,
-                                        fallback="global: no candidate")
-    c, score, n_exact = _select_l1(s, t, prep.p, prep.y)
-    draw = int(keep[c])
-    return float(s[c]), float(t[c]), AlignDiagnostics(
-        n_valid=int(prep.p.size), n_candidates=int(s.size), chosen_candidate=draw,
-        chosen_patch=int(draws.patch[draw]), score=score, n_exact_scored=n_exact)
-
-
-# ----------------------------------------------------------------------------- robust
-
-
-def _robust_cost(e: npt.NDArray[Any], tau: float, front_weight: float,
-                 front_cap: float) -> npt.NDArray[Any]:
-    """Per-pixel cost of relative residuals e (any shape), in units of tau^2-normalised:
-    z = e / tau; z >= -1: min(z^2, 1) (raw behind the prediction saturates at 1);
-    z < -1 (raw in front): 1 + front_weight * (min(-z, front_cap) - 1)."""
-    z = e * (-1.0 / tau)  # z > 0: raw in front of the prediction
-    inner = np.minimum(z * z, 1.0)
-    front = np.minimum(np.maximum(z, 1.0), front_cap)
-    front -= 1.0
-    front *= front_weight
-    inner += front
-    return inner
-
-
-def _robust_linear(prep: _Prepared, space: Space, sel: npt.NDArray[np.int64] | slice
-                   ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float]:
-    """e = s * U + t * V + c0 at the selected valid pixels."""
-    p = prep.p[sel]
-    r = prep.raw[sel]
-    if space == "depth":
-        return -p / r, -1.0 / r, 1.0
-    return p * r, r, -1.0
-
-
-def _align_robust(prep: _Prepared, opts: RobustOptions, space: Space, seed: int
-                  ) -> tuple[float, float, AlignDiagnostics]:
-    n = int(prep.p.size)
-    tau = float(opts.inlier_threshold)
-    rng = np.random.default_rng(seed)
-    draws = draw_local_samples(prep.valid, rows=opts.rows, cols=opts.cols,
-                               iterations=opts.iterations, sample_size=opts.sample_size,
-                               seed=rng)
-    s, t, keep = local_candidates(prep.prior, prep.raw_img, draws, space=space,
-                                  det_eps=opts.det_eps)
-    try:  # the global fit joins the pool (draw index -1)
-        gs, gt = fit_global(prep.p, prep.y)
-        s, t, keep = np.append(s, gs), np.append(t, gt), np.append(keep, -1)
-    except AlignmentError:
-        if s.size == 0:
-            raise
-    n_cand = int(s.size)
-    cost_args = (tau, opts.front_weight, opts.front_cap)
-    # 1. screen every candidate on a random pixel subsample (float32, chunked)
-    m1 = min(n, opts.screen_pixels)
-    sub1 = np.sort(rng.choice(n, size=m1, replace=False)) if m1 < n else np.arange(n)
-    U, V, c0 = _robust_linear(prep, space, sub1)
-    U32, V32 = U.astype(np.float32), V.astype(np.float32)
-    s32, t32 = s.astype(np.float32), t.astype(np.float32)
-    score = np.empty(n_cand)
-    chunk = max(1, (1 << 20) // max(m1, 1))
-    for a in range(0, n_cand, chunk):
-        b = min(n_cand, a + chunk)
-        e32 = s32[a:b, None] * U32[None, :] + t32[a:b, None] * V32[None, :] + np.float32(c0)
-        score[a:b] = _robust_cost(e32, *cost_args).mean(axis=1)
-    top = np.argsort(score, kind="stable")[: opts.top_k]
-    # 2. refine the best on a larger subsample: least squares on their inliers (LO-RANSAC)
-    m2 = min(n, opts.refine_pixels)
-    sub2 = np.sort(rng.choice(n, size=m2, replace=False)) if m2 < n else np.arange(n)
-    best = (math.inf, 0.0, 0.0, -1, False)
-    for c in top:
-        si, ti = float(s[c]), float(t[c])
-        e = _rel_residual_at(si, ti, prep, space, sub2)
-        cost = float(_robust_cost(e, *cost_args).mean())
-        if cost < best[0]:
-            best = (cost, si, ti, int(keep[c]), False)
-        for _ in range(opts.refine_iterations):
-            fit = _refit_inliers(prep, space, sub2, e, tau)
-            if fit is None:
-                break
-            si, ti = fit
-            e = _rel_residual_at(si, ti, prep, space, sub2)
-            cost = float(_robust_cost(e, *cost_args).mean())
-            if cost < best[0]:
-                best = (cost, si, ti, int(keep[c]), True)
-    _, bs, bt, draw, refined = best
-    # 3. polish the winner on a large subsample (every valid pixel if fewer)
-    m3 = min(n, opts.polish_pixels)
-    every = np.sort(rng.choice(n, size=m3, replace=False)) if m3 < n else np.arange(n)
-    e = _rel_residual_at(bs, bt, prep, space, every)
-    cost = float(_robust_cost(e, *cost_args).mean())
-    if opts.polish == "l1":
-        # relative-L1 (what AbsRel measures) over the plausible band |e| <= band * tau,
-        # by iteratively reweighted least squares; glass (e >> tau) stays out
-        n_inl = int((np.abs(e) <= tau).sum())
-        for _ in range(opts.polish_iterations):
-            # band half-width from the fit's own spread: clip(k * sigma, tau, band * tau),
-            # sigma = 1.4826 * median |e| over |e| <= band * tau (robust)
-            near = np.abs(e[np.abs(e) <= opts.polish_band * tau])
-            sigma = 1.4826 * float(np.median(near)) if near.size else 0.0
-            half = min(max(opts.polish_sigma * sigma, tau), opts.polish_band * tau)
-            in_band = np.abs(e) <= half
-            band = every[in_band]
-            if band.size < 2:
-                break
-            w = 1.0 / np.maximum(np.abs(e[in_band]), tol.ALIGN_IRLS_FLOOR)
-            fit = _refit_weighted(prep, space, band, w)
-            if fit is None:
-                break
-            e_new = _rel_residual_at(fit[0], fit[1], prep, space, every)
-            if (np.abs(e_new) <= tau).sum() < opts.polish_keep * n_inl:
-                break
-            (bs, bt), e, refined = fit, e_new, True
-        cost = float(_robust_cost(e, *cost_args).mean())
+def rel_residual(s: float, t: float, prep: Prepared, space: Space,
+                 sel: npt.NDArray[np.int64] | None = None) -> npt.NDArray[np.float64]:
+    """Relative residual (N,) float64 of the fit ``s * prior + t`` in the fitting space at
+    the valid pixels ``sel`` (indices into the prepared pixels; None: all): depth
+    ``e = (raw - pred) / raw = 1 - pred / raw``, disparity ``e = pred_disp * raw - 1``;
+    e > 0: raw BEHIND the prediction."""
+    if sel is None:
+        p, raw = prep.p, prep.raw
     else:
-        for _ in range(opts.polish_iterations):
-            fit = _refit_inliers(prep, space, every, e, tau)
-            if fit is None:
-                break
-            e_new = _rel_residual_at(fit[0], fit[1], prep, space, every)
-            cost_new = float(_robust_cost(e_new, *cost_args).mean())
-            if not cost_new <= cost:
-                break
-            (bs, bt), e, cost, refined = fit, e_new, cost_new, True
-    patch = int(draws.patch[draw]) if draw >= 0 else -1
-    return bs, bt, AlignDiagnostics(
-        n_valid=n, n_candidates=n_cand, chosen_candidate=-1 if refined else draw,
-        chosen_patch=patch, score=cost, inlier_threshold=tau,
-        n_exact_scored=int(min(opts.top_k, n_cand)))
-
-
-def _rel_residual_at(s: float, t: float, prep: _Prepared, space: Space,
-                     sel: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
-    pred = s * prep.p[sel] + t
+        p, raw = prep.p[sel], prep.raw[sel]
+    pred = s * p + t
     if space == "depth":
-        return 1.0 - pred / prep.raw[sel]
-    return pred * prep.raw[sel] - 1.0
-
-
-def _refit_inliers(prep: _Prepared, space: Space, sel: npt.NDArray[np.int64],
-                   e: npt.NDArray[np.float64], tau: float) -> tuple[float, float] | None:
-    """Least squares of the relative residual over the inliers |e| <= tau of ``sel``:
-    depth: sum ((raw - s p - t) / raw)^2; disparity: sum (s p raw + t raw - 1)^2.
-    None when fewer than 2 inliers or the prior is constant over them."""
-    inl = sel[np.abs(e) <= tau]
-    if inl.size < 2:
-        return None
-    return _refit_weighted(prep, space, inl, np.ones(inl.size))
-
-
-def _refit_weighted(prep: _Prepared, space: Space, sel: npt.NDArray[np.int64],
-                    w: npt.NDArray[np.float64]) -> tuple[float, float] | None:
-    """Weighted least squares of the relative residual e over pixels ``sel`` with
-    weights ``w``: minimises sum w e^2. None if degenerate."""
-    p = prep.p[sel]
-    r = prep.raw[sel]
-    try:
-        if space == "depth":
-            return fit_global(p, r, weights=w / (r * r))
-        return fit_global(p, 1.0 / r, weights=w * r * r)
-    except AlignmentError:
-        return None
-
-
-# ----------------------------------------------------------------------------- public
-
-
-def align(
-    prior: FloatArray,
-    raw_m: FloatArray,
-    method: Method,
-    *,
-    space: Space = "depth",
-    valid: npt.NDArray[np.bool_] | None = None,
-    mask: npt.NDArray[Any] | None = None,
-    seed: int = 0,
-    draws: LocalDraws | None = None,
-    **options: Any,
-) -> Alignment:
-    """Align ``prior`` to ``raw_m`` with ``method``.
-
-    prior: (H, W) float, relative depth (space "depth") or disparity-like (space
-    "disparity"); non-finite = invalid. raw_m: (H, W) float sensor depth, meters; 0 / NaN
-    = no reading. valid: optional (H, W) bool further restricting the fit pixels. mask:
-    optional (H, W) glass mask (0 = not glass): pixels with mask > 0 are excluded from the
-    fit (``robust`` ignores it when fewer than ``mask_min_valid`` of the valid pixels
-    would remain). seed: random draws (local, robust). draws: precomputed
-    :func:`draw_local_samples` for ``local`` (tests). options: :class:`LocalOptions`
-    fields for ``local``, :class:`RobustOptions` fields for ``robust``; none for
-    ``global`` / ``none``.
-
-    Returns an :class:`Alignment`; depth (H, W) float32 meters, 0 = invalid. Raises
-    AlignmentError on bad input, when fewer than 2 pixels are valid, or when the prior is
-    constant over them (global least squares, the fallback of every method, is then
-    undetermined). ``local`` with no candidate (every patch too sparse or every draw
-    degenerate) falls back to global least squares (diagnostics.fallback says so).
-    """
-    t_start = time.perf_counter()
-    if method not in METHODS:
-        raise AlignmentError(f"align: unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    if space not in SPACES:
-        raise AlignmentError(f"align: unknown space {space!r}; choose depth or disparity")
-    if method in ("global", "none") and options:
-        raise AlignmentError(f"align: method '{method}' takes no options, got {', '.join(sorted(options))}")
-    lopts = _options(LocalOptions, method, options) if method == "local" else None
-    ropts = _options(RobustOptions, method, options) if method == "robust" else None
-    if draws is not None and method != "local":
-        raise AlignmentError("align: precomputed draws are only used by method 'local'")
-    p_img = _as_image("prior", prior)
-    r_img = _as_image("raw depth", raw_m)
-    if p_img.shape != r_img.shape:
-        raise AlignmentError(f"align: prior is {p_img.shape[1]}x{p_img.shape[0]} but raw depth "
-                             f"is {r_img.shape[1]}x{r_img.shape[0]}")
-    if draws is not None and draws.shape != r_img.shape:
-        raise AlignmentError(f"align: draws are for {draws.shape}, images are {r_img.shape}")
-
-    if method == "none":
-        v = valid_pixels(p_img, r_img, valid=valid)
-        depth = apply_alignment(p_img, 1.0, 0.0, space=space)
-        diag = AlignDiagnostics(n_valid=int(v.sum()),
-                                seconds=time.perf_counter() - t_start)
-        return Alignment(1.0, 0.0, depth, "none", space, diag)
-
-    use_mask = mask is not None and (ropts is None or ropts.use_mask)
-    ok = valid_pixels(p_img, r_img, valid=valid, mask=mask if use_mask else None)
-    if use_mask and ropts is not None:
-        base = valid_pixels(p_img, r_img, valid=valid)
-        if ok.sum() < max(2, ropts.mask_min_valid * base.sum()):
-            ok, use_mask = base, False
-    n_valid = int(ok.sum())
-    if n_valid < 2:
-        raise AlignmentError(
-            f"align: {n_valid} valid pixel(s); need raw depth in ({tol.DEPTH_VALID_MIN_M}, "
-            f"{tol.DEPTH_VALID_MAX_M}) m where the prior is finite"
-            + (" and outside the glass mask" if use_mask else "")
-        )
-    prep = _prepare(p_img, r_img, ok, space)
-    tau = ropts.inlier_threshold if ropts is not None else tol.ALIGN_DIAG_INLIER_REL
-    if method == "global":
-        s, t = _global_or_raise(prep)
-        rms = float(np.sqrt(np.mean((s * prep.p + t - prep.y) ** 2)))
-        diag = AlignDiagnostics(n_valid=n_valid, score=rms)
-    elif method == "local":
-        assert lopts is not None
-        s, t, diag = _align_local(prep, lopts, space, seed, draws)
-    else:
-        assert ropts is not None
-        s, t, diag = _align_robust(prep, ropts, space, seed)
-    depth = apply_alignment(p_img, s, t, space=space)
-    diag = AlignDiagnostics(**{**asdict(diag),
-                               "inlier_fraction": _inlier_fraction(s, t, prep, space, tau),
-                               "inlier_threshold": tau, "mask_used": bool(use_mask),
-                               "seconds": time.perf_counter() - t_start})
-    return Alignment(float(s), float(t), depth, method, space, diag)
-
-
-def plain_local_loop(
-    prior: FloatArray,
-    raw_m: FloatArray,
-    *,
-    space: Space = "depth",
-    valid: npt.NDArray[np.bool_] | None = None,
-    mask: npt.NDArray[Any] | None = None,
-    seed: int = 0,
-    draws: LocalDraws | None = None,
-    **options: Any,
-) -> Alignment:
-    """Reference implementation of ``local``: the straightforward loop over patches and
-    draws (as the authors' release), scoring each candidate over all valid pixels. Same
-    draws (:func:`draw_local_samples`, same seed) and arithmetic as the vectorised
-    ``align(..., "local")``, so both pick the same candidate. Slow: for tests and the
-    benchmark only. Arguments as :func:`align`."""
-    t_start = time.perf_counter()
-    opts = _options(LocalOptions, "local", options)
-    p_img = _as_image("prior", prior)
-    r_img = _as_image("raw depth", raw_m)
-    ok = valid_pixels(p_img, r_img, valid=valid, mask=mask)
-    n_valid = int(ok.sum())
-    if n_valid < 2:
-        raise AlignmentError(f"align: {n_valid} valid pixel(s)")
-    prep = _prepare(p_img, r_img, ok, space)
-    if draws is None:
-        draws = draw_local_samples(ok, rows=opts.rows, cols=opts.cols,
-                                   iterations=opts.iterations, sample_size=opts.sample_size,
-                                   min_patch_valid=opts.min_patch_valid, seed=seed)
-    best_err, best_s, best_t, best_c, n_cand = math.inf, 1.0, 0.0, -1, 0
-    p_flat, r_flat = p_img.ravel(), r_img.ravel()
-    for c in range(draws.indices.shape[0]):
-        idx = draws.indices[c]
-        pd, yd = _gather(p_flat, r_flat, idx, space)
-        fit = _fit_one(pd, yd, opts.det_eps)
-        if fit is None:
-            continue
-        n_cand += 1
-        err = _l1_error(fit[0], fit[1], prep.p, prep.y)
-        if err < best_err:
-            best_err, best_s, best_t, best_c = err, fit[0], fit[1], c
-    fallback = None
-    if best_c < 0:
-        best_s, best_t = _global_or_raise(prep)
-        fallback = "global: no candidate"
-    depth = apply_alignment(p_img, best_s, best_t, space=space)
-    diag = AlignDiagnostics(
-        n_valid=n_valid, n_candidates=n_cand, chosen_candidate=best_c,
-        chosen_patch=int(draws.patch[best_c]) if best_c >= 0 else -1,
-        inlier_fraction=_inlier_fraction(best_s, best_t, prep, space, tol.ALIGN_DIAG_INLIER_REL),
-        inlier_threshold=tol.ALIGN_DIAG_INLIER_REL, fallback=fallback,
-        score=best_err if best_c >= 0 else float("nan"), n_exact_scored=n_cand,
-        seconds=time.perf_counter() - t_start)
-    return Alignment(float(best_s), float(best_t), depth, "local", space, diag)
+        return 1.0 - pred / raw
+    return pred * raw - 1.0

@@ -40,8 +40,10 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from .align import METHODS, Alignment, LocalOptions, Method, RobustOptions, Space, align
-from .errors import AlignmentError, GlassReconError
+from glassrecon_core.errors import AlignmentError, GlassReconError
+
+from .common import METHODS, Alignment, LocalOptions, Method, RobustOptions, Space
+from .dispatch import align
 
 __all__ = [
     "MAX_SEED",

@@ -37,6 +37,7 @@ import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
 from glassrecon_core.align import Alignment, Method, Space
+from glassrecon_core.align.request import AlignRequest, align_request
 from glassrecon_core.conventions import finite_or_none, sensor_valid
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.io.dataset import (
@@ -51,7 +52,6 @@ from glassrecon_core.io.dataset import (
     write_depth_png,
     write_json,
 )
-from glassrecon_core.request import AlignRequest, align_request
 
 __all__ = [
     "CORRECTED_DIR",
@@ -459,7 +459,7 @@ def correct_frame(
     keep_raw: keep the sensor depth where it is valid and not behind the aligned prior by
     more than ``tolerances.KEEP_RAW_BEHIND_REL`` (relative): glass only ever reads missing
     or too far, so what is kept is real surface, at the sensor's precision. request: the
-    alignment (:class:`~glassrecon_core.request.AlignRequest`; its ``auto`` space is
+    alignment (:class:`~glassrecon_core.align.request.AlignRequest`; its ``auto`` space is
     ``space``); then ``mask`` is the frame's glass mask, given to the aligner only when
     ``request.use_mask``. Without a request: ``method``, ``seed``, and ``mask`` (when
     given) excluded from the fit."""
@@ -511,7 +511,7 @@ def correct_sequence(
     (``priors/<prior>/<stem>.npy``); write ``out_dir/<stem>.png`` (default
     ``root/corrected_depths``) in each frame's sensor units, and ``correction.json``.
 
-    request: the alignment (:class:`~glassrecon_core.request.AlignRequest`); without one,
+    request: the alignment (:class:`~glassrecon_core.align.request.AlignRequest`); without one,
     ``method``, ``space``, ``seed`` and ``use_mask`` make it. space ``auto``: from
     ``priors/<prior>/prior.json``. use_mask: give the glass masks to the aligner (default
     blind, as published). Frames whose alignment fails are listed in ``failed`` and

@@ -1,0 +1,126 @@
+"""The core's tree shows its architecture (docs/design.md): packages with an ``__init__`` that
+says what lives there, no private imports across modules, modules of readable size, and each
+shared rule written once (sensor validity, GT validity, the default depth scale, the depth
+space and the alignment methods, the ``--depth-scale`` flag)."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CORE = ROOT / "glassrecon_core"
+#: Modules allowed over MAX_LINES, with the reason (docs/design.md says the same).
+LONG_MODULES: dict[str, str] = {}
+MAX_LINES = 800
+
+
+def _core_files() -> list[Path]:
+    return sorted(CORE.rglob("*.py"))
+
+
+def _tree(p: Path) -> ast.Module:
+    return ast.parse(p.read_text(encoding="utf-8"), filename=str(p))
+
+
+def _rel(p: Path) -> str:
+    return p.relative_to(ROOT).as_posix()
+
+
+def test_every_package_says_what_lives_there_and_exports_it() -> None:
+    for init in sorted(CORE.rglob("__init__.py")):
+        tree = _tree(init)
+        doc = ast.get_docstring(tree)
+        assert doc and len(doc) > 40, f"{_rel(init)}: no docstring saying what lives there"
+        names = {t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets
+                 if isinstance(t, ast.Name)}
+        assert "__all__" in names, f"{_rel(init)}: no __all__"
+        mod = importlib.import_module(".".join(init.relative_to(ROOT).parent.parts))
+        missing = [n for n in mod.__all__  # a name, or a submodule imported on demand
+                   if not hasattr(mod, n) and not (init.parent / f"{n}.py").is_file()]
+        assert not missing, f"{_rel(init)}: __all__ names {missing} it does not define"
+
+
+def test_the_public_face() -> None:
+    import glassrecon_core as gr
+
+    for name in ("Intrinsics", "Plane", "fit_plane", "load_sample", "write_sample", "build_ground_truth",
+                 "align", "AlignRequest", "Alignment", "evaluate_sample", "depth_metrics", "Space",
+                 "Method", "GlassReconError", "__version__"):
+        assert name in gr.__all__ and hasattr(gr, name), name
+    assert "gr.align(" in (gr.__doc__ or "")
+
+
+def test_no_core_module_imports_a_private_name() -> None:
+    bad = []
+    for p in _core_files():
+        for node in ast.walk(_tree(p)):
+            if isinstance(node, ast.ImportFrom):
+                bad += [f"{_rel(p)}:{node.lineno}: {a.name}" for a in node.names
+                        if a.name.startswith("_") and not a.name.startswith("__")]
+    assert bad == []
+
+
+def test_core_modules_are_of_readable_size() -> None:
+    long = {_rel(p): n for p in _core_files()
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES}
+    assert set(long) <= set(LONG_MODULES), long
+
+
+def _attr_names(node: ast.AST) -> set[str]:
+    return {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)} | {
+        n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+
+
+def test_validity_rules_are_written_once() -> None:
+    where: dict[str, list[str]] = {"DEPTH_VALID_MIN_M": [], "DEPTH_VALID_MAX_M": [], "GT_VALID_MIN_M": []}
+    for p in _core_files():
+        for node in ast.walk(_tree(p)):
+            if isinstance(node, ast.Compare):
+                for name in _attr_names(node) & set(where):
+                    where[name].append(_rel(p))
+    assert {k: sorted(set(v)) for k, v in where.items()} == {
+        k: ["glassrecon_core/conventions.py"] for k in where}
+
+
+def _literal_args(node: ast.Subscript) -> tuple[object, ...] | None:
+    if not (isinstance(node.value, ast.Name) and node.value.id == "Literal"):
+        return None
+    elts = node.slice.elts if isinstance(node.slice, ast.Tuple) else [node.slice]
+    if not all(isinstance(e, ast.Constant) for e in elts):
+        return None
+    return tuple(e.value for e in elts)  # type: ignore[attr-defined]
+
+
+def test_space_and_method_are_declared_once() -> None:
+    found: dict[tuple[object, ...], list[str]] = {}
+    for p in _core_files():
+        for node in ast.walk(_tree(p)):
+            if isinstance(node, ast.Subscript) and (args := _literal_args(node)) is not None:
+                found.setdefault(tuple(sorted(map(str, args))), []).append(_rel(p))
+    assert found[("depth", "disparity")] == ["glassrecon_core/conventions.py"]
+    methods = [k for k in found if {"global", "local", "robust"} <= set(k)]
+    assert len(methods) == 1 and len(found[methods[0]]) == 1, {k: found[k] for k in methods}
+
+
+def test_the_default_depth_scale_is_one_constant() -> None:
+    hits = []
+    for p in [*_core_files(), *sorted((ROOT / "app" / "cli").glob("*.py"))]:
+        for node in ast.walk(_tree(p)):
+            if isinstance(node, ast.Constant):
+                v = node.value
+                if (isinstance(v, int | float) and not isinstance(v, bool) and v == 4000) or (
+                        isinstance(v, str) and "4000" in v):
+                    hits.append(f"{_rel(p)}:{node.lineno}")
+    assert len(hits) == 1 and hits[0].startswith("glassrecon_core/io/dataset.py:"), hits
+
+
+def test_the_depth_scale_flag_is_declared_once() -> None:
+    hits = []
+    for p in sorted((ROOT / "app" / "cli").glob("*.py")):
+        for node in ast.walk(_tree(p)):
+            if isinstance(node, ast.Call) and any(
+                    isinstance(a, ast.Constant) and a.value == "--depth-scale" for a in node.args):
+                hits.append(_rel(p))
+    assert sorted(set(hits)) == ["app/cli/common.py"]
