@@ -15,8 +15,8 @@ from pathlib import Path
 from app.services.compare import CompareService
 from app.services.samples import SampleStore
 from app.viewer import scene as vs
+from glassrecon_core.align.request import AlignRequest
 from glassrecon_core.io import dataset
-from glassrecon_core.request import AlignRequest
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from glassrecon_core.align import METHODS, align
+from glassrecon_core.align.request import AlignRequest, mask_statement, parse_option, requests_for
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.table import (
     CSV_FIELDS,
@@ -31,7 +32,6 @@ from glassrecon_core.evaluation.table import (
     summarize,
 )
 from glassrecon_core.io import dataset as ds
-from glassrecon_core.request import AlignRequest, mask_statement, parse_option, requests_for
 
 from .common import CliError, add_depth_scale, existing_dir, progress
 
@@ -148,7 +148,7 @@ def run_align(args: argparse.Namespace) -> int:
 def eval_requests(methods: tuple[str, ...] | list[str], *, space: str, seed: int, use_mask: bool,
                   option_args: list[str]) -> tuple[AlignRequest, ...]:
     """The alignment requests of ``eval`` (one per method): ``--option METHOD.NAME=VALUE``
-    words parsed as :func:`glassrecon_core.request.parse_option` does."""
+    words parsed as :func:`glassrecon_core.align.request.parse_option` does."""
     options: dict[str, dict[str, Any]] = {}
     for word in option_args:
         left, eq, text = word.partition("=")

@@ -12,9 +12,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from glassrecon_core.align import METHODS
+from glassrecon_core.align.request import AlignRequest, mask_statement, parse_option
 from glassrecon_core.io.dataset import write_json
 from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
-from glassrecon_core.request import AlignRequest, mask_statement, parse_option
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
 from .common import CliError, add_depth_scale, existing_dir, output_dir, progress

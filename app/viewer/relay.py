@@ -44,9 +44,9 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from app.auth import token_of
 from app.services.users import UserInfo
+from glassrecon_core.align.request import AlignRequest, AlignRequestError
 from glassrecon_core.errors import DatasetError
 from glassrecon_core.io.dataset import validate_prior_name, validate_stem
-from glassrecon_core.request import AlignRequest, AlignRequestError
 
 from .protocol import BLOCKED_CLIENT_MESSAGES, client_message_type
 from .scene import DEFAULT_BUDGET
@@ -83,7 +83,7 @@ def viewer_url(stem: str | None = None, *, prior: str | None = None,
                request: AlignRequest | None = None) -> str:
     """The page of the 3D view (of ``stem``; with ``prior`` aligned as ``request`` says),
     relative to the app's root. The request travels as one path segment
-    (:meth:`~glassrecon_core.request.AlignRequest.query_string`): viser's client drops the
+    (:meth:`~glassrecon_core.align.request.AlignRequest.query_string`): viser's client drops the
     query when it opens its websocket, the path survives."""
     if stem is None:
         return f"{PREFIX}/"

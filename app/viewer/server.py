@@ -39,8 +39,8 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 
 from app.services.users import UserInfo
 from glassrecon_core.align import Method
+from glassrecon_core.align.request import MAX_SEED, AlignRequest
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.request import MAX_SEED, AlignRequest
 
 from .backend import REVIEW_ROLES, SampleInfo, ViewerBackend
 from .scene import (

@@ -238,7 +238,7 @@ def test_broken_cache_entry_is_recomputed(env: Env) -> None:
 
 
 def test_the_request_travels_whole_and_states_the_mask(env: Env) -> None:
-    from glassrecon_core.request import AlignRequest
+    from glassrecon_core.align.request import AlignRequest
 
     body = {"prior": PRIOR, "methods": ["robust", "global"], "seed": 5, "use_mask": True,
             "options": {"robust": {"iterations": 6, "inlier_threshold": 0.04}}}
@@ -299,7 +299,7 @@ def test_the_code_version_covers_every_core_source(tmp_path: Path) -> None:
     assert compare_mod.code_version(src) == compare_mod.CODE_VERSION  # what this process uses
     files = sorted(pkg.rglob("*.py"))
     names = {p.name for p in files}
-    assert {"tolerances.py", "dataset.py", "align.py", "request.py", "metrics.py"} <= names
+    assert {"tolerances.py", "dataset.py", "dispatch.py", "request.py", "metrics.py"} <= names
     for p in files:
         old = p.read_bytes()
         p.write_bytes(old + b"\n# changed\n")
@@ -312,7 +312,7 @@ def test_the_code_version_covers_every_core_source(tmp_path: Path) -> None:
 
 
 def test_the_cache_key_follows_the_code_version(env: Env, monkeypatch: pytest.MonkeyPatch) -> None:
-    from glassrecon_core.request import AlignRequest
+    from glassrecon_core.align.request import AlignRequest
 
     svc = compare_mod.compare_service(env.services)
     inp = svc._inputs(STEM, PRIOR)

@@ -21,11 +21,11 @@ from app.viewer.backend import ServicesBackend
 from app.viewer.scene import SampleScene, build_sample_scene
 from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe
+from glassrecon_core.align.request import AlignRequest
 from glassrecon_core.annotation import annotation_to_json, load_annotation
 from glassrecon_core.evaluation.table import evaluate_sample
 from glassrecon_core.groundtruth import build_ground_truth
 from glassrecon_core.io import dataset
-from glassrecon_core.request import AlignRequest
 from tests.app.conftest import STEMS, Env, make_env
 
 STEM = STEMS[0]  # three panes

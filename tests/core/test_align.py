@@ -17,8 +17,6 @@ from glassrecon_core.align import (
     Method,
     RobustOptions,
     Space,
-    _l1_error,
-    _select_l1,
     align,
     apply_alignment,
     draw_local_samples,
@@ -26,6 +24,7 @@ from glassrecon_core.align import (
     plain_local_loop,
     valid_pixels,
 )
+from glassrecon_core.align.l1bound import l1_error, select_l1
 from glassrecon_core.errors import AlignmentError, GlassReconError
 
 H, W = 96, 128
@@ -256,9 +255,9 @@ def test_select_l1_is_exact(n: int, c: int, seed: int, outliers: float, dup: boo
         s[c // 2], t[c // 2] = s[0], t[0]  # exact tie: first must win
     if rng.random() < 0.2:
         s[-1] = s[0]  # same slope as another candidate
-    scores = [_l1_error(float(a), float(b), p, y) for a, b in zip(s, t, strict=True)]
+    scores = [l1_error(float(a), float(b), p, y) for a, b in zip(s, t, strict=True)]
     want = int(np.argmin(scores))
-    got, score, _ = _select_l1(s, t, p, y, groups=int(rng.integers(1, 80)),
+    got, score, _ = select_l1(s, t, p, y, groups=int(rng.integers(1, 80)),
                                bins=int(rng.integers(1, 300)))
     assert got == want
     assert score == scores[want]

@@ -1,4 +1,4 @@
-"""AlignRequest (glassrecon_core.request): validation naming the field, canonical forms,
+"""AlignRequest (glassrecon_core.align.request): validation naming the field, canonical forms,
 stable keys, round trips, and that align_request is the align call the request says."""
 
 from __future__ import annotations
@@ -13,8 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from glassrecon_core.align import METHODS, align
-from glassrecon_core.errors import GlassReconError
-from glassrecon_core.request import (
+from glassrecon_core.align.request import (
     MAX_SEED,
     AlignRequest,
     AlignRequestError,
@@ -24,6 +23,7 @@ from glassrecon_core.request import (
     parse_option,
     requests_for,
 )
+from glassrecon_core.errors import GlassReconError
 
 _LOCAL = {"rows": st.integers(1, 8), "cols": st.integers(1, 8), "iterations": st.integers(1, 500),
           "sample_size": st.integers(2, 9), "det_eps": st.floats(0, 1e-3)}
