@@ -15,7 +15,7 @@ The names below are the public face; everything else lives in one module per con
   :mod:`.rays` (ray-plane depth), :mod:`.matching` (instances, hull matching),
   :mod:`.annotation`, :mod:`.groundtruth` (planes from clicks, GT), :mod:`.pointcloud`,
   :mod:`.conventions` (depth space, validity rules), :mod:`.errors`, :mod:`.tolerances`;
-- :mod:`.align`: the alignment methods and the one request every consumer makes;
+- :mod:`.alignment`: the alignment methods (:func:`align`) and the one request every consumer makes;
 - :mod:`.evaluation`: metrics, error and colour maps, the paper's Table I;
 - :mod:`.io`: the dataset layout on disk (atomic writes), PLY, importers of recordings;
 - :mod:`.priors`: depth-prior presets, the ONNX runner (ONNX Runtime) and its cache;
@@ -30,7 +30,7 @@ It never imports fastapi, viser, sqlalchemy, starlette, alembic or ``app``.
 
 __version__ = "0.1.0"
 
-from .align import (
+from .alignment import (
     METHODS,
     AlignDiagnostics,
     Alignment,

@@ -9,10 +9,10 @@ Hard and Glass. :func:`report_json`, :func:`format_table` and :func:`csv_rows` r
 the result. Everything here is pure (paths in, dataclasses out); the CLI and the web app
 only orchestrate.
 
-Each method runs as an :class:`~glassrecon_core.align.request.AlignRequest` through
-:func:`~glassrecon_core.align.request.align_request`, the call the compare page, the 3D view
+Each method runs as an :class:`~glassrecon_core.alignment.request.AlignRequest` through
+:func:`~glassrecon_core.alignment.request.align_request`, the call the compare page, the 3D view
 and ``glassrecon correct`` make too; ``methods`` / ``seed`` / ``use_mask`` / ``options``
-are a shorthand for one request per method (:func:`~glassrecon_core.align.request.requests_for`).
+are a shorthand for one request per method (:func:`~glassrecon_core.alignment.request.requests_for`).
 """
 
 from __future__ import annotations
@@ -26,9 +26,9 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from glassrecon_core.align import AlignDiagnostics, Alignment, Method, Space
-from glassrecon_core.align.common import METHODS
-from glassrecon_core.align.request import AlignRequest, align_request, requests_for
+from glassrecon_core.alignment import AlignDiagnostics, Alignment, Method, Space
+from glassrecon_core.alignment.common import METHODS
+from glassrecon_core.alignment.request import AlignRequest, align_request, requests_for
 from glassrecon_core.conventions import finite_or_none
 from glassrecon_core.errors import AlignmentError, DatasetError, GlassReconError
 from glassrecon_core.io.dataset import (
@@ -216,7 +216,7 @@ def evaluate_arrays(
     gt_m: (H, W) float32 GT depth, meters, 0 = excluded; glass_mask: (H, W) ids, 0 = not
     glass (glass metrics; given to the aligners only when a request's ``use_mask``).
     space: the prior's space, for requests that say ``auto``. options: per-method options
-    (:class:`~glassrecon_core.align.LocalOptions`, ``RobustOptions``). Raises
+    (:class:`~glassrecon_core.alignment.LocalOptions`, ``RobustOptions``). Raises
     AlignmentError (naming the method and stem) when a method cannot align.
     """
     reqs = request_list(requests, methods, seed=seed, use_mask=use_mask, options=options)
@@ -238,7 +238,7 @@ def evaluate_method(
     space: Space,
     stem: str = "",
 ) -> tuple[Alignment, MethodResult]:
-    """Align as ``request`` says (:func:`~glassrecon_core.align.request.align_request`) and
+    """Align as ``request`` says (:func:`~glassrecon_core.alignment.request.align_request`) and
     score it over the image and over glass.
 
     Arrays as in :func:`evaluate_arrays`; ``gt_m`` None gives NaN metrics (n = 0). space:
@@ -328,7 +328,7 @@ def report_json(summary: EvalSummary, results: Iterable[SampleResult],
     """``{"methods": {M: {"all"|"easy"|"hard"|"glass": {"absrel", "delta1", "n"}}},
     "samples": [{"stem", "split", M: {"absrel", "delta1", "scale", "shift", "seconds",
     "mask_used"}}], "skipped": [{"stem", "reason"}]}``, plus ``"requests": {M: request}``
-    (:meth:`~glassrecon_core.align.request.AlignRequest.to_dict`) when given; NaN is null."""
+    (:meth:`~glassrecon_core.alignment.request.AlignRequest.to_dict`) when given; NaN is null."""
     samples = []
     for r in results:
         row: dict[str, Any] = {"stem": r.stem, "split": r.split}

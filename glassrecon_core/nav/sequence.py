@@ -18,7 +18,7 @@ top 3x4) whitespace-separated numbers in row-major order; ``poses/<stem>.json`` 
 ``{"T_world_camera": [[...], ...]}`` or the bare 4x4 list.
 
 Correction (:func:`correct_sequence`) aligns a prior to each frame's sensor depth with
-:func:`glassrecon_core.align.align` and writes the aligned depth in the same uint16 units
+:func:`glassrecon_core.alignment.align` and writes the aligned depth in the same uint16 units
 as the sensor depth, so any RGB-D SLAM or mapping system can read it in its place.
 """
 
@@ -36,8 +36,8 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
-from glassrecon_core.align import Alignment, Method, Space
-from glassrecon_core.align.request import AlignRequest, align_request
+from glassrecon_core.alignment import Alignment, Method, Space
+from glassrecon_core.alignment.request import AlignRequest, align_request
 from glassrecon_core.conventions import finite_or_none, sensor_valid
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.io.dataset import (
@@ -459,7 +459,7 @@ def correct_frame(
     keep_raw: keep the sensor depth where it is valid and not behind the aligned prior by
     more than ``tolerances.KEEP_RAW_BEHIND_REL`` (relative): glass only ever reads missing
     or too far, so what is kept is real surface, at the sensor's precision. request: the
-    alignment (:class:`~glassrecon_core.align.request.AlignRequest`; its ``auto`` space is
+    alignment (:class:`~glassrecon_core.alignment.request.AlignRequest`; its ``auto`` space is
     ``space``); then ``mask`` is the frame's glass mask, given to the aligner only when
     ``request.use_mask``. Without a request: ``method``, ``seed``, and ``mask`` (when
     given) excluded from the fit."""
@@ -511,7 +511,7 @@ def correct_sequence(
     (``priors/<prior>/<stem>.npy``); write ``out_dir/<stem>.png`` (default
     ``root/corrected_depths``) in each frame's sensor units, and ``correction.json``.
 
-    request: the alignment (:class:`~glassrecon_core.align.request.AlignRequest`); without one,
+    request: the alignment (:class:`~glassrecon_core.alignment.request.AlignRequest`); without one,
     ``method``, ``space``, ``seed`` and ``use_mask`` make it. space ``auto``: from
     ``priors/<prior>/prior.json``. use_mask: give the glass masks to the aligner (default
     blind, as published). Frames whose alignment fails are listed in ``failed`` and

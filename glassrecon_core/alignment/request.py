@@ -4,7 +4,7 @@ whether the glass mask is given, and the method's options.
 Every consumer takes an :class:`AlignRequest` and nothing else: ``glassrecon eval`` and
 ``glassrecon correct``, the compare page and ``POST /api/samples/{stem}/align``, the 3D
 view and its deep links, and the benchmark jobs. :func:`align_request` is the one place
-where a request becomes an :func:`~glassrecon_core.align.align` call, so the same request
+where a request becomes an :func:`~glassrecon_core.alignment.align` call, so the same request
 gives the same numbers everywhere (a view that showed ``global`` with the glass mask
 next to one without it would disagree by a factor of four on a large see-through pane).
 
@@ -21,8 +21,8 @@ Forms (all canonical, so equal requests give equal text and equal keys):
 
 Validation raises :class:`AlignRequestError` (a GlassReconError) naming the field
 (``method``, ``space``, ``seed``, ``use_mask``, ``options.NAME``). Options are the fields
-of :class:`~glassrecon_core.align.LocalOptions` (``local``) and
-:class:`~glassrecon_core.align.RobustOptions` (``robust``) except ``use_mask`` (the
+of :class:`~glassrecon_core.alignment.LocalOptions` (``local``) and
+:class:`~glassrecon_core.alignment.RobustOptions` (``robust``) except ``use_mask`` (the
 request's own field decides whether a mask is given); ``global`` and ``none`` take none.
 """
 
@@ -405,7 +405,7 @@ def align_request(
     request says auto). raw_m: (H, W) float sensor depth, meters, 0 / NaN = no reading.
     glass_mask: (H, W) instance ids, 0 = not glass; given to the aligner only when
     ``request.use_mask`` (and never to ``none``). Returns the
-    :class:`~glassrecon_core.align.Alignment` (depth (H, W) float32 meters, 0 = invalid);
+    :class:`~glassrecon_core.alignment.Alignment` (depth (H, W) float32 meters, 0 = invalid);
     AlignmentError when it cannot align, AlignRequestError for an auto space without
     ``prior_space`` or a mask asked for but not given."""
     if request.space == "auto":
