@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from glassrecon_core.align import Method, Space, align, plain_local_loop
+from glassrecon_core.alignment import Method, Space, align, plain_local_loop
 from glassrecon_core.evaluation.metrics import depth_metrics
 from glassrecon_core.evaluation.table import SampleResult, evaluate_arrays, summarize
 from glassrecon_core.synthetic import SceneConfig, generate_sample

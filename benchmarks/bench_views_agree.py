@@ -15,7 +15,7 @@ from pathlib import Path
 from app.services.compare import CompareService
 from app.services.samples import SampleStore
 from app.viewer import scene as vs
-from glassrecon_core.align.request import AlignRequest
+from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.io import dataset
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 

@@ -58,7 +58,7 @@ def _core_modules() -> list[str]:
 
 def test_importing_every_core_module_loads_no_upper_layer() -> None:
     modules = _core_modules()
-    assert "glassrecon_core.io.dataset" in modules and "glassrecon_core.align" in modules
+    assert "glassrecon_core.io.dataset" in modules and "glassrecon_core.alignment" in modules
     code = (
         "import importlib, sys\n"
         f"for m in {modules!r}: importlib.import_module(m)\n"

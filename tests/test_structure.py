@@ -52,6 +52,15 @@ def test_the_public_face() -> None:
     assert "gr.align(" in (gr.__doc__ or "")
 
 
+def test_no_public_name_shadows_a_module() -> None:
+    """``glassrecon_core.align`` is the function: a module of that name would be unreachable
+    as ``import glassrecon_core.align as m`` (hence the package alignment/)."""
+    import glassrecon_core as gr
+
+    modules = {p.stem for p in CORE.glob("*.py")} | {p.parent.name for p in CORE.glob("*/__init__.py")}
+    assert sorted(set(gr.__all__) & modules) == []
+
+
 def test_no_core_module_imports_a_private_name() -> None:
     bad = []
     for p in _core_files():

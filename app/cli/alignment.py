@@ -1,6 +1,6 @@
 """Alignment commands: ``align`` (one prior to one sensor depth) and ``eval`` (every
 method on a dataset, the paper's Table I). Parsing and printing only: the work is in
-:mod:`glassrecon_core.align` and :mod:`glassrecon_core.evaluation.table`."""
+:mod:`glassrecon_core.alignment` and :mod:`glassrecon_core.evaluation.table`."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from glassrecon_core.align import METHODS, align
-from glassrecon_core.align.request import AlignRequest, mask_statement, parse_option, requests_for
+from glassrecon_core.alignment import METHODS, align
+from glassrecon_core.alignment.request import AlignRequest, mask_statement, parse_option, requests_for
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.table import (
     CSV_FIELDS,
@@ -148,7 +148,7 @@ def run_align(args: argparse.Namespace) -> int:
 def eval_requests(methods: tuple[str, ...] | list[str], *, space: str, seed: int, use_mask: bool,
                   option_args: list[str]) -> tuple[AlignRequest, ...]:
     """The alignment requests of ``eval`` (one per method): ``--option METHOD.NAME=VALUE``
-    words parsed as :func:`glassrecon_core.align.request.parse_option` does."""
+    words parsed as :func:`glassrecon_core.alignment.request.parse_option` does."""
     options: dict[str, dict[str, Any]] = {}
     for word in option_args:
         left, eq, text = word.partition("=")

@@ -11,8 +11,8 @@ import sys
 from pathlib import Path
 from typing import Any, Literal
 
-from glassrecon_core.align import METHODS
-from glassrecon_core.align.request import AlignRequest, mask_statement, parse_option
+from glassrecon_core.alignment import METHODS
+from glassrecon_core.alignment.request import AlignRequest, mask_statement, parse_option
 from glassrecon_core.io.dataset import write_json
 from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME

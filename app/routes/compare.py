@@ -24,7 +24,7 @@ from app.schemas import ErrorOut
 from app.services.compare import CompareService, compare_service, make_requests, query_request
 from app.services.images import ImageResult
 from app.services.jobs import BenchmarkJobs, benchmark_jobs
-from glassrecon_core.align.request import AlignRequest
+from glassrecon_core.alignment.request import AlignRequest
 
 __all__ = ["router"]
 

@@ -1,7 +1,7 @@
 """Compare alignment methods on one sample: metrics, aligned-depth and error-map PNGs.
 
 :meth:`CompareService.align` aligns a sample's precomputed prior to its sensor depth as
-each :class:`~glassrecon_core.align.request.AlignRequest` says (one per method, through
+each :class:`~glassrecon_core.alignment.request.AlignRequest` says (one per method, through
 :func:`glassrecon_core.evaluation.table.evaluate_method`, the call ``glassrecon eval``, the
 benchmark jobs and the 3D view make, so the same request gives the same numbers there)
 and scores it against the ground truth (:func:`glassrecon_core.evaluation.metrics.depth_metrics`,
@@ -40,8 +40,8 @@ import glassrecon_core
 from app.errors import InvalidInput, NotFound
 from app.services.images import ImageResult, encode_png, etag_matches, etag_of
 from app.services.samples import SampleStore, StemLocks, file_signature
-from glassrecon_core.align import Method
-from glassrecon_core.align.request import AlignRequest, AlignRequestError, mask_statement, requests_for
+from glassrecon_core.alignment import Method
+from glassrecon_core.alignment.request import AlignRequest, AlignRequestError, mask_statement, requests_for
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.evaluation import colormap, errormap, metrics
 from glassrecon_core.evaluation import table as evaluate
@@ -444,7 +444,7 @@ def _invalid(exc: AlignRequestError) -> InvalidInput:
 def make_requests(methods: Sequence[str], *, space: str = "auto", seed: int = 0,
                   use_mask: bool = False,
                   options: Mapping[str, Mapping[str, Any]] | None = None) -> tuple[AlignRequest, ...]:
-    """One :class:`~glassrecon_core.align.request.AlignRequest` per method (shared space, seed,
+    """One :class:`~glassrecon_core.alignment.request.AlignRequest` per method (shared space, seed,
     use_mask; options per method), else InvalidInput naming the field."""
     try:
         return requests_for(list(methods), space=space, seed=seed, use_mask=use_mask,

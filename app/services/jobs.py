@@ -1,7 +1,7 @@
 """Background benchmark jobs: ``glassrecon eval`` over the dataset, one job per prior.
 
 A job evaluates every sample that has ground truth and the prior with one
-:class:`~glassrecon_core.align.request.AlignRequest` per method (the requests the compare page
+:class:`~glassrecon_core.alignment.request.AlignRequest` per method (the requests the compare page
 and the 3D view take; :func:`glassrecon_core.evaluation.table.evaluate_sample_safe`, in worker
 processes, as the CLI's ``--workers``), then aggregates them
 (:func:`~glassrecon_core.evaluation.table.summarize`,
@@ -53,7 +53,7 @@ from typing import Any, Literal
 
 from app.errors import Conflict, InvalidInput, NotFound
 from app.services.compare import check_methods, check_prior, make_requests
-from glassrecon_core.align.request import AlignRequest, mask_statement
+from glassrecon_core.alignment.request import AlignRequest, mask_statement
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.table import (
     CSV_FIELDS,

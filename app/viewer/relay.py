@@ -44,7 +44,7 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from app.auth import token_of
 from app.services.users import UserInfo
-from glassrecon_core.align.request import AlignRequest, AlignRequestError
+from glassrecon_core.alignment.request import AlignRequest, AlignRequestError
 from glassrecon_core.errors import DatasetError
 from glassrecon_core.io.dataset import validate_prior_name, validate_stem
 
@@ -83,7 +83,7 @@ def viewer_url(stem: str | None = None, *, prior: str | None = None,
                request: AlignRequest | None = None) -> str:
     """The page of the 3D view (of ``stem``; with ``prior`` aligned as ``request`` says),
     relative to the app's root. The request travels as one path segment
-    (:meth:`~glassrecon_core.align.request.AlignRequest.query_string`): viser's client drops the
+    (:meth:`~glassrecon_core.alignment.request.AlignRequest.query_string`): viser's client drops the
     query when it opens its websocket, the path survives."""
     if stem is None:
         return f"{PREFIX}/"

@@ -4,7 +4,7 @@
 viser): the point clouds of the raw sensor depth, of the ground truth and of an aligned
 prior (one shared pixel-grid stride keeps each within the point budget), each fitted
 pane as a polygon on its plane, the clicked points in 3D, and what the camera frustum
-needs. The prior is aligned as an :class:`~glassrecon_core.align.request.AlignRequest` says,
+needs. The prior is aligned as an :class:`~glassrecon_core.alignment.request.AlignRequest` says,
 through :func:`glassrecon_core.evaluation.table.evaluate_method` (the call the compare page and
 ``glassrecon eval`` make), and scored against the same GT file, so the AbsRel the 3D view
 states (:class:`PriorScore`) is the compare page's for the same request.
@@ -38,7 +38,7 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
-from glassrecon_core.align.request import AlignRequest, mask_statement
+from glassrecon_core.alignment.request import AlignRequest, mask_statement
 from glassrecon_core.camera import Intrinsics, backproject_pixels
 from glassrecon_core.conventions import sensor_valid
 from glassrecon_core.errors import GlassReconError

@@ -38,8 +38,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, cast
 
 from app.services.users import UserInfo
-from glassrecon_core.align import Method
-from glassrecon_core.align.request import MAX_SEED, AlignRequest
+from glassrecon_core.alignment import Method
+from glassrecon_core.alignment.request import MAX_SEED, AlignRequest
 from glassrecon_core.errors import GlassReconError
 
 from .backend import REVIEW_ROLES, SampleInfo, ViewerBackend

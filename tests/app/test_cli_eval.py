@@ -162,7 +162,7 @@ def test_core_helpers_parse_and_format() -> None:
 
 def test_eval_takes_one_request_per_method_and_states_the_mask(
         dataset_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from glassrecon_core.align.request import AlignRequest
+    from glassrecon_core.alignment.request import AlignRequest
 
     js = tmp_path / "r.json"
     assert main(["eval", str(dataset_dir), "--prior", "synthetic-depth", "--methods", "robust,global",

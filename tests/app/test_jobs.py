@@ -214,7 +214,7 @@ def test_a_broken_sample_is_skipped(env: Env) -> None:
 
 
 def test_job_runs_the_requests_and_states_the_mask(env: Env) -> None:
-    from glassrecon_core.align.request import AlignRequest
+    from glassrecon_core.alignment.request import AlignRequest
 
     body = {"methods": ["global", "robust"], "seed": 2, "use_mask": True,
             "options": {"robust": {"iterations": 4}}}

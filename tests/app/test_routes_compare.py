@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from app.services import compare as compare_mod
-from glassrecon_core.align import Method
+from glassrecon_core.alignment import Method
 from glassrecon_core.evaluation import errormap
 from glassrecon_core.evaluation.table import evaluate_sample
 from glassrecon_core.io import dataset
@@ -238,7 +238,7 @@ def test_broken_cache_entry_is_recomputed(env: Env) -> None:
 
 
 def test_the_request_travels_whole_and_states_the_mask(env: Env) -> None:
-    from glassrecon_core.align.request import AlignRequest
+    from glassrecon_core.alignment.request import AlignRequest
 
     body = {"prior": PRIOR, "methods": ["robust", "global"], "seed": 5, "use_mask": True,
             "options": {"robust": {"iterations": 6, "inlier_threshold": 0.04}}}
@@ -312,7 +312,7 @@ def test_the_code_version_covers_every_core_source(tmp_path: Path) -> None:
 
 
 def test_the_cache_key_follows_the_code_version(env: Env, monkeypatch: pytest.MonkeyPatch) -> None:
-    from glassrecon_core.align.request import AlignRequest
+    from glassrecon_core.alignment.request import AlignRequest
 
     svc = compare_mod.compare_service(env.services)
     inp = svc._inputs(STEM, PRIOR)

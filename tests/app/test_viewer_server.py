@@ -28,7 +28,7 @@ from app.viewer.scene import (
 )
 from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe
-from glassrecon_core.align.request import AlignRequest
+from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.groundtruth import build_ground_truth
 from glassrecon_core.io import dataset
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset

@@ -19,7 +19,7 @@ from app.viewer.relay import parse_deep_link
 from app.viewer.scene import build_sample_scene
 from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe
-from glassrecon_core.align.request import AlignRequest
+from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 from tests.app.conftest import Env, make_env
 

@@ -21,7 +21,7 @@ from app.viewer.backend import ServicesBackend
 from app.viewer.scene import SampleScene, build_sample_scene
 from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe
-from glassrecon_core.align.request import AlignRequest
+from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.annotation import annotation_to_json, load_annotation
 from glassrecon_core.evaluation.table import evaluate_sample
 from glassrecon_core.groundtruth import build_ground_truth

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from glassrecon_core import tolerances as tol
-from glassrecon_core.align import (
+from glassrecon_core.alignment import (
     Alignment,
     LocalOptions,
     Method,
@@ -24,7 +24,7 @@ from glassrecon_core.align import (
     plain_local_loop,
     valid_pixels,
 )
-from glassrecon_core.align.l1bound import l1_error, select_l1
+from glassrecon_core.alignment.l1bound import l1_error, select_l1
 from glassrecon_core.errors import AlignmentError, GlassReconError
 
 H, W = 96, 128

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from glassrecon_core import tolerances as tol
-from glassrecon_core.align import AlignDiagnostics, valid_pixels
+from glassrecon_core.alignment import AlignDiagnostics, valid_pixels
 from glassrecon_core.camera import Intrinsics, backproject, backproject_pixels, pixel_rays
 from glassrecon_core.conventions import SPACES, finite_or_none, gt_valid, sensor_valid
 from glassrecon_core.errors import GlassReconError

@@ -1,4 +1,4 @@
-"""AlignRequest (glassrecon_core.align.request): validation naming the field, canonical forms,
+"""AlignRequest (glassrecon_core.alignment.request): validation naming the field, canonical forms,
 stable keys, round trips, and that align_request is the align call the request says."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from glassrecon_core.align import METHODS, align
-from glassrecon_core.align.request import (
+from glassrecon_core.alignment import METHODS, align
+from glassrecon_core.alignment.request import (
     MAX_SEED,
     AlignRequest,
     AlignRequestError,

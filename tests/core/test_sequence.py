@@ -233,7 +233,7 @@ def test_one_bad_frame_is_reported_and_the_rest_corrected(small_seq: Path, tmp_p
 def test_correct_sequence_takes_one_align_request(small_seq: Path, tmp_path: Path) -> None:
     import json
 
-    from glassrecon_core.align.request import AlignRequest, align_request
+    from glassrecon_core.alignment.request import AlignRequest, align_request
 
     req = AlignRequest("robust", seed=3, use_mask=True, options={"iterations": 6})
     rep = correct_sequence(small_seq, prior="synthetic-depth", out_dir=tmp_path / "c", request=req)

@@ -190,7 +190,7 @@ REQUEST_JS = """async () => {
 
 def test_request_module_matches_the_core(page: Any) -> None:
     from app.services.compare import viewer_link
-    from glassrecon_core.align.request import AlignRequest, mask_statement
+    from glassrecon_core.alignment.request import AlignRequest, mask_statement
 
     page.goto("/login")
     out = page.evaluate(REQUEST_JS)

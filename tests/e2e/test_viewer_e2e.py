@@ -223,7 +223,7 @@ def _subprotocol() -> str:
 def test_a_compare_link_opens_the_same_request_with_the_compare_absrel(context: Any, site: Site) -> None:
     import httpx
 
-    from glassrecon_core.align.request import AlignRequest
+    from glassrecon_core.alignment.request import AlignRequest
 
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     h = {"Authorization": f"Bearer {site.tokens['rev']}"}
