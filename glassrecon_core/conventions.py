@@ -26,11 +26,11 @@ def sensor_valid(depth_m: npt.ArrayLike) -> npt.NDArray[np.bool_]:
     (DEPTH_VALID_MIN_M, DEPTH_VALID_MAX_M) = (0.01, 100) m.
 
     depth_m: (H, W) (or any shape) float, meters; 0 / NaN = no reading. Returns a bool
-    array of the same shape."""
+    array of the same shape. (NaN and +-inf fail both comparisons: no separate finiteness
+    pass, which the alignment of every frame would pay for.)"""
     d = np.asarray(depth_m)
     with np.errstate(invalid="ignore"):
-        return np.asarray(np.isfinite(d) & (d > tol.DEPTH_VALID_MIN_M) & (d < tol.DEPTH_VALID_MAX_M),
-                          dtype=bool)
+        return np.asarray((d > tol.DEPTH_VALID_MIN_M) & (d < tol.DEPTH_VALID_MAX_M), dtype=bool)
 
 
 def gt_valid(gt_m: npt.ArrayLike) -> npt.NDArray[np.bool_]:
