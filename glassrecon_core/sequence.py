@@ -24,10 +24,11 @@ as the sensor depth, so any RGB-D SLAM or mapping system can read it in its plac
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -60,6 +61,7 @@ __all__ = [
     "CorrectedFrame",
     "LoadedFrame",
     "CorrectionReport",
+    "MapFrames",
     "DepthSource",
     "PoseFormat",
     "SequenceInfo",
@@ -484,6 +486,33 @@ class CorrectionReport:
     seconds: tuple[float, ...]
 
 
+_FrameOutcome = tuple[str, dict[str, float | None] | None, str | None, float]
+#: ``map_frames(fn, stems)``: ``fn(stem)`` for every stem, in order (e.g. on a cluster).
+MapFrames = Callable[[Callable[[str], _FrameOutcome], Sequence[str]], Iterable[_FrameOutcome]]
+
+
+def _correct_one(r: Path, stem: str, *, prior: str, method: Method, space: Space, out: Path,
+                 use_mask: bool, keep_raw: bool, depth_scale: float | None,
+                 seed: int) -> _FrameOutcome:
+    """Correct and write one frame: (stem, fit or None, error or None, seconds)."""
+    import time
+
+    t0 = time.perf_counter()
+    try:  # a bad frame (unreadable depth, missing prior) is reported, never ends the run
+        s = load_sample(r, stem, depth_scale=depth_scale, require_mask=use_mask)
+        p = read_prior(r, prior, stem, shape=s.shape)
+        c = correct_frame(p, s.depth_m, method=method, space=space,
+                          mask=s.mask if use_mask else None, keep_raw=keep_raw, seed=seed)
+    except GlassReconError as exc:
+        return stem, None, str(exc), time.perf_counter() - t0
+    write_depth_png(corrected_depth_path(r, stem, out_dir=out), c.depth_m, s.depth_scale)
+    d = c.alignment.diagnostics
+    fit = {"scale": c.alignment.scale, "shift": c.alignment.shift,
+           "inlier_fraction": d.inlier_fraction if math.isfinite(d.inlier_fraction) else None,
+           "kept_raw_fraction": float(c.kept_raw.mean())}
+    return stem, fit, None, time.perf_counter() - t0
+
+
 def correct_sequence(
     root: str | Path,
     *,
@@ -497,6 +526,7 @@ def correct_sequence(
     depth_scale: float | None = None,
     seed: int = 0,
     on_progress: Callable[[int, int], None] | None = None,
+    map_frames: MapFrames | None = None,
 ) -> CorrectionReport:
     """Correct every frame of ``root`` (or ``stems``) with precomputed prior ``prior``
     (``priors/<prior>/<stem>.npy``); write ``out_dir/<stem>.png`` (default
@@ -504,9 +534,9 @@ def correct_sequence(
 
     space ``auto``: from ``priors/<prior>/prior.json``. use_mask: give the glass masks to
     the aligner (default blind, as published). Frames whose alignment fails are listed in
-    ``failed`` and written nowhere."""
-    import time
-
+    ``failed`` and written nowhere. map_frames: runs the per-frame function (picklable)
+    over the stems and returns its results in order (default: the builtin ``map``, here;
+    the CLI passes one that runs them in worker processes or on a cluster)."""
     r = Path(root)
     info = read_prior_info(r, prior)
     sp: Space = info.space if space == "auto" else space
@@ -518,23 +548,15 @@ def correct_sequence(
     failed: list[tuple[str, str]] = []
     fits: dict[str, dict[str, float | None]] = {}
     secs: list[float] = []
-    for i, stem in enumerate(names):
-        t0 = time.perf_counter()
-        try:  # a bad frame (unreadable depth, missing prior) is reported, never ends the run
-            s = load_sample(r, stem, depth_scale=depth_scale, require_mask=use_mask)
-            p = read_prior(r, prior, stem, shape=s.shape)
-            c = correct_frame(p, s.depth_m, method=method, space=sp,
-                              mask=s.mask if use_mask else None, keep_raw=keep_raw, seed=seed)
-        except GlassReconError as exc:
-            failed.append((stem, str(exc)))
+    work = functools.partial(_correct_one, r, prior=prior, method=method, space=sp, out=out,
+                             use_mask=use_mask, keep_raw=keep_raw, depth_scale=depth_scale, seed=seed)
+    for i, (stem, fit, err, seconds) in enumerate((map_frames or map)(work, names)):
+        if fit is None:
+            failed.append((stem, str(err)))
         else:
-            write_depth_png(corrected_depth_path(r, stem, out_dir=out), c.depth_m, s.depth_scale)
-            d = c.alignment.diagnostics
-            fits[stem] = {"scale": c.alignment.scale, "shift": c.alignment.shift,
-                          "inlier_fraction": d.inlier_fraction if math.isfinite(d.inlier_fraction) else None,
-                          "kept_raw_fraction": float(c.kept_raw.mean())}
+            fits[stem] = fit
             written.append(stem)
-        secs.append(time.perf_counter() - t0)
+        secs.append(seconds)
         if on_progress is not None:
             on_progress(i + 1, len(names))
     out.mkdir(parents=True, exist_ok=True)

@@ -30,6 +30,7 @@ __all__ = [
     "dav2_bad_output",
     "dav2_dynamic",
     "dav2_fixed",
+    "dav2_heavy",
     "expected",
     "moge_points",
     "normalised",
@@ -104,6 +105,35 @@ def dav2_fixed(path: Path, size: int = 518) -> Path:
 def dav2_dynamic(path: Path) -> Path:
     """Depth Anything V2, dynamic export: image (1, 3, height, width) -> (1, height, width)."""
     return _dav2(path, "height", "width")
+
+
+def dav2_heavy(path: Path, size: int = 126, *, layers: int = 6, channels: int = 32,
+               seed: int = 0) -> Path:
+    """A Depth Anything V2-shaped model whose compute dominates (executor tests and
+    benchmarks): image (1, 3, S, S) (S a multiple of 14) -> ``layers`` 3x3 convolutions of ``channels``
+    channels with ReLU -> 1x1 convolution -> softplus -> depth (1, S, S), positive.
+    About ``2 * 9 * S^2 * channels^2 * layers`` FLOPs; fixed random weights (``seed``)."""
+    rng = np.random.default_rng(seed)
+    nodes: list[Any] = []
+    inits: list[Any] = []
+    x, c_in = "image", 3
+    for i in range(layers):
+        w = rng.normal(0, (2.0 / (9 * c_in)) ** 0.5, (channels, c_in, 3, 3))
+        inits += [_f32(f"w{i}", w), _f32(f"b{i}", rng.normal(0, 0.01, channels))]
+        nodes += [helper.make_node("Conv", [x, f"w{i}", f"b{i}"], [f"c{i}"], pads=[1, 1, 1, 1]),
+                  helper.make_node("Relu", [f"c{i}"], [f"r{i}"])]
+        x, c_in = f"r{i}", channels
+    inits += [_f32("wout", rng.normal(0, 0.1, (1, c_in, 1, 1))), _f32("bout", [0.5]),
+              numpy_helper.from_array(np.array([1], np.int64), "axes1")]
+    nodes += [helper.make_node("Conv", [x, "wout", "bout"], ["out"]),
+              helper.make_node("Softplus", ["out"], ["pos"]),
+              helper.make_node("Squeeze", ["pos", "axes1"], ["depth"])]
+    return _save(
+        path, nodes,
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, size, size])],
+        [helper.make_tensor_value_info("depth", TensorProto.FLOAT, [1, size, size])],
+        inits,
+    )
 
 
 def da3_5d(path: Path, views: Dim = 2, size: int = 504) -> Path:

@@ -9,7 +9,6 @@ import csv
 import functools
 import io
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +31,8 @@ from glassrecon_core.evaluate import (
     summarize,
 )
 
-from .common import CliError, existing_dir, progress
+from .common import CliError, existing_dir
+from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register", "run_align", "run_eval"]
 
@@ -79,13 +79,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="prior space (default auto: priors/NAME/prior.json)")
     e.add_argument("--json", dest="json_out", help="write the full report as JSON here")
     e.add_argument("--csv", dest="csv_out", help="write per-sample rows as CSV here")
-    e.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     e.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
     e.add_argument("--depth-scale", type=float, default=None,
                    help="sensor units per meter (default: per-sample JSON, else 4000)")
     e.add_argument("--use-mask", action="store_true",
                    help="give the glass masks to the aligners (default: blind, as published)")
     e.add_argument("--stems", nargs="*", help="only these samples")
+    add_executor_arguments(e)
     e.set_defaults(func=run_eval)
 
 
@@ -145,7 +145,7 @@ def run_align(args: argparse.Namespace) -> int:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    root = existing_dir(args.dataset)
+    root = existing_dir(args.dataset).absolute()
     if args.workers < 1:
         raise CliError(f"--workers must be at least 1, got {args.workers}")
     space, metric = resolve_space(root, args.prior, args.space)
@@ -173,17 +173,9 @@ def run_eval(args: argparse.Namespace) -> int:
         else:
             results.append(r)
 
-    if args.workers == 1:
-        for stem in progress(stems, desc="eval", total=len(stems)):
-            collect(work(stem))
-    else:
-        with ProcessPoolExecutor(max_workers=min(args.workers, len(stems))) as pool:
-            futures = {pool.submit(work, stem): stem for stem in stems}
-            for fut in progress(as_completed(futures), desc="eval", total=len(futures)):
-                try:
-                    collect(fut.result())
-                except Exception as exc:  # a worker died (memory, signal): report, go on
-                    collect(SkippedSample(futures[fut], f"worker failed: {type(exc).__name__}: {exc}"))
+    for stem, r in run_tasks(work, stems, desc="eval", options=executor_options(args, shared=(root,))):
+        # a worker that died (memory, signal) or a task that raised: report, go on
+        collect(SkippedSample(stem, f"worker failed: {r}") if isinstance(r, TaskError) else r)
     results.sort(key=lambda r: r.stem)
     skipped.sort(key=lambda s: s.stem)
     summary = summarize(results, methods)

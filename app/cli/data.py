@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from pathlib import Path
 from typing import Any
@@ -12,7 +13,8 @@ from glassrecon_core.errors import GlassReconError
 from glassrecon_core.export import depth_to_point_cloud, write_ply
 from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
 
-from .common import CliError, existing_dir, progress
+from .common import CliError, existing_dir
+from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register"]
 
@@ -33,6 +35,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--depth-scale", type=float, default=None,
                    help="sensor units per meter (default: per-sample JSON, else 4000)")
     p.add_argument("--stems", nargs="*", help="only these samples")
+    add_executor_arguments(p)
     p.set_defaults(func=_groundtruth)
 
     e = sub.add_parser(
@@ -49,36 +52,48 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.set_defaults(func=_export_ply)
 
 
+def _groundtruth_one(root: Path, out: Path, depth_scale: float | None, stem: str) -> dict[str, Any]:
+    """One sample, wherever the executor runs it: write its GT under ``out`` and return
+    ``{"diag", "planes", "warnings": [(mask_id, message)]}``, or ``{"error": why}``."""
+    try:
+        sample = ds.load_sample(root, stem, depth_scale=depth_scale)
+        assert sample.annotation is not None
+        gt = build_ground_truth(sample.depth_m, sample.mask, sample.intrinsics,
+                                sample.annotation)
+        write_ground_truth(out, stem, gt)
+    except GlassReconError as exc:
+        return {"error": str(exc)}
+    diag = gt.to_json()
+    unannotated = sorted(set(sample.instance_ids) - {f.mask_id for f in gt.instances if f.ok})
+    diag["unannotated_instances"] = unannotated
+    return {"diag": diag, "planes": sum(f.ok for f in gt.instances),
+            "warnings": [(f.mask_id, w.message) for f in gt.instances for w in f.warnings]}
+
+
 def _groundtruth(args: argparse.Namespace) -> int:
-    root = existing_dir(args.dataset)
-    out = Path(args.out) if args.out else root
+    root = existing_dir(args.dataset).absolute()
+    out = Path(args.out).absolute() if args.out else root
     stems = args.stems or ds.list_stems(root)
     todo = [s for s in stems if ds.sample_paths(root, s).annotation.exists()]
     if not todo:
         raise CliError(f"no sample in {root} has an annotation (annotations/<stem>.json)")
     report: dict[str, Any] = {"samples": {}, "failed": {}}
     n_planes = n_warn = 0
-    for stem in progress(todo, desc="ground truth", total=len(todo)):
-        try:
-            sample = ds.load_sample(root, stem, depth_scale=args.depth_scale)
-            assert sample.annotation is not None
-            gt = build_ground_truth(sample.depth_m, sample.mask, sample.intrinsics,
-                                    sample.annotation)
-            write_ground_truth(out, stem, gt)
-        except GlassReconError as exc:
-            report["failed"][stem] = str(exc)
-            print(f"skipped {stem}: {exc}", file=sys.stderr)  # noqa: T201
+    work = functools.partial(_groundtruth_one, root, out, args.depth_scale)
+    opts = executor_options(args, shared=(root,), writes=(out,))
+    for stem, r in run_tasks(work, todo, desc="ground truth", options=opts):
+        if isinstance(r, TaskError):
+            r = {"error": f"worker failed: {r}"}
+        if "error" in r:
+            report["failed"][stem] = r["error"]
+            print(f"skipped {stem}: {r['error']}", file=sys.stderr)  # noqa: T201
             continue
-        diag = gt.to_json()
-        unannotated = sorted(set(sample.instance_ids) - {f.mask_id for f in gt.instances if f.ok})
-        diag["unannotated_instances"] = unannotated
-        report["samples"][stem] = diag
-        n_planes += sum(f.ok for f in gt.instances)
-        for f in gt.instances:
-            for w in f.warnings:
-                n_warn += 1
-                print(f"warning {stem} instance {f.mask_id}: {w.message}",  # noqa: T201
-                      file=sys.stderr)
+        report["samples"][stem] = r["diag"]
+        n_planes += r["planes"]
+        for mask_id, message in r["warnings"]:
+            n_warn += 1
+            print(f"warning {stem} instance {mask_id}: {message}",  # noqa: T201
+                  file=sys.stderr)
     ds.write_json(out / "groundtruth_report.json", report)
     done = len(report["samples"])
     print(  # noqa: T201

@@ -17,6 +17,7 @@ from glassrecon_core.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, l
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
 from .common import CliError, existing_dir, output_dir, progress
+from .executor import add_executor_arguments, executor_options, map_ordered
 
 __all__ = ["register", "run_correct", "run_map", "run_plan", "run_synth_seq"]
 
@@ -78,6 +79,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
     c.add_argument("--depth-scale", type=float, default=None,
                    help="sensor units per meter (default: per-frame JSON, else 4000)")
+    add_executor_arguments(c)
     c.set_defaults(func=run_correct)
 
     m = sub.add_parser(
@@ -174,18 +176,18 @@ def run_synth_seq(args: argparse.Namespace) -> int:
 
 
 def run_correct(args: argparse.Namespace) -> int:
-    root = existing_dir(args.sequence, "sequence")
+    root = existing_dir(args.sequence, "sequence").absolute()
     from glassrecon_core.dataset import list_stems
 
     stems = list_stems(root)
     if not stems:
         raise CliError(f"{root}: no frames in images/")
-    bar = iter(progress(range(len(stems)), desc="correct", total=len(stems)))
+    opts = executor_options(args, shared=(root,), writes=(Path(args.out or root / CORRECTED_DIR),))
     rep = correct_sequence(root, prior=args.prior, method=args.method, space=args.space,
-                           out_dir=args.out, stems=stems, use_mask=args.use_mask, keep_raw=args.keep_raw,
+                           out_dir=args.out and Path(args.out).absolute(), stems=stems,
+                           use_mask=args.use_mask, keep_raw=args.keep_raw,
                            depth_scale=args.depth_scale, seed=args.seed,
-                           on_progress=lambda done, total: _tick(bar))
-    next(bar, None)
+                           map_frames=lambda fn, items: map_ordered(fn, items, desc="correct", options=opts))
     if not rep.written:
         raise CliError(f"no frame could be corrected: {rep.failed[0][0]}: {rep.failed[0][1]}")
     ms = sorted(rep.seconds)[len(rep.seconds) // 2] * 1e3

@@ -9,7 +9,10 @@ a crash or Ctrl-C never leaves a half-written prior under its final name.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,10 +20,11 @@ import numpy as np
 from tqdm import tqdm
 
 from glassrecon_core import dataset as ds
-from glassrecon_core.errors import DatasetError
-from glassrecon_core.priors import PRESETS, OnnxDepthPrior
+from glassrecon_core.errors import DatasetError, PriorError
+from glassrecon_core.priors import PRESETS, OnnxDepthPrior, Preset
 
-from .common import CliError, existing_dir, progress
+from .common import CliError, existing_dir
+from .executor import TaskError, add_executor_arguments, executor_options, run_tasks, worker_cached
 
 __all__ = ["register"]
 
@@ -54,7 +58,62 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--num-tokens", type=int, default=None,
                    help="moge exports with a num_tokens input: ViT tokens (default 2500)")
     p.add_argument("--cpu", action="store_true", help="use the CPU even if CUDA is available")
+    add_executor_arguments(p)
     p.set_defaults(func=_prior)
+
+
+@dataclass(frozen=True)
+class _ModelSpec:
+    """What a worker needs to open the run's model (picklable; the per-process cache key)."""
+
+    model: str
+    preset: Preset
+    metric: bool
+    threads: int | None
+    providers: tuple[str, ...] | None
+    input_size: int | None
+    num_tokens: int | None
+    sha256: str
+
+
+def _runner(spec: _ModelSpec) -> OnnxDepthPrior:
+    """The model of ``spec``, opened once per process (a Dask worker keeps it for every
+    task), with the providers this machine has (CUDA where available unless --cpu)."""
+
+    def make() -> OnnxDepthPrior:
+        r = OnnxDepthPrior(spec.model, preset=spec.preset, metric=spec.metric,
+                           threads=spec.threads, input_size=spec.input_size,
+                           providers=list(spec.providers) if spec.providers else None,
+                           num_tokens=spec.num_tokens)
+        if r.model_sha256 != spec.sha256:
+            raise PriorError(f"{spec.model} here is not the model the run started with (SHA-256 "
+                             "differs): the model must be on storage every worker sees")
+        return r
+
+    return worker_cached(("prior", spec), make)
+
+
+def _same(runner: OnnxDepthPrior) -> OnnxDepthPrior:
+    return runner
+
+
+def _prior_one(spec: _ModelSpec, root: Path, name: str, overwrite: bool,
+               stem: str) -> tuple[str, str | None]:
+    """One sample, wherever the executor runs it: ("computed", None), ("failed", why) for
+    a bad image, or ("model", why) for a model failure (which stops the run)."""
+    out = ds.prior_path(root, name, stem)
+    try:
+        rgb = ds.read_rgb(ds.sample_paths(root, stem).rgb)
+    except DatasetError as exc:
+        if overwrite:  # never leave the previous model's output for this sample
+            out.unlink(missing_ok=True)
+        return "failed", str(exc)
+    try:
+        prior = _runner(spec).predict(rgb)
+    except PriorError as exc:
+        return "model", str(exc)
+    ds.write_prior(root, name, stem, prior.values)
+    return "computed", None
 
 
 def _is_valid_prior(path: Path) -> bool:
@@ -96,7 +155,7 @@ def _check_existing(root: Path, name: str, info: ds.PriorInfo, overwrite: bool) 
 
 
 def _prior(args: argparse.Namespace) -> int:
-    root = existing_dir(args.dataset)
+    root = existing_dir(args.dataset).absolute()
     stems = ds.list_stems(root)
     if not stems:
         raise CliError(f"{root / ds.IMAGES}: no images (.png, .jpg, .jpeg)")
@@ -126,24 +185,27 @@ def _prior(args: argparse.Namespace) -> int:
     _check_existing(root, args.name, info, args.overwrite)
     info_path = ds.write_prior_info(root, info)
 
-    computed = skipped = 0
+    opts = executor_options(args, shared=(root,), writes=(info_path.parent,))
+    spec = _ModelSpec(str(Path(args.model).absolute()), args.preset, args.metric, args.threads,
+                      ("CPUExecutionProvider",) if args.cpu else None, args.input_size,
+                      args.num_tokens, runner.model_sha256)
+    if opts.in_process:  # the tasks run here: reuse the model just opened
+        worker_cached(("prior", spec), functools.partial(_same, runner))
+    del runner  # elsewhere the workers open their own
+    todo = [s for s in stems if args.overwrite or not _is_valid_prior(ds.prior_path(root, args.name, s))]
+    skipped, computed = len(stems) - len(todo), 0
     failed: list[str] = []
-    for stem in progress(stems, desc=f"prior {args.name}", total=len(stems)):
-        out = ds.prior_path(root, args.name, stem)
-        if not args.overwrite and out.exists() and _is_valid_prior(out):
-            skipped += 1
-            continue
-        try:
-            rgb = ds.read_rgb(ds.sample_paths(root, stem).rgb)
-        except DatasetError as exc:
-            failed.append(stem)
-            tqdm.write(f"skipped {stem}: {exc}", file=sys.stderr)
-            if args.overwrite:  # never leave the previous model's output for this sample
-                out.unlink(missing_ok=True)
-            continue
-        prior = runner.predict(rgb)  # a model failure (PriorError) stops the run: exit 2
-        ds.write_prior(root, args.name, stem, prior.values)
-        computed += 1
+    work = functools.partial(_prior_one, spec, root, args.name, args.overwrite)
+    with contextlib.closing(run_tasks(work, todo, desc=f"prior {args.name}", options=opts)) as done:
+        for stem, r in done:
+            status, why = ("failed", f"worker failed: {r}") if isinstance(r, TaskError) else r
+            if status == "model":  # a model failure stops the run: exit 2
+                raise PriorError(str(why))
+            if status == "failed":
+                failed.append(stem)
+                tqdm.write(f"skipped {stem}: {why}", file=sys.stderr)
+            else:
+                computed += 1
 
     tag = info.space + (", metric" if info.metric else "")
     print(  # noqa: T201
