@@ -70,6 +70,9 @@ class Settings(BaseSettings):
     viewer_enabled: bool = True
     #: Default point budget per cloud in the 3D view (the page has a slider).
     viewer_point_budget: int = Field(default=500_000, ge=10_000, le=2_000_000)
+    #: Dask scheduler the benchmark jobs run on (``tcp://host:8786``; env
+    #: GLASSRECON_DASK_SCHEDULER); None: worker processes of the server's machine.
+    dask_scheduler: str | None = None
 
     @field_validator("dataset")
     @classmethod
@@ -80,6 +83,11 @@ class Settings(BaseSettings):
         if not (p / "images").is_dir():
             raise ValueError(f"{p} is not a dataset: it has no images/ folder")
         return p.resolve()
+
+    @field_validator("dask_scheduler")
+    @classmethod
+    def _scheduler_address(cls, value: str | None) -> str | None:
+        return (value or "").strip() or None
 
     @field_validator("db_url")
     @classmethod

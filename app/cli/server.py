@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="sensor units per meter for every sample (overrides the intrinsics)")
     p.add_argument("--log-level", default="info",
                    choices=["critical", "error", "warning", "info", "debug"])
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the benchmark page's jobs on this Dask scheduler (default "
+                   "$GLASSRECON_DASK_SCHEDULER; else worker processes here; docs/scale.md)")
     p.set_defaults(func=_serve)
 
     u = sub.add_parser("users", help="manage the web app's users and tokens")
@@ -134,7 +137,14 @@ def _serve(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise CliError(f"--port must be 0..65535, got {args.port}")
     settings = _settings(dataset=existing_dir(args.dataset), db_url=args.db, host=args.host,
-                         port=args.port, depth_scale=args.depth_scale)
+                         port=args.port, depth_scale=args.depth_scale,
+                         dask_scheduler=args.scheduler)
+    if settings.dask_scheduler:  # a wrong address is a one-line error now, not a failed job later
+        from app.cli.executor import check_scheduler
+
+        n = check_scheduler(settings.dask_scheduler)
+        print(f"glassrecon serve: benchmark jobs on the Dask scheduler at "  # noqa: T201
+              f"{settings.dask_scheduler} ({n} workers now)", flush=True)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s: %(message)s")
     try:
         app = create_app(settings)

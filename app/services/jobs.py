@@ -114,7 +114,9 @@ class BenchmarkJobs:
 
     root: the dataset. state_root: ``DATASET/.glassrecon``. workers: samples evaluated
     at once per job. executor: ``"process"`` (spawned worker processes; the server stays
-    responsive) or ``"thread"`` (in this process; tests). depth_scale: as the server's
+    responsive), ``"thread"`` (in this process; tests) or ``"dask"`` (the Dask scheduler
+    at ``scheduler``; as many samples in flight as its workers have threads; docs/scale.md).
+    depth_scale: as the server's
     (None: per-sample JSON, else 4000). heartbeat_s: how often a running job touches its
     state; stale_after_s: a running job silent for longer is ``interrupted``.
     """
@@ -125,7 +127,8 @@ class BenchmarkJobs:
         state_root: Path,
         *,
         workers: int = 1,
-        executor: Literal["process", "thread"] = "process",
+        executor: Literal["process", "thread", "dask"] = "process",
+        scheduler: str | None = None,
         depth_scale: float | None = None,
         default_depth_scale: float = 4000.0,
         heartbeat_s: float = 1.0,
@@ -133,10 +136,13 @@ class BenchmarkJobs:
     ) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
+        if (executor == "dask") != bool(scheduler):
+            raise ValueError("a scheduler address goes with executor 'dask', and only with it")
         self.root = Path(root)
         self.state_root = Path(state_root) / BENCHMARK_SUBDIR
         self.workers = workers
         self.executor = executor
+        self.scheduler = scheduler
         self.depth_scale = depth_scale
         self.default_depth_scale = default_depth_scale
         self.heartbeat_s = heartbeat_s
@@ -322,6 +328,11 @@ class BenchmarkJobs:
     def _executor(self, n: int) -> Executor:
         if self.executor == "thread":
             return ThreadPoolExecutor(max_workers=n, thread_name_prefix="glassrecon-eval")
+        if self.executor == "dask":
+            from app.cli.executor import dask_pool
+
+            assert self.scheduler is not None
+            return dask_pool(self.scheduler, shared=(self.root,))
         # spawn: forking a multi-threaded server is unsafe
         return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
 
@@ -388,6 +399,7 @@ class BenchmarkJobs:
         pending: dict[Future[Any], str] = {}
         breaks = 0
         pool = self._executor(n)
+        n = min(getattr(pool, "slots", n), len(stems))  # Dask: as many as its workers' threads
         try:
             while todo or pending:
                 broken = False
@@ -488,7 +500,9 @@ def benchmark_jobs(services: Any) -> BenchmarkJobs:
             if svc is None:
                 st = services.settings
                 svc = BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale,
-                                    default_depth_scale=st.default_depth_scale)
+                                    default_depth_scale=st.default_depth_scale,
+                                    executor="dask" if st.dask_scheduler else "process",
+                                    scheduler=st.dask_scheduler)
                 services.extra["jobs"] = svc
     assert isinstance(svc, BenchmarkJobs)
     return svc
