@@ -120,6 +120,14 @@ class ExecutorOptions:
         """The tasks run in this process (local, one worker)."""
         return self.kind == "local" and self.workers == 1
 
+    def threads_per_worker(self) -> int | None:
+        """CPU threads a task should use when several worker processes share this
+        machine (cores / workers: local processes, a LocalCluster); None otherwise (one
+        process here, or a cluster's machines: their own default)."""
+        if self.scheduler or self.in_process:
+            return None
+        return max(1, (os.cpu_count() or 1) // self.workers)
+
 
 def connect_timeout_s() -> float:
     """``GLASSRECON_DASK_TIMEOUT`` seconds (default 10): how long to wait for a scheduler."""
@@ -250,13 +258,32 @@ def _in_order(todo: Sequence[T], done: Iterable[int],
             nxt += 1
 
 
+#: Thread pools of numpy's BLAS / OpenMP, limited in worker processes (as Dask's nannies do):
+#: N processes each starting one thread per core oversubscribe the machine.
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def _child_threads(n: int) -> Iterator[None]:
+    """Processes started inside get ``n`` BLAS / OpenMP threads (unless the user set them)."""
+    added = [k for k in _THREAD_VARS if k not in os.environ]
+    for k in added:
+        os.environ[k] = str(n)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
+
+
 def _run_local_pool(fn: Callable[[T], R], todo: list[T], desc: str,
                     options: ExecutorOptions) -> Iterator[tuple[T, Any]]:
     # spawn: forking a process that holds threads (onnxruntime, tqdm) is unsafe
     pool = cf.ProcessPoolExecutor(max_workers=min(options.workers, len(todo)),
                                   mp_context=multiprocessing.get_context("spawn"))
     try:
-        futures = [pool.submit(fn, item) for item in todo]
+        with _child_threads(options.threads_per_worker() or 1):  # the processes start here
+            futures = [pool.submit(fn, item) for item in todo]
         pos = {id(f): i for i, f in enumerate(futures)}
 
         def outcome(i: int) -> Any:

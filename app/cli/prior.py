@@ -51,7 +51,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="recompute every sample, replacing existing files and prior.json")
     p.add_argument("--threads", type=int, default=None,
-                   help="onnxruntime CPU threads (default: onnxruntime's choice)")
+                   help="onnxruntime CPU threads per worker (default: onnxruntime's choice; "
+                   "cores / workers when several workers share this machine)")
     p.add_argument("--input-size", type=int, default=None,
                    help="dynamic-size models only: dav2 short side (default 518), da3 square "
                         "side (default 504), moge short side (default: the image's size)")
@@ -164,11 +165,15 @@ def _prior(args: argparse.Namespace) -> int:
         raise CliError("--threads must be >= 1")
     if args.input_size is not None and args.input_size < 1:
         raise CliError("--input-size must be >= 1")
+    opts = executor_options(args, shared=(root,),
+                            writes=(ds.prior_path(root, args.name, stems[0]).parent,))
+    # several workers on this machine: cores / workers onnxruntime threads each, by default
+    threads = args.threads if args.threads is not None else opts.threads_per_worker()
     runner = OnnxDepthPrior(
         args.model,
         preset=args.preset,
         metric=args.metric,
-        threads=args.threads,
+        threads=threads,
         providers=["CPUExecutionProvider"] if args.cpu else None,
         input_size=args.input_size,
         num_tokens=args.num_tokens,
@@ -185,8 +190,7 @@ def _prior(args: argparse.Namespace) -> int:
     _check_existing(root, args.name, info, args.overwrite)
     info_path = ds.write_prior_info(root, info)
 
-    opts = executor_options(args, shared=(root,), writes=(info_path.parent,))
-    spec = _ModelSpec(str(Path(args.model).absolute()), args.preset, args.metric, args.threads,
+    spec = _ModelSpec(str(Path(args.model).absolute()), args.preset, args.metric, threads,
                       ("CPUExecutionProvider",) if args.cpu else None, args.input_size,
                       args.num_tokens, runner.model_sha256)
     if opts.in_process:  # the tasks run here: reuse the model just opened
