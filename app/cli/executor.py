@@ -53,6 +53,7 @@ __all__ = [
     "ENV_TIMEOUT",
     "ExecutorKind",
     "ExecutorOptions",
+    "MMAP_THRESHOLD_BYTES",
     "TaskError",
     "add_executor_arguments",
     "check_scheduler",
@@ -337,15 +338,17 @@ def _dask_client(options: ExecutorOptions, *, desc: str) -> Iterator[Any]:
     """A connected Client (to ``options.scheduler`` or a new LocalCluster) whose workers
     passed the shared-storage probe; prints the dashboard link when one is served."""
     _require_dask()
+    import dask
     from distributed import Client, LocalCluster
 
     cluster = None
     if options.scheduler:
         client = _connect(options.scheduler, options.connect_timeout_s)
     else:
-        cluster = LocalCluster(n_workers=options.workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=":0",
-                               silence_logs=logging.CRITICAL)  # task errors: reported by us
+        with dask.config.set(_local_cluster_environ()):
+            cluster = LocalCluster(n_workers=options.workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=":0",
+                                   silence_logs=logging.CRITICAL)  # task errors: reported by us
         client = Client(cluster, set_as_default=False)
     try:
         n = _wait_for_workers(client, options)
@@ -363,6 +366,23 @@ def _dask_client(options: ExecutorOptions, *, desc: str) -> Iterator[Any]:
                     closing.close()
                 except Exception:  # pragma: no cover - already gone
                     pass
+
+
+#: Large arrays below this stay on glibc's heap in LocalCluster workers. Dask's nannies set
+#: MALLOC_TRIM_THRESHOLD_, which stops glibc from raising its mmap threshold: every
+#: temporary image-sized array is then mmapped and zeroed afresh (eval: +35-50 % CPU per
+#: sample, measured). Docs/scale.md gives the same setting for a cluster's workers.
+MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
+
+
+def _local_cluster_environ() -> dict[str, Any]:
+    import dask
+
+    key = "distributed.nanny.pre-spawn-environ"
+    env = dict(dask.config.get(key, default={}) or {})
+    if "MALLOC_MMAP_THRESHOLD_" in env or "MALLOC_MMAP_THRESHOLD_" in os.environ:
+        return {}
+    return {f"{key}.MALLOC_MMAP_THRESHOLD_": MMAP_THRESHOLD_BYTES}
 
 
 def _connect(address: str, timeout_s: float) -> Any:

@@ -158,16 +158,22 @@ def square(x: int) -> int:
     return x * x
 
 
-def fails_first_time(marker: str | int) -> str | int:
+def fails_first_time(marker: str | int) -> str | int | None:
     """Raises on the first call for ``marker`` (a file path), succeeds on a retry; an int
-    goes to :func:`square`."""
+    goes to :func:`square`; "env": the worker's MALLOC_MMAP_THRESHOLD_."""
     if isinstance(marker, int):
         return square(marker)
+    if marker == "env":
+        return os.environ.get("MALLOC_MMAP_THRESHOLD_")
     p = Path(marker)
     if not p.exists():
         p.write_text("tried")
         raise OSError("transient failure")
     return p.name
+
+
+def blas_threads(_: int) -> tuple[str | None, str | None]:
+    return os.environ.get("OMP_NUM_THREADS"), os.environ.get("OPENBLAS_NUM_THREADS")
 
 
 # ----------------------------------------------------------------------------- options
@@ -236,6 +242,19 @@ def test_local_results_in_order_and_errors_reported(workers: int) -> None:
     assert list(ex.run_tasks(square, [], desc="t", options=opts)) == []
 
 
+def test_local_processes_get_cores_over_workers_blas_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # the user's choice wins
+    opts = ex.ExecutorOptions(workers=2)
+    want = str(max(1, (os.cpu_count() or 1) // 2))
+    assert opts.threads_per_worker() == int(want)
+    got = {r for _, r in ex.run_tasks(blas_threads, range(4), desc="t", options=opts)}
+    assert got == {(want, "3")}
+    assert "OMP_NUM_THREADS" not in os.environ  # this process is left as it was
+    assert ex.ExecutorOptions().threads_per_worker() is None
+    assert ex.ExecutorOptions(kind="dask", scheduler="tcp://h:1").threads_per_worker() is None
+
+
 def test_local_cluster_retries_orders_and_shows_the_dashboard(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
 ) -> None:
@@ -243,10 +262,12 @@ def test_local_cluster_retries_orders_and_shows_the_dashboard(
     opts = ex.ExecutorOptions(kind="dask", workers=2, shared=(tmp_path,), writes=(tmp_path,),
                               connect_timeout_s=30)
     markers: list[str | int] = [str(tmp_path / f"m{i}") for i in range(4)]
-    got = list(ex.run_tasks(fails_first_time, [*markers, 3, 4], desc="retry test", options=opts))
+    got = list(ex.run_tasks(fails_first_time, [*markers, 3, 4, "env"], desc="retry test",
+                            options=opts))
     # each marker failed once and was retried; 3 failed every time; all in order
     assert got[:4] == [(m, Path(str(m)).name) for m in markers]
-    assert got[4:] == [(3, ex.TaskError("ValueError", "three is refused")), (4, 16)]
+    assert got[4:6] == [(3, ex.TaskError("ValueError", "three is refused")), (4, 16)]
+    assert got[6] == ("env", str(ex.MMAP_THRESHOLD_BYTES))  # large arrays stay on the heap
     err = capsys.readouterr().err
     assert "retry test: Dask, 2 worker(s) at a LocalCluster of 2 processes" in err
     assert "retry test: Dask dashboard at http://127.0.0.1:" in err
