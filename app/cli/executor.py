@@ -53,7 +53,7 @@ __all__ = [
     "ENV_TIMEOUT",
     "ExecutorKind",
     "ExecutorOptions",
-    "MMAP_THRESHOLD_BYTES",
+    "MALLOC_ENV",
     "TaskError",
     "add_executor_arguments",
     "check_scheduler",
@@ -265,11 +265,13 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @contextmanager
-def _child_threads(n: int) -> Iterator[None]:
-    """Processes started inside get ``n`` BLAS / OpenMP threads (unless the user set them)."""
-    added = [k for k in _THREAD_VARS if k not in os.environ]
+def _child_environ(threads: int) -> Iterator[None]:
+    """Processes started inside get ``threads`` BLAS / OpenMP threads and
+    :data:`MALLOC_ENV` (each variable only where the user has not set it)."""
+    wanted = {**{k: str(threads) for k in _THREAD_VARS}, **MALLOC_ENV}
+    added = [k for k in wanted if k not in os.environ]
     for k in added:
-        os.environ[k] = str(n)
+        os.environ[k] = wanted[k]
     try:
         yield
     finally:
@@ -283,7 +285,7 @@ def _run_local_pool(fn: Callable[[T], R], todo: list[T], desc: str,
     pool = cf.ProcessPoolExecutor(max_workers=min(options.workers, len(todo)),
                                   mp_context=multiprocessing.get_context("spawn"))
     try:
-        with _child_threads(options.threads_per_worker() or 1):  # the processes start here
+        with _child_environ(options.threads_per_worker() or 1):  # the processes start here
             futures = [pool.submit(fn, item) for item in todo]
         pos = {id(f): i for i, f in enumerate(futures)}
 
@@ -368,21 +370,20 @@ def _dask_client(options: ExecutorOptions, *, desc: str) -> Iterator[Any]:
                     pass
 
 
-#: Large arrays below this stay on glibc's heap in LocalCluster workers. Dask's nannies set
-#: MALLOC_TRIM_THRESHOLD_, which stops glibc from raising its mmap threshold: every
-#: temporary image-sized array is then mmapped and zeroed afresh (eval: +35-50 % CPU per
-#: sample, measured). Docs/scale.md gives the same setting for a cluster's workers.
-MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
+#: glibc malloc settings of the worker processes this module starts (local processes, a
+#: LocalCluster), unless set already: arrays up to 32 MiB come from the heap, and up to
+#: 1 GiB of freed heap stays mapped. With glibc's defaults (and more so with the
+#: MALLOC_TRIM_THRESHOLD_=65536 of Dask's nannies) a fresh process hands every temporary
+#: image-sized array back to the system and page-faults it in again for the next sample:
+#: eval at 640x480 took 45,000 page faults and 40 % more CPU per sample (docs/scale.md).
+MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": str(32 * 1024 * 1024),
+              "MALLOC_TRIM_THRESHOLD_": str(1024 * 1024 * 1024)}
 
 
 def _local_cluster_environ() -> dict[str, Any]:
-    import dask
-
+    """Dask config for the LocalCluster's nannies: :data:`MALLOC_ENV` before spawning."""
     key = "distributed.nanny.pre-spawn-environ"
-    env = dict(dask.config.get(key, default={}) or {})
-    if "MALLOC_MMAP_THRESHOLD_" in env or "MALLOC_MMAP_THRESHOLD_" in os.environ:
-        return {}
-    return {f"{key}.MALLOC_MMAP_THRESHOLD_": MMAP_THRESHOLD_BYTES}
+    return {f"{key}.{k}": v for k, v in MALLOC_ENV.items() if k not in os.environ}
 
 
 def _connect(address: str, timeout_s: float) -> Any:

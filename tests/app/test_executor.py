@@ -158,13 +158,13 @@ def square(x: int) -> int:
     return x * x
 
 
-def fails_first_time(marker: str | int) -> str | int | None:
+def fails_first_time(marker: str | int) -> Any:
     """Raises on the first call for ``marker`` (a file path), succeeds on a retry; an int
-    goes to :func:`square`; "env": the worker's MALLOC_MMAP_THRESHOLD_."""
+    goes to :func:`square`; "env": the worker's malloc settings."""
     if isinstance(marker, int):
         return square(marker)
     if marker == "env":
-        return os.environ.get("MALLOC_MMAP_THRESHOLD_")
+        return {k: os.environ.get(k) for k in ex.MALLOC_ENV}
     p = Path(marker)
     if not p.exists():
         p.write_text("tried")
@@ -172,8 +172,9 @@ def fails_first_time(marker: str | int) -> str | int | None:
     return p.name
 
 
-def blas_threads(_: int) -> tuple[str | None, str | None]:
-    return os.environ.get("OMP_NUM_THREADS"), os.environ.get("OPENBLAS_NUM_THREADS")
+def blas_threads(_: int) -> tuple[str | None, ...]:
+    return tuple(os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                             "MALLOC_TRIM_THRESHOLD_"))
 
 
 # ----------------------------------------------------------------------------- options
@@ -242,15 +243,17 @@ def test_local_results_in_order_and_errors_reported(workers: int) -> None:
     assert list(ex.run_tasks(square, [], desc="t", options=opts)) == []
 
 
-def test_local_processes_get_cores_over_workers_blas_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_local_processes_get_blas_threads_and_malloc_settings(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # the user's choice wins
     opts = ex.ExecutorOptions(workers=2)
     want = str(max(1, (os.cpu_count() or 1) // 2))
     assert opts.threads_per_worker() == int(want)
     got = {r for _, r in ex.run_tasks(blas_threads, range(4), desc="t", options=opts)}
-    assert got == {(want, "3")}
+    assert got == {(want, "3", ex.MALLOC_ENV["MALLOC_TRIM_THRESHOLD_"])}
     assert "OMP_NUM_THREADS" not in os.environ  # this process is left as it was
+    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ
     assert ex.ExecutorOptions().threads_per_worker() is None
     assert ex.ExecutorOptions(kind="dask", scheduler="tcp://h:1").threads_per_worker() is None
 
@@ -259,6 +262,8 @@ def test_local_cluster_retries_orders_and_shows_the_dashboard(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
 ) -> None:
     monkeypatch.setattr(ex, "_has_dashboard", lambda: True)  # bokeh is not installed here
+    for k in ex.MALLOC_ENV:
+        monkeypatch.delenv(k, raising=False)
     opts = ex.ExecutorOptions(kind="dask", workers=2, shared=(tmp_path,), writes=(tmp_path,),
                               connect_timeout_s=30)
     markers: list[str | int] = [str(tmp_path / f"m{i}") for i in range(4)]
@@ -267,7 +272,7 @@ def test_local_cluster_retries_orders_and_shows_the_dashboard(
     # each marker failed once and was retried; 3 failed every time; all in order
     assert got[:4] == [(m, Path(str(m)).name) for m in markers]
     assert got[4:6] == [(3, ex.TaskError("ValueError", "three is refused")), (4, 16)]
-    assert got[6] == ("env", str(ex.MMAP_THRESHOLD_BYTES))  # large arrays stay on the heap
+    assert got[6] == ("env", ex.MALLOC_ENV)  # over Dask's own MALLOC_TRIM_THRESHOLD_
     err = capsys.readouterr().err
     assert "retry test: Dask, 2 worker(s) at a LocalCluster of 2 processes" in err
     assert "retry test: Dask dashboard at http://127.0.0.1:" in err
