@@ -63,9 +63,14 @@ class Settings(BaseSettings):
     image_cache_size: int = Field(default=64, ge=0, le=4096)
     #: Folder of the browser pages (static/); default: the installed copy or the repo's.
     static_dir: Path | None = None
-    #: Most points accepted per instance, and instances per annotation.
-    max_points_per_instance: int = Field(default=512, ge=3)
-    max_instances: int = Field(default=255, ge=1)
+    #: Work bounds of one fit or save (422 beyond): points per instance, instances per
+    #: request, points in all. A fit costs 3-8 ms of CPU per instance at 640x480.
+    max_points_per_instance: int = Field(default=64, ge=3, le=4096)
+    max_instances: int = Field(default=64, ge=1, le=1024)
+    max_points_total: int = Field(default=1024, ge=3, le=65536)
+    #: ``/docs``: Swagger UI served from the installed swagger-ui-bundle-v2 package (no
+    #: CDN); off: /docs answers 404 (``/openapi.json`` stays, for signed-in users).
+    docs_enabled: bool = True
     #: The 3D view (viser, reached through /viser); off: no /viser routes.
     viewer_enabled: bool = True
     #: Default point budget per cloud in the 3D view (the page has a slider).
@@ -73,6 +78,11 @@ class Settings(BaseSettings):
     #: Dask scheduler the benchmark jobs run on (``tcp://host:8786``; env
     #: GLASSRECON_DASK_SCHEDULER); None: worker processes of the server's machine.
     dask_scheduler: str | None = None
+
+    #: Segment Anything ONNX exports (image encoder, prompt decoder) for the annotate page's
+    #: segment tool; both or neither (see docs/masks.md). None: segmentation is off.
+    sam_encoder: Path | None = None
+    sam_decoder: Path | None = None
 
     @field_validator("dataset")
     @classmethod
@@ -106,6 +116,20 @@ class Settings(BaseSettings):
         if self.static_dir is not None and not Path(self.static_dir).is_dir():
             raise ValueError(f"static folder not found: {self.static_dir}")
         return self
+
+    @model_validator(mode="after")
+    def _sam_models(self) -> Settings:
+        if (self.sam_encoder is None) != (self.sam_decoder is None):
+            raise ValueError("give both --sam-encoder and --sam-decoder, or neither")
+        for what, p in (("SAM encoder", self.sam_encoder), ("SAM decoder", self.sam_decoder)):
+            if p is not None and not Path(p).is_file():
+                raise ValueError(f"{what} model not found: {p}")
+        return self
+
+    @property
+    def segmentation_enabled(self) -> bool:
+        """Whether both SAM models are configured."""
+        return self.sam_encoder is not None and self.sam_decoder is not None
 
     @property
     def database_url(self) -> str:

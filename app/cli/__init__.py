@@ -25,6 +25,9 @@ _COMMAND_MODULES = (
     "app.cli.prior",
     "app.cli.server",
     "app.cli.nav",
+    "app.cli.demo",
+    "app.cli.importers",
+    "app.cli.masks",
 )
 
 

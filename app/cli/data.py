@@ -13,7 +13,7 @@ from glassrecon_core.errors import GlassReconError
 from glassrecon_core.export import depth_to_point_cloud, write_ply
 from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
 
-from .common import CliError, existing_dir
+from .common import CliError, clean_temps, existing_dir
 from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register"]
@@ -73,6 +73,7 @@ def _groundtruth_one(root: Path, out: Path, depth_scale: float | None, stem: str
 def _groundtruth(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset).absolute()
     out = Path(args.out).absolute() if args.out else root
+    clean_temps(out)
     stems = args.stems or ds.list_stems(root)
     todo = [s for s in stems if ds.sample_paths(root, s).annotation.exists()]
     if not todo:

@@ -23,7 +23,7 @@ from glassrecon_core import dataset as ds
 from glassrecon_core.errors import DatasetError, PriorError
 from glassrecon_core.priors import PRESETS, OnnxDepthPrior, Preset
 
-from .common import CliError, existing_dir
+from .common import CliError, clean_temps, existing_dir
 from .executor import TaskError, add_executor_arguments, executor_options, run_tasks, worker_cached
 
 __all__ = ["register"]
@@ -157,6 +157,7 @@ def _check_existing(root: Path, name: str, info: ds.PriorInfo, overwrite: bool) 
 
 def _prior(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset).absolute()
+    clean_temps(root / ds.PRIORS_DIR)
     stems = ds.list_stems(root)
     if not stems:
         raise CliError(f"{root / ds.IMAGES}: no images (.png, .jpg, .jpeg)")

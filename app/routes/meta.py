@@ -33,9 +33,11 @@ def meta(services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
         "reject_reasons": list(REJECT_REASONS),
         "limits": {"max_body_bytes": st.max_body_bytes,
                    "max_points_per_instance": st.max_points_per_instance,
-                   "max_instances": st.max_instances},
+                   "max_instances": st.max_instances,
+                   "max_points_total": st.max_points_total},
         "review_thresholds": {"rms_mm": tol.REVIEW_RMS_MM,
                               "border_jump_mm": tol.REVIEW_BORDER_JUMP_MM,
                               "hull_ratio_min": tol.REVIEW_HULL_RATIO_MIN},
         "version": __version__,
+        "segmentation": st.segmentation_enabled,  # POST /api/samples/{stem}/segment works
     }

@@ -16,7 +16,6 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 
 import pytest
 
@@ -176,7 +175,8 @@ def test_a_worker_killed_mid_run_is_replaced_and_the_run_completes(
 
 
 def test_benchmark_jobs_run_on_the_scheduler(cluster: Cluster, dataset_dir: Path) -> None:
-    from app.services.jobs import BenchmarkJobs, benchmark_jobs
+    from app.main import build_services
+    from app.services.jobs import BenchmarkJobs
     from app.settings import Settings
 
     results = []
@@ -185,16 +185,17 @@ def test_benchmark_jobs_run_on_the_scheduler(cluster: Cluster, dataset_dir: Path
                              executor=kind, scheduler=scheduler, heartbeat_s=0.05)  # type: ignore[arg-type]
         jobs.start(PRIOR, methods=["global", "local"])
         st = jobs.wait(PRIOR, timeout=120)
-        assert st["job"]["status"] == "done", st
-        res = jobs.result(PRIOR)
+        assert st.job is not None and st.job.status == "done", st
+        res = jobs.result(PRIOR).model_dump(mode="json")
         results.append({k: res[k] for k in ("methods", "counts", "table_markdown")})
     assert results[0] == results[1]
     # the server's settings choose it (serve --scheduler, or GLASSRECON_DASK_SCHEDULER)
-    settings = Settings(dataset=dataset_dir, dask_scheduler=cluster.address)
-    svc = benchmark_jobs(SimpleNamespace(settings=settings, extra={}))
-    assert (svc.executor, svc.scheduler) == ("dask", cluster.address)
-    plain = benchmark_jobs(SimpleNamespace(settings=Settings(dataset=dataset_dir), extra={}))
-    assert plain.executor == "process" and plain.scheduler is None
+    for address, want in ((cluster.address, "dask"), (None, "process")):
+        services = build_services(Settings(dataset=dataset_dir, dask_scheduler=address))
+        try:
+            assert (services.jobs.executor, services.jobs.scheduler) == (want, address)
+        finally:
+            services.db.dispose()
 
 
 @pytest.mark.parametrize("command", ["eval", "serve"])

@@ -52,12 +52,12 @@ class Gate:
 def gated(env: Env, monkeypatch: pytest.MonkeyPatch) -> Iterator[Gate]:
     gate = Gate()
     monkeypatch.setattr(jobs_mod, "evaluate_sample_safe", gate)
-    env.services.extra["jobs"] = BenchmarkJobs(env.root, env.services.settings.cache_dir,
-                                               executor="thread", heartbeat_s=0.05)
+    env.services.jobs = BenchmarkJobs(env.root, env.services.settings.cache_dir,
+                                      executor="thread", heartbeat_s=0.05)
     yield gate
     for _ in range(10):
         gate.release.release()
-    env.services.extra["jobs"].shutdown()
+    env.services.jobs.shutdown()
 
 
 def test_job_runs_in_worker_processes_and_matches_eval(env: Env) -> None:
@@ -202,8 +202,8 @@ def test_errors(env: Env) -> None:
 
 
 def test_a_broken_sample_is_skipped(env: Env) -> None:
-    env.services.extra["jobs"] = BenchmarkJobs(env.root, env.services.settings.cache_dir,
-                                               executor="thread")
+    env.services.jobs = BenchmarkJobs(env.root, env.services.settings.cache_dir,
+                                      executor="thread")
     (env.root / "priors" / PRIOR / f"{STEMS[2]}.npy").write_bytes(b"garbage")
     env.client.post(BASE, json={"methods": ["global"]}, headers=env.h("annotator"))
     st = _wait_done(env)
@@ -211,3 +211,29 @@ def test_a_broken_sample_is_skipped(env: Env) -> None:
     res = env.client.get(f"{BASE}/result.json", headers=env.h("annotator")).json()
     assert [s["stem"] for s in res["skipped"]] == [STEMS[2]] and "unreadable" in res["skipped"][0]["reason"]
     assert res["counts"]["all"] == len(STEMS) - 1
+
+
+def test_job_runs_the_requests_and_states_the_mask(env: Env) -> None:
+    from glassrecon_core.request import AlignRequest
+
+    body = {"methods": ["global", "robust"], "seed": 2, "use_mask": True,
+            "options": {"robust": {"iterations": 4}}}
+    r = env.client.post(BASE, json=body, headers=env.h("annotator"))
+    assert r.status_code == 202, r.text
+    job = r.json()["job"]
+    want = [AlignRequest("global", space="depth", seed=2, use_mask=True),
+            AlignRequest("robust", space="depth", seed=2, use_mask=True, options={"iterations": 4})]
+    assert [AlignRequest.from_dict(d) for d in job["requests"]] == want
+    assert job["mask_statement"].startswith("glass mask used")
+    assert _wait_done(env)["job"]["status"] == "done"
+    res = env.client.get(f"{BASE}/result.json", headers=env.h("annotator")).json()
+    assert res["job"]["mask_statement"].startswith("glass mask used")
+    assert {m: AlignRequest.from_dict(d) for m, d in res["requests"].items()} == {
+        r.method: r for r in want}
+    ref = evaluate_sample(env.root, PRIOR, STEMS[0], space="depth", requests=want)
+    row = next(s for s in res["samples"] if s["stem"] == STEMS[0])
+    assert row["robust"]["absrel"] == ref.methods["robust"].all_m.absrel
+    assert row["robust"]["mask_used"] is True
+    bad = env.client.post("/api/benchmark/synthetic-disparity", headers=env.h("annotator"),
+                          json={"methods": ["global"], "options": {"global": {"iterations": 3}}})
+    assert bad.status_code == 422 and bad.json()["field"] == "options.iterations"
