@@ -18,6 +18,7 @@ from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequenc
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
 from .common import CliError, add_depth_scale, existing_dir, output_dir, progress
+from .executor import add_executor_arguments, executor_options, map_ordered
 
 __all__ = ["register", "run_correct", "run_map", "run_plan", "run_synth_seq"]
 
@@ -80,6 +81,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                    help="an option of the alignment method, e.g. iterations=32 (repeatable)")
     add_depth_scale(c, per="frame")
+    add_executor_arguments(c)
     c.set_defaults(func=run_correct)
 
     m = sub.add_parser(
@@ -188,18 +190,18 @@ def correct_request(args: argparse.Namespace) -> AlignRequest:
 
 
 def run_correct(args: argparse.Namespace) -> int:
-    root = existing_dir(args.sequence, "sequence")
+    root = existing_dir(args.sequence, "sequence").absolute()
     from glassrecon_core.io.dataset import list_stems
 
     request = correct_request(args)
     stems = list_stems(root)
     if not stems:
         raise CliError(f"{root}: no frames in images/")
-    bar = iter(progress(range(len(stems)), desc="correct", total=len(stems)))
-    rep = correct_sequence(root, prior=args.prior, out_dir=args.out, stems=stems,
-                           keep_raw=args.keep_raw, depth_scale=args.depth_scale, request=request,
-                           on_progress=lambda done, total: _tick(bar))
-    next(bar, None)
+    opts = executor_options(args, shared=(root,), writes=(Path(args.out or root / CORRECTED_DIR),))
+    rep = correct_sequence(root, prior=args.prior, out_dir=args.out and Path(args.out).absolute(),
+                           stems=stems, keep_raw=args.keep_raw, depth_scale=args.depth_scale,
+                           request=request,
+                           map_frames=lambda fn, items: map_ordered(fn, items, desc="correct", options=opts))
     if not rep.written:
         raise CliError(f"no frame could be corrected: {rep.failed[0][0]}: {rep.failed[0][1]}")
     ms = sorted(rep.seconds)[len(rep.seconds) // 2] * 1e3

@@ -1,9 +1,9 @@
 """Affine alignment of a relative depth prior to metric sensor depth: the shared types and
 inputs (:mod:`.common`), ``global`` least squares (:mod:`.global_fit`), the published
 ``local`` RANSAC (:mod:`.local`) with its exact L1 selection (:mod:`.l1bound`), ``robust``
-(ours, :mod:`.robust`), the plain reference loop (:mod:`.reference`), the entry point
-:func:`align` (:mod:`.dispatch`) and the one alignment request every consumer makes
-(:mod:`.request`).
+(ours, :mod:`.robust`) with its range guard (:mod:`.range_guard`), the plain reference loop
+(:mod:`.reference`), the entry point :func:`align` (:mod:`.dispatch`) and the one alignment
+request every consumer makes (:mod:`.request`).
 """
 
 from .common import (
@@ -21,6 +21,7 @@ from .common import (
 from .dispatch import align
 from .global_fit import fit_global
 from .local import LocalDraws, draw_local_samples, fit_draws, local_candidates
+from .range_guard import range_ratio
 from .reference import plain_local_loop
 from .request import (
     MAX_SEED,
@@ -65,6 +66,7 @@ __all__ = [
     "option_names",
     "parse_option",
     "plain_local_loop",
+    "range_ratio",
     "requests_for",
     "valid_pixels",
 ]

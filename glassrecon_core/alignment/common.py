@@ -70,7 +70,11 @@ class AlignDiagnostics:
     fallback: why another method's result was used (e.g. ``"global: no candidate"``),
     else None. score: the winner's score in the method's own terms (L1 meters for local,
     mean robust cost for robust, RMS for global; NaN for none). seconds: wall time.
-    mask_used: whether the glass mask excluded pixels.
+    mask_used: whether the glass mask excluded pixels. range_ratio: the aligned prior's
+    robust range over the sensor's, in the fitting space
+    (:func:`~glassrecon_core.alignment.range_guard.range_ratio`; NaN for none); robust (with
+    its default range guard) never returns less than ``ALIGN_RANGE_MIN_RATIO`` (1e-4), nor a
+    scale <= 0.
     """
 
     n_valid: int
@@ -84,6 +88,7 @@ class AlignDiagnostics:
     seconds: float = 0.0
     mask_used: bool = False
     n_exact_scored: int = 0
+    range_ratio: float = float("nan")
 
     def to_json(self) -> dict[str, Any]:
         """The fields as JSON (NaN as null)."""
@@ -162,6 +167,16 @@ class RobustOptions:
     given; mask_min_valid [0.05]: fraction of the valid pixels that must remain outside
     the mask, else the mask is ignored. det_eps [1e-8]: draws whose normal matrix has
     |det| below this are skipped.
+    Range guard (docs/alignment.md, "Degenerate fits"): range_guard [True]; with it the
+    returned scale is positive and its
+    :func:`~glassrecon_core.alignment.range_guard.range_ratio` is at least
+    ``ALIGN_RANGE_MIN_RATIO`` (1e-4; below it the scale is raised to that floor, pivoting
+    about the fit's inliers). A winner with range_ratio below collapse_ratio [0.1] is
+    compared with global least squares on the one-sided cost with a flat inner band:
+    |e| <= collapse_band [2] * tau costs 0, beyond it as above with tau replaced by
+    collapse_band * tau; least squares replaces it when it costs less
+    (``diagnostics.fallback`` = ``"global: range collapse"``). ``range_guard=False`` is
+    the unguarded method, kept for comparison only: it can return a scale <= 0.
     """
 
     rows: int = 8
@@ -184,6 +199,9 @@ class RobustOptions:
     use_mask: bool = True
     mask_min_valid: float = 0.05
     det_eps: float = tol.DET_EPS
+    range_guard: bool = True
+    collapse_ratio: float = tol.ALIGN_RANGE_SUSPECT_RATIO
+    collapse_band: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("rows", "cols", "iterations", "screen_pixels", "top_k", "refine_pixels",
@@ -210,6 +228,14 @@ class RobustOptions:
                 raise AlignmentError(f"align: {name} must be a number >= 1, got {v!r}")
         if not 0 <= self.polish_keep <= 1:
             raise AlignmentError(f"align: polish_keep must be in [0, 1], got {self.polish_keep!r}")
+        if not isinstance(self.range_guard, bool):
+            raise AlignmentError(f"align: range_guard must be True or False, got {self.range_guard!r}")
+        v = self.collapse_ratio
+        if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            raise AlignmentError(f"align: collapse_ratio must be a number >= 0, got {v!r}")
+        v = self.collapse_band
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise AlignmentError(f"align: collapse_band must be a positive number, got {v!r}")
 
 
 def _check_int(name: str, value: Any, minimum: int) -> None:

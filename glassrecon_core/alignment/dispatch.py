@@ -39,6 +39,7 @@ from .common import (
 )
 from .global_fit import fit_global
 from .local import LocalDraws, align_local
+from .range_guard import range_unit
 from .robust import align_robust
 
 __all__ = ["align"]
@@ -114,6 +115,7 @@ def align(
             + (" and outside the glass mask" if use_mask else "")
         )
     prep = prepare(p_img, r_img, ok, space)
+    unit = range_unit(prep.p, prep.y)
     tau = ropts.inlier_threshold if ropts is not None else tol.ALIGN_DIAG_INLIER_REL
     if method == "global":
         s, t = fit_global(prep.p, prep.y)
@@ -124,10 +126,11 @@ def align(
         s, t, diag = align_local(prep, lopts, space, seed, draws)
     else:
         assert ropts is not None
-        s, t, diag = align_robust(prep, ropts, space, seed)
+        s, t, diag = align_robust(prep, ropts, space, seed, unit)
     depth = apply_alignment(p_img, s, t, space=space)
     diag = AlignDiagnostics(**{**asdict(diag),
                                "inlier_fraction": inlier_fraction(s, t, prep, space, tau),
                                "inlier_threshold": tau, "mask_used": bool(use_mask),
+                               "range_ratio": float(s) / unit,
                                "seconds": time.perf_counter() - t_start})
     return Alignment(float(s), float(t), depth, method, space, diag)

@@ -6,7 +6,11 @@ pixel subsample with a one-sided truncated cost of the relative residual
 (:func:`~.common.rel_residual`: raw far behind the prediction costs a constant, raw in front
 of it costs more and more); the best few are refit on their inliers (LO-RANSAC) and the
 winner is polished towards the relative-L1 fit of the pixels it explains. Uses ``mask``
-(glass) to exclude pixels when given; needs none. Options: :class:`~.common.RobustOptions`.
+(glass) to exclude pixels when given; needs none. Range guard (:mod:`.range_guard`): the
+returned scale is positive and never collapses the prior's range; a winner that compresses
+the range below ``collapse_ratio`` of the sensor's is kept only if it beats global least
+squares on the same one-sided cost with a flat inner band (``collapse_band`` x tau), else
+least squares is used. Options: :class:`~.common.RobustOptions`.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from glassrecon_core.errors import AlignmentError
 from .common import AlignDiagnostics, Prepared, RobustOptions, Space, rel_residual
 from .global_fit import fit_global
 from .local import draw_local_samples, local_candidates
+from .range_guard import flat_cost
 
 __all__ = ["align_robust"]
 
@@ -52,9 +57,10 @@ def _robust_linear(prep: Prepared, space: Space, sel: npt.NDArray[np.int64] | sl
     return p * r, r, -1.0
 
 
-def align_robust(prep: Prepared, opts: RobustOptions, space: Space, seed: int
-                 ) -> tuple[float, float, AlignDiagnostics]:
-    """(scale, shift, diagnostics) of ``robust`` on prepared inputs, random draws from ``seed``."""
+def align_robust(prep: Prepared, opts: RobustOptions, space: Space, seed: int,
+                 unit: float) -> tuple[float, float, AlignDiagnostics]:
+    """(scale, shift, diagnostics) of ``robust`` on prepared inputs, random draws from
+    ``seed``; unit: :func:`~.range_guard.range_unit` of the inputs (the range guard's scale)."""
     n = int(prep.p.size)
     tau = float(opts.inlier_threshold)
     rng = np.random.default_rng(seed)
@@ -63,9 +69,10 @@ def align_robust(prep: Prepared, opts: RobustOptions, space: Space, seed: int
                                seed=rng)
     s, t, keep = local_candidates(prep.prior, prep.raw_img, draws, space=space,
                                   det_eps=opts.det_eps)
+    gfit: tuple[float, float] | None = None
     try:  # the global fit joins the pool (draw index -1)
-        gs, gt = fit_global(prep.p, prep.y)
-        s, t, keep = np.append(s, gs), np.append(t, gt), np.append(keep, -1)
+        gfit = fit_global(prep.p, prep.y)
+        s, t, keep = np.append(s, gfit[0]), np.append(t, gfit[1]), np.append(keep, -1)
     except AlignmentError:
         if s.size == 0:
             raise
@@ -142,10 +149,33 @@ def align_robust(prep: Prepared, opts: RobustOptions, space: Space, seed: int
             if not cost_new <= cost:
                 break
             (bs, bt), e, cost, refined = fit, e_new, cost_new, True
+    fallback = None
+    if opts.range_guard:
+        # 4. range guard (docs/alignment.md, "Degenerate fits"): on a scene dominated by one
+        # flat surface, a near-constant prediction fits that surface better than the prior
+        # can (the prior's own distortion costs the correct fit there) and leaves the rest
+        # behind it at cost 1: it can win the one-sided cost. A winner that compresses the
+        # prior's range must also beat least squares without that reward (flat inner band).
+        floor = tol.ALIGN_RANGE_MIN_RATIO * unit
+        if not bs >= opts.collapse_ratio * unit and gfit is not None and gfit[0] >= floor:
+            flat = opts.collapse_band * tau
+            ge = rel_residual(gfit[0], gfit[1], prep, space, every)
+            if (flat_cost(ge, flat, opts.front_weight, opts.front_cap)
+                    < flat_cost(e, flat, opts.front_weight, opts.front_cap)):
+                (bs, bt), e, draw, refined = gfit, ge, -1, False
+                fallback = "global: range collapse"
+        if not bs >= floor:  # never a non-positive or range-collapsing scale
+            inl = np.abs(e) <= tau
+            pivot = float(np.median(prep.p[every[inl]] if inl.any() else prep.p[every]))
+            bt, bs = bt + (bs - floor) * pivot, floor
+            fallback, refined = "robust: scale raised to the range floor", True
+            e = rel_residual(bs, bt, prep, space, every)
+        if fallback is not None:
+            cost = float(_robust_cost(e, *cost_args).mean())
     patch = int(draws.patch[draw]) if draw >= 0 else -1
     return bs, bt, AlignDiagnostics(
         n_valid=n, n_candidates=n_cand, chosen_candidate=-1 if refined else draw,
-        chosen_patch=patch, score=cost, inlier_threshold=tau,
+        chosen_patch=patch, score=cost, inlier_threshold=tau, fallback=fallback,
         n_exact_scored=int(min(opts.top_k, n_cand)))
 
 
