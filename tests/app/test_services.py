@@ -13,12 +13,14 @@ import pytest
 from app.services import Services, lazy_service
 from app.services.compare import CompareService
 from app.services.jobs import BenchmarkJobs
+from app.services.masks import MaskService
 from app.services.nav import NavService
 from app.viewer.server import ViewerServer
 
 from .conftest import Env
 
-LAZY = {"compare": CompareService, "jobs": BenchmarkJobs, "nav": NavService, "viewer": ViewerServer}
+LAZY = {"compare": CompareService, "jobs": BenchmarkJobs, "masks": MaskService, "nav": NavService,
+        "viewer": ViewerServer}
 
 
 def test_every_service_is_a_typed_attribute(env: Env) -> None:
