@@ -13,6 +13,8 @@ from pathlib import Path
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE
+
 __all__ = ["DB_SUBDIR", "Settings", "default_db_url", "sqlite_url"]
 
 #: Folder inside the dataset that holds the app's database and caches.
@@ -47,7 +49,7 @@ class Settings(BaseSettings):
     #: Overrides every sample's depth_scale (sensor units per meter) when set.
     depth_scale: float | None = Field(default=None, gt=0)
     #: depth_scale of samples whose intrinsics do not state one.
-    default_depth_scale: float = Field(default=4000.0, gt=0)
+    default_depth_scale: float = Field(default=DEFAULT_DEPTH_SCALE, gt=0)
     #: Name of the login cookie; Secure flag on it (set when served over https).
     cookie_name: str = Field(default="glassrecon_token", pattern=r"^[A-Za-z0-9_]{1,64}$")
     cookie_secure: bool = False

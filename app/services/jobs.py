@@ -77,6 +77,7 @@ from glassrecon_core.evaluation.table import (
     summarize,
 )
 from glassrecon_core.io import dataset
+from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE
 
 __all__ = [
     "ACTIVE",
@@ -273,7 +274,7 @@ class BenchmarkJobs:
     responsive), ``"thread"`` (in this process; tests) or ``"dask"`` (the Dask scheduler
     at ``scheduler``; as many samples in flight as its workers have threads; docs/scale.md).
     depth_scale: as the server's
-    (None: per-sample JSON, else 4000). heartbeat_s: how often a running job touches its
+    (None: per-sample JSON, else ``DEFAULT_DEPTH_SCALE``). heartbeat_s: how often a running job touches its
     state; stale_after_s: a running job silent for longer is ``interrupted``.
     """
 
@@ -286,7 +287,7 @@ class BenchmarkJobs:
         executor: Literal["process", "thread", "dask"] = "process",
         scheduler: str | None = None,
         depth_scale: float | None = None,
-        default_depth_scale: float = 4000.0,
+        default_depth_scale: float = DEFAULT_DEPTH_SCALE,
         heartbeat_s: float = 1.0,
         stale_after_s: float = 15.0,
     ) -> None:
