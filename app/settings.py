@@ -13,6 +13,8 @@ from pathlib import Path
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE
+
 __all__ = ["DB_SUBDIR", "Settings", "default_db_url", "sqlite_url"]
 
 #: Folder inside the dataset that holds the app's database and caches.
@@ -47,7 +49,7 @@ class Settings(BaseSettings):
     #: Overrides every sample's depth_scale (sensor units per meter) when set.
     depth_scale: float | None = Field(default=None, gt=0)
     #: depth_scale of samples whose intrinsics do not state one.
-    default_depth_scale: float = Field(default=4000.0, gt=0)
+    default_depth_scale: float = Field(default=DEFAULT_DEPTH_SCALE, gt=0)
     #: Name of the login cookie; Secure flag on it (set when served over https).
     cookie_name: str = Field(default="glassrecon_token", pattern=r"^[A-Za-z0-9_]{1,64}$")
     cookie_secure: bool = False
@@ -75,6 +77,9 @@ class Settings(BaseSettings):
     viewer_enabled: bool = True
     #: Default point budget per cloud in the 3D view (the page has a slider).
     viewer_point_budget: int = Field(default=500_000, ge=10_000, le=2_000_000)
+    #: Dask scheduler the benchmark jobs run on (``tcp://host:8786``; env
+    #: GLASSRECON_DASK_SCHEDULER); None: worker processes of the server's machine.
+    dask_scheduler: str | None = None
 
     #: Segment Anything ONNX exports (image encoder, prompt decoder) for the annotate page's
     #: segment tool; both or neither (see docs/masks.md). None: segmentation is off.
@@ -90,6 +95,11 @@ class Settings(BaseSettings):
         if not (p / "images").is_dir():
             raise ValueError(f"{p} is not a dataset: it has no images/ folder")
         return p.resolve()
+
+    @field_validator("dask_scheduler")
+    @classmethod
+    def _scheduler_address(cls, value: str | None) -> str | None:
+        return (value or "").strip() or None
 
     @field_validator("db_url")
     @classmethod

@@ -24,7 +24,7 @@ from urllib.parse import quote
 from starlette.routing import Router
 
 if TYPE_CHECKING:
-    from glassrecon_core.request import AlignRequest
+    from glassrecon_core.alignment.request import AlignRequest
 
 __all__ = [
     "Query",
@@ -104,7 +104,7 @@ def nav_compare() -> str:
 
 def viewer_link(stem: str, prior: str, request: AlignRequest) -> str:
     """The 3D view of ``stem`` with prior ``prior`` aligned as ``request`` says: the deep
-    link ``/viser/?stem=S&prior=P&`` + :meth:`~glassrecon_core.request.AlignRequest.query_string`
+    link ``/viser/?stem=S&prior=P&`` + :meth:`~glassrecon_core.alignment.request.AlignRequest.query_string`
     (which the viewer redirects to its path form and parses back into the same request)."""
     return (f"{path_for('viewer_page')}?stem={quote(stem, safe='')}&prior={quote(prior, safe='')}&"
             f"{request.query_string()}")

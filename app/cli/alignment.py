@@ -1,6 +1,6 @@
 """Alignment commands: ``align`` (one prior to one sensor depth) and ``eval`` (every
 method on a dataset, the paper's Table I). Parsing and printing only: the work is in
-:mod:`glassrecon_core.align` and :mod:`glassrecon_core.evaluate`."""
+:mod:`glassrecon_core.alignment` and :mod:`glassrecon_core.evaluation.table`."""
 
 from __future__ import annotations
 
@@ -9,16 +9,15 @@ import csv
 import functools
 import io
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from glassrecon_core import dataset as ds
-from glassrecon_core.align import METHODS, align
+from glassrecon_core.alignment import METHODS, align
+from glassrecon_core.alignment.request import AlignRequest, mask_statement, parse_option, requests_for
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.evaluate import (
+from glassrecon_core.evaluation.table import (
     CSV_FIELDS,
     SampleResult,
     SkippedSample,
@@ -31,9 +30,10 @@ from glassrecon_core.evaluate import (
     resolve_space,
     summarize,
 )
-from glassrecon_core.request import AlignRequest, mask_statement, parse_option, requests_for
+from glassrecon_core.io import dataset as ds
 
-from .common import CliError, existing_dir, progress
+from .common import CliError, add_depth_scale, existing_dir
+from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register", "run_align", "run_eval"]
 
@@ -52,8 +52,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a.add_argument("--prior", required=True, help="prior .npy (H, W)")
     a.add_argument("--out", required=True, help="output .npy (float32 meters) or .png (uint16, "
                    "same units as the input PNG)")
-    a.add_argument("--depth-scale", type=float, default=ds.DEFAULT_DEPTH_SCALE,
-                   help="sensor units per meter of PNG depth (default 4000)")
+    add_depth_scale(a, per=None)
     a.add_argument("--space", choices=("depth", "disparity"), default="depth",
                    help="what the prior is (default depth)")
     a.add_argument("--method", choices=METHODS, default="robust",
@@ -81,15 +80,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="prior space (default auto: priors/NAME/prior.json)")
     e.add_argument("--json", dest="json_out", help="write the full report as JSON here")
     e.add_argument("--csv", dest="csv_out", help="write per-sample rows as CSV here")
-    e.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     e.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
-    e.add_argument("--depth-scale", type=float, default=None,
-                   help="sensor units per meter (default: per-sample JSON, else 4000)")
+    add_depth_scale(e)
     e.add_argument("--use-mask", action="store_true",
                    help="give the glass masks to the aligners (default: blind, as published)")
     e.add_argument("--option", action="append", default=[], metavar="METHOD.NAME=VALUE",
                    help="an alignment option of one method, e.g. robust.iterations=32 (repeatable)")
     e.add_argument("--stems", nargs="*", help="only these samples")
+    add_executor_arguments(e)
     e.set_defaults(func=run_eval)
 
 
@@ -151,7 +149,7 @@ def run_align(args: argparse.Namespace) -> int:
 def eval_requests(methods: tuple[str, ...] | list[str], *, space: str, seed: int, use_mask: bool,
                   option_args: list[str]) -> tuple[AlignRequest, ...]:
     """The alignment requests of ``eval`` (one per method): ``--option METHOD.NAME=VALUE``
-    words parsed as :func:`glassrecon_core.request.parse_option` does."""
+    words parsed as :func:`glassrecon_core.alignment.request.parse_option` does."""
     options: dict[str, dict[str, Any]] = {}
     for word in option_args:
         left, eq, text = word.partition("=")
@@ -166,7 +164,7 @@ def eval_requests(methods: tuple[str, ...] | list[str], *, space: str, seed: int
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    root = existing_dir(args.dataset)
+    root = existing_dir(args.dataset).absolute()
     if args.workers < 1:
         raise CliError(f"--workers must be at least 1, got {args.workers}")
     space, metric = resolve_space(root, args.prior, args.space)
@@ -195,17 +193,9 @@ def run_eval(args: argparse.Namespace) -> int:
         else:
             results.append(r)
 
-    if args.workers == 1:
-        for stem in progress(stems, desc="eval", total=len(stems)):
-            collect(work(stem))
-    else:
-        with ProcessPoolExecutor(max_workers=min(args.workers, len(stems))) as pool:
-            futures = {pool.submit(work, stem): stem for stem in stems}
-            for fut in progress(as_completed(futures), desc="eval", total=len(futures)):
-                try:
-                    collect(fut.result())
-                except Exception as exc:  # a worker died (memory, signal): report, go on
-                    collect(SkippedSample(futures[fut], f"worker failed: {type(exc).__name__}: {exc}"))
+    for stem, r in run_tasks(work, stems, desc="eval", options=executor_options(args, shared=(root,))):
+        # a worker that died (memory, signal) or a task that raised: report, go on
+        collect(SkippedSample(stem, f"worker failed: {r}") if isinstance(r, TaskError) else r)
     results.sort(key=lambda r: r.stem)
     skipped.sort(key=lambda s: s.stem)
     summary = summarize(results, methods)

@@ -1,8 +1,8 @@
 """Navigation commands: ``synth-seq`` (a synthetic glass-lobby sequence), ``correct``
 (corrected depth per frame), ``map`` (TSDF map, PLY and a ROS map_server occupancy grid)
 and ``plan`` (shortest path for a round robot, drawn over the map). Parsing and printing
-only: the work is in :mod:`glassrecon_core.sequence`, :mod:`~glassrecon_core.mapping`,
-:mod:`~glassrecon_core.planning` and :mod:`~glassrecon_core.synthetic_sequence`."""
+only: the work is in :mod:`glassrecon_core.nav.sequence`, :mod:`~glassrecon_core.nav.mapping`,
+:mod:`~glassrecon_core.nav.planning` and :mod:`~glassrecon_core.synthetic.lobby`."""
 
 from __future__ import annotations
 
@@ -11,13 +11,14 @@ import sys
 from pathlib import Path
 from typing import Any, Literal
 
-from glassrecon_core.align import METHODS
-from glassrecon_core.dataset import write_json
-from glassrecon_core.request import AlignRequest, mask_statement, parse_option
-from glassrecon_core.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
+from glassrecon_core.alignment import METHODS
+from glassrecon_core.alignment.request import AlignRequest, mask_statement, parse_option
+from glassrecon_core.io.dataset import write_json
+from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
-from .common import CliError, existing_dir, output_dir, progress
+from .common import CliError, add_depth_scale, existing_dir, output_dir, progress
+from .executor import add_executor_arguments, executor_options, map_ordered
 
 __all__ = ["register", "run_correct", "run_map", "run_plan", "run_synth_seq"]
 
@@ -81,8 +82,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
     c.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                    help="an option of the alignment method, e.g. iterations=32 (repeatable)")
-    c.add_argument("--depth-scale", type=float, default=None,
-                   help="sensor units per meter (default: per-frame JSON, else 4000)")
+    add_depth_scale(c, per="frame")
+    add_executor_arguments(c)
     c.set_defaults(func=run_correct)
 
     m = sub.add_parser(
@@ -114,8 +115,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     m.add_argument("--extent", type=float, nargs=4, default=None, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
                    help="fix the grid's extent, map meters (default: what was observed)")
     m.add_argument("--device", default="CPU:0", help="Open3D device (default CPU:0; CUDA:0 on a GPU)")
-    m.add_argument("--depth-scale", type=float, default=None,
-                   help="sensor units per meter (default: per-frame JSON, else 4000)")
+    add_depth_scale(m, per="frame")
     m.set_defaults(func=run_map)
 
     p = sub.add_parser(
@@ -146,7 +146,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run_synth_seq(args: argparse.Namespace) -> int:
-    from glassrecon_core.synthetic_sequence import SequenceConfig, write_synthetic_sequence
+    from glassrecon_core.synthetic.lobby import SequenceConfig, write_synthetic_sequence
 
     if args.frames < 1:
         raise CliError(f"--frames must be at least 1, got {args.frames}")
@@ -192,18 +192,18 @@ def correct_request(args: argparse.Namespace) -> AlignRequest:
 
 
 def run_correct(args: argparse.Namespace) -> int:
-    root = existing_dir(args.sequence, "sequence")
-    from glassrecon_core.dataset import list_stems
+    root = existing_dir(args.sequence, "sequence").absolute()
+    from glassrecon_core.io.dataset import list_stems
 
     request = correct_request(args)
     stems = list_stems(root)
     if not stems:
         raise CliError(f"{root}: no frames in images/")
-    bar = iter(progress(range(len(stems)), desc="correct", total=len(stems)))
-    rep = correct_sequence(root, prior=args.prior, out_dir=args.out, stems=stems,
-                           keep_raw=args.keep_raw, depth_scale=args.depth_scale, request=request,
-                           on_progress=lambda done, total: _tick(bar))
-    next(bar, None)
+    opts = executor_options(args, shared=(root,), writes=(Path(args.out or root / CORRECTED_DIR),))
+    rep = correct_sequence(root, prior=args.prior, out_dir=args.out and Path(args.out).absolute(),
+                           stems=stems, keep_raw=args.keep_raw, depth_scale=args.depth_scale,
+                           request=request,
+                           map_frames=lambda fn, items: map_ordered(fn, items, desc="correct", options=opts))
     if not rep.written:
         raise CliError(f"no frame could be corrected: {rep.failed[0][0]}: {rep.failed[0][1]}")
     ms = sorted(rep.seconds)[len(rep.seconds) // 2] * 1e3
@@ -231,14 +231,14 @@ def _floor(value: str) -> float | Literal["auto"]:
 def run_map(args: argparse.Namespace) -> int:
     import time
 
-    from glassrecon_core.mapping import (
+    from glassrecon_core.nav.mapping import (
         FusedMap,
         occupancy_grid,
         render_occupancy,
         require_open3d,
         write_occupancy_map,
     )
-    from glassrecon_core.planning import write_png
+    from glassrecon_core.nav.planning import write_png
 
     require_open3d()  # first: a missing library (or the nav extra) is named before any work
     root = existing_dir(args.sequence, "sequence")
@@ -288,8 +288,8 @@ def run_map(args: argparse.Namespace) -> int:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    from glassrecon_core.mapping import load_occupancy_map
-    from glassrecon_core.planning import compose_side_by_side, draw_plan, plan_path, write_plan, write_png
+    from glassrecon_core.nav.mapping import load_occupancy_map
+    from glassrecon_core.nav.planning import compose_side_by_side, draw_plan, plan_path, write_plan, write_png
 
     if args.out and len(args.maps) > 1:
         raise CliError("--out names one path PNG: give one map, or use --compare for several")
@@ -298,7 +298,7 @@ def run_plan(args: argparse.Namespace) -> int:
     overlays: list[tuple[Any, str]] = []
     start, goal = args.start, args.goal
     if args.scene:
-        from glassrecon_core.synthetic_sequence import load_layout
+        from glassrecon_core.synthetic.lobby import load_layout
 
         lay = load_layout(args.scene)
         overlays = [(g.polygon_xy, "glass") for g in lay.glass]

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import glassrecon_core
-from glassrecon_core import dataset as ds
 from glassrecon_core import tolerances as tol
 from glassrecon_core.errors import GlassReconError
+from glassrecon_core.io import dataset as ds
 from glassrecon_core.suggest import (
     SUGGESTIONS_DIR,
     SuggestOptions,
@@ -24,7 +24,7 @@ from glassrecon_core.suggest import (
     write_suggestions,
 )
 
-from .common import CliError, existing_dir, progress
+from .common import CliError, add_depth_scale, existing_dir, progress
 
 __all__ = ["SuggestOutcome", "register", "run_suggest", "suggest_one"]
 
@@ -46,8 +46,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="recompute samples that already have a suggestions file")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--stems", nargs="*", help="only these samples")
-    p.add_argument("--depth-scale", type=float, default=None,
-                   help="sensor units per meter (default: per-sample JSON, else 4000)")
+    add_depth_scale(p)
     p.add_argument("--ring-px", type=int, default=None,
                    help="ring width in pixels (default: 12 at 640x480, scaled with the image)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the plane search (default 0)")

@@ -21,7 +21,7 @@ from app.schemas import ErrorOut
 from app.services.compare import AlignResult, CompareService, make_requests, query_request
 from app.services.images import ImageResult
 from app.services.jobs import BenchmarkJobs, BenchmarkReport, BenchmarkStatus
-from glassrecon_core.request import AlignRequest
+from glassrecon_core.alignment.request import AlignRequest
 
 __all__ = ["router"]
 

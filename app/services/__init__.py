@@ -119,7 +119,9 @@ class Services:
 
         st = self.settings
         return BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale,
-                             default_depth_scale=st.default_depth_scale)
+                             default_depth_scale=st.default_depth_scale,
+                             executor="dask" if st.dask_scheduler else "process",
+                             scheduler=st.dask_scheduler)  # serve --scheduler: docs/scale.md
 
     @lazy_service
     def masks(self) -> MaskService:

@@ -1,10 +1,10 @@
 """Compare alignment methods on one sample: metrics, aligned-depth and error-map PNGs.
 
 :meth:`CompareService.align` aligns a sample's precomputed prior to its sensor depth as
-each :class:`~glassrecon_core.request.AlignRequest` says (one per method, through
-:func:`glassrecon_core.evaluate.evaluate_method`, the call ``glassrecon eval``, the
+each :class:`~glassrecon_core.alignment.request.AlignRequest` says (one per method, through
+:func:`glassrecon_core.evaluation.table.evaluate_method`, the call ``glassrecon eval``, the
 benchmark jobs and the 3D view make, so the same request gives the same numbers there)
-and scores it against the ground truth (:func:`glassrecon_core.metrics.depth_metrics`,
+and scores it against the ground truth (:func:`glassrecon_core.evaluation.metrics.depth_metrics`,
 over the image and over glass). Each method's answer states its request and whether the
 glass mask was used, and links to the 3D view with the whole request.
 
@@ -45,11 +45,13 @@ from app.errors import InvalidInput, NotFound
 from app.services.cache import CODE_VERSION, code_version, prune, read_json_entry
 from app.services.images import ImageResult, encode_png, etag_matches, etag_of
 from app.services.samples import SampleStore, StemLocks, file_signature
-from glassrecon_core import colormap, dataset, errormap, evaluate, metrics
-from glassrecon_core.align import Method
+from glassrecon_core.alignment import Method
+from glassrecon_core.alignment.request import AlignRequest, AlignRequestError, mask_statement, requests_for
 from glassrecon_core.errors import DatasetError, GlassReconError
-from glassrecon_core.evaluate import evaluate_method
-from glassrecon_core.request import AlignRequest, AlignRequestError, mask_statement, requests_for
+from glassrecon_core.evaluation import colormap, errormap, metrics
+from glassrecon_core.evaluation import table as evaluate
+from glassrecon_core.evaluation.table import evaluate_method
+from glassrecon_core.io import dataset
 
 __all__ = [
     "CACHE_SUBDIR",
@@ -89,12 +91,12 @@ def _metrics_json(m: metrics.DepthMetrics) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------- answers
 
-#: A method option's value (as :class:`~glassrecon_core.request.AlignRequest` holds it).
+#: A method option's value (as :class:`~glassrecon_core.alignment.request.AlignRequest` holds it).
 OptionValue = int | float | str | bool | None
 
 
 class RequestOut(BaseModel):
-    """An alignment request (:meth:`~glassrecon_core.request.AlignRequest.to_dict`)."""
+    """An alignment request (:meth:`~glassrecon_core.alignment.request.AlignRequest.to_dict`)."""
 
     method: str
     space: str = Field(description="auto, depth or disparity")
@@ -120,7 +122,7 @@ class MetricsOut(BaseModel):
 
 
 class DiagnosticsOut(BaseModel):
-    """How an alignment was obtained (:class:`~glassrecon_core.align.AlignDiagnostics`;
+    """How an alignment was obtained (:class:`~glassrecon_core.alignment.AlignDiagnostics`;
     NaN is null; fields the core adds later pass through)."""
 
     model_config = ConfigDict(extra="allow")
@@ -476,7 +478,7 @@ class CompareService:
                   vmax: float | None = None, outline: bool = True,
                   if_none_match: str | None = None) -> ImageResult:
         """The relative error map |pred - GT| / GT of ``request``, TURBO from 0 to ``vmax``
-        (default :data:`~glassrecon_core.errormap.DEFAULT_ERROR_MAX`), no GT black, glass
+        (default :data:`~glassrecon_core.evaluation.errormap.DEFAULT_ERROR_MAX`), no GT black, glass
         outlined in white (``outline``). NotFound when the sample has no ground truth."""
         top = errormap.DEFAULT_ERROR_MAX if vmax is None else float(vmax)
         if not (math.isfinite(top) and top > 0):
@@ -514,7 +516,7 @@ def check_prior(root: Path, name: str) -> None:
 
 
 def check_methods(methods: Sequence[str] | None, *, metric: bool) -> list[Method]:
-    """Methods validated by :func:`glassrecon_core.evaluate.parse_methods` (duplicates
+    """Methods validated by :func:`glassrecon_core.evaluation.table.parse_methods` (duplicates
     removed; ``none`` only for a metric prior), else InvalidInput naming ``methods``.
     None: the default, global, local, robust (plus none for a metric prior)."""
     if methods is None:
@@ -534,7 +536,7 @@ def _invalid(exc: AlignRequestError) -> InvalidInput:
 def make_requests(methods: Sequence[str], *, space: str = "auto", seed: int = 0,
                   use_mask: bool = False,
                   options: Mapping[str, Mapping[str, Any]] | None = None) -> tuple[AlignRequest, ...]:
-    """One :class:`~glassrecon_core.request.AlignRequest` per method (shared space, seed,
+    """One :class:`~glassrecon_core.alignment.request.AlignRequest` per method (shared space, seed,
     use_mask; options per method), else InvalidInput naming the field."""
     try:
         return requests_for(list(methods), space=space, seed=seed, use_mask=use_mask,

@@ -1,10 +1,11 @@
 """Background benchmark jobs: ``glassrecon eval`` over the dataset, one job per prior.
 
 A job evaluates every sample that has ground truth and the prior with one
-:class:`~glassrecon_core.request.AlignRequest` per method (the requests the compare page
-and the 3D view take; :func:`glassrecon_core.evaluate.evaluate_sample_safe`, in worker
-processes, as the CLI's ``--workers``), then aggregates them (:func:`~glassrecon_core.evaluate.summarize`,
-:func:`~glassrecon_core.evaluate.report_json`, :func:`~glassrecon_core.evaluate.csv_rows`):
+:class:`~glassrecon_core.alignment.request.AlignRequest` per method (the requests the compare page
+and the 3D view take; :func:`glassrecon_core.evaluation.table.evaluate_sample_safe`, in worker
+processes, as the CLI's ``--workers``), then aggregates them
+(:func:`~glassrecon_core.evaluation.table.summarize`,
+:func:`~glassrecon_core.evaluation.table.report_json`, :func:`~glassrecon_core.evaluation.table.csv_rows`):
 the same numbers as ``glassrecon eval DATASET --prior NAME``.
 
 State lives on disk under ``DATASET/.glassrecon/benchmark/<prior>/``:
@@ -60,9 +61,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from app import urls
 from app.errors import Conflict, InvalidInput, NotFound
 from app.services.compare import MetricsOut, RequestOut, check_methods, check_prior, make_requests
-from glassrecon_core import dataset
+from glassrecon_core.alignment.common import MASK_NOTE, uses_glass_mask
+from glassrecon_core.alignment.request import AlignRequest, mask_statement
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.evaluate import (
+from glassrecon_core.evaluation.table import (
     CSV_FIELDS,
     GROUPS,
     SampleResult,
@@ -75,8 +77,8 @@ from glassrecon_core.evaluate import (
     resolve_space,
     summarize,
 )
-from glassrecon_core.planes_method import MASK_NOTE, uses_glass_mask
-from glassrecon_core.request import AlignRequest, mask_statement
+from glassrecon_core.io import dataset
+from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE
 
 __all__ = [
     "ACTIVE",
@@ -242,8 +244,8 @@ class BenchmarkReport(BaseModel):
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:
-    """The per-sample rows (:func:`~glassrecon_core.evaluate.csv_rows`) as CSV text,
-    columns :data:`~glassrecon_core.evaluate.CSV_FIELDS` (as ``glassrecon eval --csv``)."""
+    """The per-sample rows (:func:`~glassrecon_core.evaluation.table.csv_rows`) as CSV text,
+    columns :data:`~glassrecon_core.evaluation.table.CSV_FIELDS` (as ``glassrecon eval --csv``)."""
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(CSV_FIELDS), lineterminator="\n")
     w.writeheader()
@@ -270,8 +272,10 @@ class BenchmarkJobs:
 
     root: the dataset. state_root: ``DATASET/.glassrecon``. workers: samples evaluated
     at once per job. executor: ``"process"`` (spawned worker processes; the server stays
-    responsive) or ``"thread"`` (in this process; tests). depth_scale: as the server's
-    (None: per-sample JSON, else 4000). heartbeat_s: how often a running job touches its
+    responsive), ``"thread"`` (in this process; tests) or ``"dask"`` (the Dask scheduler
+    at ``scheduler``; as many samples in flight as its workers have threads; docs/scale.md).
+    depth_scale: as the server's
+    (None: per-sample JSON, else ``DEFAULT_DEPTH_SCALE``). heartbeat_s: how often a running job touches its
     state; stale_after_s: a running job silent for longer is ``interrupted``.
     """
 
@@ -281,18 +285,22 @@ class BenchmarkJobs:
         state_root: Path,
         *,
         workers: int = 1,
-        executor: Literal["process", "thread"] = "process",
+        executor: Literal["process", "thread", "dask"] = "process",
+        scheduler: str | None = None,
         depth_scale: float | None = None,
-        default_depth_scale: float = 4000.0,
+        default_depth_scale: float = DEFAULT_DEPTH_SCALE,
         heartbeat_s: float = 1.0,
         stale_after_s: float = 15.0,
     ) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
+        if (executor == "dask") != bool(scheduler):
+            raise ValueError("a scheduler address goes with executor 'dask', and only with it")
         self.root = Path(root)
         self.state_root = Path(state_root) / BENCHMARK_SUBDIR
         self.workers = workers
         self.executor = executor
+        self.scheduler = scheduler
         self.depth_scale = depth_scale
         self.default_depth_scale = default_depth_scale
         self.heartbeat_s = heartbeat_s
@@ -485,6 +493,11 @@ class BenchmarkJobs:
     def _executor(self, n: int) -> Executor:
         if self.executor == "thread":
             return ThreadPoolExecutor(max_workers=n, thread_name_prefix="glassrecon-eval")
+        if self.executor == "dask":
+            from app.cli.executor import dask_pool
+
+            assert self.scheduler is not None
+            return dask_pool(self.scheduler, shared=(self.root,))
         # spawn: forking a multi-threaded server is unsafe
         return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
 
@@ -549,6 +562,7 @@ class BenchmarkJobs:
         pending: dict[Future[Any], str] = {}
         breaks = 0
         pool = self._executor(n)
+        n = min(getattr(pool, "slots", n), len(stems))  # Dask: as many as its workers' threads
         try:
             while todo or pending:
                 broken = False

@@ -21,7 +21,7 @@ from pydantic import BaseModel, Field, ValidationError
 
 from app import urls
 from app.errors import NotFound
-from glassrecon_core.sequence import NAV_DIR
+from glassrecon_core.nav.sequence import NAV_DIR
 
 __all__ = ["FILES", "NavFile", "NavMap", "NavOverview", "NavPlan", "NavService"]
 

@@ -31,9 +31,9 @@ from app.errors import NotFound
 from app.services.annotations import fit_in_window, fit_to_json
 from app.services.cache import CODE_VERSION, prune, read_json_entry
 from app.services.samples import SampleStore, StemLocks, file_signature
-from glassrecon_core import dataset
 from glassrecon_core import suggest as suggest_mod
 from glassrecon_core import tolerances as tol
+from glassrecon_core.io import dataset
 
 __all__ = ["CACHE_SUBDIR", "CODE_VERSION", "SuggestService"]
 

@@ -44,9 +44,9 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 from app.auth import token_of
 from app.services import Services
 from app.services.users import UserInfo
-from glassrecon_core.dataset import validate_stem
+from glassrecon_core.alignment.request import AlignRequest, AlignRequestError
 from glassrecon_core.errors import DatasetError
-from glassrecon_core.request import AlignRequest, AlignRequestError
+from glassrecon_core.io.dataset import validate_stem
 
 from .protocol import BLOCKED_CLIENT_MESSAGES, client_message_type
 from .server import ViewerServer

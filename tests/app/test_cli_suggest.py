@@ -10,7 +10,7 @@ import pytest
 
 from app.cli import main
 from glassrecon_core.annotation import load_annotation
-from glassrecon_core.dataset import load_sample
+from glassrecon_core.io.dataset import load_sample
 from glassrecon_core.suggest import suggest_sample, suggestion_path
 
 from .conftest import STEMS

@@ -16,7 +16,7 @@ from starlette.routing import NoMatchFound
 
 from app import urls
 from app.services.jobs import BenchmarkJobs
-from glassrecon_core.request import AlignRequest
+from glassrecon_core.alignment.request import AlignRequest
 
 from .conftest import STEMS, Env
 

@@ -13,9 +13,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from glassrecon_core import tolerances as tol
-from glassrecon_core.align import RobustOptions, Space, align, range_ratio
+from glassrecon_core.alignment import RobustOptions, Space, align, range_ratio
 from glassrecon_core.errors import AlignmentError
-from glassrecon_core.metrics import depth_metrics
+from glassrecon_core.evaluation.metrics import depth_metrics
 from tests.scenes import make_wall_scene
 
 

@@ -17,8 +17,9 @@ import pytest
 
 from glassrecon_core.annotation import annotation_from_json
 from glassrecon_core.camera import Intrinsics
+from glassrecon_core.conventions import sensor_valid
 from glassrecon_core.errors import DegenerateGeometryError, GlassReconError
-from glassrecon_core.groundtruth import build_ground_truth, sensor_valid
+from glassrecon_core.groundtruth import build_ground_truth
 from glassrecon_core.matching import instance_ids, match_instance
 from glassrecon_core.planes import Plane
 from glassrecon_core.suggest import (

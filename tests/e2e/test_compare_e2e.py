@@ -177,7 +177,7 @@ def test_compare_carries_the_whole_request_and_states_the_mask(page: Any, server
 
 
 def test_compare_offers_planes_and_marks_its_mask_use(page: Any, server: Server) -> None:
-    from glassrecon_core.planes_method import MASK_NOTE
+    from glassrecon_core.suggest.planes_method import MASK_NOTE
 
     page.goto(f"/compare?stem={STEM}&prior={PRIOR}&methods=robust,planes&opt.planes.min_confidence=0.5")
     page.wait_for_selector("body[data-ready='true']")
@@ -213,9 +213,8 @@ REQUEST_JS = """async () => {
 
 def test_request_module_matches_the_core(page: Any) -> None:
     from app.urls import viewer_link
-    from glassrecon_core.align import METHODS
-    from glassrecon_core.planes_method import MASK_METHODS, MASK_NOTE
-    from glassrecon_core.request import AlignRequest, mask_statement
+    from glassrecon_core.alignment.common import MASK_METHODS, MASK_NOTE, METHODS
+    from glassrecon_core.alignment.request import AlignRequest, mask_statement
 
     page.goto("/login")
     out = page.evaluate(REQUEST_JS)

@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from glassrecon_core import dataset
+from glassrecon_core.io import dataset
 from tests.e2e.conftest import FRESH, LiveServer, Session
 
 pytestmark = pytest.mark.e2e
