@@ -1,7 +1,7 @@
 """The core's tree shows its architecture (docs/design.md): packages with an ``__init__`` that
 says what lives there, no private imports across modules, modules of readable size, and each
 shared rule written once (sensor validity, GT validity, the default depth scale, the depth
-space and the alignment methods, the ``--depth-scale`` flag)."""
+space and the alignment methods, also in app/, the ``--depth-scale`` flag)."""
 
 from __future__ import annotations
 
@@ -104,7 +104,7 @@ def _literal_args(node: ast.Subscript) -> tuple[object, ...] | None:
 
 def test_space_and_method_are_declared_once() -> None:
     found: dict[tuple[object, ...], list[str]] = {}
-    for p in _core_files():
+    for p in [*_core_files(), *sorted((ROOT / "app").rglob("*.py"))]:
         for node in ast.walk(_tree(p)):
             if isinstance(node, ast.Subscript) and (args := _literal_args(node)) is not None:
                 found.setdefault(tuple(sorted(map(str, args))), []).append(_rel(p))

@@ -9,7 +9,7 @@ services' own (:mod:`app.services.compare`, :mod:`app.services.jobs`).
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Header, Path, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
@@ -21,21 +21,21 @@ from app.schemas import ErrorOut
 from app.services.compare import AlignResult, CompareService, make_requests, query_request
 from app.services.images import ImageResult
 from app.services.jobs import BenchmarkJobs, BenchmarkReport, BenchmarkStatus
+from glassrecon_core.alignment import Method, OptionValue, SpaceChoice
 from glassrecon_core.alignment.request import AlignRequest
 
 __all__ = ["router"]
 
 router = APIRouter(prefix="/api", tags=["compare"])
 
-MethodName = Literal["global", "local", "robust", "none"]
+MethodName = Method  # the core's one declaration (glassrecon_core.alignment.common)
 PriorPath = Annotated[str, Path(max_length=64, description="prior name (priors/NAME)")]
 MethodPath = Annotated[MethodName, Path(description="alignment method")]
 IfNoneMatch = Annotated[str | None, Header(alias="If-None-Match", include_in_schema=False)]
 Seed = Annotated[int, Query(ge=0, le=2**31 - 1, description="random seed of local / robust")]
 UseMask = Annotated[bool, Query(description="glass mask given to the aligners")]
-SpaceName = Literal["auto", "depth", "disparity"]
+SpaceName = SpaceChoice
 SpaceQuery = Annotated[SpaceName, Query(description="fitting space (auto: the prior's own)")]
-OptionValue = int | float | bool | str | None
 MethodOptions = dict[str, Annotated[dict[str, OptionValue], Field(max_length=32)]]
 
 

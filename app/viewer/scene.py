@@ -40,7 +40,7 @@ import numpy.typing as npt
 from glassrecon_core import tolerances as tol
 from glassrecon_core.alignment.request import AlignRequest, mask_statement
 from glassrecon_core.camera import Intrinsics, backproject_pixels
-from glassrecon_core.conventions import sensor_valid
+from glassrecon_core.conventions import Space, sensor_valid
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.colormap import instance_colors
 from glassrecon_core.evaluation.metrics import DepthMetrics
@@ -129,7 +129,7 @@ class PriorInput:
 
     name: str
     values: npt.NDArray[np.float32]
-    space: Literal["depth", "disparity"]
+    space: Space
     metric: bool = False
 
 
