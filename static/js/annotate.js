@@ -2,7 +2,7 @@
 // live, autosave with optimistic versioning (409 = someone else saved first).
 
 import {
-  api, ApiError, initHeader, isTyping, neighbour, pageUrl, ROLE_CAN, sampleUrl,
+  api, ApiError, initHeader, isTyping, meta, neighbour, pageUrl, ROLE_CAN, sampleUrl,
   showError, statusBadge, stemFromLocation, toast,
 } from "./api.js";
 import { CanvasView } from "./canvas_view.js";
@@ -821,10 +821,12 @@ async function main() {
   view = new CanvasView($("view"), masks.wrap(delegate));
   wireControls();
 
-  const [user, detail, ann] = await Promise.all([
-    initHeader(), api(sampleUrl(state.stem)), api(sampleUrl(state.stem, "/annotation")),
+  // meta: whether segmentation is available (the mask tools' segment tool)
+  const [user, metaInfo, detail, ann] = await Promise.all([
+    initHeader(), meta(), api(sampleUrl(state.stem)), api(sampleUrl(state.stem, "/annotation")),
   ]);
   state.user = user;
+  state.meta = metaInfo;
   state.detail = detail;
   state.version = ann.version;
   setStatus(ann.status);

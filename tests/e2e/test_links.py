@@ -76,4 +76,5 @@ def test_the_annotation_page_asks_only_for_what_it_reads(session: Any,
     _, answers = _load(session, live_server, f"/annotate/{STEM}", "ann", "body[data-ready='true']")
     api = {urlsplit(url).path for _, url in answers if "/api/" in url}
     assert f"/api/samples/{STEM}" in api and f"/api/samples/{STEM}/annotation" in api
-    assert "/api/meta" not in api  # it never read it
+    # /api/meta is read now: the mask tools' segment tool shows only when segmentation is on
+    assert "/api/meta" in api
