@@ -833,6 +833,7 @@ async function main() {
   view = new CanvasView($("view"), masks.wrap(delegate));
   wireControls();
 
+  // meta: whether segmentation is available (the mask tools' segment tool)
   const [user, metaInfo, detail, ann] = await Promise.all([
     initHeader(), meta(), api(sampleUrl(state.stem)), api(sampleUrl(state.stem, "/annotation")),
   ]);
