@@ -3,8 +3,10 @@
 Every request except the public ones (the login page ``/`` and ``/login``, ``/static/*``,
 ``POST /api/login``, ``POST /api/logout``) needs a valid token, sent as
 ``Authorization: Bearer TOKEN`` or in the cookie set by ``POST /api/login``. Without one
-the answer is 401 (JSON for the API; a short page linking to the login for browsers;
-websockets are closed before accepting). Roles are checked by the route dependencies
+the answer is 401 (JSON) for the API; a browser's page request (GET or HEAD, not under
+``/api/``, accepting ``text/html``) is answered ``303 See Other`` to
+``/login?next=<the page>``, so the user signs in and comes back; websockets are closed
+before accepting. Roles are checked by the route dependencies
 below: 403 when the user's role may not do what was asked. Admins may do everything.
 
 The middleware is plain ASGI (cheap, and it also guards websockets such as the 3D view
@@ -42,6 +44,7 @@ __all__ = [
     "ReviewerUser",
     "current_user",
     "is_public",
+    "login_redirect",
     "require_roles",
     "token_of",
 ]
@@ -130,10 +133,16 @@ def _header(headers: list[tuple[bytes, bytes]], name: bytes) -> str | None:
     return None
 
 
-_LOGIN_PAGE_401 = (
+_LOGIN_REDIRECT = (
     "<!doctype html><meta charset=utf-8><title>GlassRecon: sign in</title>"
-    "<p>Please <a href=\"/login?next={next}\">sign in</a> with your token.</p>"
+    "<p>Please <a href=\"{href}\">sign in</a> with your token.</p>"
 )
+
+
+def login_redirect(path: str, query: str = "") -> str:
+    """``/login?next=<path?query>`` (the page to come back to, percent-encoded)."""
+    target = path + (f"?{query}" if query else "")
+    return "/login?next=" + quote(target, safe="/")
 
 
 class AuthMiddleware:
@@ -178,11 +187,12 @@ class AuthMiddleware:
                 return
         if user is None and not is_public(path):
             accept = _header(headers, b"accept") or ""
-            if not path.startswith("/api/") and "text/html" in accept:
-                query = scope.get("query_string", b"").decode("latin-1")
-                target = path + (f"?{query}" if query else "")
-                await _respond_html(send, 401, _LOGIN_PAGE_401.format(
-                    next=html.escape(quote(target, safe="/"))))
+            method = scope.get("method", "GET")
+            if (not path.startswith("/api/") and "text/html" in accept
+                    and method in ("GET", "HEAD")):
+                href = login_redirect(path, scope.get("query_string", b"").decode("latin-1"))
+                await _respond_html(send, 303, _LOGIN_REDIRECT.format(href=html.escape(href)),
+                                    extra=[(b"location", href.encode("latin-1"))])
             else:
                 await _respond(send, 401, {"detail": "not signed in: send a valid token"},
                                extra=[(b"www-authenticate", b"Bearer")])
@@ -261,11 +271,12 @@ async def _respond(
     await send({"type": "http.response.body", "body": data})
 
 
-async def _respond_html(send: Send, status: int, html: str) -> None:
+async def _respond_html(send: Send, status: int, html: str, *,
+                        extra: list[tuple[bytes, bytes]] | None = None) -> None:
     data = html.encode()
     await send({"type": "http.response.start", "status": status, "headers": [
         (b"content-type", b"text/html; charset=utf-8"),
-        (b"content-length", str(len(data)).encode()), *_SECURITY_HEADERS,
+        (b"content-length", str(len(data)).encode()), *_SECURITY_HEADERS, *(extra or []),
     ]})
     await send({"type": "http.response.body", "body": data})
 

@@ -20,10 +20,10 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.auth import CurrentUser
 from app.deps import ServicesDep
 from app.routes.samples import StemPath
-from app.schemas import ErrorOut
+from app.schemas import ErrorOut, Status
 from app.services.compare import CompareService, compare_service, make_requests, query_request
 from app.services.images import ImageResult
-from app.services.jobs import BenchmarkJobs, benchmark_jobs
+from app.services.jobs import DEFAULT_STATUSES, BenchmarkJobs, benchmark_jobs
 from glassrecon_core.request import AlignRequest
 
 __all__ = ["router"]
@@ -83,6 +83,9 @@ class BenchmarkIn(BaseModel):
     use_mask: bool = False
     options: MethodOptions = Field(default_factory=dict, max_length=8,
                                    description="options per method, as in the align request")
+    statuses: list[Status] | None = Field(default=None, min_length=1, max_length=5,
+                                          description="evaluate samples of these workflow "
+                                          "statuses only (default: accepted)")
 
 
 def _png_request(method: MethodPath, request: Request, seed: Seed = 0, use_mask: UseMask = False,
@@ -151,11 +154,13 @@ def error_map_png(
              responses={409: {"model": ErrorOut}, **_ERR})
 def benchmark_start(prior: PriorPath, jobs: JobsDep, user: CurrentUser,
                     body: BenchmarkIn | None = None) -> dict[str, Any]:
-    """Start evaluating every sample with GT and the prior (409 while a job of this prior
-    runs). Poll ``GET /api/benchmark/{prior}`` for progress."""
+    """Start evaluating the samples with GT and the prior whose status is one of
+    ``statuses`` (default: accepted; 422 naming the statuses there are when none is), 409
+    while a job of this prior runs. Poll ``GET /api/benchmark/{prior}`` for progress."""
     b = body or BenchmarkIn()
     return jobs.start(prior, methods=list(b.methods) if b.methods else None, seed=b.seed,
-                      use_mask=b.use_mask, options=b.options, user=user.name)
+                      use_mask=b.use_mask, options=b.options, user=user.name,
+                      statuses=tuple(dict.fromkeys(b.statuses)) if b.statuses else DEFAULT_STATUSES)
 
 
 @router.get("/benchmark/{prior}", responses=_ERR)

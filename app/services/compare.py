@@ -49,6 +49,7 @@ from glassrecon_core.request import AlignRequest, AlignRequestError, mask_statem
 __all__ = [
     "CACHE_SUBDIR",
     "CODE_VERSION",
+    "SENSOR_DEFINITION",
     "CompareService",
     "MethodEntry",
     "check_methods",
@@ -66,6 +67,11 @@ log = logging.getLogger("glassrecon.app")
 CACHE_SUBDIR = "align-cache"
 #: Cached entries kept per (prior, sample, method); older ones are deleted.
 KEEP_PER_METHOD = 4
+#: What the compare answer's ``sensor`` numbers (and ``sensor_absrel``, the easy / hard
+#: split) measure: one definition everywhere.
+SENSOR_DEFINITION = ("sensor AbsRel: mean |raw - GT| / GT over the pixels where both the sensor "
+                     "and the ground truth have a value (missing readings are left out, not "
+                     "counted as misses); the published easy / hard criterion, easy <= 0.03")
 
 
 def code_version(package_dir: Path | None = None, *, version: str | None = None) -> str:
@@ -313,10 +319,13 @@ class CompareService:
         split = None
         sensor_absrel = None
         if gt is not None:
-            sensor_all = metrics.depth_metrics(sample.depth_m, gt)
-            sensor_glass = metrics.depth_metrics(sample.depth_m, gt, region=sample.mask > 0)
+            # one definition of the sensor's numbers, the published easy/hard criterion
+            # (metrics.sensor_absrel): over pixels where the sensor AND the GT have a value
+            read = np.isfinite(sample.depth_m) & (sample.depth_m > 0)
+            sensor_all = metrics.depth_metrics(sample.depth_m, gt, region=read)
+            sensor_glass = metrics.depth_metrics(sample.depth_m, gt, region=read & (sample.mask > 0))
             split = metrics.split_of(sample.depth_m, gt)
-            sensor_absrel = _num(metrics.sensor_absrel(sample.depth_m, gt))
+            sensor_absrel = _num(sensor_all.absrel)
         rng = f"min={lo:.6g}&max={hi:.6g}"
         seeds = {r.seed for r in by_method.values()}
         masks = {r.use_mask for r in by_method.values()}
@@ -327,7 +336,8 @@ class CompareService:
             "code_version": CODE_VERSION,
             "width": sample.shape[1], "height": sample.shape[0],
             "has_gt": gt is not None, "split": split, "sensor_absrel": sensor_absrel,
-            "sensor": {"image": _metrics_json(sensor_all), "glass": _metrics_json(sensor_glass)},
+            "sensor": {"image": _metrics_json(sensor_all), "glass": _metrics_json(sensor_glass),
+                       "definition": SENSOR_DEFINITION},
             "glass_pixels": int((sample.mask > 0).sum()),
             "depth_range": {"min": lo, "max": hi, "unit": "m"},
             "error_range": {"min": 0.0, "max": emax, "unit": "relative"},

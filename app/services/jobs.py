@@ -19,6 +19,10 @@ State lives on disk under ``DATASET/.glassrecon/benchmark/<prior>/``:
     the last completed job's report and per-sample rows; kept until a newer job
     completes, so a restarted server shows the last result at once.
 
+Only samples of the chosen workflow statuses are evaluated (default: ``accepted``, the
+inspected ground truth the paper evaluates; ``statuses``); the job and its result name them
+and how many samples with ground truth they left out.
+
 One job per prior at a time (409 otherwise); jobs of different priors run side by side.
 At most ``workers`` samples are in flight per job, so cancelling (or stopping the server)
 waits for at most that many samples.
@@ -37,7 +41,7 @@ import os
 import threading
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import (
     FIRST_COMPLETED,
     BrokenExecutor,
@@ -50,7 +54,10 @@ from concurrent.futures import (
 from pathlib import Path
 from typing import Any, Literal
 
+import sqlalchemy as sa
+
 from app.errors import Conflict, InvalidInput, NotFound
+from app.models import STATUSES, Sample
 from app.services.compare import check_methods, check_prior, make_requests
 from glassrecon_core import dataset
 from glassrecon_core.errors import GlassReconError
@@ -72,10 +79,12 @@ from glassrecon_core.request import AlignRequest, mask_statement
 __all__ = [
     "ACTIVE",
     "BENCHMARK_SUBDIR",
+    "DEFAULT_STATUSES",
     "BenchmarkJobs",
     "JobStatus",
     "benchmark_jobs",
     "csv_text",
+    "sample_statuses",
 ]
 
 log = logging.getLogger("glassrecon.app")
@@ -85,6 +94,24 @@ ACTIVE: tuple[JobStatus, ...] = ("queued", "running")
 #: Folder under ``DATASET/.glassrecon`` holding the jobs' state and results.
 BENCHMARK_SUBDIR = "benchmark"
 _STATE_WRITE_INTERVAL_S = 0.25
+#: The statuses a benchmark evaluates unless told otherwise: inspected, accepted ground truth.
+DEFAULT_STATUSES: tuple[str, ...] = ("accepted",)
+
+
+def sample_statuses(db: Any) -> dict[str, str]:
+    """stem -> workflow status of every sample present in the dataset (``db``: an
+    :class:`app.db.Database`)."""
+    with db.read() as s:
+        rows = s.execute(sa.select(Sample.stem, Sample.status).where(Sample.present.is_(True)))
+        return {str(stem): str(status) for stem, status in rows}
+
+
+def _n(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _status_words(statuses: Sequence[str]) -> str:
+    return " or ".join(s.replace("_", " ") for s in statuses)
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:
@@ -119,6 +146,8 @@ class BenchmarkJobs:
     responsive) or ``"thread"`` (in this process; tests). depth_scale: as the server's
     (None: per-sample JSON, else 4000). heartbeat_s: how often a running job touches its
     state; stale_after_s: a running job silent for longer is ``interrupted``.
+    statuses_of: () -> {stem: status} (e.g. :func:`sample_statuses` of the app's database);
+    without it a status filter is refused.
     """
 
     def __init__(
@@ -132,6 +161,7 @@ class BenchmarkJobs:
         default_depth_scale: float = 4000.0,
         heartbeat_s: float = 1.0,
         stale_after_s: float = 15.0,
+        statuses_of: Callable[[], Mapping[str, str]] | None = None,
     ) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
@@ -143,6 +173,7 @@ class BenchmarkJobs:
         self.default_depth_scale = default_depth_scale
         self.heartbeat_s = heartbeat_s
         self.stale_after_s = stale_after_s
+        self.statuses_of = statuses_of
         self._lock = threading.Lock()
         self._runs: dict[str, _Run] = {}
         self._closed = False
@@ -203,8 +234,54 @@ class BenchmarkJobs:
             space, metric = resolve_space(self.root, prior, "auto")
         except GlassReconError:  # a broken prior.json: say so in the page, not as a 500
             space, metric = None, False
-        return {"prior": prior, "space": space, "metric": metric, "job": _public(state),
-                "result": self._result_info(prior)}
+        job = _public(state)
+        run = self._runs.get(prior)
+        if job is not None and run is not None and run.job_id == job.get("id"):
+            job["cancel_requested"] = run.stop.is_set()
+        out = {"prior": prior, "space": space, "metric": metric, "job": job,
+               "result": self._result_info(prior)}
+        if job is None or job.get("status") not in ACTIVE:  # not on every poll of a run
+            out["eligible"] = self._eligible_counts(prior)
+        return out
+
+    def _eligible_counts(self, prior: str) -> dict[str, int] | None:
+        """{status: samples with ground truth and the prior}, or None without statuses."""
+        if self.statuses_of is None:
+            return None
+        stems, _ = eligible_stems(self.root, prior)
+        of = self.statuses_of()
+        counts: dict[str, int] = dict.fromkeys(STATUSES, 0)
+        for stem in stems:
+            st = of.get(stem, "unlabeled")
+            counts[st] = counts.get(st, 0) + 1
+        return counts
+
+    def _select(self, prior: str, stems: list[str], statuses: Sequence[str] | None
+                ) -> tuple[list[str], dict[str, int]]:
+        """(the stems of ``statuses``, {other status: count left out}); all without a filter."""
+        if statuses is None:
+            return stems, {}
+        bad = [s for s in statuses if s not in STATUSES]
+        if bad or not statuses:
+            raise InvalidInput("statuses", f"unknown status {bad[0]!r}: use {', '.join(STATUSES)}"
+                               if bad else "give at least one status")
+        if self.statuses_of is None:
+            raise InvalidInput("statuses", "this server cannot filter samples by status")
+        of = self.statuses_of()
+        keep: list[str] = []
+        left_out: dict[str, int] = {}
+        for stem in stems:
+            st = of.get(stem, "unlabeled")
+            if st in statuses:
+                keep.append(stem)
+            else:
+                left_out[st] = left_out.get(st, 0) + 1
+        if not keep:
+            others = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in sorted(left_out.items()))
+            raise InvalidInput("statuses", f"no {_status_words(statuses)} sample has ground truth "
+                               f"and prior {prior!r} yet" + (f" ({others})" if others else "")
+                               + "; accept samples on the review page, or choose other statuses")
+        return keep, left_out
 
     def _result_info(self, prior: str) -> dict[str, Any] | None:
         p = self._dir(prior) / "result.json"
@@ -230,12 +307,14 @@ class BenchmarkJobs:
         use_mask: bool = False,
         options: dict[str, dict[str, Any]] | None = None,
         user: str = "",
+        statuses: Sequence[str] | None = DEFAULT_STATUSES,
     ) -> dict[str, Any]:
         """Start a job for ``prior``: one alignment request per method (default methods:
         global, local, robust, plus none for a metric prior) sharing seed and use_mask,
-        ``options`` per method. Conflict (409) while one runs; NotFound for an unknown
-        prior; InvalidInput for a bad method or option, or when no sample has GT and the
-        prior."""
+        ``options`` per method, over the samples with GT and the prior whose status is
+        one of ``statuses`` (default accepted; None: every status). Conflict (409) while
+        one runs; NotFound for an unknown prior; InvalidInput for a bad method or option,
+        or when no such sample exists (the message says which statuses there are)."""
         self._check_prior(prior)
         space, metric = resolve_space(self.root, prior, "auto")
         chosen = check_methods(methods, metric=metric)
@@ -243,6 +322,7 @@ class BenchmarkJobs:
         stems, lacking = eligible_stems(self.root, prior)
         if not stems:
             raise InvalidInput("prior", f"no sample has both ground truth and prior {prior!r}")
+        stems, left_out = self._select(prior, stems, statuses)
         with self._lock:
             if self._closed:
                 raise Conflict("the server is shutting down")
@@ -259,6 +339,8 @@ class BenchmarkJobs:
                 "requests": [r.with_space(space).to_dict() for r in requests],  # type: ignore[arg-type]
                 "status": "queued", "total": len(stems), "done": 0, "skipped": 0,
                 "lacking": len(lacking), "current": None, "user": user,
+                "statuses": None if statuses is None else list(statuses),
+                "left_out": left_out,
                 "started_at": _now_iso(), "finished_at": None, "elapsed_s": 0.0,
                 "eta_s": None, "heartbeat": time.time(), "pid": os.getpid(),
                 "error": None, "message": None,
@@ -369,7 +451,7 @@ class BenchmarkJobs:
             if run.stop.is_set():
                 state.update(status="cancelled", finished_at=_now_iso(),
                              message=f"cancelled after {len(results) + len(skipped)} of "
-                                     f"{state['total']} samples")
+                                     f"{_n(state['total'], 'sample')}")
             else:
                 self._write_result(state, results, skipped, time.monotonic() - t0)
                 state.update(status="done", finished_at=_now_iso(),
@@ -442,14 +524,18 @@ class BenchmarkJobs:
         results.sort(key=lambda r: r.stem)
         skipped.sort(key=lambda s: s.stem)
         summary = summarize(results, state["methods"])
+        chosen = state.get("statuses")
+        which = f"{', '.join(chosen)}: " if chosen else ""
         title = (f"prior {state['prior']} ({state['space']}{', metric' if state['metric'] else ''}): "
-                 f"{len(results)} samples (easy {summary.n_easy}, hard {summary.n_hard}), "
+                 f"{which}{_n(len(results), 'sample')} (easy {summary.n_easy}, hard {summary.n_hard}), "
                  f"{len(skipped)} skipped"
                  + (f", {state['lacking']} without GT or prior" if state["lacking"] else ""))
         rows = csv_rows(results)
         report = report_json(summary, results, skipped, requests=_requests(state))
         job = {k: state[k] for k in ("id", "prior", "methods", "space", "metric", "seed",
                                      "use_mask", "total", "lacking", "user", "started_at")}
+        job["statuses"] = state.get("statuses")
+        job["left_out"] = state.get("left_out", {})
         job["mask_statement"] = mask_statement(state["use_mask"])
         job.update(done=len(results) + len(skipped), skipped=len(skipped),
                    finished_at=_now_iso(), seconds=round(seconds, 3))
@@ -503,8 +589,10 @@ def benchmark_jobs(services: Any) -> BenchmarkJobs:
             svc = services.extra.get("jobs")
             if svc is None:
                 st = services.settings
+                db = services.db
                 svc = BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale,
-                                    default_depth_scale=st.default_depth_scale)
+                                    default_depth_scale=st.default_depth_scale,
+                                    statuses_of=lambda: sample_statuses(db))
                 services.extra["jobs"] = svc
     assert isinstance(svc, BenchmarkJobs)
     return svc

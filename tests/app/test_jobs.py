@@ -15,12 +15,28 @@ from typing import Any
 import pytest
 
 from app.services import jobs as jobs_mod
-from app.services.jobs import BenchmarkJobs
+from app.services.jobs import BenchmarkJobs, sample_statuses
 from glassrecon_core.evaluate import evaluate_sample, summarize
 from tests.app.conftest import STEMS, Env
 
 PRIOR = "synthetic-depth"
 BASE = f"/api/benchmark/{PRIOR}"
+
+
+def accept_all(env: Env, status: str = "accepted") -> None:
+    """Give every sample ``status`` (a benchmark evaluates accepted samples by default)."""
+    import sqlalchemy as sa
+
+    from app.models import Sample
+
+    with env.services.db.write() as s:
+        s.execute(sa.update(Sample).values(status=status))
+
+
+def _jobs(env: Env, **kwargs: Any) -> BenchmarkJobs:
+    db = env.services.db
+    return BenchmarkJobs(env.root, env.services.settings.cache_dir,
+                         statuses_of=lambda: sample_statuses(db), **kwargs)
 
 
 def _wait_done(env: Env, prior: str = PRIOR, timeout: float = 60) -> dict[str, Any]:
@@ -52,8 +68,8 @@ class Gate:
 def gated(env: Env, monkeypatch: pytest.MonkeyPatch) -> Iterator[Gate]:
     gate = Gate()
     monkeypatch.setattr(jobs_mod, "evaluate_sample_safe", gate)
-    env.services.extra["jobs"] = BenchmarkJobs(env.root, env.services.settings.cache_dir,
-                                               executor="thread", heartbeat_s=0.05)
+    accept_all(env)
+    env.services.extra["jobs"] = _jobs(env, executor="thread", heartbeat_s=0.05)
     yield gate
     for _ in range(10):
         gate.release.release()
@@ -61,6 +77,7 @@ def gated(env: Env, monkeypatch: pytest.MonkeyPatch) -> Iterator[Gate]:
 
 
 def test_job_runs_in_worker_processes_and_matches_eval(env: Env) -> None:
+    accept_all(env)
     r = env.client.post(BASE, json={"methods": ["global", "local", "robust"]}, headers=env.h("annotator"))
     assert r.status_code == 202, r.text
     job = r.json()["job"]
@@ -150,6 +167,7 @@ def test_cancel(env: Env, gated: Gate) -> None:
 
 def test_result_survives_a_new_app_instance(env_factory: Callable[..., Env], tmp_path: Path) -> None:
     e1 = env_factory()
+    accept_all(e1)
     assert e1.client.post(BASE, json={"methods": ["global"]}, headers=e1.h("admin")).status_code == 202
     done = _wait_done(e1)
     e2 = env_factory(f"sqlite:///{tmp_path / 'other.db'}")  # the server restarted
@@ -177,6 +195,7 @@ def test_a_job_killed_with_its_server_reads_interrupted(env: Env) -> None:
     (state_dir / "job.json").write_text(json.dumps({
         "id": "alive", "prior": PRIOR, "methods": ["global"], "status": "running", "total": 3,
         "done": 1, "skipped": 0, "heartbeat": time.time(), "pid": 1}))
+    accept_all(env)
     assert env.client.post(BASE, headers=env.h("annotator")).status_code == 409
 
 
@@ -192,6 +211,7 @@ def test_errors(env: Env) -> None:
     assert env.client.get(BASE, headers=h).json()["job"] is None
     assert env.client.get(f"{BASE}/result.json", headers=h).status_code == 404
     assert env.client.get(f"{BASE}/result.csv", headers=h).status_code == 404
+    accept_all(env)
     for p in (env.root / "evaluation_depths" / "depths_npy").glob("*.npy"):
         p.unlink()
     r = env.client.post(BASE, headers=h)
@@ -202,8 +222,8 @@ def test_errors(env: Env) -> None:
 
 
 def test_a_broken_sample_is_skipped(env: Env) -> None:
-    env.services.extra["jobs"] = BenchmarkJobs(env.root, env.services.settings.cache_dir,
-                                               executor="thread")
+    accept_all(env)
+    env.services.extra["jobs"] = _jobs(env, executor="thread")
     (env.root / "priors" / PRIOR / f"{STEMS[2]}.npy").write_bytes(b"garbage")
     env.client.post(BASE, json={"methods": ["global"]}, headers=env.h("annotator"))
     st = _wait_done(env)
@@ -216,6 +236,7 @@ def test_a_broken_sample_is_skipped(env: Env) -> None:
 def test_job_runs_the_requests_and_states_the_mask(env: Env) -> None:
     from glassrecon_core.request import AlignRequest
 
+    accept_all(env)
     body = {"methods": ["global", "robust"], "seed": 2, "use_mask": True,
             "options": {"robust": {"iterations": 4}}}
     r = env.client.post(BASE, json=body, headers=env.h("annotator"))
@@ -237,3 +258,53 @@ def test_job_runs_the_requests_and_states_the_mask(env: Env) -> None:
     bad = env.client.post("/api/benchmark/synthetic-disparity", headers=env.h("annotator"),
                           json={"methods": ["global"], "options": {"global": {"iterations": 3}}})
     assert bad.status_code == 422 and bad.json()["field"] == "options.iterations"
+
+
+def test_only_accepted_samples_by_default_and_the_filter_is_stated(env: Env) -> None:
+    """The paper evaluates inspected, accepted ground truth: a labeled or rejected sample
+    (whose GT nobody accepted) is left out unless asked for, and the job says so."""
+    import sqlalchemy as sa
+
+    from app.models import Sample
+
+    h = env.h("annotator")
+    # nothing is accepted yet: refused, saying what there is
+    st = env.client.get(BASE, headers=h).json()
+    assert st["eligible"]["accepted"] == 0 and st["eligible"]["labeled"] == len(STEMS)
+    r = env.client.post(BASE, json={"methods": ["global"]}, headers=h)
+    assert r.status_code == 422 and r.json()["field"] == "statuses", r.text
+    assert "no accepted sample" in r.json()["detail"] and "3 labeled" in r.json()["detail"]
+    with env.services.db.write() as s:
+        s.execute(sa.update(Sample).where(Sample.stem == STEMS[0]).values(status="accepted"))
+        s.execute(sa.update(Sample).where(Sample.stem == STEMS[1]).values(status="rejected"))
+    r = env.client.post(BASE, json={"methods": ["global"]}, headers=h)
+    assert r.status_code == 202, r.text
+    job = r.json()["job"]
+    assert job["total"] == 1 and job["statuses"] == ["accepted"]
+    assert job["left_out"] == {"labeled": 1, "rejected": 1}
+    st = _wait_done(env)
+    assert st["eligible"] == {"unlabeled": 0, "in_progress": 0, "labeled": 1, "accepted": 1,
+                              "rejected": 1}
+    res = env.client.get(f"{BASE}/result.json", headers=h).json()
+    assert [s["stem"] for s in res["samples"]] == [STEMS[0]]
+    assert res["job"]["statuses"] == ["accepted"] and "accepted: 1 sample (" in res["title"]
+    # other statuses on request
+    r = env.client.post(BASE, json={"methods": ["global"], "statuses": ["accepted", "labeled"]},
+                        headers=h)
+    assert r.status_code == 202 and r.json()["job"]["total"] == 2
+    assert _wait_done(env)["job"]["status"] == "done"
+    r = env.client.post(BASE, json={"statuses": ["magic"]}, headers=h)
+    assert r.status_code == 422 and r.json()["field"].startswith("statuses")
+
+
+def test_a_cancel_in_progress_is_reported(env: Env, gated: Gate) -> None:
+    h = env.h("annotator")
+    assert env.client.post(BASE, json={"methods": ["global"]}, headers=h).status_code == 202
+    assert gated.started.acquire(timeout=10)
+    assert env.client.get(BASE, headers=h).json()["job"]["cancel_requested"] is False
+    r = env.client.post(f"{BASE}/cancel", headers=h)
+    assert r.status_code == 200 and r.json()["job"]["cancel_requested"] is True
+    assert r.json()["job"]["status"] == "running"  # the sample in flight finishes first
+    gated.release.release()
+    st = _wait_done(env)
+    assert st["job"]["status"] == "cancelled" and "cancel_requested" not in st["job"]

@@ -41,8 +41,18 @@ def test_docs_need_a_token_but_the_login_page_does_not(env: Env) -> None:
     for path in ("/", "/login", "/login?next=/queue"):
         r = c.get(path)
         assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
-    r = c.get("/annotate?stem=x", headers={"Accept": "text/html"})
-    assert r.status_code == 401 and 'href="/login?next=/annotate%3Fstem%3Dx"' in r.text
+    # a browser's page request without a session goes to the login page, and back after it
+    r = c.get("/annotate?stem=x", headers={"Accept": "text/html"}, follow_redirects=False)
+    assert r.status_code == 303, r.status_code
+    assert r.headers["location"] == "/login?next=/annotate%3Fstem%3Dx"
+    assert 'href="/login?next=/annotate%3Fstem%3Dx"' in r.text
+    r = c.get("/queue", headers={"Accept": "text/html,application/xhtml+xml"}, follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/login?next=/queue"
+    # the API, and anything but GET / HEAD, still answers 401
+    r = c.post("/queue", headers={"Accept": "text/html"}, follow_redirects=False)
+    assert r.status_code == 401
+    r = c.get("/api/me", headers={"Accept": "text/html"}, follow_redirects=False)
+    assert r.status_code == 401
     assert c.get("/openapi.json", headers=env.h("reviewer")).status_code == 200
 
 
