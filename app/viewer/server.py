@@ -56,13 +56,15 @@ if TYPE_CHECKING:
     import viser
     from viser import ClientHandle
 
-__all__ = ["ALIGN_METHODS", "TICKET_PATH", "ClientSession", "Ticket", "ViewerServer", "review_reasons"]
+__all__ = ["ALIGN_METHODS", "NO_REASON", "TICKET_PATH", "ClientSession", "Ticket", "ViewerServer", "review_reasons"]
 
 log = logging.getLogger("glassrecon.viewer")
 
 #: Upstream websocket path prefix of the relay's connections: ``/ticket/<ticket>``.
 TICKET_PATH = "/ticket/"
 _NO_PRIOR = "(none)"
+#: The reject-reason dropdown's first entry: no reason chosen yet.
+NO_REASON = "(choose a reason)"
 ALIGN_METHODS: tuple[Method, ...] = ("robust", "local", "global", "none")
 _LAYOUT_LABELS = {"overlay": "overlay", "side by side": "side_by_side"}
 _COLOR_LABELS = {"RGB": "rgb", "error vs GT": "error"}
@@ -364,8 +366,9 @@ class ClientSession:
         g["reload"] = gui.add_button("Reload", color="gray", hint="show the sample as saved now")
         if self.may_review:
             with gui.add_folder("Review"):
-                g["reason"] = gui.add_dropdown("Reject reason", list(review_reasons()),
-                                               initial_value=review_reasons()[0])
+                # nothing is pre-selected: a rejection needs a reason the reviewer chose
+                g["reason"] = gui.add_dropdown("Reject reason", [NO_REASON, *review_reasons()],
+                                               initial_value=NO_REASON)
                 g["comment"] = gui.add_text("Comment", "")
                 g["accept"] = gui.add_button("Accept", color="green")
                 g["reject"] = gui.add_button("Reject", color="red")
@@ -521,6 +524,11 @@ class ClientSession:
                 return False
             g = self._gui
             reason = str(g["reason"].value) if decision == "reject" and "reason" in g else None
+            if decision == "reject" and reason in (None, NO_REASON):
+                self.events.append("reject without a reason")
+                self._note("choose a reason to reject first", title="Choose a reason",
+                           color="yellow")
+                return False
             comment = (str(g["comment"].value).strip() or None) if "comment" in g else None
             try:
                 result = backend.review(self.stem, decision=decision, reason=reason, comment=comment,

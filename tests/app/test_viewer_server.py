@@ -271,3 +271,15 @@ def test_a_deep_link_ticket_opens_the_aligned_prior(viewer: ViewerServer) -> Non
         assert "aligned by **local**" in text and "glass mask used" in text and "iterations=20" in text
         vis = {m["name"]: m["visible"] for f in p.frames for m in f.of_type("SetSceneNodeVisibilityMessage")}
         assert vis[cloud_node("prior")] is True
+
+
+def test_the_review_panel_preselects_no_reject_reason(viewer: ViewerServer, backend: FakeBackend) -> None:
+    from app.viewer.server import NO_REASON
+
+    with connect(viewer, REVIEWER) as rev:
+        assert rev.pump(_scene_shown)
+        reason = rev.labels()["Reject reason"]
+        assert reason["value"] == NO_REASON and reason["props"]["options"][0] == NO_REASON
+        rev.press("Reject")  # no reason chosen: nothing is recorded, the panel asks for one
+        assert rev.pump(lambda q: any(n["title"] == "Choose a reason" for n in q.notifications))
+        assert backend.reviews == [] and backend.status["synth_0000"] == "labeled"
