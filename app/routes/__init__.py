@@ -19,6 +19,7 @@ ROUTERS = (
     "app.routes.export",
     "app.routes.meta",
     "app.routes.compare",
+    "app.routes.probe",
     "app.routes.nav",
     "app.routes.pages",  # last: its /{page} catch-all must not shadow the API
 )

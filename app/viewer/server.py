@@ -56,7 +56,8 @@ if TYPE_CHECKING:
     import viser
     from viser import ClientHandle
 
-__all__ = ["ALIGN_METHODS", "NO_REASON", "TICKET_PATH", "ClientSession", "Ticket", "ViewerServer", "review_reasons"]
+__all__ = ["ALIGN_METHODS", "NO_REASON", "TICKET_PATH", "ClientSession", "Ticket", "ViewerServer",
+           "review_reasons"]
 
 log = logging.getLogger("glassrecon.viewer")
 

@@ -1,0 +1,38 @@
+"""The compare page's values under the cursor: ``POST /api/samples/{stem}/values``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+from pydantic import Field
+
+from app.auth import CurrentUser
+from app.routes.compare import AlignIn, CompareDep
+from app.routes.samples import StemPath
+from app.schemas import ErrorOut
+from app.services.compare import make_requests
+from app.services.probe import pixel_values
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/api", tags=["compare"])
+_ERR: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
+
+
+class ValuesIn(AlignIn):
+    """The align request of the compare page, and the pixel to read."""
+
+    u: int = Field(ge=0, le=65535, description="column of the pixel (pixel centres at integers)")
+    v: int = Field(ge=0, le=65535, description="row of the pixel")
+
+
+@router.post("/samples/{stem}/values", responses=_ERR)
+def sample_values(stem: StemPath, body: ValuesIn, compare: CompareDep,
+                  _user: CurrentUser) -> dict[str, Any]:
+    """Every compare map's value at pixel (u, v): sensor depth, ground truth and each
+    method's aligned depth (meters), its relative error |pred - GT| / GT, the prior (its
+    own units) and the glass instance there. Reads the alignments the align call cached."""
+    requests = make_requests(body.methods, space=body.space, seed=body.seed,
+                             use_mask=body.use_mask, options=body.options)
+    return pixel_values(compare, stem, body.prior, requests, body.u, body.v)
