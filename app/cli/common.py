@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -21,10 +22,12 @@ class CliError(Exception):
 
 
 def progress(items: Iterable[T], *, desc: str, total: int | None = None) -> Iterator[T]:
-    """Wrap ``items`` in a progress bar on stderr (hidden when stderr is not a terminal
-    and GLASSRECON_NO_PROGRESS is set; tqdm itself handles non-tty output)."""
+    """Wrap ``items`` in a progress bar on stderr: none when GLASSRECON_NO_PROGRESS is set
+    (non-empty), nor when stderr is not a terminal (a log file or ``docker logs`` would
+    get the redrawn bars squashed onto one line)."""
+    off = True if os.environ.get("GLASSRECON_NO_PROGRESS") else None  # None: tty only
     yield from tqdm(items, desc=desc, total=total, unit="sample", file=sys.stderr, leave=False,
-                    dynamic_ncols=True, mininterval=0.5)
+                    dynamic_ncols=True, mininterval=0.5, disable=off)
 
 
 def existing_dir(path: str | Path, what: str = "dataset") -> Path:

@@ -67,8 +67,10 @@ def _map_entry(d: FsPath) -> dict[str, Any]:
     info = _read_json(d / "map_info.json") or {}
     plan = _read_json(d / "path.json")
     files = {f: f"/api/nav/{name}/{f}" for f in FILES if (d / f).is_file()}
+    seq = info.get("sequence")
     return {
         "name": name,
+        "sequence": FsPath(seq).name if isinstance(seq, str) and seq else None,
         "depth": info.get("depth", name),
         "resolution_m": info.get("resolution_m"),
         "size": info.get("size"),
@@ -100,9 +102,12 @@ def nav_overview(services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
     """The sequence's maps and paths (empty ``maps`` before ``glassrecon map`` has run)."""
     root = _nav_root(services)
     compare = root / "compare.png"
+    maps = list_maps(root)
+    named = [m["sequence"] for m in maps if m.get("sequence")]
     return {
-        "sequence": FsPath(services.settings.dataset).name,
-        "maps": list_maps(root),
+        # the sequence the maps were fused from (the demo's lobby lives in DATASET/nav/lobby)
+        "sequence": named[0] if named else FsPath(services.settings.dataset).name,
+        "maps": maps,
         "compare": "/api/nav/compare.png" if compare.is_file() else None,
     }
 

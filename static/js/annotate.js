@@ -10,7 +10,9 @@ import { cssColor, overlayLayers } from "./colors.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 import { instancesNear, loadMaskIds, loadSensorDepth, snapPoint } from "./depth.js";
 import { AnnotationModel } from "./editor.js";
+import { fitFeedback, MIN_POINTS, RESIDUAL_COLORS, residualClass, worstPoint } from "./fit_feedback.js";
 import { carriedParams, viewerUrlFromPage } from "./request.js";
+import { renderReviewNote } from "./review_note.js";
 
 /** Clicks snap to valid depth outside the glass within this many image pixels. */
 export const SNAP_PX = 4;
@@ -56,7 +58,12 @@ const state = {
   conflict: null,
   saveError: null,
   statusFilter: new URLSearchParams(location.search).get("status") || "",
+  refusedAt: null, // model revision when a click was refused (not an edit: nothing to undo)
+  reviews: [],
 };
+
+/** localStorage key of "After submit, open the next sample" (default on). */
+const SUBMIT_NEXT_KEY = "glassrecon.annotate.submitNext";
 
 let view = null;
 
@@ -137,14 +144,8 @@ function pointScreen(id, index) {
   return view.toScreen(p[0], p[1]);
 }
 
-function worstIndex(fit) {
-  if (!fit || !fit.residuals_mm) return -1;
-  let worst = -1, value = 0;
-  fit.residuals_mm.forEach((r, i) => {
-    if (r !== null && Math.abs(r) > value) { value = Math.abs(r); worst = i; }
-  });
-  return fit.residuals_mm.filter((r) => r !== null).length >= 4 ? worst : -1;
-}
+/** The point marked as the worst (js/fit_feedback.js: only one worth a look, >= 5 mm). */
+function worstIndex(fit) { return worstPoint(fit); }
 
 const delegate = {
   drawImage(ctx) {
@@ -192,14 +193,15 @@ const delegate = {
         const s = pointScreen(id, index);
         const isSel = state.selectedPoint && state.selectedPoint.id === id
           && state.selectedPoint.index === index;
-        if (index === worst) {
+        if (index === worst) { // coloured by the residual scale (amber: check, red: off)
+          const r = fit.residuals_mm[index];
+          const color = RESIDUAL_COLORS[residualClass(r)];
           ctx.beginPath();
           ctx.arc(s.x, s.y, POINT_RADIUS_PX + 5, 0, 2 * Math.PI);
-          ctx.strokeStyle = "#ff3b3b";
+          ctx.strokeStyle = color;
           ctx.lineWidth = 2.5;
           ctx.stroke();
-          const r = fit.residuals_mm[index];
-          label(ctx, `${r > 0 ? "+" : ""}${r.toFixed(1)} mm`, s.x + 12, s.y - 12, "#ff6b6b");
+          label(ctx, `${r > 0 ? "+" : ""}${r.toFixed(1)} mm`, s.x + 12, s.y - 12, color);
         }
         ctx.beginPath();
         ctx.arc(s.x, s.y, POINT_RADIUS_PX + (selected ? 1 : 0), 0, 2 * Math.PI);
@@ -343,6 +345,8 @@ function placePoint(u, v) {
       setSnapInfo(`not added: inside glass ${glass}, no valid depth within ${SNAP_PX} px`);
       toast(`That pixel is inside glass instance ${glass}: click on its frame, outside the glass.`,
             "info", 4000);
+      state.refusedAt = state.model.revision; // not an edit: Ctrl+Z must not undo a real one
+      $("view").focus({ preventScroll: true }); // the message never takes the keys
       return null;
     }
     setSnapInfo(`no valid sensor depth within ${SNAP_PX} px: point kept where clicked`);
@@ -399,7 +403,7 @@ function renderInstances() {
     head.addEventListener("click", () => selectInstance(id));
     li.append(head);
 
-    if (n > 0) {
+    if (n >= MIN_POINTS) { // before that there is no plane to describe: the hint says why
       const metrics = document.createElement("dl");
       metrics.className = "metrics";
       const matched = fit && fit.matched_id !== null && fit.matched_id !== undefined
@@ -422,17 +426,25 @@ function renderInstances() {
       }
       li.append(metrics);
     }
-    if (fit && fit.warnings && fit.warnings.length) {
+    const feedback = fitFeedback(fit, n, { keyOf: (k) => model.ids.indexOf(k) + 1 });
+    if (feedback.hint) {
+      const hint = document.createElement("p");
+      hint.className = "fit-hint";
+      hint.textContent = feedback.hint;
+      li.append(hint);
+    }
+    if (feedback.warnings.length) {
       const ul = document.createElement("ul");
       ul.className = "warnings";
-      for (const w of fit.warnings) {
+      for (const w of feedback.warnings) {
         const item = document.createElement("li");
-        item.textContent = w.message;
-        item.title = w.code;
+        item.textContent = w.text;
+        item.title = `${w.code}: ${w.detail}`;
+        item.dataset.code = w.code;
         ul.append(item);
       }
       li.append(ul);
-    } else if (fit && fit.ok && n >= 3) {
+    } else if (feedback.ok) {
       const ok = document.createElement("p");
       ok.className = "fit-ok";
       ok.textContent = "plane fits";
@@ -458,15 +470,24 @@ function residualTable(id, fit) {
     if (state.selectedPoint && state.selectedPoint.id === id && state.selectedPoint.index === i) {
       tr.classList.add("selected");
     }
+    const cls = residualClass(r);
     tr.innerHTML = `<td>${i + 1}</td><td>${p[0]}, ${p[1]}</td>`
-      + `<td class="residual">${r === undefined ? "…" : r === null ? "not used"
+      + `<td class="residual${cls ? " res-" + cls : ""}">${r === undefined ? "…" : r === null ? "not used"
         : `${r > 0 ? "+" : ""}${r.toFixed(1)} mm`}${i === worst ? " (worst)" : ""}</td>`;
     tr.title = "Select this point (arrow keys nudge it)";
     tr.addEventListener("click", () => { state.selectedPoint = { id, index: i }; renderInstances(); view.invalidate(); });
     body.append(tr);
   });
   table.append(body);
-  return table;
+  const wrap = document.createElement("div");
+  wrap.className = "residual-box";
+  const legend = document.createElement("p");
+  legend.className = "residual-legend";
+  legend.title = "Residual: the point's distance to the fitted plane (docs/pages.md, Residual colours)";
+  legend.innerHTML = '<i class="res-good"></i>&lt; 5 mm fine <i class="res-check"></i>5–10 mm check '
+    + '<i class="res-bad"></i>≥ 10 mm off the frame?';
+  wrap.append(table, legend);
+  return wrap;
 }
 
 function updateButtons() {
@@ -569,6 +590,7 @@ async function save({ submit = null } = {}) {
     state.saveError = null;
     setStatus(resp.status);
     onSaved();
+    if (wantSubmit && submit === true) afterSubmit();
     return true;
   } catch (err) {
     if (err instanceof ApiError && err.status === 409) {
@@ -588,7 +610,25 @@ async function save({ submit = null } = {}) {
   }
 }
 
+/** After an explicit submit: the next sample of the list this page came from (unless the
+ * setting says stay), as CVAT and Label Studio do. */
+function afterSubmit() {
+  if (!$("submit-next").checked) {
+    toast(`${state.stem} submitted for review.`, "ok", 3000);
+    return;
+  }
+  neighbour(state.stem, +1, { status: state.statusFilter || undefined }).then((stem) => {
+    if (!stem) {
+      toast(`${state.stem} submitted. That was the last sample of this list.`, "ok", 5000);
+      return;
+    }
+    if (state.model.key() !== state.savedKey) return; // edited meanwhile: stay
+    location.assign(pageUrl("annotate", stem, { status: state.statusFilter }));
+  }).catch(showError);
+}
+
 function onSaved() {
+  renderReviewNote($("review-note"), state.reviews, { version: state.version, me: state.user.name });
   // the server regenerated this sample's ground truth
   state.backgrounds.delete("gt");
   if (![...$("background").options].some((o) => o.value === "gt")) fillBackgroundSelect();
@@ -606,9 +646,12 @@ function showConflict(err) {
   state.conflict = { current, version: body.current_version ?? null };
   const who = current && current.updated_by ? current.updated_by : "someone";
   const when = current && current.updated_at ? new Date(current.updated_at).toLocaleString() : "";
+  const mine = who === state.user.name;
+  $("conflict-title").textContent = `This sample was saved elsewhere (another tab or user: ${who})`;
   $("conflict-text").textContent = current
-    ? `${who} saved ${state.stem} ${when ? "at " + when + " " : ""}(version ${current.version}) `
-      + `after you opened it at version ${state.version}.`
+    ? `${mine ? `You (${who}), in another tab or window,` : who} saved ${state.stem} `
+      + `${when ? "at " + when + " " : ""}(version ${current.version}) `
+      + `after this page opened it at version ${state.version}.`
     : err.detail;
   $("conflict-mine").disabled = !current; // e.g. accepted meanwhile: nothing to overwrite
   const dlg = $("conflict-dialog");
@@ -671,6 +714,19 @@ async function go(direction) {
 
 // ------------------------------------------------------------------ keyboard
 
+/** Undo the last edit; right after a refused click (which changed nothing) the first
+ * undo only says so, so that it never takes back a real point the user did not mean. */
+function undo() {
+  if (state.refusedAt !== null && state.refusedAt === state.model.revision) {
+    state.refusedAt = null;
+    setSnapInfo("nothing undone: the last click was refused and added no point "
+      + "(Ctrl+Z again undoes the last edit)");
+    return false;
+  }
+  state.refusedAt = null;
+  return state.model.undo();
+}
+
 function nudge(dx, dy) {
   const sp = state.selectedPoint;
   if (!sp || !state.editable) return;
@@ -713,7 +769,7 @@ function onKey(ev) {
   if (ctrl && (key === "z" || key === "Z")) {
     ev.preventDefault();
     if (!state.editable) return;
-    if (ev.shiftKey) state.model.redo(); else state.model.undo();
+    if (ev.shiftKey) state.model.redo(); else undo();
     return;
   }
   if (ctrl && (key === "y" || key === "Y")) { ev.preventDefault(); if (state.editable) state.model.redo(); return; }
@@ -768,13 +824,16 @@ function wireControls() {
   $("zoom-in").addEventListener("click", () => view.zoomBy(1.25));
   $("zoom-out").addEventListener("click", () => view.zoomBy(0.8));
   $("zoom-fit").addEventListener("click", () => view.fit());
-  $("undo").addEventListener("click", () => state.model.undo());
+  $("undo").addEventListener("click", () => undo());
   $("redo").addEventListener("click", () => state.model.redo());
   $("delete-point").addEventListener("click", deleteSelectedPoint);
   $("save").addEventListener("click", () => save());
   $("submit").addEventListener("click", () => save({ submit: true }));
   $("help").addEventListener("click", () => $("help-dialog").showModal());
   $("help-close").addEventListener("click", () => $("help-dialog").close());
+  const next = $("submit-next");
+  next.checked = localStorage.getItem(SUBMIT_NEXT_KEY) !== "false";
+  next.addEventListener("change", () => localStorage.setItem(SUBMIT_NEXT_KEY, String(next.checked)));
   $("prev-sample").addEventListener("click", () => go(-1));
   $("next-sample").addEventListener("click", () => go(+1));
   $("conflict-theirs").addEventListener("click", () => resolveConflict("theirs"));
@@ -803,9 +862,12 @@ async function main() {
   view = new CanvasView($("view"), delegate);
   wireControls();
 
-  const [user, metaInfo, detail, ann] = await Promise.all([
+  const [user, metaInfo, detail, ann, reviews] = await Promise.all([
     initHeader(), meta(), api(sampleUrl(state.stem)), api(sampleUrl(state.stem, "/annotation")),
+    api(sampleUrl(state.stem, "/reviews")).catch(() => []),
   ]);
+  state.reviews = reviews;
+  renderReviewNote($("review-note"), reviews, { version: ann.version, me: user.name });
   state.user = user;
   state.meta = metaInfo;
   state.detail = detail;

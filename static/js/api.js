@@ -1,5 +1,7 @@
 // Fetch wrapper for the GlassRecon REST API (the login cookie goes along by itself),
-// error display, and the shared page header.
+// error display, and the shared page header (js/topbar.js).
+
+import { renderTopbar, ROLE_CAN } from "./topbar.js";
 
 export class ApiError extends Error {
   constructor(status, detail, body) {
@@ -111,24 +113,12 @@ export function meta() {
   return metaPromise;
 }
 
-export const ROLE_CAN = {
-  annotate: (role) => role === "annotator" || role === "admin",
-  review: (role) => role === "reviewer" || role === "admin",
-};
+export { ROLE_CAN };
 
-/** Fill the page header's user box and wire the sign-out button. */
+/** The shared top bar (js/topbar.js: pages, user, role, sign out) for the signed-in user. */
 export async function initHeader() {
   const user = await me();
-  const box = document.getElementById("user-box");
-  if (box) {
-    box.querySelector(".user-name").textContent = user.name;
-    box.querySelector(".user-role").textContent = user.role;
-    box.querySelector(".sign-out").addEventListener("click", async () => {
-      try { await api("/api/logout", { method: "POST", noRedirect: true }); } catch { /* ignore */ }
-      location.assign("/login");
-    });
-  }
-  document.body.dataset.role = user.role;
+  renderTopbar(user, { logout: () => api("/api/logout", { method: "POST", noRedirect: true }) });
   return user;
 }
 

@@ -5,9 +5,10 @@
 //
 // URL: /benchmark?prior=NAME
 
-import { ApiError, api, formatTime, initHeader, meta, pageUrl, showError, toast } from "./api.js";
+import { ApiError, api, formatTime, initHeader, meta, pageUrl, showError, STATUS_LABELS, toast } from "./api.js";
 import { bestValues, fmt, METHOD_LABELS, methodBoxes } from "./compare.js";
 import { maskStatement, methodOptionParams } from "./request.js";
+import { plural } from "./text.js";
 
 const $ = (id) => document.getElementById(id);
 const SVG = "http://www.w3.org/2000/svg";
@@ -15,6 +16,9 @@ const ACTIVE = ["queued", "running"];
 const GROUP_LABELS = { all: "All", easy: "Easy", hard: "Hard", glass: "Glass only" };
 const SPLIT_COLORS = { easy: "#4ea1ff", hard: "#ffb84d" };
 const POLL_MS = 1000;
+/** Workflow statuses a benchmark may evaluate; accepted (inspected GT) by default. */
+export const STATUS_CHOICES = ["accepted", "labeled", "in_progress", "rejected", "unlabeled"];
+const DEFAULT_STATUSES = ["accepted"];
 
 const state = {
   prior: new URLSearchParams(location.search).get("prior") || "",
@@ -23,6 +27,7 @@ const state = {
   result: null,
   resultJobId: null,
   timer: null,
+  eligible: null, // {status: samples with GT and the prior}, from GET /api/benchmark/{prior}
 };
 
 // ------------------------------------------------------------------ status and progress
@@ -45,33 +50,41 @@ function renderProgress(st) {
   bar.firstElementChild.style.width = `${pct}%`;
   bar.setAttribute("aria-valuenow", String(pct));
   let text;
+  const n = (k) => plural(k, "sample");
   if (!job) {
     text = "No benchmark has run for this prior yet.";
+  } else if (ACTIVE.includes(status) && job.cancel_requested) {
+    const flying = (job.current || []).length;
+    text = `Cancelling: waiting for ${flying ? plural(flying, "sample") + " in flight" : "the samples in flight"}`
+      + ` to finish (${job.done} of ${n(job.total)} done)…`;
   } else if (ACTIVE.includes(status)) {
-    text = `${status === "queued" ? "Starting" : "Running"}: ${job.done} of ${job.total} samples`
+    text = `${status === "queued" ? "Starting" : "Running"}: ${job.done} of ${n(job.total)}`
       + (job.skipped ? ` (${job.skipped} skipped)` : "")
       + (job.elapsed_s ? ` · ${duration(job.elapsed_s)} elapsed` : "")
       + (job.eta_s != null && job.done < job.total ? ` · about ${duration(job.eta_s)} left` : "")
       + (job.current?.length ? ` · now ${job.current.join(", ")}` : "")
       + ` · started by ${job.user || "?"}; you may reload or leave this page`;
   } else if (status === "done") {
-    text = `Done: ${job.done} samples` + (job.skipped ? ` (${job.skipped} skipped)` : "")
+    text = `Done: ${n(job.done)}` + (job.skipped ? ` (${job.skipped} skipped)` : "")
       + ` in ${duration(job.elapsed_s)} · finished ${formatTime(job.finished_at)}`
-      + (job.lacking ? ` · ${job.lacking} samples lack ground truth or the prior` : "");
+      + (job.lacking ? ` · ${n(job.lacking)} without ground truth or the prior` : "");
   } else if (status === "failed") {
-    text = `Failed after ${job.done} of ${job.total} samples: ${job.error || "unknown error"}`;
+    text = `Failed after ${job.done} of ${n(job.total)}: ${job.error || "unknown error"}`;
+  } else if (status === "cancelled") {
+    text = `Cancelled after ${job.done} of ${n(job.total)}; nothing was saved.`;
   } else {
-    text = `${status[0].toUpperCase()}${status.slice(1)}: ${job.message || ""} (${job.done} of ${job.total} samples)`;
+    text = `${status[0].toUpperCase()}${status.slice(1)}: ${job.message || ""} (${job.done} of ${n(job.total)})`;
   }
   const res = st.result;
   if (res && (!job || res.job_id !== job.id)) {
-    text += ` · showing the last completed result (${formatTime(res.finished_at)}, ${res.samples} samples)`;
+    text += ` · showing the last completed result (${formatTime(res.finished_at)}, ${n(res.samples)})`;
   }
   $("progress-text").textContent = text;
   const active = ACTIVE.includes(status);
   $("run").disabled = active;
-  $("run").textContent = active ? "Running…" : "Run benchmark";
-  $("cancel").hidden = !active;
+  $("run").textContent = active ? (job.cancel_requested ? "Cancelling…" : "Running…") : "Run benchmark";
+  $("cancel").hidden = !active || !!job.cancel_requested;
+  if (st.eligible) { state.eligible = st.eligible; renderStatusBoxes(); }
   for (const id of ["download-json", "download-csv"]) {
     const a = $(id);
     a.setAttribute("aria-disabled", res ? "false" : "true");
@@ -108,6 +121,7 @@ function renderResult(res) {
   body.replaceChildren();
   if (!res) {
     body.innerHTML = '<tr><td class="muted">no result yet: run the benchmark</td></tr>';
+    $("table-filter").textContent = "";
     renderPlot();
     return;
   }
@@ -162,6 +176,7 @@ function renderResult(res) {
     }
     body.append(tr);
   }
+  $("table-filter").textContent = filterText(res.job, res.counts.all) + ".";
   $("table-caption").textContent = `${res.title}. `
     + "Per-image AbsRel (mean |pred − GT| / GT, lower is better ↓) and δ1 (share of pixels within a factor "
     + "1.25 of GT, higher is better ↑), averaged over images. Easy: the sensor's own AbsRel ≤ 0.03; hard: "
@@ -333,7 +348,7 @@ function renderPlot() {
   const yBetter = pts.filter((p) => (isDelta ? p.y > p.x : p.y < p.x)).length;
   const same = pts.filter((p) => p.y === p.x).length;
   $("plot-summary").textContent = mx === my ? "Choose two different methods."
-    : `${name(my)} is better than ${name(mx)} on ${yBetter} of ${pts.length} samples`
+    : `${name(my)} is better than ${name(mx)} on ${yBetter} of ${plural(pts.length, "sample")}`
       + (same ? ` (equal on ${same})` : "") + ".";
 }
 
@@ -354,21 +369,81 @@ export function compareUrl(res, stem) {
 async function start() {
   const methods = [...$("methods").querySelectorAll("input:checked")].map((i) => i.value);
   if (!methods.length) { toast("Choose at least one method.", "info"); return; }
+  const statuses = chosenStatuses();
+  if (!statuses.length) { toast("Choose at least one status of samples to evaluate.", "info"); return; }
   $("run").disabled = true;
+  let refused = null;
   try {
-    await api(`/api/benchmark/${encodeURIComponent(state.prior)}`, { method: "POST", body: { methods } });
+    await api(`/api/benchmark/${encodeURIComponent(state.prior)}`, { method: "POST", body: { methods, statuses } });
   } catch (err) {
     if (err instanceof ApiError && err.status === 409) toast(err.message, "info");
+    else if (err instanceof ApiError && err.status === 422) refused = err.message;
     else showError(err);
   }
   await refresh();
+  if (refused) showFilterNote(refused);
 }
 
 async function cancel() {
+  $("cancel").hidden = true; // at once: the samples in flight finish first
+  $("progress-text").textContent = "Cancelling: waiting for the samples in flight to finish…";
   try {
     await api(`/api/benchmark/${encodeURIComponent(state.prior)}/cancel`, { method: "POST" });
   } catch (err) { showError(err); }
   await refresh();
+}
+
+// ------------------------------------------------------------------ status filter
+
+/** "accepted: 8 samples" (the statuses a job evaluated), with what it left out. */
+export function filterText(job, count) {
+  const which = (job.statuses && job.statuses.length ? job.statuses : null);
+  const head = which ? `${which.map((k) => (STATUS_LABELS[k] || k).toLowerCase()).join(", ")}: ` : "all statuses: ";
+  const left = Object.entries(job.left_out || {}).filter(([, k]) => k > 0)
+    .map(([k, c]) => `${c} ${(STATUS_LABELS[k] || k).toLowerCase()}`);
+  return head + plural(count, "sample") + (left.length ? ` (left out: ${left.join(", ")})` : "");
+}
+
+function chosenStatuses() {
+  return [...$("statuses").querySelectorAll("input:checked")].map((i) => i.value);
+}
+
+function renderStatusBoxes() {
+  const box = $("statuses");
+  const chosen = box.querySelector("input") ? chosenStatuses() : DEFAULT_STATUSES;
+  for (const el of [...box.querySelectorAll("label")]) el.remove();
+  for (const k of STATUS_CHOICES) {
+    const label = document.createElement("label");
+    const input = document.createElement("input");
+    input.type = "checkbox";
+    input.value = k;
+    input.checked = chosen.includes(k);
+    input.addEventListener("change", () => showFilterNote());
+    const count = state.eligible ? state.eligible[k] ?? 0 : null;
+    label.title = count === null ? STATUS_LABELS[k]
+      : `${plural(count, "sample")} with ground truth and this prior are ${(STATUS_LABELS[k] || k).toLowerCase()}`;
+    label.append(input, ` ${(STATUS_LABELS[k] || k).toLowerCase()}${count === null ? "" : ` (${count})`}`);
+    box.append(label);
+  }
+  showFilterNote();
+}
+
+/** Say, before a run, when the chosen statuses have no sample to evaluate (or `text`). */
+function showFilterNote(text = null) {
+  const note = $("filter-note");
+  if (!text && state.eligible) {
+    const chosen = chosenStatuses();
+    const have = chosen.reduce((a, k) => a + (state.eligible[k] || 0), 0);
+    if (chosen.length && !have) {
+      const other = STATUS_CHOICES.filter((k) => !chosen.includes(k) && state.eligible[k])
+        .map((k) => `${state.eligible[k]} ${(STATUS_LABELS[k] || k).toLowerCase()}`);
+      text = `No ${chosen.map((k) => (STATUS_LABELS[k] || k).toLowerCase()).join(" or ")} sample has ground truth and this prior yet`
+        + (other.length ? ` (there are ${other.join(", ")})` : "")
+        + ": accept samples on the review page, or tick other statuses.";
+    }
+  }
+  note.hidden = !text;
+  note.textContent = text || "";
 }
 
 async function selectPrior(name) {
@@ -380,6 +455,7 @@ async function selectPrior(name) {
   const st = await refresh();
   const last = st.job?.methods || st.result?.methods;
   methodBoxes($("methods"), last?.length ? last : ["global", "local", "robust"], !!st.metric);
+  renderStatusBoxes();
 }
 
 async function main() {

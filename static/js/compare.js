@@ -12,6 +12,7 @@ import {
   api, initHeader, neighbour, pageUrl, sampleUrl, showError, stemFromLocation, toast,
 } from "./api.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
+import { attachProbe } from "./compare_probe.js";
 import { maskStatement, methodOptionParams, methodOptions } from "./request.js";
 
 const $ = (id) => document.getElementById(id);
@@ -20,6 +21,11 @@ const DEFAULT_METHODS = ["global", "local", "robust"];
 export const METHOD_LABELS = {
   global: "Global LS", local: "Local RANSAC", robust: "Robust (ours)", none: "None (metric prior)",
 };
+/** The one definition of the sensor's AbsRel (the badge, the raw row, the easy / hard
+ * split; the server sends it as sensor.definition). */
+export const SENSOR_ABSREL = "Sensor AbsRel: mean |raw − GT| / GT over the pixels where both the "
+  + "sensor and the ground truth have a value (missing readings are left out); the published "
+  + "easy / hard criterion: easy ≤ 0.03.";
 
 const params = new URLSearchParams(location.search);
 const state = {
@@ -198,10 +204,15 @@ function renderMetrics(res) {
   if (res.has_gt) {
     const tr = document.createElement("tr");
     tr.className = "sensor";
-    cell(tr, "Raw sensor", "", "the sensor depth itself, no prior (missing readings count as misses)");
+    const defn = res.sensor.definition || SENSOR_ABSREL;
+    cell(tr, "Raw sensor", "", `the sensor depth itself, no prior. ${defn}`);
     cell(tr, "—");
     cell(tr, "—");
-    for (const col of COLUMNS) cell(tr, fmt.rel(col.get(res.sensor)));
+    for (const col of COLUMNS) {
+      const v = col.get(res.sensor);
+      const td = cell(tr, fmt.rel(v), "", v == null ? "no pixel with both a reading and GT" : defn);
+      td.dataset.key = col.key;
+    }
     cell(tr, "—");
     cell(tr, "—");
     cell(tr, "");
@@ -217,9 +228,10 @@ function bestMethod(res) {
 
 async function renderImages(res) {
   forgetImages();
-  const cols = Math.max(4, res.methods.length);
-  for (const id of ["input-tiles", "aligned-tiles", "error-tiles"]) {
-    $(id).style.setProperty("--cols", String(cols));
+  // each row as many columns as it has maps: no empty fourth column under three methods
+  const cols = { "input-tiles": 4, "aligned-tiles": res.methods.length, "error-tiles": res.methods.length };
+  for (const [id, n] of Object.entries(cols)) {
+    $(id).style.setProperty("--cols", String(Math.max(1, n)));
     $(id).style.setProperty("--aspect", `${res.width} / ${res.height}`);
     $(id).replaceChildren();
   }
@@ -230,8 +242,9 @@ async function renderImages(res) {
   jobs.push(loadImage(rgb.wrap, res.urls.rgb, `RGB image of ${res.stem}`));
   const raw = tile(inputs, {
     title: "Sensor depth", kind: "raw",
-    note: res.sensor_absrel == null ? "" : `AbsRel vs GT <strong>${fmt.rel(res.sensor_absrel)}</strong>`,
+    note: res.sensor_absrel == null ? "" : `sensor AbsRel <strong>${fmt.rel(res.sensor_absrel)}</strong>`,
   });
+  raw.fig.querySelector("figcaption .num")?.setAttribute("title", res.sensor.definition || SENSOR_ABSREL);
   jobs.push(loadImage(raw.wrap, res.urls.raw, "sensor depth, colour-mapped"));
   const gt = tile(inputs, { title: "Ground truth", kind: "gt" });
   if (res.urls.gt) jobs.push(loadImage(gt.wrap, res.urls.gt, "ground-truth depth, colour-mapped"));
@@ -281,6 +294,13 @@ async function renderImages(res) {
   }));
   $("error-bar-label").textContent = `% of the GT depth (0 – ${(100 * er.max).toFixed(0)} %, one scale for all methods)`;
   await Promise.all(jobs);
+  // the value under the cursor on every map, the same pixel on all of them
+  attachProbe(document.querySelector("main"), {
+    width: res.width, height: res.height, methods: res.methods.filter((m) => !m.error).map((m) => m.method),
+    request: () => ({ prior: state.prior, methods: state.methods, seed: state.seed,
+                      use_mask: state.useMask, options: chosenOptions() }),
+    url: sampleUrl(state.stem, "/values"),
+  });
 }
 
 // ------------------------------------------------------------------ controls
@@ -372,6 +392,7 @@ async function run() {
     const split = $("sample-split");
     split.hidden = !res.split;
     split.textContent = res.split ? `${res.split} (sensor AbsRel ${fmt.rel(res.sensor_absrel)})` : "";
+    split.title = res.sensor.definition || SENSOR_ABSREL;
     const cached = res.methods.filter((m) => m.cached).length;
     $("run-info").textContent = `${res.width}×${res.height} px · ${res.glass_pixels} glass pixels · `
       + `${cached} of ${res.methods.length} from the cache · ${Math.round(performance.now() - t0)} ms`;
@@ -402,7 +423,13 @@ async function go(direction) {
 
 async function main() {
   state.stem = stemFromLocation("compare");
-  if (!state.stem) { location.replace("/benchmark"); return; }
+  if (!state.stem) { // the top bar's Compare: the first accepted sample, else the first one
+    const [acc, all] = await Promise.all([api("/api/samples?status=accepted&limit=1"),
+                                          api("/api/samples?limit=1")]);
+    const first = acc.items[0] || all.items[0];
+    location.replace(first ? pageUrl("compare", first.stem, {}) : "/queue");
+    return;
+  }
   $("sample-stem").textContent = state.stem;
   document.title = `GlassRecon · compare ${state.stem}`;
   $("annotate-link").href = pageUrl("annotate", state.stem, {});

@@ -91,7 +91,7 @@ function actionLinks(sample) {
   a.textContent = ROLE_CAN.annotate(role) && sample.status !== "accepted" ? "Annotate" : "View";
   a.title = `Open ${sample.stem} on the annotation page`;
   wrap.append(a);
-  if (sample.status !== "unlabeled") {
+  if (sample.status !== "unlabeled" && ROLE_CAN.review(role)) { // only those who can review
     const r = document.createElement("a");
     r.className = "button-link";
     r.href = pageUrl("review", sample.stem, { status: state.status });

@@ -2,17 +2,22 @@
 // per-instance plane diagnostics flagged against thresholds, accept / reject.
 
 import {
-  api, ApiError, formatTime, initHeader, meta, pageUrl, ROLE_CAN, sampleUrl, showError,
-  statusBadge, stemFromLocation, toast,
+  api, ApiError, formatTime, initHeader, isTyping, meta, neighbour, pageUrl, ROLE_CAN, sampleUrl,
+  showError, statusBadge, stemFromLocation, toast,
 } from "./api.js";
 import { CanvasView } from "./canvas_view.js";
 import { cssColor, overlayLayers } from "./colors.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 import { loadMaskIds, loadSensorDepth } from "./depth.js";
+import { RESIDUAL_COLORS, residualClass, worstPoint } from "./fit_feedback.js";
 import { carriedParams, viewerUrlFromPage } from "./request.js";
+import { shortTime } from "./text.js";
 
 /** Flag thresholds when the server gives none (GET /api/meta `review_thresholds`). */
 export const DEFAULT_THRESHOLDS = { rms_mm: 10, border_jump_mm: 30, hull_ratio_min: 0.5 };
+/** The fixed depth colour range (meters) for comparing samples; the default is per sample. */
+export const FIXED_RANGE_M = [0, 10];
+const FIXED_KEY = "glassrecon.review.fixedRange";
 
 const $ = (id) => document.getElementById(id);
 
@@ -22,6 +27,8 @@ const state = {
   rgb: null, depthImages: new Map(), depthKind: "gt", layers: null, depth: null,
   opacity: 0.3, cursor: null,
   statusFilter: new URLSearchParams(location.search).get("status") || "",
+  fixedRange: localStorage.getItem(FIXED_KEY) === "true",
+  reviews: [],
 };
 
 let rgbView = null, depthView = null;
@@ -40,7 +47,7 @@ function drawPoints(ctx, view) {
       if (i === worst) {
         ctx.beginPath();
         ctx.arc(s.x, s.y, 10, 0, 2 * Math.PI);
-        ctx.strokeStyle = "#ff3b3b";
+        ctx.strokeStyle = RESIDUAL_COLORS[residualClass(inst.residuals_mm[i])];
         ctx.lineWidth = 2.5;
         ctx.stroke();
       }
@@ -73,7 +80,7 @@ function makeDelegate(kind) {
           ctx.globalAlpha = 1;
         }
       } else {
-        const img = state.depthImages.get(state.depthKind);
+        const img = state.depthImages.get(state.depthShown);
         if (img) ctx.drawImage(img.bitmap, 0, 0);
       }
     },
@@ -93,25 +100,30 @@ function makeDelegate(kind) {
   };
 }
 
-function worstIndex(inst) {
-  let worst = -1, value = -1;
-  (inst.residuals_mm || []).forEach((r, i) => {
-    if (r !== null && Math.abs(r) > value) { value = Math.abs(r); worst = i; }
-  });
-  return (inst.residuals_mm || []).filter((r) => r !== null).length >= 4 ? worst : -1;
-}
+function worstIndex(inst) { return worstPoint(inst); }
 
 const DEPTH_LABELS = { gt: "GT depth", raw: "Raw sensor depth", completed: "Completed depth" };
+
+/** The depth image URL of `kind`: the sample's own range (the server's default: 1st-99th
+ * percentile of the valid sensor depth, shared by raw, GT and completed), or the fixed range. */
+function depthUrl(kind, fixed) {
+  const base = sampleUrl(state.stem, `/depth/${encodeURIComponent(kind)}.png`);
+  return fixed && !kind.startsWith("prior-") ? `${base}?min=${FIXED_RANGE_M[0]}&max=${FIXED_RANGE_M[1]}` : base;
+}
 
 async function showDepth(kind) {
   state.depthKind = kind;
   $("depth-kind").value = kind;
-  let img = state.depthImages.get(kind);
+  const isPrior = kind.startsWith("prior-");
+  const fixed = state.fixedRange && !isPrior;
+  $("fixed-range").disabled = isPrior;
+  const key = `${kind}|${fixed ? "fixed" : "sample"}`;
+  let img = state.depthImages.get(key);
   const missing = $("depth-missing");
   if (!img) {
     try {
-      img = await loadBitmap(sampleUrl(state.stem, `/depth/${encodeURIComponent(kind)}.png`));
-      state.depthImages.set(kind, img);
+      img = await loadBitmap(depthUrl(kind, fixed));
+      state.depthImages.set(key, img);
       missing.hidden = true;
     } catch (err) {
       if (err instanceof ApiError && err.status === 404) {
@@ -125,10 +137,23 @@ async function showDepth(kind) {
   } else {
     missing.hidden = true;
   }
+  if (state.depthKind !== kind) return; // switched meanwhile
+  state.depthShown = key;
   $("colorbar").hidden = $("colorbar-unit").hidden = !img.range;
   if (img.range) {
-    await drawColorbar($("colorbar"), img.range, { invert: img.range.unit === "disparity" });
-    $("colorbar-unit").textContent = img.range.unit;
+    const r = img.range;
+    const name = DEPTH_LABELS[kind] || `Prior ${kind.slice(6)}`;
+    const unit = r.unit === "m" ? "m" : r.unit;
+    const how = isPrior ? "its own range" : fixed ? `fixed ${FIXED_RANGE_M[0]}–${FIXED_RANGE_M[1]} m`
+      : `this sample: ${r.lo.toFixed(2)}–${r.hi.toFixed(2)} m`;
+    const label = $("colorbar-unit");
+    label.textContent = `${name}, ${unit} · ${how}`;
+    label.dataset.scale = isPrior ? "prior" : fixed ? "fixed" : "sample";
+    label.title = isPrior ? "the prior in its own units (relative depth or disparity)"
+      : fixed ? "one fixed range for every sample, to compare samples"
+        : "scaled to this sample: 1st–99th percentile of its valid sensor depth (raw, GT and "
+          + "completed share it, as on the annotation page)";
+    await drawColorbar($("colorbar"), r, { invert: r.unit === "disparity" });
   }
   depthView.invalidate();
 }
@@ -212,6 +237,8 @@ function renderDiagnostics() {
 
 async function renderReviews() {
   const list = await api(sampleUrl(state.stem, "/reviews"));
+  state.reviews = list;
+  if (state.user) renderDecision();
   const ul = $("reviews");
   ul.replaceChildren();
   if (!list.length) { ul.innerHTML = '<li class="muted">none</li>'; return; }
@@ -232,14 +259,29 @@ function renderDecision() {
     controls.hidden = true;
     note.hidden = false;
     note.textContent = `Your role (${role}) cannot accept or reject; reviewers and admins can.`;
-    $("next-review").hidden = true;
+    $("next-review").hidden = $("prev-review").hidden = true;
     return;
   }
   const status = state.annotation.status;
   const open = status === "labeled";
   controls.hidden = !open;
   note.hidden = open;
-  note.textContent = open ? "" : `This sample is ${status.replace("_", " ")}: only labeled samples can be reviewed.`;
+  note.textContent = open ? "" : decisionNote(status);
+}
+
+/** Why there is nothing to decide, as the reviewer would say it. */
+function decisionNote(status) {
+  const last = state.reviews[0];
+  if ((status === "accepted" || status === "rejected") && last) {
+    const who = last.reviewer && last.reviewer === state.user.name ? "you" : (last.reviewer || "a reviewer");
+    const verb = last.decision === "accept" ? "Accepted" : "Rejected";
+    return `${verb} by ${who} at ${shortTime(last.created_at)}`
+      + (last.reason ? ` (${last.reason})` : "") + ".";
+  }
+  if (status === "accepted") return "Accepted.";
+  if (status === "rejected") return "Rejected: waiting for the annotator's rework.";
+  if (status === "in_progress") return "In progress: the annotator has not submitted it for review yet.";
+  return "Not annotated yet: nothing to review.";
 }
 
 async function decide(decision) {
@@ -261,11 +303,54 @@ async function decide(decision) {
     toast(`${state.stem} ${res.status}.`, "ok", 3000);
     renderFacts();
     renderDecision();
-    await renderReviews();
+    await renderReviews(); // then the note names the decision just made
+    $("view-rgb").focus({ preventScroll: true }); // the keys (N, P) go to the page again
   } catch (err) {
     showError(err);
   } finally {
     $("accept").disabled = $("reject").disabled = false;
+  }
+}
+
+/** N / P: the next / previous sample of the list this page came from (labeled by default). */
+async function go(direction) {
+  try {
+    const status = state.statusFilter || "labeled";
+    const stem = await neighbour(state.stem, direction, { status });
+    if (!stem) {
+      toast(direction > 0 ? "No later sample in this list." : "No earlier sample in this list.", "info", 3000);
+      return;
+    }
+    location.assign(pageUrl("review", stem, { status }));
+  } catch (err) { showError(err); }
+}
+
+function canDecide() {
+  return ROLE_CAN.review(state.user.role) && state.annotation.status === "labeled";
+}
+
+function onKey(ev) {
+  const help = $("help-dialog");
+  if (help.open) {
+    if (ev.key === "?" || ev.key === "Escape") { ev.preventDefault(); help.close(); }
+    return;
+  }
+  const inForm = ev.target === $("reason") || ev.target === $("comment");
+  if (inForm && ev.key === "Enter" && (ev.ctrlKey || ev.metaKey)) { ev.preventDefault(); decide("reject"); return; }
+  if (inForm && ev.key === "Escape") { ev.preventDefault(); $("view-rgb").focus({ preventScroll: true }); return; }
+  if (isTyping(ev) || ev.ctrlKey || ev.metaKey || ev.altKey) return;
+  switch (ev.key) {
+    case "a": case "A":
+      if (canDecide()) { ev.preventDefault(); decide("accept"); }
+      break;
+    case "r": case "R":
+      if (canDecide()) { ev.preventDefault(); $("reason").focus(); }
+      break;
+    case "n": case "N": ev.preventDefault(); go(+1); break;
+    case "p": case "P": ev.preventDefault(); go(-1); break;
+    case "0": rgbView.fit(); break;
+    case "?": ev.preventDefault(); help.showModal(); break;
+    default: break;
   }
 }
 
@@ -280,7 +365,12 @@ async function nextInQueue() {
 
 async function main() {
   state.stem = stemFromLocation("review");
-  if (!state.stem) { location.replace("/queue"); return; }
+  if (!state.stem) { // the top bar's Review: the first sample waiting for review
+    const list = await api("/api/samples?status=labeled&limit=1");
+    location.replace(list.items.length ? pageUrl("review", list.items[0].stem, { status: "labeled" })
+      : "/queue?status=labeled");
+    return;
+  }
   $("sample-stem").textContent = state.stem;
   document.title = `GlassRecon · review ${state.stem}`;
   $("annotate-link").href = pageUrl("annotate", state.stem, carriedParams(location.search));
@@ -321,8 +411,16 @@ async function main() {
   $("accept").addEventListener("click", () => decide("accept"));
   $("reject").addEventListener("click", () => decide("reject"));
   $("next-review").addEventListener("click", nextInQueue);
-  window.addEventListener("keydown", (ev) => {
-    if (ev.key === "0" && !(ev.target instanceof HTMLInputElement || ev.target instanceof HTMLTextAreaElement)) rgbView.fit();
+  window.addEventListener("keydown", onKey);
+  $("prev-review").addEventListener("click", () => go(-1));
+  $("review-help").addEventListener("click", () => $("help-dialog").showModal());
+  $("help-close").addEventListener("click", () => $("help-dialog").close());
+  const fixed = $("fixed-range");
+  fixed.checked = state.fixedRange;
+  fixed.addEventListener("change", () => {
+    state.fixedRange = fixed.checked;
+    localStorage.setItem(FIXED_KEY, String(fixed.checked));
+    showDepth(state.depthKind).catch(showError);
   });
 
   await Promise.all([

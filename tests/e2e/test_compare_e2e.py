@@ -40,7 +40,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     import uvicorn
 
     from app.main import create_app
-    from app.services.jobs import BenchmarkJobs
+    from app.services.jobs import BenchmarkJobs, sample_statuses
     from app.services.users import add_user
     from app.settings import Settings
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
@@ -50,7 +50,15 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     repo = Path(__file__).resolve().parents[2]
     app = create_app(Settings(dataset=root, static_dir=repo / "static", index_masks_at_startup=False))
     services = app.state.services
-    services.extra["jobs"] = BenchmarkJobs(root, services.settings.cache_dir, workers=2)
+    db = services.db
+    services.extra["jobs"] = BenchmarkJobs(root, services.settings.cache_dir, workers=2,
+                                           statuses_of=lambda: sample_statuses(db))
+    import sqlalchemy as sa
+
+    from app.models import Sample
+
+    with db.write() as s:  # the benchmark evaluates accepted samples (by default)
+        s.execute(sa.update(Sample).values(status="accepted"))
     token = add_user(services.db, "carol", "reviewer")[1]
     sock = _free_socket()
     srv = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))

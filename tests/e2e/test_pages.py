@@ -170,8 +170,10 @@ def test_annotate_a_fresh_sample_end_to_end(session: Any, live_server: LiveServe
             page.screenshot(path=str(screenshot_dir / "annotate-zoomed.png"))
         for i, (u, v) in enumerate(pts):
             click_pixel(page, u, v)
-            if pos == 0 and i == 1:  # two points: the fit says, in words, what is missing
-                page.wait_for_selector(f".instance[data-mask-id='{mask_id}'] .warnings li")
+            if pos == 0 and i == 1:  # two points: no warning yet, a hint says what is missing
+                page.wait_for_selector(f".instance[data-mask-id='{mask_id}'] .fit-hint")
+                assert "1 more point" in page.inner_text(f".instance[data-mask-id='{mask_id}'] .fit-hint")
+                assert page.locator(f".instance[data-mask-id='{mask_id}'] .warnings li").count() == 0
                 page.screenshot(path=str(screenshot_dir / "annotate-warnings.png"))
         assert selected_id(page) == mask_id, f"pane {pos}: instance {mask_id} not selected"
         # the residuals appear (debounced POST /fit)
@@ -187,8 +189,12 @@ def test_annotate_a_fresh_sample_end_to_end(session: Any, live_server: LiveServe
     assert model_points(page) == {k: pts for k, pts in panes}
     page.keyboard.press("0")  # fit the view again
     worst = page.locator(".instance.selected tr.worst")
-    assert worst.count() == 1, "the worst point of a 4-point plane is highlighted"
-    assert "worst" in worst.inner_text()
+    res = page.evaluate("(id) => window.glassrecon.state.fits.get(id).residuals_mm", selected_id(page))
+    if max(abs(r) for r in res if r is not None) >= 5.0:  # only a point worth a look is marked
+        assert worst.count() == 1, "the worst point of a 4-point plane is highlighted"
+        assert "worst" in worst.inner_text()
+    else:
+        assert worst.count() == 0, "a plane whose points are all within 5 mm marks none"
 
     # a click just inside the glass snaps to the nearest valid pixel outside it
     k0, pts0 = panes[0]
@@ -251,10 +257,12 @@ def test_annotate_a_fresh_sample_end_to_end(session: Any, live_server: LiveServe
     assert page.inner_text("#colorbar-unit") == "Ground-truth depth, m"
     page.screenshot(path=str(screenshot_dir / "annotate-gt.png"))
 
-    # submit for review
+    # submit for review: the next sample opens
     page.click("#submit")
-    page.wait_for_selector("#sample-status .status-labeled")
-    wait_saved(page)
+    page.wait_for_url(re.compile(r"stem=synth_0001"))
+    wait_ready(page)
+    status, ann = live_server.api("GET", f"/api/samples/{stem}/annotation", user="ann")
+    assert ann["status"] == "labeled"
     page.keyboard.press("?")
     page.wait_for_selector("#help-dialog[open]")
     page.screenshot(path=str(screenshot_dir / "annotate-help.png"))
@@ -262,7 +270,7 @@ def test_annotate_a_fresh_sample_end_to_end(session: Any, live_server: LiveServe
 
     # N opens the next sample
     page.keyboard.press("n")
-    page.wait_for_url(re.compile(r"stem=synth_0001"))
+    page.wait_for_url(re.compile(r"stem=synth_0002"))
     wait_ready(page)
     assert not s.js_errors()
 

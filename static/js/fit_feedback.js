@@ -1,0 +1,92 @@
+// What the annotation page says about a plane fit, in the annotator's words: the fit's
+// warnings turned into what to do (the server's technical message stays in the tooltip),
+// nothing before a plane is possible (fewer than 3 points: a neutral hint instead), and
+// the colour scale of point residuals (docs/pages.md, "Residual colours").
+
+/** Points a plane needs (tolerances.MIN_PLANE_POINTS). */
+export const MIN_POINTS = 3;
+
+/**
+ * Residual colour scale, |residual| in mm: below FINE_MM the point is fine (green),
+ * below CHECK_MM it is worth a look (amber), from CHECK_MM on it is probably off the
+ * frame (red; the same 10 mm as the review page's RMS flag). Only a point at or above
+ * FINE_MM is ever marked as the worst.
+ */
+export const FINE_MM = 5;
+export const CHECK_MM = 10;
+export const RESIDUAL_COLORS = { good: "#3ecf8e", check: "#ffb84d", bad: "#ff6b6b" };
+
+/** "good" | "check" | "bad" for a residual in mm (null/undefined: null). */
+export function residualClass(mm) {
+  if (mm === null || mm === undefined || !Number.isFinite(mm)) return null;
+  const a = Math.abs(mm);
+  return a < FINE_MM ? "good" : a < CHECK_MM ? "check" : "bad";
+}
+
+/** Index of the point to mark as the worst: the largest |residual|, with 4 or more used
+ * points and only when it is at least FINE_MM (a 1.8 mm point is fine); else -1. */
+export function worstPoint(fit) {
+  const res = fit && fit.residuals_mm;
+  if (!res) return -1;
+  let worst = -1, value = 0;
+  res.forEach((r, i) => { if (r !== null && Math.abs(r) > value) { value = Math.abs(r); worst = i; } });
+  const used = res.filter((r) => r !== null).length;
+  return used >= 4 && value >= FINE_MM ? worst : -1;
+}
+
+function pointName(w) {
+  return w.point_index === null || w.point_index === undefined ? "A point" : `Point ${w.point_index + 1}`;
+}
+
+/** The annotator's sentence for one fit warning. */
+export function warningText(w, { keyOf = (id) => String(id) } = {}) {
+  switch (w.code) {
+    case "collinear":
+      return "The points lie almost on one line, so the pane's tilt is unknown: add a point "
+        + "away from the line of the others (on another side of the frame).";
+    case "too_few_points":
+      return "Too few points can be used for a plane: add points on the frame where the "
+        + "sensor has depth (outside the glass).";
+    case "inside_glass":
+      return `${pointName(w)} is on the glass, not on its frame: move it onto the frame.`;
+    case "no_depth":
+      return `${pointName(w)} has no sensor depth around it: move it to where the depth image has values.`;
+    case "outside_image":
+      return `${pointName(w)} is outside the image.`;
+    case "low_hull_ratio":
+      return "The points do not surround a glass pane: click around the pane, on its frame.";
+    case "mask_mismatch": {
+      const m = /overlaps instance (\d+)/.exec(w.message || "");
+      return m ? `These points surround instance ${m[1]} rather than this one: select instance `
+        + `${m[1]} (key ${keyOf(Number(m[1]))}) or move them around this pane.`
+        : "Another annotation uses this pane too; only the later plane counts.";
+    }
+    case "no_instance":
+      return "This instance is not in the mask any more.";
+    default:
+      return w.message || w.code;
+  }
+}
+
+/**
+ * What to show for an instance with `n` points and `fit` (the server's answer, or
+ * undefined while it is on its way): {hint, warnings: [{code, text, detail}], ok}.
+ * Before MIN_POINTS points nothing is a warning yet: only the hint says what is missing.
+ */
+export function fitFeedback(fit, n, opts = {}) {
+  if (n === 0) return { hint: "", warnings: [], ok: false };
+  if (n < MIN_POINTS) {
+    const more = MIN_POINTS - n;
+    return {
+      hint: `Add ${more} more point${more === 1 ? "" : "s"} on the frame around the pane: a plane needs ${MIN_POINTS}.`,
+      warnings: [], ok: false,
+    };
+  }
+  if (!fit) return { hint: "", warnings: [], ok: false };
+  let raw = fit.warnings || [];
+  // collinear points have no hull to match: say only the cause, not its consequence
+  if (raw.some((w) => w.code === "collinear")) raw = raw.filter((w) => w.code !== "low_hull_ratio");
+  const warnings = raw.map((w) => ({ code: w.code, text: warningText(w, opts),
+                                     detail: w.message || w.code }));
+  return { hint: "", warnings, ok: !!fit.ok && !warnings.length };
+}
