@@ -169,8 +169,10 @@ def test_start_command_serves_without_pip_or_registry(tmp_path: Path) -> None:
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(timeout=30)
-    assert "wrote 3 samples" in log.read_text()
+    assert "GlassRecon demo (new dataset" in log.read_text() and "  dataset:    3 samples:" in log.read_text()
     again = subprocess.run([*argv, "--no-serve"], env=env, capture_output=True, text=True,
                            timeout=120, check=False, cwd=tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert "wrote" not in again.stdout and "sign in with one of these links" in again.stdout
+    assert "existing dataset" in again.stdout and "sign in with one of these links" in again.stdout
+    # the same links as the first start: the demo keeps its users and tokens
+    assert dict(re.findall(r"^  (annotator|reviewer|admin): \S+/login\?token=(\S+)", again.stdout, re.M)) == tokens

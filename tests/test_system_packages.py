@@ -225,3 +225,22 @@ def test_nav_tests_skip_when_open3d_cannot_load(tmp_path: Path) -> None:
     assert "error" not in r.stdout.splitlines()[-1]
     # the nav module skipped as a whole, the Open3D tests of test_mapping one by one
     assert r.stdout.count("libusb-1.0.so.0 is missing (apt-get install libusb-1.0-0") >= 2
+
+
+def test_with_an_install_log_apts_output_goes_there(tmp_path: Path) -> None:
+    """scripts/demo sets GLASSRECON_INSTALL_LOG: the new user sees two lines, not apt's 50."""
+    env = _stubs(tmp_path, installed=_all_packages() - {"libusb-1.0-0"}, uid=0)
+    noisy = tmp_path / "bin" / "apt-get"
+    noisy.write_text(f'#!/bin/sh\necho "$@" >> {tmp_path / "apt.log"}\n'
+                     'i=0; while [ $i -lt 30 ]; do echo "Get:$i http://deb.debian.org noise"; i=$((i+1)); done\n'
+                     'echo "Progress: [ 40%] [####......]" >&2\n')
+    log = tmp_path / "build" / "install.log"
+    r = subprocess.run([str(SCRIPT), "nav"], env={**env, "GLASSRECON_INSTALL_LOG": str(log)},
+                       capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == "" and len(r.stderr.splitlines()) == 2, r.stderr
+    assert "libusb-1.0-0" in r.stderr and str(log) in r.stderr
+    text = log.read_text()
+    assert text.count("noise") == 60 and "Progress" in text  # update and install, both kept
+    assert "scripts/system-packages nav" in (ROOT / "scripts" / "demo").read_text()
+    assert "GLASSRECON_INSTALL_LOG" in (ROOT / "scripts" / "demo").read_text()

@@ -1,19 +1,27 @@
-"""``glassrecon demo``: the procedural demo dataset, its ground truth, one user per role, the
-sign-in links, then the web app. Installs nothing (``scripts/demo`` installs, then runs this;
-the Docker image runs only this at start)."""
+"""``glassrecon demo``: the procedural demo dataset, its ground truth, the lobby sequence
+with its navigation maps and paths, one user per role with sign-in links that survive
+restarts, a short start-up summary, then the web app. Installs nothing (``scripts/demo``
+installs, then runs this; the Docker image runs only this at start)."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import json
 import os
+import sys
 from pathlib import Path
 
 from app.cli.common import CliError
 
-__all__ = ["DEMO_ROLES", "register", "run_demo"]
+__all__ = ["DEMO_ROLES", "LOBBY_EXTENT", "LOBBY_FRAMES", "prepare_navigation", "register", "run_demo"]
 
 #: One demo user per role, named ``demo-<role>``.
 DEMO_ROLES = ("annotator", "reviewer", "admin")
+#: Frames of the demo's lobby walk, and the map extent (x0 y0 x1 y1, meters) of the README.
+LOBBY_FRAMES = 30
+LOBBY_EXTENT = ("-0.5", "-0.5", "7.0", "8.5")
 _WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 
 
@@ -23,10 +31,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="make the procedural demo dataset (once), its users, and serve it",
         description=(
             "Generate COUNT synthetic samples in DATASET unless it has images/ already (a third "
-            "without annotations: work for the annotator), build their ground truth, give the "
-            "users demo-annotator, demo-reviewer and demo-admin new tokens (created when missing; "
-            "the links of an earlier run stop working), print one sign-in link per role, and "
-            "serve the web app. Installs and downloads nothing."
+            "without annotations: work for the annotator), build their ground truth, generate the "
+            "lobby sequence with its raw and corrected navigation maps and paths once (DATASET/nav, "
+            "shown at /nav; needs the nav extra), make the users demo-annotator, demo-reviewer and "
+            "demo-admin once (their tokens are kept in DATASET/.glassrecon/demo-tokens.json, mode "
+            "0600, so the links stay valid across restarts), print a short summary with one "
+            "sign-in link per role, and serve the web app. Installs and downloads nothing."
         ),
     )
     p.add_argument("dataset", metavar="DATASET", help="demo dataset folder (made when missing)")
@@ -37,25 +47,90 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="port (default $GLASSRECON_PORT, else 8000)")
     p.add_argument("--db", metavar="URL", default=None,
                    help="database URL (default $GLASSRECON_DB_URL, else sqlite in DATASET)")
+    p.add_argument("--no-nav", action="store_true",
+                   help="do not generate the lobby sequence and its maps")
     p.add_argument("--no-serve", action="store_true", help="prepare and print the links, do not serve")
     p.set_defaults(func=run_demo)
 
 
-def _run(argv: list[str]) -> None:
-    """Run another glassrecon subcommand in this process; a non-zero exit is an error."""
+def _run(argv: list[str]) -> str:
+    """Run another glassrecon subcommand in this process, quietly: its standard output is
+    returned (and printed only if it fails); a non-zero exit is an error."""
     from app.cli import build_parser
 
     args = build_parser().parse_args(argv)
-    rc = int(args.func(args) or 0)
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out):
+            rc = int(args.func(args) or 0)
+    except BaseException:
+        sys.stdout.write(out.getvalue())
+        raise
     if rc:
+        sys.stdout.write(out.getvalue())
         raise CliError(f"'glassrecon {argv[0]}' failed (exit {rc})")
+    return out.getvalue()
+
+
+def _say(line: str) -> None:
+    print(line, flush=True)  # noqa: T201
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _paths_of(nav: Path) -> dict[str, dict[str, object]]:
+    plans = {}
+    for name in ("raw", "corrected"):
+        try:
+            plans[name] = json.loads((nav / name / "path.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+    return plans
+
+
+def prepare_navigation(data: Path, *, frames: int = LOBBY_FRAMES) -> str:
+    """Make the lobby sequence (``DATA/nav/lobby``), its raw and corrected maps
+    (``DATA/nav/raw``, ``DATA/nav/corrected``, the folders /nav lists), their paths and
+    ``DATA/nav/compare.png``, unless both paths exist. Returns one line for the summary
+    (what /nav shows, or why it shows nothing)."""
+    from glassrecon_core.sequence import NAV_DIR
+
+    nav = data / NAV_DIR
+    if len(_paths_of(nav)) < 2:
+        try:
+            from glassrecon_core.mapping import require_open3d
+
+            require_open3d()
+            import skimage  # noqa: F401  (the planner's; the nav extra)
+        except Exception as exc:  # noqa: BLE001 - any reason the nav extra cannot load
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            return f"not generated ({first}; install the nav extra: pip install -e '.[nav]')"
+        seq = nav / "lobby"
+        if not (seq / "nav_scene.json").is_file():
+            _run(["synth-seq", str(seq), "--frames", str(frames), "--seed", "0", "--overwrite"])
+        _run(["correct", str(seq), "--prior", "synthetic-depth", "--method", "robust"])
+        for depth in ("raw", "corrected"):
+            _run(["map", str(seq), "--depth", depth, "--extent", *LOBBY_EXTENT,
+                  "--out", str(nav / depth)])
+        try:
+            _run(["plan", str(nav / "raw" / "map.yaml"), str(nav / "corrected" / "map.yaml"),
+                  "--scene", str(seq / "nav_scene.json"), "--compare", str(nav / "compare.png")])
+        except CliError:
+            pass  # "no path" on a map is a result the page shows, not a failure
+    plans = _paths_of(nav)
+    parts = [(f"{float(p['length_m']):.2f} m" if p.get("found") else "no path") + f" ({k} depth)"
+             for k, p in plans.items()]
+    return "lobby sequence, paths " + " and ".join(parts)
 
 
 def run_demo(args: argparse.Namespace) -> int:
     from app.db import open_database
     from app.errors import AppError
-    from app.services import users
+    from app.services.demo_users import demo_tokens, tokens_path
     from app.settings import default_db_url
+    from glassrecon_core import dataset
 
     if args.count < 3:
         raise CliError(f"--count must be at least 3, got {args.count}")
@@ -67,34 +142,51 @@ def run_demo(args: argparse.Namespace) -> int:
         raise CliError(f"GLASSRECON_PORT must be a port number, got {bad!r}") from None
     if not 1 <= port <= 65535:
         raise CliError(f"--port must be 1..65535 (the links name it), got {port}")
+    os.environ["GLASSRECON_NO_PROGRESS"] = "1"  # one summary, no redrawn bars in a log
     data = Path(args.dataset).expanduser()
-    if not (data / "images").is_dir():
+    made = not (data / "images").is_dir()
+    if made:
+        _say(f"GlassRecon demo: making the demo dataset in {data} (first start, about a minute)…")
         # a third of the samples come without annotations: work for the demo annotator
         _run(["synth", str(data), "--count", str(args.count), "--seed", "0",
               "--unannotated", str(args.count // 3)])
     _run(["groundtruth", str(data)])
-    print(f"[glassrecon] demo dataset ready in {data}", flush=True)  # noqa: T201
+    stems = dataset.list_stems(data)
+    annotated = sum(dataset.sample_paths(data, s).annotation.is_file() for s in stems)
+    with_gt = sum(dataset.sample_paths(data, s).gt.is_file() for s in stems)
+    nav_line = "skipped (--no-nav)" if args.no_nav else prepare_navigation(data)
 
     db_url = args.db or os.environ.get("GLASSRECON_DB_URL") or default_db_url(data)
     db = open_database(db_url)
     try:
-        existing = {u.name for u in users.list_users(db)}
-        tokens = {}
-        for role in DEMO_ROLES:
-            name = f"demo-{role}"
-            _, tokens[role] = (users.rotate_token(db, name) if name in existing
-                               else users.add_user(db, name, role))
+        tokens = demo_tokens(db, data, DEMO_ROLES)
     except AppError as exc:
         raise CliError(exc.detail) from None
     finally:
         db.dispose()
     shown = "localhost" if host in _WILDCARD_HOSTS else (f"[{host}]" if ":" in host else host)
     base = f"http://{shown}:{port}"
-    lines = ["[glassrecon] sign in with one of these links (one per role):"]
-    lines += [f"  {role}: {base}/login?token={tokens[role]}   (3D view: {base}/viser/?token={tokens[role]})"
-              for role in DEMO_ROLES]
-    print("\n".join(lines), flush=True)  # noqa: T201
+    _say("\n".join([
+        f"GlassRecon demo ({'new' if made else 'existing'} dataset {data})",
+        f"  dataset:    {_plural(len(stems), 'sample')}: {annotated} annotated, {with_gt} with "
+        f"ground truth, {len(stems) - annotated} left to annotate",
+        f"  navigation: {nav_line}: {base}/nav",
+        f"sign in with one of these links (one per role; they stay valid across restarts, "
+        f"tokens in {tokens_path(data)}):",
+        *(f"  {role}: {base}/login?token={tokens[role]}" for role in DEMO_ROLES),
+    ]))
     if args.no_serve:
         return 0
-    _run(["serve", str(data), "--host", host, "--port", str(port), "--db", db_url])
+    _run_serve(["serve", str(data), "--host", host, "--port", str(port), "--db", db_url,
+                "--log-level", "warning"])
     return 0
+
+
+def _run_serve(argv: list[str]) -> None:
+    """``glassrecon serve`` in this process, its output shown (it runs until Ctrl-C)."""
+    from app.cli import build_parser
+
+    args = build_parser().parse_args(argv)
+    rc = int(args.func(args) or 0)
+    if rc:
+        raise CliError(f"'glassrecon serve' failed (exit {rc})")

@@ -485,7 +485,7 @@ function residualTable(id, fit) {
   legend.className = "residual-legend";
   legend.title = "Residual: the point's distance to the fitted plane (docs/pages.md, Residual colours)";
   legend.innerHTML = '<i class="res-good"></i>&lt; 5 mm fine <i class="res-check"></i>5–10 mm check '
-    + '<i class="res-bad"></i>≥ 10 mm off the frame?';
+    + '<i class="res-bad"></i>≥ 10 mm off';
   wrap.append(table, legend);
   return wrap;
 }
@@ -719,8 +719,7 @@ async function go(direction) {
 function undo() {
   if (state.refusedAt !== null && state.refusedAt === state.model.revision) {
     state.refusedAt = null;
-    setSnapInfo("nothing undone: the last click was refused and added no point "
-      + "(Ctrl+Z again undoes the last edit)");
+    setSnapInfo("nothing undone: that click added no point (Ctrl+Z again: the last edit)");
     return false;
   }
   state.refusedAt = null;

@@ -129,6 +129,7 @@ async function showDepth(kind) {
       if (err instanceof ApiError && err.status === 404) {
         missing.textContent = err.detail;
         missing.hidden = false;
+        $("colorbar-box").hidden = true;
         depthView.invalidate();
         return;
       }
@@ -139,7 +140,7 @@ async function showDepth(kind) {
   }
   if (state.depthKind !== kind) return; // switched meanwhile
   state.depthShown = key;
-  $("colorbar").hidden = $("colorbar-unit").hidden = !img.range;
+  $("colorbar-box").hidden = !img.range;
   if (img.range) {
     const r = img.range;
     const name = DEPTH_LABELS[kind] || `Prior ${kind.slice(6)}`;

@@ -112,7 +112,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
 
     from app.main import create_app
     from app.services import jobs as jobs_mod
-    from app.services.jobs import BenchmarkJobs, sample_statuses
+    from app.services.jobs import BenchmarkJobs
     from app.services.users import add_user
     from app.settings import Settings
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
@@ -132,8 +132,10 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     mp = pytest.MonkeyPatch()
     mp.setattr(jobs_mod, "evaluate_sample_safe", gate)
     db = services.db
+    statuses = getattr(jobs_mod, "sample_statuses", None)  # None on code before issue 18: the
+    extra = {"statuses_of": lambda: statuses(db)} if statuses else {}  # tests fail, not error
     services.extra["jobs"] = BenchmarkJobs(root, services.settings.cache_dir, executor="thread",
-                                           heartbeat_s=0.1, statuses_of=lambda: sample_statuses(db))
+                                           heartbeat_s=0.1, **extra)
     tokens = {name: add_user(db, name, role)[1]
               for name, role in [("ann", "annotator"), ("rev", "reviewer"), ("boss", "admin")]}
     sock = _free_socket()
