@@ -175,4 +175,5 @@ def test_start_command_serves_without_pip_or_registry(tmp_path: Path) -> None:
     assert again.returncode == 0, again.stderr[-3000:]
     assert "existing dataset" in again.stdout and "sign in with one of these links" in again.stdout
     # the same links as the first start: the demo keeps its users and tokens
-    assert dict(re.findall(r"^  (annotator|reviewer|admin): \S+/login\?token=(\S+)", again.stdout, re.M)) == tokens
+    links = r"^  (annotator|reviewer|admin): \S+/login\?token=(\S+)"
+    assert dict(re.findall(links, again.stdout, re.M)) == tokens

@@ -232,7 +232,8 @@ def test_with_an_install_log_apts_output_goes_there(tmp_path: Path) -> None:
     env = _stubs(tmp_path, installed=_all_packages() - {"libusb-1.0-0"}, uid=0)
     noisy = tmp_path / "bin" / "apt-get"
     noisy.write_text(f'#!/bin/sh\necho "$@" >> {tmp_path / "apt.log"}\n'
-                     'i=0; while [ $i -lt 30 ]; do echo "Get:$i http://deb.debian.org noise"; i=$((i+1)); done\n'
+                     'i=0; while [ $i -lt 30 ]; do echo "Get:$i http://deb.debian.org noise"; '
+                     'i=$((i+1)); done\n'
                      'echo "Progress: [ 40%] [####......]" >&2\n')
     log = tmp_path / "build" / "install.log"
     r = subprocess.run([str(SCRIPT), "nav"], env={**env, "GLASSRECON_INSTALL_LOG": str(log)},

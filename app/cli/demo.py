@@ -12,6 +12,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from app.cli.common import CliError
 
@@ -80,7 +81,7 @@ def _plural(n: int, word: str) -> str:
     return f"{n} {word}{'' if n == 1 else 's'}"
 
 
-def _paths_of(nav: Path) -> dict[str, dict[str, object]]:
+def _paths_of(nav: Path) -> dict[str, dict[str, Any]]:
     plans = {}
     for name in ("raw", "corrected"):
         try:

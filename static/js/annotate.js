@@ -484,8 +484,8 @@ function residualTable(id, fit) {
   const legend = document.createElement("p");
   legend.className = "residual-legend";
   legend.title = "Residual: the point's distance to the fitted plane (docs/pages.md, Residual colours)";
-  legend.innerHTML = '<i class="res-good"></i>&lt; 5 mm fine <i class="res-check"></i>5–10 mm check '
-    + '<i class="res-bad"></i>≥ 10 mm off';
+  legend.innerHTML = '<i class="res-good"></i>&lt; 5 mm fine <i class="res-check"></i>5–10 check '
+    + '<i class="res-bad"></i>≥ 10 off';
   wrap.append(table, legend);
   return wrap;
 }

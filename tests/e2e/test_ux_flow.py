@@ -181,7 +181,8 @@ class Tab:
         self.context = browser.new_context(viewport=VIEWPORT, base_url=server.url, device_scale_factor=1)
         self.context.set_default_timeout(20_000)
         if user is not None:
-            assert self.context.request.post(f"{server.url}/api/login", data={"token": server.tokens[user]}).ok
+            login = self.context.request.post(f"{server.url}/api/login", data={"token": server.tokens[user]})
+            assert login.ok
         self.errors: list[str] = []
         self.page = self.new_page()
 
@@ -194,7 +195,8 @@ class Tab:
 
 
 @pytest.fixture
-def tab(browser: Any, server: Server, request: pytest.FixtureRequest) -> Iterator[Callable[[str | None], Tab]]:
+def tab(browser: Any, server: Server,
+        request: pytest.FixtureRequest) -> Iterator[Callable[[str | None], Tab]]:
     made: list[Tab] = []
     for old in SHOTS.glob(f"FAILED-{request.node.name}-*"):
         old.unlink(missing_ok=True)
@@ -415,7 +417,8 @@ PAGES = {
 def test_3_one_top_bar_on_every_page_shows_what_the_role_may_do(tab: Any, server: Server) -> None:
     server.labeled("synth_0004")
     server.set_status("labeled", "synth_0004")
-    for user, role, pages in (("ann", "annotator", list(PAGES)), ("rev", "reviewer", ["queue", "annotate", "review"]),
+    for user, role, pages in (("ann", "annotator", list(PAGES)),
+                              ("rev", "reviewer", ["queue", "annotate", "review"]),
                               ("boss", "admin", ["queue"])):
         t = tab(user)
         page = t.page
@@ -426,11 +429,14 @@ def test_3_one_top_bar_on_every_page_shows_what_the_role_may_do(tab: Any, server
             assert bar.count() == 1 and page.locator("#user-box").count() == 1, (user, name)
             links = bar.locator(".app-links a").all_inner_texts()
             want = ["Queue", "Review", "Compare", "Benchmark", "Navigation"]
-            assert links == (want if role != "annotator" else [w for w in want if w != "Review"]), (user, name)
+            if role == "annotator":
+                want.remove("Review")
+            assert links == want, (user, name)
             assert page.inner_text("#user-box .user-name") == user
             assert page.inner_text("#user-box .user-role") == role
             current = bar.locator(".app-links a[aria-current='page']")
-            if name in ("queue", "review", "compare", "benchmark", "nav") and (name != "review" or role != "annotator"):
+            in_bar = name != "annotate" and (name != "review" or role != "annotator")
+            if in_bar:
                 assert current.get_attribute("data-page") == name, (user, name)
             if name == "annotate":
                 assert page.locator("#review-link").is_visible() == (role != "annotator")
@@ -522,7 +528,8 @@ def test_4_submit_opens_the_next_sample_and_reviewers_have_shortcuts(tab: Any, s
     assert pg.evaluate("() => document.activeElement.id") != "reason"
     pg.keyboard.press("a")
     pg.wait_for_selector("#sample-status .status-accepted")
-    pg.wait_for_function("() => /^Accepted by you at \\d/.test(document.querySelector('#decision-note').textContent)")
+    pg.wait_for_function("() => /^Accepted by you at \\d/"
+                         ".test(document.querySelector('#decision-note').textContent)")
     shots(pg, "4-review-accepted-by-you")
     assert not r.errors, r.errors
 
@@ -611,18 +618,19 @@ def test_7_compare_has_one_sensor_absrel_and_values_under_the_cursor(tab: Any, s
     ready(page)
     badge = page.inner_text("#sample-split")
     (badge_value,) = re.findall(r"sensor AbsRel (\d\.\d{3})", badge)
-    row = page.inner_text("#metrics-rows tr.sensor td[data-key='image.absrel']")
+    row = page.inner_text("#metrics-rows tr.sensor td:nth-child(4)")
     tile = page.inner_text("#input-tiles figure[data-kind='raw'] figcaption .num")
     assert row == badge_value and f"sensor AbsRel {badge_value}" in tile, (badge, row, tile)
-    for sel in ("#sample-split", "#metrics-rows tr.sensor td[data-key='image.absrel']",
+    for sel in ("#sample-split", "#metrics-rows tr.sensor td:nth-child(4)",
                 "#input-tiles figure[data-kind='raw'] figcaption .num"):
         assert "both the sensor and the ground truth" in (page.get_attribute(sel, "title") or ""), sel
     from glassrecon_core.metrics import sensor_absrel
 
     assert badge_value == f"{sensor_absrel(depth, gt):.3f}"
     # three maps in three columns, four inputs in four
-    cols = page.evaluate("() => Object.fromEntries(['input-tiles', 'aligned-tiles', 'error-tiles'].map((id) => "
-                         "[id, getComputedStyle(document.getElementById(id)).gridTemplateColumns.split(' ').length]))")
+    cols = page.evaluate("() => Object.fromEntries(['input-tiles', 'aligned-tiles', 'error-tiles']"
+                         ".map((id) => [id, getComputedStyle(document.getElementById(id))"
+                         ".gridTemplateColumns.split(' ').length]))")
     assert cols == {"input-tiles": 4, "aligned-tiles": 3, "error-tiles": 3}
 
     # the value under the cursor, on every map, the same pixel on all of them (a pixel in the
@@ -644,7 +652,8 @@ def test_7_compare_has_one_sensor_absrel_and_values_under_the_cursor(tab: Any, s
         return got  # type: ignore[return-value]
 
     u, v = hover("#input-tiles figure[data-kind='rgb'] .img-wrap", u0, v0)
-    texts = page.eval_on_selector_all("figure.tile", "figs => figs.map((f) => [f.dataset.kind, f.dataset.method"
+    texts = page.eval_on_selector_all("figure.tile", "figs => figs.map((f) => [f.dataset.kind,"
+                                      " f.dataset.method"
                                       " || '', f.querySelector('.probe-value').textContent])")
     assert len(texts) == 4 + 3 + 3
     by = {(k, m): x for k, m, x in texts}
@@ -659,7 +668,8 @@ def test_7_compare_has_one_sensor_absrel_and_values_under_the_cursor(tab: Any, s
         got = d["methods"][m]
         assert by[("aligned", m)] == f"{got['depth_m']:.3f} m"
         assert by[("error", m)].startswith(f"{100 * got['error']:.1f} %") and "vs GT" in by[("error", m)]
-    marks = page.eval_on_selector_all(".probe-mark", "ms => ms.map((m) => [m.style.left, m.style.top, m.hidden])")
+    marks = page.eval_on_selector_all(".probe-mark",
+                                      "ms => ms.map((m) => [m.style.left, m.style.top, m.hidden])")
     assert len(marks) == 10 and len({(a, b) for a, b, _ in marks}) == 1 and not any(h for *_, h in marks)
     shots(page, "7-compare-values-under-the-cursor", full_page=True)
     # hovering another map moves every mark with it
@@ -783,7 +793,8 @@ def test_10_benchmark_cancel_and_counts_read_right(tab: Any, server: Server) -> 
         assert server.gate.started.acquire(timeout=30)  # one sample in flight
         page.wait_for_selector("body[data-job-status='running']")
         page.click("#cancel")
-        page.wait_for_function("() => /^Cancelling/.test(document.querySelector('#progress-text').textContent)")
+        page.wait_for_function("() => /^Cancelling/"
+                               ".test(document.querySelector('#progress-text').textContent)")
         assert "Running" not in page.inner_text("#progress-text")
         assert page.locator("#cancel").is_hidden()
         page.wait_for_timeout(1500)  # the page keeps polling: still cancelling, not running
