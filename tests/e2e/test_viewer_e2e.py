@@ -172,8 +172,13 @@ def test_view_loads_through_viser_with_a_token_and_renders(context: Any, site: S
 
 def test_without_a_token_nothing_is_served_or_relayed(context: Any, site: Site) -> None:
     page = context.new_page()
+    # the page request is sent to the login page (303), which then comes back to the view
+    r = context.request.get(f"{site.url}/viser/sample/synth_0000/", headers={"Accept": "text/html"},
+                            max_redirects=0)
+    assert r.status == 303 and r.headers["location"] == "/login?next=/viser/sample/synth_0000/"
     resp = page.goto(f"{site.url}/viser/sample/synth_0000/")
-    assert resp is not None and resp.status == 401
+    assert resp is not None and resp.url == f"{site.url}/login?next=/viser/sample/synth_0000/"
+    assert "viser" not in (page.title() or "").lower()  # none of the 3D view was served
     result = page.evaluate(
         """([url, proto]) => new Promise((resolve) => {
             const ws = new WebSocket(url, [proto]);
