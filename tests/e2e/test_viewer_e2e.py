@@ -150,6 +150,10 @@ def test_view_loads_through_viser_with_a_token_and_renders(context: Any, site: S
     assert page.sockets == [ws_url]  # the app's port, never viser's own
     page.get_by_text("(stride 2)").first.wait_for()  # the point budget was applied
     page.get_by_role("button", name="Accept").wait_for()
+    # the review panel pre-selects no reject reason (issue 18)
+    reason = page.get_by_label("Reject reason").first
+    reason.wait_for(state="attached")
+    assert reason.input_value() == "(choose a reason)"
     hide_notifications(page)
     deadline = time.monotonic() + 30
     while True:  # SwiftShader needs a moment for the first frames (and viser fades in)
