@@ -13,6 +13,7 @@ import { AnnotationModel } from "./editor.js";
 import { fitFeedback, MIN_POINTS, RESIDUAL_COLORS, residualClass, worstPoint } from "./fit_feedback.js";
 import { carriedParams, viewerUrlFromPage } from "./request.js";
 import { renderReviewNote } from "./review_note.js";
+import { plural } from "./text.js";
 
 /** Clicks snap to valid depth outside the glass within this many image pixels. */
 export const SNAP_PX = 4;
@@ -680,8 +681,9 @@ function loadUnmatched(ann) {
     .map((i) => ({ mask_id: null, points: i.points.map((p) => [p[0], p[1]]) }));
   if (state.unmatched.length) {
     const n = state.unmatched.reduce((a, i) => a + i.points.length, 0);
-    toast(`${state.unmatched.length} saved instance(s) match no glass instance (${n} points): `
-      + "they are kept unchanged but cannot be edited here.", "info", 8000);
+    const k = state.unmatched.length;
+    toast(`${plural(k, "saved instance")} ${k === 1 ? "matches" : "match"} no glass instance (${plural(n, "point")}): `
+      + `${k === 1 ? "it is" : "they are"} kept unchanged but cannot be edited here.`, "info", 8000);
   }
 }
 

@@ -171,7 +171,7 @@ function renderResult(res) {
       if (col.key.endsWith("absrel")) td.classList.add("sep");
       if (v != null && best.get(col.key) === v.toFixed(3)) td.classList.add("best");
       const g = col.key.split(".")[0];
-      td.title = v == null ? "no image in this group" : `${v} (mean over ${r[g]?.n ?? "?"} images)`;
+      td.title = v == null ? "no image in this group" : `${v} (mean over ${r[g]?.n == null ? "? images" : plural(r[g].n, "image")})`;
       tr.append(td);
     }
     body.append(tr);

@@ -494,7 +494,7 @@ def test_saved_points_matching_no_instance_are_kept(session: Any, live_server: L
     page = s.page
     page.goto(f"/annotate?stem={stem}")
     wait_ready(page)
-    assert "match no glass instance" in page.inner_text("#toasts")
+    assert "1 saved instance matches no glass instance (3 points)" in page.inner_text("#toasts")
     first = model_points(page)
     mask_id = next(iter(first))
     click_pixel(page, *first[mask_id][0])
