@@ -75,6 +75,14 @@ class Settings(BaseSettings):
     viewer_enabled: bool = True
     #: Default point budget per cloud in the 3D view (the page has a slider).
     viewer_point_budget: int = Field(default=500_000, ge=10_000, le=2_000_000)
+    #: Dask scheduler the benchmark jobs run on (``tcp://host:8786``; env
+    #: GLASSRECON_DASK_SCHEDULER); None: worker processes of the server's machine.
+    dask_scheduler: str | None = None
+
+    #: Segment Anything ONNX exports (image encoder, prompt decoder) for the annotate page's
+    #: segment tool; both or neither (see docs/masks.md). None: segmentation is off.
+    sam_encoder: Path | None = None
+    sam_decoder: Path | None = None
 
     @field_validator("dataset")
     @classmethod
@@ -85,6 +93,11 @@ class Settings(BaseSettings):
         if not (p / "images").is_dir():
             raise ValueError(f"{p} is not a dataset: it has no images/ folder")
         return p.resolve()
+
+    @field_validator("dask_scheduler")
+    @classmethod
+    def _scheduler_address(cls, value: str | None) -> str | None:
+        return (value or "").strip() or None
 
     @field_validator("db_url")
     @classmethod
@@ -103,6 +116,20 @@ class Settings(BaseSettings):
         if self.static_dir is not None and not Path(self.static_dir).is_dir():
             raise ValueError(f"static folder not found: {self.static_dir}")
         return self
+
+    @model_validator(mode="after")
+    def _sam_models(self) -> Settings:
+        if (self.sam_encoder is None) != (self.sam_decoder is None):
+            raise ValueError("give both --sam-encoder and --sam-decoder, or neither")
+        for what, p in (("SAM encoder", self.sam_encoder), ("SAM decoder", self.sam_decoder)):
+            if p is not None and not Path(p).is_file():
+                raise ValueError(f"{what} model not found: {p}")
+        return self
+
+    @property
+    def segmentation_enabled(self) -> bool:
+        """Whether both SAM models are configured."""
+        return self.sam_encoder is not None and self.sam_decoder is not None
 
     @property
     def database_url(self) -> str:

@@ -96,12 +96,12 @@ def prepare_navigation(data: Path, *, frames: int = LOBBY_FRAMES) -> str:
     (``DATA/nav/raw``, ``DATA/nav/corrected``, the folders /nav lists), their paths and
     ``DATA/nav/compare.png``, unless both paths exist. Returns one line for the summary
     (what /nav shows, or why it shows nothing)."""
-    from glassrecon_core.sequence import NAV_DIR
+    from glassrecon_core.nav.sequence import NAV_DIR
 
     nav = data / NAV_DIR
     if len(_paths_of(nav)) < 2:
         try:
-            from glassrecon_core.mapping import require_open3d
+            from glassrecon_core.nav.mapping import require_open3d
 
             require_open3d()
             import skimage  # noqa: F401  (the planner's; the nav extra)
@@ -131,7 +131,7 @@ def run_demo(args: argparse.Namespace) -> int:
     from app.errors import AppError
     from app.services.demo_users import demo_tokens, tokens_path
     from app.settings import default_db_url
-    from glassrecon_core import dataset
+    from glassrecon_core.io import dataset
 
     if args.count < 3:
         raise CliError(f"--count must be at least 3, got {args.count}")
@@ -148,9 +148,11 @@ def run_demo(args: argparse.Namespace) -> int:
     made = not (data / "images").is_dir()
     if made:
         _say(f"GlassRecon demo: making the demo dataset in {data} (first start, about a minute)…")
-        # a third of the samples come without annotations: work for the demo annotator
+        # a third of the samples come without annotations, and the last two of those without
+        # glass masks too: work for the demo annotator (click frames; draw the glass)
+        unannotated = args.count // 3
         _run(["synth", str(data), "--count", str(args.count), "--seed", "0",
-              "--unannotated", str(args.count // 3)])
+              "--unannotated", str(unannotated), "--unmasked", str(min(unannotated, 2))])
     _run(["groundtruth", str(data)])
     stems = dataset.list_stems(data)
     annotated = sum(dataset.sample_paths(data, s).annotation.is_file() for s in stems)

@@ -21,6 +21,7 @@ ROUTERS = (
     "app.routes.compare",
     "app.routes.probe",
     "app.routes.nav",
+    "app.routes.masks",
     "app.routes.pages",  # last: its /{page} catch-all must not shadow the API
 )
 

@@ -10,7 +10,7 @@ committed and no file changed (409 stale, 422 invalid, 503/507 storage):
 2. the ground truth is computed (core :func:`~glassrecon_core.groundtruth.build_ground_truth`);
 3. the new ``annotations/<stem>.json``, ``evaluation_depths/depths_npy/<stem>.npy`` and
    ``completed_depths/<stem>.npy`` are written to temporary files beside them and fsynced
-   (:class:`~glassrecon_core.dataset.StagedFiles`). If one cannot be written (disk full:
+   (:class:`~glassrecon_core.io.dataset.StagedFiles`). If one cannot be written (disk full:
    507; read-only, permission, a file where a folder should be: 503) the temporary files
    are removed and nothing is committed: the version is unchanged and a retry after the
    fault is cleared succeeds;
@@ -51,13 +51,13 @@ from app.services.samples import LoadedSample, SampleStore, StemLocks, get_sampl
 from app.services.storage import guard_database_write, write_error
 from app.services.users import UserInfo
 from glassrecon_core.annotation import Annotation, InstanceAnnotation, annotation_to_json
-from glassrecon_core.dataset import StagedFiles
 from glassrecon_core.groundtruth import (
     GroundTruth,
     InstanceFit,
     build_ground_truth,
     fit_instance,
 )
+from glassrecon_core.io.dataset import StagedFiles
 
 __all__ = [
     "AnnotationService",
@@ -68,8 +68,6 @@ __all__ = [
 ]
 
 log = logging.getLogger("glassrecon.app")
-
-EDITABLE_BY_ANNOTATOR = ("unlabeled", "in_progress", "labeled", "rejected")
 
 
 class PointsLike(Protocol):
@@ -185,9 +183,11 @@ class AnnotationService:
             raise InvalidInput("instances", f"at most {self.max_points_total} points in all "
                                f"per request, got {total}")
 
-    def parse(self, stem: str, items: Sequence[PointsLike]) -> Annotation:
+    def parse(self, stem: str, items: Sequence[PointsLike], *, known_ids: bool = True
+              ) -> Annotation:
         """Validate request instances against sample ``stem`` (work bounds, points inside
-        the image, mask ids present, no id twice). Raises InvalidInput naming the field."""
+        the image, mask ids present unless ``known_ids`` is False, no id twice). Raises
+        InvalidInput naming the field."""
         self.check_limits(items)
         loaded = self.store.load(stem)
         h, w = loaded.sample.shape
@@ -208,7 +208,7 @@ class AnnotationService:
                     )
             mask_id = item.mask_id or None
             if mask_id is not None:
-                if mask_id not in present:
+                if known_ids and mask_id not in present:
                     ids = ", ".join(str(k) for k in sorted(present)) or "none"
                     raise InvalidInput(
                         f"instances[{i}].mask_id",
@@ -226,8 +226,9 @@ class AnnotationService:
         return Annotation(instances=tuple(out))
 
     def fit(self, stem: str, items: Sequence[PointsLike]) -> list[dict[str, Any]]:
-        """Per-instance plane fits of the request's points; saves nothing."""
-        annotation = self.parse(stem, items)
+        """Per-instance plane fits of the request's points; saves nothing. An id that is
+        not (or not yet) in the mask is a ``no_instance`` warning, not an error."""
+        annotation = self.parse(stem, items, known_ids=False)
         loaded = self.store.load(stem)
         return [
             fit_to_json(fit_in_window(loaded, inst.points, mask_id=inst.mask_id), i)

@@ -5,7 +5,7 @@ become new rows, vanished ones are marked ``present = False``) and imports annot
 that already exist on disk (``annotations/<stem>.json``: status ``labeled``, version 1).
 It rescans when the images/ or annotations/ folder changed, at most every
 ``reindex_interval_s``. :class:`SampleStore` loads samples through
-:func:`glassrecon_core.dataset.load_sample` and keeps the last few decoded (LRU), keyed
+:func:`glassrecon_core.io.dataset.load_sample` and keeps the last few decoded (LRU), keyed
 by the signatures (name, mtime, size, inode) of every file a sample is read from: RGB,
 sensor depth, mask and intrinsics, and also the annotation and the GT, so an annotation
 saved while the server runs is what the next load returns (only the annotation and GT
@@ -37,9 +37,9 @@ from app.db import Database
 from app.errors import InvalidInput, NotFound
 from app.models import Instance, InstanceAnnotationRow, Sample, utcnow
 from app.services import audit
-from glassrecon_core import dataset
 from glassrecon_core.annotation import load_annotation
 from glassrecon_core.errors import DatasetError
+from glassrecon_core.io import dataset
 from glassrecon_core.matching import instance_stats
 
 __all__ = [
@@ -173,6 +173,7 @@ class SampleStore:
                 stem,
                 depth_scale=self.depth_scale,
                 default_depth_scale=self.default_depth_scale,
+                require_mask=False,  # no mask file yet: no glass marked (an empty mask)
             )
             summary = instance_summary(sample.mask)
             loaded = LoadedSample(
@@ -199,10 +200,6 @@ class SampleStore:
                 raise DatasetError(f"{p.gt}: ground truth is {gt.shape[1]}x{gt.shape[0]} but the "
                                    f"sample is {sample.shape[1]}x{sample.shape[0]}")
         return dataclasses.replace(sample, annotation=annotation, gt_depth_m=gt)
-
-    def forget(self, stem: str) -> None:
-        with self._lock:
-            self._cache.pop(stem, None)
 
 
 def instance_summary(mask: Any) -> list[dict[str, Any]]:
@@ -311,7 +308,7 @@ class SampleIndex:
             row = get_sample_row(s, stem)
             if row.mask_signature == sig:
                 return
-        mask = dataset.read_mask(p.mask)
+        mask = dataset.read_mask(p.mask) if p.mask.exists() else self.store.load(stem).sample.mask
         summary = instance_summary(mask)
         h, w = int(mask.shape[0]), int(mask.shape[1])
         with self.db.write() as s:

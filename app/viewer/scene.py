@@ -4,8 +4,8 @@
 viser): the point clouds of the raw sensor depth, of the ground truth and of an aligned
 prior (one shared pixel-grid stride keeps each within the point budget), each fitted
 pane as a polygon on its plane, the clicked points in 3D, and what the camera frustum
-needs. The prior is aligned as an :class:`~glassrecon_core.request.AlignRequest` says,
-through :func:`glassrecon_core.evaluate.evaluate_method` (the call the compare page and
+needs. The prior is aligned as an :class:`~glassrecon_core.alignment.request.AlignRequest` says,
+through :func:`glassrecon_core.evaluation.table.evaluate_method` (the call the compare page and
 ``glassrecon eval`` make), and scored against the same GT file, so the AbsRel the 3D view
 states (:class:`PriorScore`) is the compare page's for the same request.
 :class:`SceneView` puts a SampleScene into a viser ``SceneApi`` (a client's own
@@ -38,13 +38,15 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
+from glassrecon_core.alignment.request import AlignRequest, mask_statement
 from glassrecon_core.camera import Intrinsics, backproject_pixels
-from glassrecon_core.colormap import instance_colors
-from glassrecon_core.dataset import Sample
+from glassrecon_core.conventions import sensor_valid
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.evaluate import evaluate_method, parse_methods
-from glassrecon_core.groundtruth import build_ground_truth, sensor_valid
-from glassrecon_core.metrics import DepthMetrics
+from glassrecon_core.evaluation.colormap import instance_colors
+from glassrecon_core.evaluation.metrics import DepthMetrics
+from glassrecon_core.evaluation.table import evaluate_method, parse_methods
+from glassrecon_core.groundtruth import build_ground_truth
+from glassrecon_core.io.dataset import Sample
 from glassrecon_core.planes import Plane
 from glassrecon_core.pointcloud import (
     Cloud,
@@ -56,7 +58,6 @@ from glassrecon_core.pointcloud import (
     pane_polygon,
     robust_bounds,
 )
-from glassrecon_core.request import AlignRequest, mask_statement
 
 if TYPE_CHECKING:
     from viser import SceneApi
@@ -372,11 +373,6 @@ class SceneView:
         self._clouds: dict[str, Any] = {}
         self._groups: dict[str, Any] = {}
         self._nodes: list[Any] = []
-
-    @property
-    def node_names(self) -> list[str]:
-        """Names of the nodes this view added (for tests and diagnostics)."""
-        return [h.name for h in self._nodes]
 
     def clear(self) -> None:
         for h in reversed(self._nodes):

@@ -2,16 +2,18 @@
 // live, autosave with optimistic versioning (409 = someone else saved first).
 
 import {
-  api, ApiError, initHeader, isTyping, meta, neighbour, pageUrl, ROLE_CAN, sampleUrl,
+  api, ApiError, initHeader, isTyping, neighbour, pageUrl, ROLE_CAN, sampleUrl,
   showError, statusBadge, stemFromLocation, toast,
 } from "./api.js";
 import { CanvasView } from "./canvas_view.js";
-import { cssColor, overlayLayers } from "./colors.js";
+import { cssColor } from "./colors.js";
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 import { instancesNear, loadMaskIds, loadSensorDepth, snapPoint } from "./depth.js";
 import { AnnotationModel } from "./editor.js";
 import { fitFeedback, MIN_POINTS, RESIDUAL_COLORS, residualClass, worstPoint } from "./fit_feedback.js";
 import { carriedParams, viewerUrlFromPage } from "./request.js";
+import { History } from "./history.js";
+import { MaskTools } from "./mask_tools.js";
 import { renderReviewNote } from "./review_note.js";
 import { plural } from "./text.js";
 
@@ -32,7 +34,6 @@ const state = {
   stem: null,
   detail: null,
   user: null,
-  meta: null,
   model: null,
   version: 0,
   status: "unlabeled",
@@ -59,7 +60,8 @@ const state = {
   conflict: null,
   saveError: null,
   statusFilter: new URLSearchParams(location.search).get("status") || "",
-  refusedAt: null, // model revision when a click was refused (not an edit: nothing to undo)
+  refusedAt: null, // editMark() when a click was refused (not an edit: nothing to undo)
+  historySteps: 0, // events of the shared points + masks history (records, undos, redos)
   reviews: [],
 };
 
@@ -67,6 +69,7 @@ const state = {
 const SUBMIT_NEXT_KEY = "glassrecon.annotate.submitNext";
 
 let view = null;
+let masks = null; // the mask tools (mask_tools.js): polygon, brush, eraser, segment
 
 // ------------------------------------------------------------------ loading
 
@@ -346,7 +349,7 @@ function placePoint(u, v) {
       setSnapInfo(`not added: inside glass ${glass}, no valid depth within ${SNAP_PX} px`);
       toast(`That pixel is inside glass instance ${glass}: click on its frame, outside the glass.`,
             "info", 4000);
-      state.refusedAt = state.model.revision; // not an edit: Ctrl+Z must not undo a real one
+      state.refusedAt = editMark(); // not an edit: Ctrl+Z must not undo a real one
       $("view").focus({ preventScroll: true }); // the message never takes the keys
       return null;
     }
@@ -538,7 +541,7 @@ function saveState() {
   if (state.conflict) return "conflict";
   if (state.saving) return "saving";
   if (state.saveError) return "error";
-  return state.model.key() === state.savedKey ? "saved" : "unsaved";
+  return state.model.key() === state.savedKey && !masks?.dirty ? "saved" : "unsaved";
 }
 
 const SAVE_TEXT = {
@@ -552,7 +555,7 @@ function renderSaveState() {
   el.dataset.state = s;
   el.textContent = s === "readonly" ? "Read-only" : SAVE_TEXT[s];
   if (s === "error") el.title = `Save failed: ${state.saveError}. Press Enter to retry.`;
-  else if (s === "conflict") el.title = "Someone else saved meanwhile: press Enter or Save to choose whose version to keep";
+  else if (s === "conflict") el.title = "This sample was saved elsewhere meanwhile (another tab or user): press Enter or Save to choose which version to keep";
   else if (s === "saved" && state.version) el.title = `Saved as version ${state.version}`;
   else el.title = "Autosave state: changes are saved a moment after each edit";
 }
@@ -583,13 +586,17 @@ async function save({ submit = null } = {}) {
   state.saving = true;
   renderSaveState();
   try {
-    const resp = await api(sampleUrl(state.stem, "/annotation"), {
-      method: "PUT", body: { version: state.version, instances, submit: wantSubmit },
-    });
-    state.version = resp.version;
+    // the mask first (the clicks may name instances it creates); both advance the version
+    if (masks?.dirty) await masks.save();
+    if (key !== state.savedKey || submit !== null || !masks) {
+      const resp = await api(sampleUrl(state.stem, "/annotation"), {
+        method: "PUT", body: { version: state.version, instances, submit: wantSubmit },
+      });
+      state.version = resp.version;
+      setStatus(resp.status);
+    }
     state.savedKey = key;
     state.saveError = null;
-    setStatus(resp.status);
     onSaved();
     if (wantSubmit && submit === true) afterSubmit();
     return true;
@@ -607,7 +614,7 @@ async function save({ submit = null } = {}) {
     const pending = state.savePending;
     state.savePending = null;
     if (pending && !state.conflict) save(pending);
-    else if (!state.conflict && !state.saveError && state.model.key() !== state.savedKey) scheduleSave();
+    else if (!state.conflict && !state.saveError && saveState() === "unsaved") scheduleSave();
   }
 }
 
@@ -688,6 +695,7 @@ function loadUnmatched(ann) {
 }
 
 async function reloadAnnotation() {
+  await masks?.reload();
   const ann = await api(sampleUrl(state.stem, "/annotation"));
   state.version = ann.version;
   setStatus(ann.status);
@@ -716,10 +724,15 @@ async function go(direction) {
 
 // ------------------------------------------------------------------ keyboard
 
-/** Undo the last edit; right after a refused click (which changed nothing) the first
- * undo only says so, so that it never takes back a real point the user did not mean. */
+/** Where the one history of points and masks stands: it changes with every edit, undo
+ * or redo of either (the points' revision, and the shared history's events for masks). */
+function editMark() { return `${state.model.revision}:${state.historySteps}`; }
+
+/** Undo the last edit (points or masks); right after a refused click (which changed
+ * nothing) the first undo only says so, so that it never takes back a real edit the user
+ * did not mean. */
 function undo() {
-  if (state.refusedAt !== null && state.refusedAt === state.model.revision) {
+  if (state.refusedAt !== null && state.refusedAt === editMark()) {
     state.refusedAt = null;
     setSnapInfo("nothing undone: that click added no point (Ctrl+Z again: the last edit)");
     return false;
@@ -860,17 +873,28 @@ async function main() {
   // the 3D view gets the prior and alignment request this page was opened with (if any)
   $("viser-link").href = viewerUrlFromPage(state.stem, location.search);
   if (state.statusFilter) $("queue-link").href = `/queue?status=${encodeURIComponent(state.statusFilter)}`;
-  view = new CanvasView($("view"), delegate);
+  const history = new History();
+  history.onChange(() => { state.historySteps += 1; }); // a mask edit after a refused click
+  masks = new MaskTools({
+    state, api, sampleUrl, toast, showError, snapPoint, snapPx: SNAP_PX, history,
+    hooks: {
+      select: (id) => { if (id !== null && id !== undefined) selectInstance(id); else renderInstances(); },
+      info: setSnapInfo,
+      changed: () => { renderInstances(); view.invalidate(); },
+      edited: () => { renderSaveState(); scheduleSave(); scheduleFit(); },
+      saved: (resp) => { setStatus(resp.status); scheduleFit(); }, // the new panes fit now
+    },
+  });
+  view = new CanvasView($("view"), masks.wrap(delegate));
   wireControls();
 
-  const [user, metaInfo, detail, ann, reviews] = await Promise.all([
-    initHeader(), meta(), api(sampleUrl(state.stem)), api(sampleUrl(state.stem, "/annotation")),
+  const [user, detail, ann, reviews] = await Promise.all([
+    initHeader(), api(sampleUrl(state.stem)), api(sampleUrl(state.stem, "/annotation")),
     api(sampleUrl(state.stem, "/reviews")).catch(() => []),
   ]);
   state.reviews = reviews;
   renderReviewNote($("review-note"), reviews, { version: ann.version, me: user.name });
   state.user = user;
-  state.meta = metaInfo;
   state.detail = detail;
   state.version = ann.version;
   setStatus(ann.status);
@@ -882,6 +906,7 @@ async function main() {
 
   const ids = (detail.instances || []).map((i) => i.mask_id);
   state.model = new AnnotationModel(ids);
+  state.model.useHistory(history);
   loadUnmatched(ann);
   state.model.load(ann.instances.filter((i) => i.mask_id).map((i) => ({ mask_id: i.mask_id, points: i.points })));
   state.savedKey = state.model.key();
@@ -909,9 +934,10 @@ async function main() {
     state.backgrounds.set("rgb", entry);
     view.invalidate();
   });
-  const mask = loadMaskIds(detail).then((m) => {
+  const mask = loadMaskIds(detail).then(async (m) => {
     state.mask = m;
-    state.layers = overlayLayers(m);
+    masks.attach(view);
+    await masks.load(detail, m); // the overlay, editable (state.layers stays unused)
     view.invalidate();
   });
   const depth = loadSensorDepth(detail).then((d) => { state.depth = d; });
@@ -924,7 +950,8 @@ async function main() {
 }
 
 // for tests and the browser console
-window.glassrecon = { state, get view() { return view; }, save, SNAP_PX, RING_PX };
+window.glassrecon = { state, get view() { return view; }, get masks() { return masks; }, save,
+                     SNAP_PX, RING_PX };
 
 main().catch((err) => {
   $("loading").textContent = `Could not load the sample: ${err.message}`;

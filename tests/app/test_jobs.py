@@ -16,7 +16,7 @@ import pytest
 
 from app.services import jobs as jobs_mod
 from app.services.jobs import BenchmarkJobs, sample_statuses
-from glassrecon_core.evaluate import evaluate_sample, summarize
+from glassrecon_core.evaluation.table import evaluate_sample, summarize
 from tests.app.conftest import STEMS, Env
 
 PRIOR = "synthetic-depth"
@@ -69,11 +69,11 @@ def gated(env: Env, monkeypatch: pytest.MonkeyPatch) -> Iterator[Gate]:
     gate = Gate()
     monkeypatch.setattr(jobs_mod, "evaluate_sample_safe", gate)
     accept_all(env)
-    env.services.extra["jobs"] = _jobs(env, executor="thread", heartbeat_s=0.05)
+    env.services.jobs = _jobs(env, executor="thread", heartbeat_s=0.05)
     yield gate
     for _ in range(10):
         gate.release.release()
-    env.services.extra["jobs"].shutdown()
+    env.services.jobs.shutdown()
 
 
 def test_job_runs_in_worker_processes_and_matches_eval(env: Env) -> None:
@@ -223,7 +223,7 @@ def test_errors(env: Env) -> None:
 
 def test_a_broken_sample_is_skipped(env: Env) -> None:
     accept_all(env)
-    env.services.extra["jobs"] = _jobs(env, executor="thread")
+    env.services.jobs = _jobs(env, executor="thread")
     (env.root / "priors" / PRIOR / f"{STEMS[2]}.npy").write_bytes(b"garbage")
     env.client.post(BASE, json={"methods": ["global"]}, headers=env.h("annotator"))
     st = _wait_done(env)
@@ -234,7 +234,7 @@ def test_a_broken_sample_is_skipped(env: Env) -> None:
 
 
 def test_job_runs_the_requests_and_states_the_mask(env: Env) -> None:
-    from glassrecon_core.request import AlignRequest
+    from glassrecon_core.alignment.request import AlignRequest
 
     accept_all(env)
     body = {"methods": ["global", "robust"], "seed": 2, "use_mask": True,
@@ -307,4 +307,4 @@ def test_a_cancel_in_progress_is_reported(env: Env, gated: Gate) -> None:
     assert r.json()["job"]["status"] == "running"  # the sample in flight finishes first
     gated.release.release()
     st = _wait_done(env)
-    assert st["job"]["status"] == "cancelled" and "cancel_requested" not in st["job"]
+    assert st["job"]["status"] == "cancelled" and st["job"]["cancel_requested"] is False

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from app.services.compare import make_requests
-from glassrecon_core import dataset
+from glassrecon_core.io import dataset
 from tests.app.conftest import STEMS, Env
 
 PRIOR = "synthetic-depth"
@@ -28,7 +28,7 @@ def test_values_are_the_maps_numbers_at_the_pixel(env: Env) -> None:
     assert d["raw_m"] == (float(s.depth_m[v, u]) if s.depth_m[v, u] > 0 else None)
     prior = dataset.read_prior(env.root, PRIOR, stem)
     assert d["prior"] == {"value": float(prior[v, u]), "space": "depth"}
-    svc = env.services.extra["compare"]
+    svc = env.services.compare
     for m in ("global", "robust"):
         (req,) = make_requests([m])
         pred = float(svc.entry(stem, PRIOR, req).depth_m[v, u])

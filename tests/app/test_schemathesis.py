@@ -98,7 +98,7 @@ def test_schemathesis_finds_no_schema_violation(tmp_path: Path, synth_template: 
     from app.main import create_app
     from app.services.users import add_user
     from app.viewer.testing import serve_in_thread
-    from glassrecon_core import dataset
+    from glassrecon_core.io import dataset
 
     root = tmp_path / "dataset"
     shutil.copytree(synth_template, root)
@@ -120,9 +120,7 @@ def test_schemathesis_finds_no_schema_violation(tmp_path: Path, synth_template: 
                 capture_output=True, text=True, timeout=TIMEOUT_S, cwd=tmp_path,
             )
     finally:
-        jobs = services.extra.get("jobs")
-        if jobs is not None:
-            jobs.shutdown()
+        services.shutdown()  # benchmark jobs the run started
         services.db.dispose()
     out = run.stdout + run.stderr
     (REPORTS / "output.txt").write_text(out)

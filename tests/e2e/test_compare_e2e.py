@@ -51,8 +51,8 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     app = create_app(Settings(dataset=root, static_dir=repo / "static", index_masks_at_startup=False))
     services = app.state.services
     db = services.db
-    services.extra["jobs"] = BenchmarkJobs(root, services.settings.cache_dir, workers=2,
-                                           statuses_of=lambda: sample_statuses(db))
+    services.jobs = BenchmarkJobs(root, services.settings.cache_dir, workers=2,
+                                  statuses_of=lambda: sample_statuses(db))
     import sqlalchemy as sa
 
     from app.models import Sample
@@ -72,7 +72,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     try:
         yield Server(f"http://127.0.0.1:{sock.getsockname()[1]}", root, token, app)
     finally:
-        services.extra["jobs"].shutdown()
+        services.jobs.shutdown()
         srv.should_exit = True
         thread.join(timeout=10)
         sock.close()
@@ -197,8 +197,8 @@ REQUEST_JS = """async () => {
 
 
 def test_request_module_matches_the_core(page: Any) -> None:
-    from app.services.compare import viewer_link
-    from glassrecon_core.request import AlignRequest, mask_statement
+    from app.urls import viewer_link
+    from glassrecon_core.alignment.request import AlignRequest, mask_statement
 
     page.goto("/login")
     out = page.evaluate(REQUEST_JS)

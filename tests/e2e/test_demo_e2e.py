@@ -39,7 +39,7 @@ LINK = re.compile(r"^  (annotator|reviewer|admin): (\S+/login\?token=(\S+))$", r
 
 def _has_nav() -> bool:
     try:
-        from glassrecon_core.mapping import require_open3d
+        from glassrecon_core.nav.mapping import require_open3d
 
         require_open3d()
         import skimage  # noqa: F401

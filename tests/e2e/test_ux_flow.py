@@ -134,8 +134,8 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     db = services.db
     statuses = getattr(jobs_mod, "sample_statuses", None)  # None on code before issue 18: the
     extra = {"statuses_of": lambda: statuses(db)} if statuses else {}  # tests fail, not error
-    services.extra["jobs"] = BenchmarkJobs(root, services.settings.cache_dir, executor="thread",
-                                           heartbeat_s=0.1, **extra)
+    services.jobs = BenchmarkJobs(root, services.settings.cache_dir, executor="thread",
+                                  heartbeat_s=0.1, **extra)
     tokens = {name: add_user(db, name, role)[1]
               for name, role in [("ann", "annotator"), ("rev", "reviewer"), ("boss", "admin")]}
     sock = _free_socket()
@@ -153,7 +153,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         gate.hold = False
         for _ in range(20):
             gate.release.release()
-        services.extra["jobs"].shutdown()
+        services.jobs.shutdown()
         mp.undo()
         srv.should_exit = True
         thread.join(timeout=10)
@@ -292,7 +292,7 @@ def wait_saved(page: Any) -> None:
 
 def sample_arrays(server: Server, stem: str) -> tuple[Any, Any, Any]:
     """(instance ids, sensor depth m, GT m or None) of ``stem`` as stored now."""
-    from glassrecon_core.dataset import load_sample, read_gt, sample_paths
+    from glassrecon_core.io.dataset import load_sample, read_gt, sample_paths
 
     s = load_sample(server.root, stem)
     p = sample_paths(server.root, stem).gt
@@ -538,7 +538,7 @@ def test_4_submit_opens_the_next_sample_and_reviewers_have_shortcuts(tab: Any, s
 
 
 def test_5_the_review_depth_scale_follows_the_sample(tab: Any, server: Server) -> None:
-    from glassrecon_core import colormap
+    from glassrecon_core.evaluation import colormap
 
     stem = "synth_0004"
     server.labeled(stem)
@@ -624,7 +624,7 @@ def test_7_compare_has_one_sensor_absrel_and_values_under_the_cursor(tab: Any, s
     for sel in ("#sample-split", "#metrics-rows tr.sensor td:nth-child(4)",
                 "#input-tiles figure[data-kind='raw'] figcaption .num"):
         assert "both the sensor and the ground truth" in (page.get_attribute(sel, "title") or ""), sel
-    from glassrecon_core.metrics import sensor_absrel
+    from glassrecon_core.evaluation.metrics import sensor_absrel
 
     assert badge_value == f"{sensor_absrel(depth, gt):.3f}"
     # three maps in three columns, four inputs in four
