@@ -775,6 +775,24 @@ def test_10_conflict_with_your_own_other_tab_and_the_refused_click(tab: Any, ser
     shots(page, "10-refused-click-undo")
     page.keyboard.press("Control+z")
     assert total(page) == n0
+    # one history for points and masks: a mask edit after a refused click is a real edit,
+    # which the first Ctrl+Z undoes (the refused click is not a step of either)
+    glass_px = f"() => window.glassrecon.masks.model.stats().find((s) => s.mask_id === {k}).pixel_count"
+    px0 = page.evaluate(glass_px)
+    click_pixel(page, *glass)  # refused
+    page.keyboard.press("e")  # the eraser, through the middle of the pane
+    a = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [glass[0] - 6, glass[1]])
+    b = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [glass[0] + 6, glass[1]])
+    page.mouse.move(a["x"], a["y"])
+    page.mouse.down()
+    page.mouse.move(b["x"], b["y"], steps=6)
+    page.mouse.up()
+    page.keyboard.press("v")  # back to the points tool
+    assert page.evaluate(glass_px) < px0
+    page.keyboard.press("Control+z")
+    assert page.evaluate(glass_px) == px0, "Ctrl+Z after a refused click did not undo the mask edit"
+    assert "nothing undone" not in page.inner_text("#snap-info")
+    assert total(page) == n0
     assert not t.errors, t.errors
 
 
