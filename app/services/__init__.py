@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from app.services.jobs import BenchmarkJobs
     from app.services.masks import MaskService
     from app.services.nav import NavService
+    from app.services.probe import ProbeService
     from app.services.samples import SampleIndex, SampleStore
     from app.services.suggest import SuggestService
     from app.settings import Settings
@@ -115,13 +116,15 @@ class Services:
     @lazy_service
     def jobs(self) -> BenchmarkJobs:
         """Background benchmark jobs (state under ``DATASET/.glassrecon/benchmark``)."""
-        from app.services.jobs import BenchmarkJobs
+        from app.services.jobs import BenchmarkJobs, sample_statuses
 
         st = self.settings
+        db = self.db
         return BenchmarkJobs(st.dataset, st.cache_dir, depth_scale=st.depth_scale,
                              default_depth_scale=st.default_depth_scale,
                              executor="dask" if st.dask_scheduler else "process",
-                             scheduler=st.dask_scheduler)  # serve --scheduler: docs/scale.md
+                             scheduler=st.dask_scheduler,  # serve --scheduler: docs/scale.md
+                             statuses_of=lambda: sample_statuses(db))
 
     @lazy_service
     def masks(self) -> MaskService:
@@ -145,6 +148,13 @@ class Services:
         from app.services.suggest import SuggestService
 
         return SuggestService(self.store, self.settings.cache_dir)
+
+    @lazy_service
+    def probe(self) -> ProbeService:
+        """Values under the compare page's cursor (priors read kept in a small LRU)."""
+        from app.services.probe import ProbeService
+
+        return ProbeService(self.compare)
 
     @lazy_service
     def viewer(self) -> ViewerServer:

@@ -56,6 +56,7 @@ from glassrecon_core.io import dataset
 __all__ = [
     "CACHE_SUBDIR",
     "CODE_VERSION",
+    "SENSOR_DEFINITION",
     "AlignResult",
     "CompareService",
     "DiagnosticsOut",
@@ -79,6 +80,11 @@ log = logging.getLogger("glassrecon.app")
 CACHE_SUBDIR = "align-cache"
 #: Cached entries kept per (prior, sample, method); older ones are deleted.
 KEEP_PER_METHOD = 4
+#: What the compare answer's ``sensor`` numbers (and ``sensor_absrel``, the easy / hard
+#: split) measure: one definition everywhere.
+SENSOR_DEFINITION = ("sensor AbsRel: mean |raw - GT| / GT over the pixels where both the sensor "
+                     "and the ground truth have a value (missing readings are left out, not "
+                     "counted as misses); the published easy / hard criterion, easy <= 0.03")
 
 
 def _num(v: float | None) -> float | None:
@@ -171,10 +177,12 @@ class MethodFailure(_MethodBase):
 
 
 class SensorOut(BaseModel):
-    """The raw sensor depth's metrics against the GT (null without GT)."""
+    """The raw sensor depth's metrics against the GT (null without GT), over the pixels
+    where both have a value (``definition``: :data:`SENSOR_DEFINITION`)."""
 
     image: MetricsOut
     glass: MetricsOut
+    definition: str = Field(description="what these numbers measure, for a tooltip")
 
 
 class RangeOut(BaseModel):
@@ -410,10 +418,13 @@ class CompareService:
         split = None
         sensor_absrel = None
         if gt is not None:
-            sensor_all = metrics.depth_metrics(sample.depth_m, gt)
-            sensor_glass = metrics.depth_metrics(sample.depth_m, gt, region=sample.mask > 0)
+            # one definition of the sensor's numbers, the published easy/hard criterion
+            # (metrics.sensor_absrel): over pixels where the sensor AND the GT have a value
+            read = np.isfinite(sample.depth_m) & (sample.depth_m > 0)
+            sensor_all = metrics.depth_metrics(sample.depth_m, gt, region=read)
+            sensor_glass = metrics.depth_metrics(sample.depth_m, gt, region=read & (sample.mask > 0))
             split = metrics.split_of(sample.depth_m, gt)
-            sensor_absrel = _num(metrics.sensor_absrel(sample.depth_m, gt))
+            sensor_absrel = _num(sensor_all.absrel)
         seeds = {r.seed for r in by_method.values()}
         masks = {r.use_mask for r in by_method.values()}
         inputs = {"rgb": urls.sample_link("rgb", stem),
@@ -428,7 +439,8 @@ class CompareService:
             use_mask=masks.pop() if len(masks) == 1 else None,
             code_version=CODE_VERSION, width=sample.shape[1], height=sample.shape[0],
             has_gt=gt is not None, split=split, sensor_absrel=sensor_absrel,
-            sensor=SensorOut(image=MetricsOut.of(sensor_all), glass=MetricsOut.of(sensor_glass)),
+            sensor=SensorOut(image=MetricsOut.of(sensor_all), glass=MetricsOut.of(sensor_glass),
+                             definition=SENSOR_DEFINITION),
             glass_pixels=int((sample.mask > 0).sum()),
             depth_range=RangeOut(min=lo, max=hi, unit="m"),
             error_range=RangeOut(min=0.0, max=emax, unit="relative"),

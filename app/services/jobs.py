@@ -20,6 +20,10 @@ State lives on disk under ``DATASET/.glassrecon/benchmark/<prior>/``:
     the last completed job's report and per-sample rows; kept until a newer job
     completes, so a restarted server shows the last result at once.
 
+Only samples of the chosen workflow statuses are evaluated (default: ``accepted``, the
+inspected ground truth the paper evaluates; ``statuses``); the job and its result name them
+and how many samples with ground truth they left out.
+
 One job per prior at a time (409 otherwise); jobs of different priors run side by side.
 At most ``workers`` samples are in flight per job, so cancelling (or stopping the server)
 waits for at most that many samples.
@@ -43,7 +47,7 @@ import os
 import threading
 import time
 import uuid
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import (
     FIRST_COMPLETED,
     BrokenExecutor,
@@ -56,10 +60,12 @@ from concurrent.futures import (
 from pathlib import Path
 from typing import Any, Literal
 
+import sqlalchemy as sa
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from app import urls
 from app.errors import Conflict, InvalidInput, NotFound
+from app.models import STATUSES, Sample
 from app.services.compare import MetricsOut, RequestOut, check_methods, check_prior, make_requests
 from glassrecon_core.alignment.common import MASK_NOTE, uses_glass_mask
 from glassrecon_core.alignment.request import AlignRequest, mask_statement
@@ -83,6 +89,7 @@ from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE
 __all__ = [
     "ACTIVE",
     "BENCHMARK_SUBDIR",
+    "DEFAULT_STATUSES",
     "BenchmarkJobs",
     "BenchmarkReport",
     "BenchmarkStatus",
@@ -91,6 +98,7 @@ __all__ = [
     "JobStatus",
     "ResultInfo",
     "csv_text",
+    "sample_statuses",
 ]
 
 log = logging.getLogger("glassrecon.app")
@@ -100,6 +108,24 @@ ACTIVE: tuple[JobStatus, ...] = ("queued", "running")
 #: Folder under ``DATASET/.glassrecon`` holding the jobs' state and results.
 BENCHMARK_SUBDIR = "benchmark"
 _STATE_WRITE_INTERVAL_S = 0.25
+#: The statuses a benchmark evaluates unless told otherwise: inspected, accepted ground truth.
+DEFAULT_STATUSES: tuple[str, ...] = ("accepted",)
+
+
+def sample_statuses(db: Any) -> dict[str, str]:
+    """stem -> workflow status of every sample present in the dataset (``db``: an
+    :class:`app.db.Database`)."""
+    with db.read() as s:
+        rows = s.execute(sa.select(Sample.stem, Sample.status).where(Sample.present.is_(True)))
+        return {str(stem): str(status) for stem, status in rows}
+
+
+def _n(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _status_words(statuses: Sequence[str]) -> str:
+    return " or ".join(s.replace("_", " ") for s in statuses)
 
 
 # ---------------------------------------------------------------------- models
@@ -124,6 +150,10 @@ class _Job(BaseModel):
     lacking: int = Field(default=0, description="samples without GT or the prior")
     current: list[str] | None = Field(default=None, description="samples in flight")
     user: str = ""
+    statuses: list[str] | None = Field(default=None, description="the workflow statuses of the "
+                                       "samples evaluated (null: every status)")
+    left_out: dict[str, int] = Field(default_factory=dict, description="samples with GT and the "
+                                     "prior left out, per status")
     started_at: str | None = None
     finished_at: str | None = None
     updated_at: str | None = None
@@ -134,9 +164,11 @@ class _Job(BaseModel):
 
 
 class JobOut(_Job):
-    """A job as the API shows it (``fraction``: done / total)."""
+    """A job as the API shows it (``fraction``: done / total; ``cancel_requested``: this
+    server's running job was asked to stop and finishes the samples in flight)."""
 
     fraction: float
+    cancel_requested: bool = False
 
 
 class JobState(_Job):
@@ -173,6 +205,9 @@ class BenchmarkStatus(BaseModel):
     metric: bool
     job: JobOut | None
     result: ResultInfo | None
+    eligible: dict[str, int] | None = Field(
+        default=None, description="samples with GT and the prior per workflow status (null "
+        "while a job runs, or when this server cannot tell statuses)")
 
 
 class ReportJob(BaseModel):
@@ -191,6 +226,8 @@ class ReportJob(BaseModel):
     skipped: int
     lacking: int
     user: str
+    statuses: list[str] | None = None
+    left_out: dict[str, int] = Field(default_factory=dict)
     started_at: str | None
     finished_at: str
     seconds: float
@@ -277,6 +314,8 @@ class BenchmarkJobs:
     depth_scale: as the server's
     (None: per-sample JSON, else ``DEFAULT_DEPTH_SCALE``). heartbeat_s: how often a running job touches its
     state; stale_after_s: a running job silent for longer is ``interrupted``.
+    statuses_of: () -> {stem: status} (e.g. :func:`sample_statuses` of the app's database);
+    without it a status filter is refused.
     """
 
     def __init__(
@@ -291,6 +330,7 @@ class BenchmarkJobs:
         default_depth_scale: float = DEFAULT_DEPTH_SCALE,
         heartbeat_s: float = 1.0,
         stale_after_s: float = 15.0,
+        statuses_of: Callable[[], Mapping[str, str]] | None = None,
     ) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
@@ -305,6 +345,7 @@ class BenchmarkJobs:
         self.default_depth_scale = default_depth_scale
         self.heartbeat_s = heartbeat_s
         self.stale_after_s = stale_after_s
+        self.statuses_of = statuses_of
         self._lock = threading.Lock()
         self._runs: dict[str, _Run] = {}
         self._closed = False
@@ -366,9 +407,54 @@ class BenchmarkJobs:
             space, metric = resolve_space(self.root, prior, "auto")
         except GlassReconError:  # a broken prior.json: say so in the page, not as a 500
             space, metric = None, False
-        return BenchmarkStatus(prior=prior, space=space, metric=metric,
-                               job=None if state is None else state.public(),
-                               result=self._result_info(prior))
+        job = None if state is None else state.public()
+        run = self._runs.get(prior)
+        if job is not None and run is not None and run.job_id == job.id:
+            job.cancel_requested = run.stop.is_set()
+        eligible = None
+        if job is None or job.status not in ACTIVE:  # not on every poll of a run
+            eligible = self._eligible_counts(prior)
+        return BenchmarkStatus(prior=prior, space=space, metric=metric, job=job,
+                               result=self._result_info(prior), eligible=eligible)
+
+    def _eligible_counts(self, prior: str) -> dict[str, int] | None:
+        """{status: samples with ground truth and the prior}, or None without statuses."""
+        if self.statuses_of is None:
+            return None
+        stems, _ = eligible_stems(self.root, prior)
+        of = self.statuses_of()
+        counts: dict[str, int] = dict.fromkeys(STATUSES, 0)
+        for stem in stems:
+            st = of.get(stem, "unlabeled")
+            counts[st] = counts.get(st, 0) + 1
+        return counts
+
+    def _select(self, prior: str, stems: list[str], statuses: Sequence[str] | None
+                ) -> tuple[list[str], dict[str, int]]:
+        """(the stems of ``statuses``, {other status: count left out}); all without a filter."""
+        if statuses is None:
+            return stems, {}
+        bad = [s for s in statuses if s not in STATUSES]
+        if bad or not statuses:
+            raise InvalidInput("statuses", f"unknown status {bad[0]!r}: use {', '.join(STATUSES)}"
+                               if bad else "give at least one status")
+        if self.statuses_of is None:
+            raise InvalidInput("statuses", "this server cannot filter samples by status")
+        of = self.statuses_of()
+        keep: list[str] = []
+        left_out: dict[str, int] = {}
+        for stem in stems:
+            st = of.get(stem, "unlabeled")
+            if st in statuses:
+                keep.append(stem)
+            else:
+                left_out[st] = left_out.get(st, 0) + 1
+        if not keep:
+            others = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in sorted(left_out.items()))
+            raise InvalidInput("statuses", f"no {_status_words(statuses)} sample has ground truth "
+                               f"and prior {prior!r} yet" + (f" ({others})" if others else "")
+                               + "; accept samples on the review page, or choose other statuses")
+        return keep, left_out
 
     def _result_info(self, prior: str) -> ResultInfo | None:
         p = self._dir(prior) / "result.json"
@@ -394,12 +480,14 @@ class BenchmarkJobs:
         use_mask: bool = False,
         options: dict[str, dict[str, Any]] | None = None,
         user: str = "",
+        statuses: Sequence[str] | None = DEFAULT_STATUSES,
     ) -> BenchmarkStatus:
         """Start a job for ``prior``: one alignment request per method (default methods:
         global, local, robust, plus none for a metric prior) sharing seed and use_mask,
-        ``options`` per method. Conflict (409) while one runs; NotFound for an unknown
-        prior; InvalidInput for a bad method or option, or when no sample has GT and the
-        prior."""
+        ``options`` per method, over the samples with GT and the prior whose status is
+        one of ``statuses`` (default accepted; None: every status). Conflict (409) while
+        one runs; NotFound for an unknown prior; InvalidInput for a bad method or option,
+        or when no such sample exists (the message says which statuses there are)."""
         self._check_prior(prior)
         space, metric = resolve_space(self.root, prior, "auto")
         chosen = check_methods(methods, metric=metric)
@@ -407,6 +495,7 @@ class BenchmarkJobs:
         stems, lacking = eligible_stems(self.root, prior)
         if not stems:
             raise InvalidInput("prior", f"no sample has both ground truth and prior {prior!r}")
+        stems, left_out = self._select(prior, stems, statuses)
         with self._lock:
             if self._closed:
                 raise Conflict("the server is shutting down")
@@ -422,6 +511,7 @@ class BenchmarkJobs:
                 mask_statement=_mask_text(use_mask, chosen),
                 requests=[RequestOut.of(r.with_space(space)) for r in requests],
                 status="queued", total=len(stems), lacking=len(lacking), user=user,
+                statuses=None if statuses is None else list(statuses), left_out=left_out,
                 started_at=_now_iso(), heartbeat=time.time(), pid=os.getpid(),
             )
             self._write_state(state)
@@ -536,7 +626,7 @@ class BenchmarkJobs:
             if run.stop.is_set():
                 state.status, state.finished_at = "cancelled", _now_iso()
                 state.message = (f"cancelled after {len(results) + len(skipped)} of "
-                                 f"{state.total} samples")
+                                 f"{_n(state.total, 'sample')}")
             else:
                 self._write_result(state, results, skipped, time.monotonic() - t0)
                 state.status, state.finished_at = "done", _now_iso()
@@ -610,15 +700,17 @@ class BenchmarkJobs:
         results.sort(key=lambda r: r.stem)
         skipped.sort(key=lambda s: s.stem)
         summary = summarize(results, state.methods)
+        which = f"{', '.join(state.statuses)}: " if state.statuses else ""
         title = (f"prior {state.prior} ({state.space}{', metric' if state.metric else ''}): "
-                 f"{len(results)} samples (easy {summary.n_easy}, hard {summary.n_hard}), "
+                 f"{which}{_n(len(results), 'sample')} (easy {summary.n_easy}, hard {summary.n_hard}), "
                  f"{len(skipped)} skipped"
                  + (f", {state.lacking} without GT or prior" if state.lacking else ""))
         rows = csv_rows(results)
         report = report_json(summary, results, skipped, requests=_requests(state))
         job = ReportJob(
             **state.model_dump(include={"id", "prior", "methods", "space", "metric", "seed",
-                                        "use_mask", "total", "lacking", "user", "started_at"}),
+                                        "use_mask", "total", "lacking", "user", "started_at",
+                                        "statuses", "left_out"}),
             mask_statement=_mask_text(state.use_mask, state.methods), done=len(results) + len(skipped),
             skipped=len(skipped), finished_at=_now_iso(), seconds=round(seconds, 3))
         out = BenchmarkReport.model_validate({

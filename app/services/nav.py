@@ -58,6 +58,7 @@ class NavPlan(BaseModel):
 class _MapInfo(BaseModel):
     """The facts of map_info.json shown per map (other keys are ignored)."""
 
+    sequence: str | None = None
     depth: str | None = None
     resolution_m: float | None = None
     size: list[int] | None = None
@@ -72,6 +73,8 @@ class NavMap(BaseModel):
     (null before ``glassrecon plan``), the URLs of its files and of the image to show."""
 
     name: str
+    sequence: str | None = Field(default=None, description="the name of the sequence folder it "
+                                 "was fused from (null when map_info.json does not say)")
     depth: str = Field(description="the depth it was fused from: raw, corrected, ...")
     resolution_m: float | None = Field(description="cell size, meters")
     size: list[int] | None = Field(description="[width, height] cells")
@@ -129,7 +132,10 @@ class NavService:
     def overview(self) -> NavOverview:
         """The sequence's maps and paths (no maps before ``glassrecon map`` has run)."""
         compare = self.nav_root / "compare.png"
-        return NavOverview(sequence=self.root.name, maps=self.maps(),
+        maps = self.maps()
+        named = [m.sequence for m in maps if m.sequence]
+        # the sequence the maps were fused from (the demo's lobby lives in DATASET/nav/lobby)
+        return NavOverview(sequence=named[0] if named else self.root.name, maps=maps,
                            compare=urls.nav_compare() if compare.is_file() else None)
 
     def maps(self) -> list[NavMap]:
@@ -148,7 +154,8 @@ class NavService:
         plan = _parse(NavPlan, _read_json(d / "path.json"))
         files = {f: urls.nav_file(d.name, f) for f in FILES if (d / f).is_file()}
         return NavMap(
-            name=d.name, depth=facts.depth or d.name, resolution_m=facts.resolution_m,
+            name=d.name, sequence=Path(facts.sequence).name if facts.sequence else None,
+            depth=facts.depth or d.name, resolution_m=facts.resolution_m,
             size=facts.size, origin=facts.origin, band_m=facts.band_m, frames=facts.frames,
             cells=facts.cells, plan=plan, files=files,
             image=files.get("path.png") or files.get("map.png"),

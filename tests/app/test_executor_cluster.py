@@ -183,7 +183,7 @@ def test_benchmark_jobs_run_on_the_scheduler(cluster: Cluster, dataset_dir: Path
     for kind, scheduler in (("thread", None), ("dask", cluster.address)):
         jobs = BenchmarkJobs(dataset_dir, dataset_dir / ".glassrecon" / kind, workers=1,
                              executor=kind, scheduler=scheduler, heartbeat_s=0.05)  # type: ignore[arg-type]
-        jobs.start(PRIOR, methods=["global", "local"])
+        jobs.start(PRIOR, methods=["global", "local"], statuses=None)  # every sample
         st = jobs.wait(PRIOR, timeout=120)
         assert st.job is not None and st.job.status == "done", st
         res = jobs.result(PRIOR).model_dump(mode="json")

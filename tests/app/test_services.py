@@ -15,13 +15,14 @@ from app.services.compare import CompareService
 from app.services.jobs import BenchmarkJobs
 from app.services.masks import MaskService
 from app.services.nav import NavService
+from app.services.probe import ProbeService
 from app.services.suggest import SuggestService
 from app.viewer.server import ViewerServer
 
-from .conftest import Env
+from .conftest import STEMS, Env
 
 LAZY = {"compare": CompareService, "jobs": BenchmarkJobs, "masks": MaskService, "nav": NavService,
-        "suggest": SuggestService, "viewer": ViewerServer}
+        "probe": ProbeService, "suggest": SuggestService, "viewer": ViewerServer}
 
 
 def test_every_service_is_a_typed_attribute(env: Env) -> None:
@@ -82,7 +83,9 @@ def test_a_lazy_service_is_made_once_under_concurrent_first_use(
 
 
 def test_a_test_installs_its_own_service_and_the_routes_use_it(env: Env) -> None:
-    mine = BenchmarkJobs(env.root, env.services.settings.cache_dir, executor="thread")
+    # every sample accepted (a benchmark evaluates accepted samples by default)
+    mine = BenchmarkJobs(env.root, env.services.settings.cache_dir, executor="thread",
+                         statuses_of=lambda: dict.fromkeys(STEMS, "accepted"))
     env.services.jobs = mine
     assert env.services.jobs is mine and Services.jobs.made(env.services) is mine
     r = env.client.post("/api/benchmark/synthetic-depth", json={"methods": ["global"]},

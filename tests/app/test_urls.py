@@ -92,7 +92,8 @@ def test_every_link_of_the_compare_answer_works(env: Env) -> None:
 
 
 def test_benchmark_result_links_work(env: Env) -> None:
-    env.services.jobs = BenchmarkJobs(env.root, env.services.settings.cache_dir, executor="thread")
+    env.services.jobs = BenchmarkJobs(env.root, env.services.settings.cache_dir, executor="thread",
+                                      statuses_of=lambda: dict.fromkeys(STEMS, "accepted"))
     h = env.h("annotator")
     assert env.client.post(f"/api/benchmark/{PRIOR}", json={"methods": ["global"]},
                            headers=h).status_code == 202
