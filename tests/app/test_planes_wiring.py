@@ -44,7 +44,7 @@ def test_compare_offers_planes_and_matches_the_evaluation(env: Env) -> None:
 
 def test_benchmark_job_runs_planes(env: Env) -> None:
     r = env.client.post(f"/api/benchmark/{PRIOR}", headers=env.h("annotator"),
-                        json={"methods": ["robust", "planes"],
+                        json={"methods": ["robust", "planes"], "statuses": ["labeled"],
                               "options": {"planes": {"min_confidence": 0.5}}})
     assert r.status_code == 202, r.text
     jobs = env.services.jobs
@@ -60,7 +60,8 @@ def test_benchmark_job_runs_planes(env: Env) -> None:
     row = next(x for x in res["rows"] if x["stem"] == STEM and x["method"] == "planes")
     assert row["absrel"] == ref.methods["planes"].all_m.absrel
     bad = env.client.post(f"/api/benchmark/{PRIOR}", headers=env.h("annotator"),
-                          json={"methods": ["planes"], "options": {"planes": {"min_confidence": 2}}})
+                          json={"methods": ["planes"], "statuses": ["labeled"],
+                                "options": {"planes": {"min_confidence": 2}}})
     assert bad.status_code == 422 and bad.json()["field"] == "options.min_confidence"
 
 
