@@ -43,6 +43,12 @@ def test_compare_offers_planes_and_matches_the_evaluation(env: Env) -> None:
 
 
 def test_benchmark_job_runs_planes(env: Env) -> None:
+    import sqlalchemy as sa
+
+    from app.models import Sample
+
+    with env.services.db.write() as s:  # the benchmark counts accepted samples by default
+        s.execute(sa.update(Sample).values(status="accepted"))
     r = env.client.post(f"/api/benchmark/{PRIOR}", headers=env.h("annotator"),
                         json={"methods": ["robust", "planes"],
                               "options": {"planes": {"min_confidence": 0.5}}})
