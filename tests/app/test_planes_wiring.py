@@ -50,7 +50,7 @@ def test_benchmark_job_runs_planes(env: Env) -> None:
     with env.services.db.write() as s:  # the benchmark counts accepted samples by default
         s.execute(sa.update(Sample).values(status="accepted"))
     r = env.client.post(f"/api/benchmark/{PRIOR}", headers=env.h("annotator"),
-                        json={"methods": ["robust", "planes"], "statuses": ["labeled"],
+                        json={"methods": ["robust", "planes"],
                               "options": {"planes": {"min_confidence": 0.5}}})
     assert r.status_code == 202, r.text
     jobs = env.services.jobs
@@ -66,8 +66,7 @@ def test_benchmark_job_runs_planes(env: Env) -> None:
     row = next(x for x in res["rows"] if x["stem"] == STEM and x["method"] == "planes")
     assert row["absrel"] == ref.methods["planes"].all_m.absrel
     bad = env.client.post(f"/api/benchmark/{PRIOR}", headers=env.h("annotator"),
-                          json={"methods": ["planes"], "statuses": ["labeled"],
-                                "options": {"planes": {"min_confidence": 2}}})
+                          json={"methods": ["planes"], "options": {"planes": {"min_confidence": 2}}})
     assert bad.status_code == 422 and bad.json()["field"] == "options.min_confidence"
 
 
