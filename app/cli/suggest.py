@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +23,8 @@ from glassrecon_core.suggest import (
     write_suggestions,
 )
 
-from .common import CliError, add_depth_scale, existing_dir, progress
+from .common import CliError, add_depth_scale, existing_dir
+from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["SuggestOutcome", "register", "run_suggest", "suggest_one"]
 
@@ -44,9 +44,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("dataset", help="dataset folder (design layout)")
     p.add_argument("--overwrite", action="store_true",
                    help="recompute samples that already have a suggestions file")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--stems", nargs="*", help="only these samples")
     add_depth_scale(p)
+    add_executor_arguments(p)
     p.add_argument("--ring-px", type=int, default=None,
                    help="ring width in pixels (default: 12 at 640x480, scaled with the image)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the plane search (default 0)")
@@ -88,8 +88,6 @@ def suggest_one(root: str | Path, stem: str, *, overwrite: bool, depth_scale: fl
 
 def run_suggest(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset)
-    if args.workers < 1:
-        raise CliError(f"--workers must be at least 1, got {args.workers}")
     if args.depth_scale is not None and not args.depth_scale > 0:
         raise CliError(f"--depth-scale must be positive, got {args.depth_scale}")
     try:
@@ -114,18 +112,11 @@ def run_suggest(args: argparse.Namespace) -> int:
         if o.status == "failed":
             print(f"skipped {o.stem}: {o.message}", file=sys.stderr)  # noqa: T201
 
-    if args.workers == 1:
-        for stem in progress(stems, desc="suggest", total=len(stems)):
-            collect(work(stem))
-    else:
-        with ProcessPoolExecutor(max_workers=min(args.workers, len(stems))) as pool:
-            futures = {pool.submit(work, stem): stem for stem in stems}
-            for fut in progress(as_completed(futures), desc="suggest", total=len(futures)):
-                try:
-                    collect(fut.result())
-                except Exception as exc:  # a worker died (memory, signal): report, go on
-                    collect(SuggestOutcome(futures[fut], "failed",
-                                           message=f"worker failed: {type(exc).__name__}: {exc}"))
+    opts = executor_options(args, shared=(root,), writes=(root / SUGGESTIONS_DIR,))
+    for stem, r in run_tasks(work, stems, desc="suggest", options=opts):
+        if isinstance(r, TaskError):  # a worker died (memory, signal): report, go on
+            r = SuggestOutcome(stem, "failed", message=f"worker failed: {r}")
+        collect(r)
     count = {k: sum(o.status == k for o in outcomes) for k in ("written", "exists", "no_mask", "failed")}
     panes = sum(o.panes for o in outcomes)
     confident = sum(o.confident for o in outcomes)

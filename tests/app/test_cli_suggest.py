@@ -80,3 +80,19 @@ def test_suggest_missing_dataset_and_all_failed(tmp_path: Path, dataset_dir: Pat
         (dataset_dir / "intrinsics" / f"{stem}.json").write_text("{")
     assert main(["suggest", str(dataset_dir)]) == 2
     assert "every sample failed" in capsys.readouterr().err
+
+
+def test_suggest_on_a_local_dask_cluster_writes_the_same_files(
+        dataset_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The executor layer (docs/scale.md): `--executor dask` on a real LocalCluster of 2
+    worker processes gives the local run's files byte for byte."""
+    from tests.optional import import_or_skip
+
+    import_or_skip("distributed")
+    assert main(["suggest", str(dataset_dir)]) == 0
+    files = _files(dataset_dir)
+    local = capsys.readouterr().out
+    assert main(["suggest", str(dataset_dir), "--overwrite", "--executor", "dask",
+                 "--workers", "2"]) == 0
+    assert capsys.readouterr().out == local  # same counts, same summary
+    assert _files(dataset_dir) == files
