@@ -409,7 +409,8 @@ class BenchmarkJobs:
             space, metric = None, False
         job = None if state is None else state.public()
         run = self._runs.get(prior)
-        if job is not None and run is not None and run.job_id == job.id:
+        if (job is not None and job.status in ACTIVE and run is not None
+                and run.job_id == job.id):  # an ended job has no request pending
             job.cancel_requested = run.stop.is_set()
         eligible = None
         if job is None or job.status not in ACTIVE:  # not on every poll of a run
@@ -636,8 +637,8 @@ class BenchmarkJobs:
             state.status, state.finished_at, state.current = "failed", _now_iso(), None
             state.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
         finally:
-            save(force=True)
-            with self._lock:
+            with self._lock:  # the final state and the end of the run, seen together
+                save(force=True)
                 if self._runs.get(prior) is run:
                     del self._runs[prior]
 

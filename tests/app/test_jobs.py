@@ -308,3 +308,27 @@ def test_a_cancel_in_progress_is_reported(env: Env, gated: Gate) -> None:
     gated.release.release()
     st = _wait_done(env)
     assert st["job"]["status"] == "cancelled" and st["job"]["cancel_requested"] is False
+
+
+def test_an_ended_job_never_shows_a_pending_cancel(env: Env, gated: Gate,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """A poll between the final state's write and the end of the run (CI caught one)
+    still reads a settled job: status cancelled, no cancel pending."""
+    jobs = env.services.jobs
+    seen: list[tuple[str, bool]] = []
+    real_write = jobs._write_state
+
+    def write_and_poll(state: Any) -> None:
+        real_write(state)
+        if state.status not in ("queued", "running"):  # the run is still registered here
+            job = jobs._status_of(PRIOR, jobs._read_state(PRIOR)).job
+            seen.append((job.status, job.cancel_requested))
+
+    monkeypatch.setattr(jobs, "_write_state", write_and_poll)
+    h = env.h("annotator")
+    assert env.client.post(BASE, json={"methods": ["global"]}, headers=h).status_code == 202
+    assert gated.started.acquire(timeout=10)
+    assert env.client.post(f"{BASE}/cancel", headers=h).status_code == 200
+    gated.release.release()
+    assert _wait_done(env)["job"]["status"] == "cancelled"
+    assert seen and all(s == ("cancelled", False) for s in seen), seen
