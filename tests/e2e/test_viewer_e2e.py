@@ -168,10 +168,15 @@ def test_view_loads_through_viser_with_a_token_and_renders(context: Any, site: S
     page.get_by_role("option", name="error vs GT").click()
     page.get_by_label("Layout").first.click()
     page.get_by_role("option", name="side by side").click()
-    time.sleep(1.5)
-    after = view_pixels(page, SCREENSHOTS / "viewer-error-side-by-side.png")
+    deadline = time.monotonic() + 30
+    while True:  # poll: a loaded machine may take more than a second to draw the new view
+        time.sleep(0.5)
+        after = view_pixels(page, SCREENSHOTS / "viewer-error-side-by-side.png")
+        changed = float(np.abs(after.astype(np.int16) - img.astype(np.int16)).mean())
+        if (drawn_fraction(after) > 0.08 and changed > 5) or time.monotonic() > deadline:
+            break
     assert drawn_fraction(after) > 0.08
-    assert np.abs(after.astype(np.int16) - img.astype(np.int16)).mean() > 5
+    assert changed > 5, "colour by error / side by side did not change the view"
 
 
 def test_without_a_token_nothing_is_served_or_relayed(context: Any, site: Site) -> None:
