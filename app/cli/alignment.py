@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from glassrecon_core.alignment import METHODS, align
+from glassrecon_core.alignment import METHODS, Alignment, align
 from glassrecon_core.alignment.request import AlignRequest, mask_statement, parse_option, requests_for
+from glassrecon_core.camera import load_intrinsics
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.table import (
     CSV_FIELDS,
@@ -56,8 +57,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a.add_argument("--space", choices=("depth", "disparity"), default="depth",
                    help="what the prior is (default depth)")
     a.add_argument("--method", choices=METHODS, default="robust",
-                   help="alignment method (default robust)")
-    a.add_argument("--mask", help="optional glass mask PNG (0 = not glass): excluded from the fit")
+                   help="alignment method (default robust; planes: robust, then the pane planes "
+                   "suggested around each glass instance, needs --mask and --intrinsics)")
+    a.add_argument("--mask", help="optional glass mask PNG (0 = not glass): excluded from the fit "
+                   "(with --method planes: the instances whose planes are suggested, and not "
+                   "excluded, as the paper's methods are blind)")
+    a.add_argument("--intrinsics", help="camera intrinsics JSON (the dataset's intrinsics/STEM.json "
+                   "form) or Matterport3D .conf; needed by --method planes")
     a.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
     a.set_defaults(func=run_align)
 
@@ -127,7 +133,12 @@ def run_align(args: argparse.Namespace) -> int:
         if mask.shape != raw.shape:
             raise CliError(f"mask {args.mask} is {mask.shape[1]}x{mask.shape[0]} but sensor depth "
                            f"is {raw.shape[1]}x{raw.shape[0]}")
-    a = align(prior, raw, args.method, space=args.space, mask=mask, seed=args.seed)
+    if args.method == "planes":
+        a = _align_planes(args, prior, raw, mask)
+    else:
+        if args.intrinsics:
+            raise CliError(f"--intrinsics is used by --method planes only, not {args.method}")
+        a = align(prior, raw, args.method, space=args.space, mask=mask, seed=args.seed)
     if out.suffix.lower() == ".npy":
         ds.write_npy(out, a.depth)
     else:
@@ -141,6 +152,28 @@ def run_align(args: argparse.Namespace) -> int:
         + (f", fallback {d.fallback}" if d.fallback else "") + f"; wrote {out}"
     )
     return 0
+
+
+def _align_planes(args: argparse.Namespace, prior: np.ndarray, raw: np.ndarray,
+                  instances: np.ndarray | None) -> Alignment:
+    """``--method planes``: the robust fit (blind), then every confidently suggested pane's
+    plane over its instance; prints which instances used a plane."""
+    from glassrecon_core.suggest.planes_method import align_planes
+
+    if instances is None or not args.intrinsics:
+        raise CliError("--method planes needs --mask (the glass instance mask PNG) and "
+                       "--intrinsics (the camera JSON): it fits a plane around each pane")
+    h, w = raw.shape
+    k = load_intrinsics(args.intrinsics, width=w, height=h)
+    if (k.width, k.height) != (w, h):
+        raise CliError(f"intrinsics {args.intrinsics} are for {k.width}x{k.height} but sensor depth "
+                       f"is {w}x{h}")
+    res = align_planes(prior, raw, instances, k, space=args.space, seed=args.seed)
+    n = int(instances.max()) if instances.size else 0
+    used = ", ".join(str(i) for i in res.used) or "none"
+    print(f"planes: {len(res.used)} of {n} glass instances got their suggested plane "  # noqa: T201
+          f"(ids {used})")
+    return res.alignment
 
 
 # ----------------------------------------------------------------------------- eval

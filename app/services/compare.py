@@ -47,6 +47,7 @@ from app.services.images import ImageResult, encode_png, etag_matches, etag_of
 from app.services.samples import SampleStore, StemLocks, file_signature
 from glassrecon_core.alignment import Method
 from glassrecon_core.alignment.request import AlignRequest, AlignRequestError, mask_statement, requests_for
+from glassrecon_core.conventions import finite_or_none
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.evaluation import colormap, errormap, metrics
 from glassrecon_core.evaluation import table as evaluate
@@ -85,10 +86,6 @@ KEEP_PER_METHOD = 4
 SENSOR_DEFINITION = ("sensor AbsRel: mean |raw - GT| / GT over the pixels where both the sensor "
                      "and the ground truth have a value (missing readings are left out, not "
                      "counted as misses); the published easy / hard criterion, easy <= 0.03")
-
-
-def _num(v: float | None) -> float | None:
-    return None if v is None or not math.isfinite(v) else float(v)
 
 
 def _metrics_json(m: metrics.DepthMetrics) -> dict[str, Any]:
@@ -337,8 +334,8 @@ class CompareService:
             "method": request.method, "space": a.space, "seed": request.seed,
             "use_mask": request.use_mask, "mask_used": a.diagnostics.mask_used,
             "request": request.with_space(a.space).to_dict(),
-            "scale": _num(a.scale), "shift": _num(a.shift),
-            "seconds": _num(a.diagnostics.seconds),
+            "scale": finite_or_none(a.scale), "shift": finite_or_none(a.shift),
+            "seconds": finite_or_none(a.diagnostics.seconds),
             "image": _metrics_json(m_all), "glass": _metrics_json(m_glass),
             "has_gt": gt is not None,
             "diagnostics": a.diagnostics.to_json(),
@@ -424,7 +421,7 @@ class CompareService:
             sensor_all = metrics.depth_metrics(sample.depth_m, gt, region=read)
             sensor_glass = metrics.depth_metrics(sample.depth_m, gt, region=read & (sample.mask > 0))
             split = metrics.split_of(sample.depth_m, gt)
-            sensor_absrel = _num(sensor_all.absrel)
+            sensor_absrel = finite_or_none(sensor_all.absrel)
         seeds = {r.seed for r in by_method.values()}
         masks = {r.use_mask for r in by_method.values()}
         inputs = {"rgb": urls.sample_link("rgb", stem),

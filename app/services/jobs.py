@@ -41,7 +41,6 @@ import functools
 import io
 import json
 import logging
-import math
 import multiprocessing
 import os
 import threading
@@ -69,6 +68,7 @@ from app.models import STATUSES, Sample
 from app.services.compare import MetricsOut, RequestOut, check_methods, check_prior, make_requests
 from glassrecon_core.alignment.common import MASK_NOTE, uses_glass_mask
 from glassrecon_core.alignment.request import AlignRequest, mask_statement
+from glassrecon_core.conventions import finite_or_none
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.table import (
     CSV_FIELDS,
@@ -746,7 +746,8 @@ def _requests(state: JobState) -> list[AlignRequest]:
 
 
 def _clean(v: Any) -> Any:
-    return None if isinstance(v, float) and not math.isfinite(v) else v
+    """A CSV row's value for JSON: floats through :func:`finite_or_none`, the rest as is."""
+    return finite_or_none(v) if isinstance(v, float) else v
 
 
 def _loc(exc: ValidationError) -> str:

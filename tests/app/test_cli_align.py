@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -92,3 +94,69 @@ def test_align_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert len(err.splitlines()) == 1 and err.startswith("glassrecon align: error:")
     assert match in err
     assert not (tmp_path / "o.npy").exists()
+
+
+def test_align_planes_from_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--method planes`` with ``--mask`` and ``--intrinsics`` writes what the core's
+    align_planes gives, and beats the blind robust fit on the glass of a synthetic sample."""
+    from glassrecon_core.camera import load_intrinsics
+    from glassrecon_core.suggest.planes_method import align_planes
+    from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
+
+    root = tmp_path / "ds"
+    write_synthetic_dataset(root, count=1, seed=0, config=SceneConfig(width=160, height=120))
+    stem = "synth_0000"
+    files = {"--raw": root / "sensor_depths" / f"{stem}.png",
+             "--prior": root / "priors" / "synthetic-depth" / f"{stem}.npy",
+             "--mask": root / "masks" / f"{stem}.png",
+             "--intrinsics": root / "intrinsics" / f"{stem}.json"}
+    argv = [x for kv in files.items() for x in (kv[0], str(kv[1]))]
+    out, out_robust = tmp_path / "planes.npy", tmp_path / "robust.npy"
+    assert main(["align", "--method", "planes", *argv, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "glass instances got their suggested plane" in printed and "method planes" in printed
+    assert main(["align", "--method", "robust", *argv[:4], "--out", str(out_robust)]) == 0
+
+    raw = ds.read_depth_png(files["--raw"], 4000.0)
+    mask = ds.read_mask(files["--mask"])
+    want = align_planes(np.load(files["--prior"]), raw, mask,
+                        load_intrinsics(files["--intrinsics"], width=160, height=120))
+    got = np.load(out)
+    np.testing.assert_allclose(got, want.alignment.depth, rtol=1e-6)
+    gt = ds.read_gt(root / "evaluation_depths" / "depths_npy" / f"{stem}.npy")
+    glass = (mask > 0) & (gt > 0)
+    assert glass.sum() > 100
+    err = lambda d: float(np.mean(np.abs(d[glass] - gt[glass]) / gt[glass]))  # noqa: E731
+    assert err(got) < err(np.load(out_robust))
+
+
+@pytest.mark.parametrize("extra, match", [
+    ([], "--method planes needs --mask"),
+    (["--intrinsics", "k.json"], "--method planes needs --mask"),
+    (["--mask", "m.png"], "needs --mask (the glass instance mask PNG) and --intrinsics"),
+    (["--mask", "m.png", "--intrinsics", "k.json"], "k.json"),
+    (["--mask", "m.png", "--intrinsics", "small.json"], "are for 8x6 but sensor depth is 80x60"),
+])
+def test_align_planes_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                            extra: list[str], match: str) -> None:
+    raw, prior, _ = _inputs(tmp_path)
+    m = np.zeros((H, W), np.uint8)
+    m[10:40, 30:70] = 255
+    cv2.imwrite(str(tmp_path / "m.png"), m)
+    (tmp_path / "small.json").write_text(json.dumps(
+        {"fx": 10.0, "fy": 10.0, "cx": 4.0, "cy": 3.0, "width": 8, "height": 6}))
+    extra = [x if x.startswith("--") else str(tmp_path / x) for x in extra]
+    argv = ["align", "--method", "planes", "--raw", str(raw), "--prior", str(prior),
+            "--out", str(tmp_path / "o.npy"), *extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("glassrecon align: error:"), err
+    assert match in err, err
+    assert not (tmp_path / "o.npy").exists()
+
+
+def test_intrinsics_only_with_planes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    raw, prior, _ = _inputs(tmp_path)
+    assert main(["align", "--raw", str(raw), "--prior", str(prior), "--out", str(tmp_path / "o.npy"),
+                 "--intrinsics", str(tmp_path / "k.json")]) == 2
+    assert "--intrinsics is used by --method planes only" in capsys.readouterr().err
