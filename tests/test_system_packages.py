@@ -185,6 +185,26 @@ def test_map_says_pip_install_when_open3d_is_not_installed(
     assert err.count("\n") == 1 and "pip install 'glassrecon[nav]'" in err and "apt-get" not in err
 
 
+def test_plan_without_scikit_image_is_one_line(monkeypatch: pytest.MonkeyPatch,
+                                               capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """``glassrecon plan`` without the nav extra's scikit-image: no traceback, one line
+    naming the package and the extra (before any map is read)."""
+    import numpy as np
+
+    from glassrecon_core.nav.mapping import FREE, OccupancyGrid, write_occupancy_map
+
+    _, yml = write_occupancy_map(OccupancyGrid(data=np.full((20, 20), FREE, np.int8), resolution_m=0.1),
+                                 tmp_path / "m" / "map.yaml")
+    for mod in [m for m in sys.modules if m == "skimage" or m.startswith("skimage.")]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.setitem(sys.modules, "skimage", None)  # import skimage now raises ImportError
+    assert main(["plan", str(yml), "--start", "0.5", "0.5", "--goal", "1.5", "1.5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("glassrecon plan: error: path planning needs scikit-image")
+    assert "pip install 'glassrecon[nav]'" in err
+    assert not (tmp_path / "m" / "path.png").exists()
+
+
 def test_load_error_of_another_kind_is_quoted() -> None:
     msg = open3d_load_error(ImportError("/x/libOpen3D.so.0.20: undefined symbol: _ZN5o3d"))
     assert msg == "Open3D is installed but cannot load: /x/libOpen3D.so.0.20: undefined symbol: _ZN5o3d"

@@ -104,7 +104,9 @@ def prepare_navigation(data: Path, *, frames: int = LOBBY_FRAMES) -> str:
             from glassrecon_core.nav.mapping import require_open3d
 
             require_open3d()
-            import skimage  # noqa: F401  (the planner's; the nav extra)
+            from glassrecon_core.nav.planning import require_scikit_image
+
+            require_scikit_image()
         except Exception as exc:  # noqa: BLE001 - any reason the nav extra cannot load
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             return f"not generated ({first}; install the nav extra: pip install -e '.[nav]')"

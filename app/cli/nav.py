@@ -289,8 +289,16 @@ def run_map(args: argparse.Namespace) -> int:
 
 def run_plan(args: argparse.Namespace) -> int:
     from glassrecon_core.nav.mapping import load_occupancy_map
-    from glassrecon_core.nav.planning import compose_side_by_side, draw_plan, plan_path, write_plan, write_png
+    from glassrecon_core.nav.planning import (
+        compose_side_by_side,
+        draw_plan,
+        plan_path,
+        require_scikit_image,
+        write_plan,
+        write_png,
+    )
 
+    require_scikit_image()  # first: a missing nav extra is named before any work
     if args.out and len(args.maps) > 1:
         raise CliError("--out names one path PNG: give one map, or use --compare for several")
     if not 1 <= args.scale <= 32:

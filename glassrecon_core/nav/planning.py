@@ -40,6 +40,7 @@ __all__ = [
     "draw_plan",
     "inflate",
     "plan_path",
+    "require_scikit_image",
     "write_plan",
     "write_png",
 ]
@@ -110,10 +111,21 @@ def inflate(grid: OccupancyGrid, *, radius_m: float,
     return obstacle | (grown > 0)
 
 
-def _line_cells(r0: int, c0: int, r1: int, c1: int) -> tuple[_I64, _I64]:
-    from skimage.draw import line  # noqa: PLC0415
+def require_scikit_image() -> Any:
+    """Import ``skimage`` (its ``graph`` and ``draw`` parts, the planner's search and line
+    drawing), or raise GlassReconError saying how to install it (the ``nav`` extra)."""
+    try:
+        import skimage.draw  # noqa: PLC0415
+        import skimage.graph  # noqa: PLC0415
+    except ImportError as exc:
+        raise GlassReconError(
+            "path planning needs scikit-image, which is not installed (" + str(exc).splitlines()[0]
+            + "): install the nav extra, pip install 'glassrecon[nav]'") from exc
+    return skimage
 
-    rr, cc = line(r0, c0, r1, c1)
+
+def _line_cells(r0: int, c0: int, r1: int, c1: int) -> tuple[_I64, _I64]:
+    rr, cc = require_scikit_image().draw.line(r0, c0, r1, c1)
     return rr.astype(np.int64), cc.astype(np.int64)
 
 
@@ -150,8 +162,7 @@ def plan_path(
     ``blocked`` (safe) or ``free`` (optimistic). PlanningError when start or goal lie
     outside the grid or in an inflated obstacle; a result with ``found=False`` when they
     are not connected."""
-    from skimage.graph import route_through_array  # noqa: PLC0415
-
+    route_through_array = require_scikit_image().graph.route_through_array
     blocked = inflate(grid, radius_m=radius_m, unknown=unknown)
     cells = []
     for name, (x, y) in (("start", start_xy), ("goal", goal_xy)):
