@@ -43,7 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from app import urls
 from app.errors import InvalidInput, NotFound
 from app.services.cache import CODE_VERSION, code_version, prune, read_json_entry
-from app.services.images import ImageResult, encode_png, etag_matches, etag_of
+from app.services.images import ImageResult, check_range, encode_png, etag_matches, etag_of, range_headers
 from app.services.samples import SampleStore, StemLocks, file_signature
 from glassrecon_core.alignment import Method
 from glassrecon_core.alignment.request import AlignRequest, AlignRequestError, mask_statement, requests_for
@@ -468,7 +468,7 @@ class CompareService:
                   if_none_match: str | None = None) -> ImageResult:
         """The aligned depth of ``request``, TURBO over [vmin, vmax] meters (default: the
         sensor depth's 1st-99th percentile, as the raw depth image), invalid black."""
-        _check_range(vmin, vmax)
+        check_range(vmin, vmax)
         inp = self._inputs(stem, prior)
         check_methods([request.method], metric=inp.metric)
         key = self._key(inp, request)
@@ -479,7 +479,7 @@ class CompareService:
             lo, hi = (vmin, vmax) if vmin is not None and vmax is not None else (
                 colormap.value_range(self.store.load(stem).sample.depth_m))
             img = colormap.colorize_depth(e.depth_m, vmin_m=lo, vmax_m=hi)
-            return encode_png(img), _range_headers(lo, hi, "m")
+            return encode_png(img), range_headers(lo, hi, "m")
 
         return self._serve(etag, if_none_match, make)
 
@@ -507,7 +507,7 @@ class CompareService:
                 raise NotFound(f"sample {stem!r} has no ground truth: no error map")
             err = errormap.relative_error(e.depth_m, gt)
             img = errormap.error_image(err, vmax=top, instances=sample.mask if outline else None)
-            return encode_png(img), _range_headers(0.0, top, "relative")
+            return encode_png(img), range_headers(0.0, top, "relative")
 
         return self._serve(etag, if_none_match, make)
 
@@ -561,15 +561,3 @@ def query_request(method: str, query: Iterable[tuple[str, str]]) -> AlignRequest
         return AlignRequest.from_query(list(query), method=method)
     except AlignRequestError as exc:
         raise _invalid(exc) from None
-
-
-def _check_range(vmin: float | None, vmax: float | None) -> None:
-    if (vmin is None) != (vmax is None):
-        raise InvalidInput("min" if vmin is None else "max", "give both min and max, or neither")
-    if vmin is not None and vmax is not None and not vmax > vmin:
-        raise InvalidInput("max", f"must be greater than min ({vmin:g})")
-
-
-def _range_headers(lo: float, hi: float, unit: str) -> dict[str, str]:
-    return {"X-Value-Min": f"{lo:.6g}", "X-Value-Max": f"{hi:.6g}", "X-Value-Unit": unit}
-

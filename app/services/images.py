@@ -9,6 +9,7 @@ Encoded PNGs are kept in a small LRU. Colour mapping is :mod:`glassrecon_core.ev
 from __future__ import annotations
 
 import hashlib
+import math
 import re
 import threading
 from collections import OrderedDict
@@ -26,7 +27,8 @@ from glassrecon_core.errors import DatasetError
 from glassrecon_core.evaluation import colormap
 from glassrecon_core.io import dataset
 
-__all__ = ["DEPTH_KINDS", "ImageResult", "ImageService", "encode_png", "etag_matches", "etag_of"]
+__all__ = ["DEPTH_KINDS", "ImageResult", "ImageService", "check_range", "encode_png", "etag_matches",
+           "etag_of", "range_headers"]
 
 DEPTH_KINDS = ("raw", "gt", "completed")
 _PRIOR_KIND = re.compile(r"prior-(?P<name>[A-Za-z0-9][A-Za-z0-9._-]{0,63})")  # fullmatch
@@ -169,10 +171,7 @@ class ImageService:
         default: 1st-99th percentile of the sensor depth (shared by raw, gt, completed so
         they compare) or of the prior. Headers ``X-Value-Min``/``X-Value-Max``/
         ``X-Value-Unit`` give the range used, for the colour bar."""
-        if (vmin is None) != (vmax is None):
-            raise InvalidInput("min" if vmin is None else "max", "give both min and max, or neither")
-        if vmin is not None and vmax is not None and not vmax > vmin:
-            raise InvalidInput("max", f"must be greater than min ({vmin:g})")
+        check_range(vmin, vmax)
         paths = self.store.paths(stem)
         sig = self.store.signature(stem)
         if sig[0][2] < 0:
@@ -216,7 +215,7 @@ class ImageService:
         lo, hi = (vmin, vmax) if vmin is not None and vmax is not None else (
             colormap.value_range(sample.depth_m))
         img = colormap.colorize_depth(values, vmin_m=lo, vmax_m=hi)
-        return encode_png(img), _range_headers(lo, hi, "m")
+        return encode_png(img), range_headers(lo, hi, "m")
 
     def _render_prior(
         self, stem: str, name: str, vmin: float | None, vmax: float | None
@@ -230,7 +229,7 @@ class ImageService:
         invert = info.space == "disparity"
         img = colormap.colorize(values, vmin=lo, vmax=hi, invert=invert)
         unit = "m" if info.metric else info.space
-        return encode_png(img), _range_headers(lo, hi, unit)
+        return encode_png(img), range_headers(lo, hi, unit)
 
     # ------------------------------------------------------------------ colour bar
 
@@ -250,5 +249,18 @@ class ImageService:
                               invert=invert)), {}))
 
 
-def _range_headers(lo: float, hi: float, unit: str) -> dict[str, str]:
+def check_range(vmin: float | None, vmax: float | None) -> None:
+    """A colour range from a query (``min``/``max``, finite by the route): both or neither,
+    max > min, and max - min a finite number. InvalidInput naming the field otherwise."""
+    if (vmin is None) != (vmax is None):
+        raise InvalidInput("min" if vmin is None else "max", "give both min and max, or neither")
+    if vmin is not None and vmax is not None:
+        if not vmax > vmin:
+            raise InvalidInput("max", f"must be greater than min ({vmin:g})")
+        if not math.isfinite(vmax - vmin):
+            raise InvalidInput("max", f"the range {vmin:g} .. {vmax:g} is too wide to show")
+
+
+def range_headers(lo: float, hi: float, unit: str) -> dict[str, str]:
+    """The ``X-Value-Min``/``X-Value-Max``/``X-Value-Unit`` headers of a colour-mapped PNG."""
     return {"X-Value-Min": f"{lo:.6g}", "X-Value-Max": f"{hi:.6g}", "X-Value-Unit": unit}

@@ -40,6 +40,8 @@ def _check_range(vmin: float, vmax: float) -> tuple[float, float]:
         raise GlassReconError(f"colour range must be finite numbers, got [{vmin}, {vmax}]")
     if not hi > lo:
         raise GlassReconError(f"colour range needs max > min, got [{vmin}, {vmax}]")
+    if not np.isfinite(hi - lo):
+        raise GlassReconError(f"colour range [{vmin}, {vmax}] is too wide (max - min overflows)")
     return lo, hi
 
 
@@ -59,7 +61,7 @@ def colorize(
     invert: True maps vmin to red and vmax to blue (for disparity-like values, so that near
     has the same colour as in a depth map). Returns (H, W, 3) uint8 RGB.
     """
-    v = np.asarray(values, dtype=np.float32)
+    v = np.asarray(values, dtype=np.float64)  # float64: a range of any finite size maps right
     if v.ndim != 2:
         raise GlassReconError(f"colorize: values must be (H, W), got shape {v.shape}")
     lo, hi = _check_range(vmin, vmax)
@@ -69,7 +71,7 @@ def colorize(
         if m.shape != v.shape:
             raise GlassReconError(f"colorize: valid mask {m.shape} differs from values {v.shape}")
         ok &= m
-    t = (np.where(ok, v, np.float32(lo)) - np.float32(lo)) * np.float32(255.0 / (hi - lo))
+    t = (np.where(ok, v, lo) - lo) * (255.0 / (hi - lo))
     idx = np.clip(np.rint(t), 0, 255).astype(np.uint8)
     if invert:
         idx = np.uint8(255) - idx

@@ -70,6 +70,22 @@ def test_depth_black_where_invalid_and_range_param(env: Env) -> None:
                                                headers=env.h("reviewer")).headers["etag"]
 
 
+def test_depth_range_of_any_finite_size(env: Env) -> None:
+    """min/max near the float limits: a right (flat, middle colour) image or a 422, never garbage."""
+    from glassrecon_core.evaluation.colormap import _TURBO_RGB
+
+    s = load_sample(env.root, STEM)
+    h = env.h("reviewer")
+    r = env.client.get(f"{BASE}/depth/raw.png?min=-1e300&max=1e300", headers=h)
+    assert r.status_code == 200, r.text
+    img = _png(r.content)[..., ::-1]  # BGR -> RGB
+    assert (img[s.depth_m > 0] == _TURBO_RGB[128]).all() and (img[s.depth_m == 0] == 0).all()
+    for path in ("/depth/raw.png", "/align/synthetic-depth/robust/depth.png"):
+        r = env.client.get(f"{BASE}{path}?min=-1.7e308&max=1.7e308", headers=h)
+        assert r.status_code == 422 and r.json()["field"] == "max", (path, r.text)
+        assert "too wide" in r.json()["detail"]
+
+
 def test_gt_etag_changes_when_the_annotation_is_saved(env: Env) -> None:
     before = env.client.get(f"{BASE}/depth/gt.png", headers=env.h("annotator")).headers["etag"]
     env.client.put(f"{BASE}/annotation", json={"version": 1, "instances": []},

@@ -106,3 +106,17 @@ def test_instance_overlay_colours_are_stable_and_distinct() -> None:
     colours = {tuple(ov[r, c, :3]) for r, c in [(0, 1), (1, 0), (1, 1)]}
     assert len(colours) == 3
     assert (instance_colors(5)[:4] == instance_colors(3)).all()
+
+
+def test_colorize_maps_huge_finite_ranges_right() -> None:
+    """Ranges beyond float32 (min/max ~1e300 from a query) map by value, not to garbage."""
+    from glassrecon_core.evaluation.colormap import _TURBO_RGB
+
+    v = np.array([[0.0, 5e299, 1e300, 2.0]])
+    out = colorize(v, vmin=-1e300, vmax=1e300)
+    np.testing.assert_array_equal(out[0, 0], _TURBO_RGB[128])  # the middle of the range
+    np.testing.assert_array_equal(out[0, 1], _TURBO_RGB[191])
+    np.testing.assert_array_equal(out[0, 2], _TURBO_RGB[255])
+    np.testing.assert_array_equal(out[0, 3], _TURBO_RGB[128])
+    with pytest.raises(GlassReconError, match="too wide"):
+        colorize(v, vmin=-1.7e308, vmax=1.7e308)
