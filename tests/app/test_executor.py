@@ -261,7 +261,6 @@ def test_local_processes_get_blas_threads_and_malloc_settings(monkeypatch: pytes
 def test_local_cluster_retries_orders_and_shows_the_dashboard(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
 ) -> None:
-    monkeypatch.setattr(ex, "_has_dashboard", lambda: True)  # bokeh is not installed here
     for k in ex.MALLOC_ENV:
         monkeypatch.delenv(k, raising=False)
     opts = ex.ExecutorOptions(kind="dask", workers=2, shared=(tmp_path,), writes=(tmp_path,),
