@@ -40,7 +40,7 @@ import sys
 import threading
 import uuid
 from collections.abc import Callable, Generator, Hashable, Iterable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, TypeVar
@@ -61,6 +61,7 @@ __all__ = [
     "dask_pool",
     "executor_options",
     "map_ordered",
+    "read_probe",
     "run_tasks",
     "worker_cached",
 ]
@@ -305,11 +306,11 @@ def _run_dask(fn: Callable[[T], R], todo: list[T], desc: str,
               options: ExecutorOptions) -> Iterator[tuple[T, Any]]:
     from distributed import as_completed
 
-    with _dask_client(options, desc=desc) as client:
+    with _dask_client(options, desc=desc) as (client, resources):
         slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", desc).strip("-") or "task"
         token = uuid.uuid4().hex[:10]
         futures = client.map(fn, todo, key=[f"glassrecon-{slug}-{token}-{i}" for i in range(len(todo))],
-                             retries=options.retries, pure=False)
+                             retries=options.retries, pure=False, resources=resources or None)
         pos = {f.key: i for i, f in enumerate(futures)}
         where = options.scheduler or "a LocalCluster"
 
@@ -336,9 +337,11 @@ def _run_dask(fn: Callable[[T], R], todo: list[T], desc: str,
 
 
 @contextmanager
-def _dask_client(options: ExecutorOptions, *, desc: str) -> Iterator[Any]:
-    """A connected Client (to ``options.scheduler`` or a new LocalCluster) whose workers
-    passed the shared-storage probe; prints the dashboard link when one is served."""
+def _dask_client(options: ExecutorOptions, *, desc: str) -> Iterator[tuple[Any, dict[str, float]]]:
+    """(a connected Client, to ``options.scheduler`` or a new LocalCluster, whose workers
+    passed the shared-storage probe; the resources each task asks for, which keep the
+    tasks on workers that see the shared folders, also those that join later). Prints
+    the dashboard link when one is served."""
     _require_dask()
     import dask
     from distributed import Client, LocalCluster
@@ -359,8 +362,8 @@ def _dask_client(options: ExecutorOptions, *, desc: str) -> Iterator[Any]:
         link = _dashboard_link(client)
         if link:
             print(f"{desc}: Dask dashboard at {link}", file=sys.stderr)  # noqa: T201
-        _probe_workers(client, options.shared, options.writes)
-        yield client
+        with _shared_storage(client, options.shared, options.writes) as resources:
+            yield client, resources
     finally:
         for closing in (client, cluster):
             if closing is not None:
@@ -412,14 +415,20 @@ def _has_dashboard() -> bool:
 
 
 def _dashboard_link(client: Any) -> str | None:
-    """The dashboard's URL when the scheduler serves one (it needs bokeh there)."""
+    """The dashboard's URL when the scheduler serves one that this machine reaches: it
+    needs bokeh there, and a scheduler started with ``--no-dashboard`` still serves its
+    HTTP routes (so ``services`` names a port) but no dashboard (``/status`` is 404)."""
+    import urllib.request
+
     try:
         if "dashboard" not in client.scheduler_info(n_workers=0).get("services", {}):
             return None
         if not client.run_on_scheduler(_has_dashboard):
             return None
-        return str(client.dashboard_link)
-    except Exception:  # pragma: no cover - only a convenience
+        link = str(client.dashboard_link)
+        with urllib.request.urlopen(link, timeout=2) as reply:  # noqa: S310 - the scheduler's http URL
+            return link if reply.status == 200 else None
+    except Exception:  # noqa: BLE001 - only a convenience: 404, unreachable, no scheduler
         return None
 
 
@@ -437,7 +446,7 @@ def check_scheduler(address: str, timeout_s: float | None = None) -> int:
 # ----------------------------------------------------------------------------- shared storage
 
 
-def _read_probe(folders: list[tuple[str, str, str, bool]]) -> list[str]:
+def read_probe(folders: list[tuple[str, str, str, bool]]) -> list[str]:
     """On a worker: read each folder's probe file, compare its token, and for writable
     folders create and remove a file; one line per problem."""
     problems = []
@@ -461,9 +470,12 @@ def _read_probe(folders: list[tuple[str, str, str, bool]]) -> list[str]:
     return problems
 
 
-def _probe_workers(client: Any, shared: Sequence[Path], writes: Sequence[Path]) -> None:
-    """Write a probe file in each folder; every worker must read it (and write beside it
-    in ``writes``), or CliError names the first worker that cannot."""
+def _write_probes(shared: Sequence[Path], writes: Sequence[Path]
+                  ) -> tuple[list[tuple[str, str, str, bool]], list[Path]]:
+    """Write one probe file (a random token) in each folder: ([(folder, name, token,
+    writable)] the workers are to read, [files written]). A read-only shared folder is
+    left out (the tasks themselves say what they miss); CliError when a ``writes``
+    folder cannot be written."""
     token = uuid.uuid4().hex
     name = f"{_PROBE_PREFIX}{token[:12]}"
     folders: list[tuple[str, str, str, bool]] = []
@@ -478,28 +490,66 @@ def _probe_workers(client: Any, shared: Sequence[Path], writes: Sequence[Path]) 
             except OSError as exc:
                 if writable:
                     raise CliError(f"cannot write in {folder} ({exc.strerror})") from None
-                continue  # a read-only dataset: the tasks themselves will say what they miss
+                continue
             written.append(probe)
             folders.append((str(folder), name, token, writable))
+    except BaseException:
+        for probe in written:
+            probe.unlink(missing_ok=True)
+        raise
+    return folders, written
+
+
+def _check_probes(client: Any, folders: list[tuple[str, str, str, bool]]) -> None:
+    """Every worker of ``client`` must read each probe file (and write beside it where
+    writable), or CliError names the first worker that cannot."""
+    try:
+        answers = client.run(read_probe, folders, on_error="return")
+    except Exception as exc:
+        raise CliError(f"the Dask workers cannot run glassrecon's code ({TaskError.of(exc)}); "
+                       "install the same glassrecon on every worker") from None
+    bad: list[str] = []
+    for worker, answer in sorted(answers.items()):
+        if isinstance(answer, BaseException):
+            bad.append(f"worker {worker} cannot run glassrecon's code ({TaskError.of(answer)}); "
+                       "install the same glassrecon on every worker")
+        elif answer:
+            bad.append(f"worker {worker}: {answer[0]}")
+    if bad:
+        more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+        raise CliError(f"{bad[0]}{more}; the dataset must be on storage every worker sees, "
+                       "at the same path (docs/scale.md)")
+
+
+@contextmanager
+def _shared_storage(client: Any, shared: Sequence[Path], writes: Sequence[Path]
+                    ) -> Iterator[dict[str, float]]:
+    """Write a probe file in each folder (:func:`_write_probes`); every worker must read
+    it (and write beside it in ``writes``), or CliError names the first worker that cannot
+    (:func:`_check_probes`). The files stay for the whole run: yields the resources
+    each task of the run asks for (``{}`` when no folder could be probed). Workers that
+    join later get the run's resource only if they read the probe files too
+    (:class:`app.cli.dask_storage.SharedStorageGate`), so no task goes to a worker that
+    cannot see the dataset. On exit the gate is unregistered and the files removed."""
+    folders, written = _write_probes(shared, writes)
+    plugin = None
+    try:
         if not folders:
+            yield {}
             return
-        try:
-            answers = client.run(_read_probe, folders, on_error="return")
-        except Exception as exc:
-            raise CliError(f"the Dask workers cannot run glassrecon's code ({TaskError.of(exc)}); "
-                           "install the same glassrecon on every worker") from None
-        bad: list[str] = []
-        for worker, answer in sorted(answers.items()):
-            if isinstance(answer, BaseException):
-                bad.append(f"worker {worker} cannot run glassrecon's code ({TaskError.of(answer)}); "
-                           "install the same glassrecon on every worker")
-            elif answer:
-                bad.append(f"worker {worker}: {answer[0]}")
-        if bad:
-            more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
-            raise CliError(f"{bad[0]}{more}; the dataset must be on storage every worker sees, "
-                           "at the same path (docs/scale.md)")
+        _check_probes(client, folders)
+        from .dask_storage import SharedStorageGate
+
+        resource = f"glassrecon-storage-{folders[0][2][:12]}"
+        client.register_plugin(SharedStorageGate(folders, resource), name=resource)
+        plugin = resource
+        yield {resource: 1.0}
     finally:
+        if plugin is not None:
+            try:
+                client.unregister_worker_plugin(plugin)
+            except Exception:  # pragma: no cover - the scheduler is gone already
+                pass
         for probe in written:
             probe.unlink(missing_ok=True)
 
@@ -511,9 +561,11 @@ class _DaskPool(cf.Executor):
     """A :class:`concurrent.futures.Executor` over a Dask client (the benchmark jobs'
     pool); ``slots``: the cluster's threads, the useful number of tasks in flight."""
 
-    def __init__(self, client: Any, *, retries: int) -> None:
+    def __init__(self, client: Any, *, retries: int, storage: ExitStack | None = None,
+                 resources: dict[str, float] | None = None) -> None:
         self._client = client
-        self._executor = client.get_executor(retries=retries, pure=False)
+        self._storage = storage
+        self._executor = client.get_executor(retries=retries, pure=False, resources=resources or None)
         workers = client.scheduler_info(n_workers=-1).get("workers", {})
         self.slots = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
 
@@ -525,7 +577,11 @@ class _DaskPool(cf.Executor):
         try:
             self._executor.shutdown(wait=wait and not cancel_futures)
         finally:
-            self._client.close()
+            try:
+                if self._storage is not None:
+                    self._storage.close()  # the gate and the probe files
+            finally:
+                self._client.close()
 
 
 def dask_pool(address: str, *, shared: Iterable[str | Path] = (), retries: int = 2,
@@ -537,8 +593,14 @@ def dask_pool(address: str, *, shared: Iterable[str | Path] = (), retries: int =
     client = _connect(address, t)
     try:
         _wait_for_workers(client, ExecutorOptions(kind="dask", scheduler=address, connect_timeout_s=t))
-        _probe_workers(client, [Path(p).absolute() for p in shared], [])
-        return _DaskPool(client, retries=retries)
+        storage = ExitStack()
+        try:
+            resources = storage.enter_context(
+                _shared_storage(client, [Path(p).absolute() for p in shared], []))
+        except BaseException:
+            storage.close()
+            raise
+        return _DaskPool(client, retries=retries, storage=storage, resources=resources)
     except BaseException:
         client.close()
         raise

@@ -294,14 +294,15 @@ def test_probe_names_the_worker_that_cannot_see_the_dataset(tmp_path: Path) -> N
     data, empty = tmp_path / "data", tmp_path / "empty"
     data.mkdir()
     empty.mkdir()
-    with pytest.raises(ex.CliError) as e:
-        ex._probe_workers(_FakeClient(empty), [data], [])
+    with pytest.raises(ex.CliError) as e, ex._shared_storage(_FakeClient(empty), [data], []):
+        pass
     msg = str(e.value)
     assert msg.startswith("worker tcp://10.0.0.2:1: cannot read ")
     assert "(and 1 more)" in msg and "storage every worker sees" in msg and "\n" not in msg
     assert not list(data.iterdir())  # the probe file is gone
-    with pytest.raises(ex.CliError, match="cannot run glassrecon's code"):
-        ex._probe_workers(_FakeClient(data), [data], [])
+    with pytest.raises(ex.CliError, match="cannot run glassrecon's code"), \
+            ex._shared_storage(_FakeClient(data), [data], []):
+        pass
 
 
 # ----------------------------------------------------------------------------- the commands

@@ -12,10 +12,12 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -101,6 +103,84 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
         yield Cluster(address, sched, workers, folder)
     finally:
         _stop(*workers, sched)
+
+
+def read_after_gate(item: tuple[str, str]) -> str:
+    """A task (module level: the workers import it): mark that a task started, wait for
+    the gate file, note which worker runs it, then read the item's file from the dataset."""
+    from distributed import get_worker
+
+    gate, path = (Path(p) for p in item)
+    gate.with_name("started").touch()
+    deadline = time.monotonic() + 60
+    while not gate.exists():
+        assert time.monotonic() < deadline, "the test never opened the gate"
+        time.sleep(0.05)
+    with gate.with_name("attempts").open("a") as f:  # which worker ran it (one line, appended)
+        f.write(f"{get_worker().address}\n")
+    return path.read_text()
+
+
+def _unshare(folder: Path) -> str:
+    """unshare(1), when this machine lets a process mount (on ``folder``, for the try) in
+    a private namespace; else the test skips."""
+    unshare = shutil.which("unshare")
+    if unshare is None or subprocess.run(
+            [unshare, "-m", "--propagation", "private", "mount", "-t", "tmpfs", "none", str(folder)],
+            capture_output=True).returncode != 0:
+        pytest.skip("needs unshare and mount (a private mount namespace)")
+    return unshare
+
+
+def _start_blind_worker(address: str, folder: Path, hidden: Path, unshare: str
+                        ) -> tuple[subprocess.Popen[bytes], Path]:
+    """A worker on "another machine": ``hidden`` is an empty mount there. (process, its log)"""
+    (folder / "blind").mkdir()
+    log = folder / "blind" / "worker.log"
+    inner = " ".join(f"'{a}'" for a in _worker_argv(address, folder / "blind"))
+    proc = subprocess.Popen(
+        [unshare, "-m", "--propagation", "private", "sh", "-c",
+         f"mount -t tmpfs none '{hidden}' && exec {inner}"],
+        env=cli_env(), stdout=subprocess.DEVNULL, stderr=log.open("wb"))
+    return proc, log
+
+
+def test_a_worker_that_joins_later_without_the_dataset_takes_no_task(tmp_path: Path) -> None:
+    """The probe is kept for the run: a worker that joins mid-run and cannot see the dataset
+    gets none of its tasks (they stay on the worker that sees it), and says so in its log."""
+    unshare = _unshare(tmp_path)
+    data = tmp_path / "data"
+    data.mkdir()
+    items = []
+    for i in range(6):
+        (data / f"{i}.txt").write_text(f"item {i}")
+        items.append((str(tmp_path / "gate"), str(data / f"{i}.txt")))
+    address, sched = _start_scheduler(tmp_path)
+    procs = [_start_worker(address, tmp_path, "good")]
+    try:
+        _wait_workers(address, 1)
+        opts = ex.ExecutorOptions(kind="dask", scheduler=address, shared=(data,), connect_timeout_s=30)
+        results: list[Any] = []
+        run = threading.Thread(target=lambda: results.extend(
+            ex.run_tasks(read_after_gate, items, desc="late join", options=opts)))
+        run.start()
+        wait_for(lambda: (tmp_path / "started").exists(), 60, "the first task")  # it waits at the gate
+        blind, log = _start_blind_worker(address, tmp_path, data, unshare)
+        procs.append(blind)
+        _wait_workers(address, 2)
+        wait_for(lambda: "Registered to" in log.read_text(errors="replace"), 30, "the late worker")
+        time.sleep(1.0)  # time for the scheduler to hand the waiting tasks to the idle newcomer
+        (tmp_path / "gate").touch()
+        run.join(120)
+        assert not run.is_alive()
+        assert results == [(item, f"item {i}") for i, item in enumerate(items)], results
+        ran_on = set((tmp_path / "attempts").read_text().split())
+        assert len(ran_on) == 1, f"tasks ran on {sorted(ran_on)}: the late worker took some"
+        text = log.read_text(errors="replace")
+        assert "glassrecon: this worker takes no task of this run: cannot read " in text, text
+        assert not list(data.glob(".glassrecon-probe-*"))  # removed at the end of the run
+    finally:
+        _stop(*procs, sched)
 
 
 def _free_port() -> int:
@@ -229,17 +309,7 @@ def test_a_scheduler_without_workers_and_a_worker_without_the_dataset(
         assert err == (f"glassrecon eval: error: no Dask worker joined the scheduler at {address} "
                        f"within 2 s (start some: dask worker {address})")
         # a worker on "another machine": the dataset's folder is an empty mount there
-        unshare = shutil.which("unshare")
-        if unshare is None or subprocess.run(
-                [unshare, "-m", "--propagation", "private", "mount", "-t", "tmpfs", "none",
-                 str(tmp_path)], capture_output=True).returncode != 0:
-            pytest.skip("needs unshare and mount (a private mount namespace)")
-        (tmp_path / "w").mkdir()
-        inner = " ".join(f"'{a}'" for a in _worker_argv(address, tmp_path / "w"))
-        worker = subprocess.Popen(
-            [unshare, "-m", "--propagation", "private", "sh", "-c",
-             f"mount -t tmpfs none '{dataset_dir}' && exec {inner}"],
-            env=cli_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        worker, _log = _start_blind_worker(address, tmp_path, dataset_dir, _unshare(tmp_path))
         _wait_workers(address, 1)
         monkeypatch.setenv(ex.ENV_TIMEOUT, "30")
         assert main(argv) == 2
