@@ -13,6 +13,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -76,14 +77,62 @@ def _free_socket() -> socket.socket:
     return sock
 
 
-@pytest.fixture(scope="session")
-def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+def require_browser() -> None:
+    """Skip the calling test (or fixture) unless the browser tests can run here: the
+    Python module ``playwright`` importable and Debian's Chromium at :data:`CHROMIUM`."""
     import_or_skip("playwright.sync_api")
     if not Path(CHROMIUM).exists():
         pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM} (apt-get install chromium); "
                     "no browser is ever downloaded")
+
+
+@contextmanager
+def serve(app: Any) -> Iterator[str]:
+    """Serve the ASGI ``app`` with uvicorn (lifespan off) in a daemon thread on an ephemeral
+    127.0.0.1 port; yields its base URL ``http://127.0.0.1:<port>``.
+
+    Raises RuntimeError when the server has not started within 20 s or its thread died.
+    On exit the server is always stopped (``should_exit``, join up to 10 s, socket closed);
+    the app's database is left open: callers that own it dispose of it themselves."""
     import uvicorn
 
+    sock = _free_socket()
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    try:
+        thread.start()
+        deadline = time.monotonic() + 20
+        while not server.started:
+            if time.monotonic() > deadline or not thread.is_alive():
+                raise RuntimeError("the app did not start")
+            time.sleep(0.05)
+        yield f"http://127.0.0.1:{sock.getsockname()[1]}"
+    finally:
+        server.should_exit = True
+        if thread.is_alive():
+            thread.join(timeout=10)
+        sock.close()
+
+
+@contextmanager
+def chromium(args: list[str] = CHROMIUM_ARGS) -> Iterator[Any]:
+    """Headless Chromium (Debian's, at :data:`CHROMIUM`; never downloaded) launched through
+    Playwright's sync API with the command-line ``args``; yields the Browser and closes it.
+
+    Playwright's sync API allows one running instance per thread: keep one open at a time."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=args)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+@pytest.fixture(scope="session")
+def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    require_browser()
     from app.main import create_app
     from app.services.users import add_user
     from app.settings import Settings
@@ -104,23 +153,10 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
                        ("boss", "admin")]:
         tokens[name] = add_user(db, name, role)[1]
 
-    sock = _free_socket()
-    port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("the app did not start")
-        time.sleep(0.05)
     try:
-        yield LiveServer(url=f"http://127.0.0.1:{port}", dataset=root, tokens=tokens,
-                         fresh_points=fresh, app=app)
+        with serve(app) as url:
+            yield LiveServer(url=url, dataset=root, tokens=tokens, fresh_points=fresh, app=app)
     finally:
-        server.should_exit = True
-        thread.join(timeout=10)
-        sock.close()
         db.dispose()
 
 
@@ -138,14 +174,8 @@ def _ensure_pages(app: Any) -> None:
 def browser(live_server: LiveServer) -> Iterator[Any]:
     """Chromium for one test module (module scope: Playwright's sync API allows one
     running instance per thread, and other modules here start their own)."""
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with chromium() as b:
+        yield b
 
 
 @pytest.fixture(scope="session")

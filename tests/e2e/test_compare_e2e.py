@@ -9,16 +9,13 @@ from __future__ import annotations
 
 import json
 import re
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, VIEWPORT, _free_socket
-from tests.optional import import_or_skip
+from tests.e2e.conftest import SCREENSHOTS, VIEWPORT, chromium, require_browser, serve
 
 pytestmark = pytest.mark.e2e
 
@@ -34,11 +31,7 @@ class Server:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    import_or_skip("playwright.sync_api")
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is downloaded")
-    import uvicorn
-
+    require_browser()
     from app.main import create_app
     from app.services.jobs import BenchmarkJobs, sample_statuses
     from app.services.users import add_user
@@ -60,31 +53,17 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     with db.write() as s:  # the benchmark evaluates accepted samples (by default)
         s.execute(sa.update(Sample).values(status="accepted"))
     token = add_user(services.db, "carol", "reviewer")[1]
-    sock = _free_socket()
-    srv = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=srv.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not srv.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("the app did not start")
-        time.sleep(0.05)
-    try:
-        yield Server(f"http://127.0.0.1:{sock.getsockname()[1]}", root, token, app)
-    finally:
-        services.jobs.shutdown()
-        srv.should_exit = True
-        thread.join(timeout=10)
-        sock.close()
+    with serve(app) as url:
+        try:
+            yield Server(url, root, token, app)
+        finally:
+            services.jobs.shutdown()
 
 
 @pytest.fixture(scope="module")
 def page(server: Server) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+    with chromium() as browser:
         ctx = browser.new_context(viewport=VIEWPORT, base_url=server.url,  # type: ignore[arg-type]
                                   device_scale_factor=1)
         ctx.set_default_timeout(20_000)
@@ -98,10 +77,7 @@ def page(server: Server) -> Iterator[Any]:
         pg.on("console", lambda msg: errors.append(f"console: {msg.text}")
               if msg.type == "error" and "Failed to load resource" not in msg.text else None)
         pg.js_errors = errors  # type: ignore[attr-defined]
-        try:
-            yield pg
-        finally:
-            browser.close()
+        yield pg
 
 
 def _shot(page: Any, name: str) -> None:

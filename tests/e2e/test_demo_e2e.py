@@ -18,8 +18,6 @@ import re
 import stat
 import subprocess
 import sys
-import threading
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,9 +25,8 @@ from typing import Any
 
 import pytest
 
-from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS, VIEWPORT, _free_socket
+from tests.e2e.conftest import VIEWPORT, chromium, require_browser, serve
 from tests.e2e.test_ux_flow import SHOTS, shots
-from tests.optional import import_or_skip
 
 pytestmark = pytest.mark.e2e
 
@@ -79,44 +76,23 @@ def demo(tmp_path_factory: pytest.TempPathFactory) -> Demo:
 
 @pytest.fixture(scope="module")
 def site(demo: Demo) -> Iterator[str]:
-    import_or_skip("playwright.sync_api")
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is downloaded")
-    import uvicorn
-
+    require_browser()
     from app.main import create_app
     from app.settings import Settings
 
     app = create_app(Settings(dataset=demo.data, static_dir=REPO / "static", index_masks_at_startup=False))
-    sock = _free_socket()
-    srv = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=srv.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not srv.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("the app did not start")
-        time.sleep(0.05)
     try:
-        yield f"http://127.0.0.1:{sock.getsockname()[1]}"
+        with serve(app) as url:
+            yield url
     finally:
-        srv.should_exit = True
-        thread.join(timeout=10)
-        sock.close()
         app.state.services.db.dispose()
 
 
 @pytest.fixture(scope="module")
 def browser(site: str) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
     SHOTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with chromium() as b:
+        yield b
 
 
 def _page(browser: Any, site: str) -> tuple[Any, Any, list[str]]:

@@ -6,27 +6,22 @@ An import has no glass masks yet; the pages must show its samples and not crash 
 
 from __future__ import annotations
 
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS, REPO, LiveServer, Session, _ensure_pages, _free_socket
+from tests.e2e import conftest
+from tests.e2e.conftest import REPO, LiveServer, Session, _ensure_pages, require_browser, serve
 
 pytestmark = pytest.mark.e2e
 
 
 @pytest.fixture(scope="module")
 def import_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    pytest.importorskip("playwright.sync_api", reason="playwright (Python) is not installed")
+    require_browser()
     pytest.importorskip("rosbags", reason="the 'bags' extra is not installed")
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is ever downloaded")
-    import uvicorn
-
     from app.cli import main
     from app.main import create_app
     from app.services.users import add_user
@@ -42,35 +37,17 @@ def import_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServ
     _ensure_pages(app)
     db = app.state.services.db
     tokens = {"ann": add_user(db, "ann", "annotator")[1]}
-    sock = _free_socket()
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("the app did not start")
-        time.sleep(0.05)
     try:
-        yield LiveServer(url=f"http://127.0.0.1:{sock.getsockname()[1]}", dataset=data, tokens=tokens,
-                         fresh_points=[], app=app)
+        with serve(app) as url:
+            yield LiveServer(url=url, dataset=data, tokens=tokens, fresh_points=[], app=app)
     finally:
-        server.should_exit = True
-        thread.join(timeout=10)
-        sock.close()
         db.dispose()
 
 
 @pytest.fixture(scope="module")
 def chromium(import_server: LiveServer) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with conftest.chromium() as b:  # this fixture shadows the helper's name
+        yield b
 
 
 def test_imported_samples_in_the_queue_and_annotate_page(chromium: Any, import_server: LiveServer,

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import statistics
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -22,7 +20,7 @@ import numpy as np
 import pytest
 
 from tests import sam_models
-from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, VIEWPORT, _free_socket
+from tests.e2e.conftest import SCREENSHOTS, VIEWPORT, chromium, require_browser, serve
 
 pytestmark = pytest.mark.e2e
 
@@ -71,11 +69,7 @@ def _upscale(root: Path, stem: str) -> None:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    pytest.importorskip("playwright.sync_api", reason="playwright (Python) is not installed")
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is downloaded")
-    import uvicorn
-
+    require_browser()
     from app.main import create_app
     from app.services.users import add_user
     from app.settings import Settings
@@ -91,35 +85,18 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
                               sam_encoder=enc, sam_decoder=dec, max_body_bytes=8 * 1_048_576))
     db = app.state.services.db
     tokens = {n: add_user(db, n, r)[1] for n, r in [("ann", "annotator"), ("rev", "reviewer")]}
-    sock = _free_socket()
-    srv = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=srv.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not srv.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("the app did not start")
-        time.sleep(0.05)
     try:
-        yield Server(f"http://127.0.0.1:{sock.getsockname()[1]}", root, tokens, app)
+        with serve(app) as url:
+            yield Server(url, root, tokens, app)
     finally:
-        srv.should_exit = True
-        thread.join(timeout=10)
-        sock.close()
         db.dispose()
 
 
 @pytest.fixture(scope="module")
 def browser(server: Server) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with chromium() as b:
+        yield b
 
 
 @pytest.fixture

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import re
 import threading
-import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,8 +21,7 @@ from urllib.parse import quote
 import numpy as np
 import pytest
 
-from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, VIEWPORT, _free_socket
-from tests.optional import import_or_skip
+from tests.e2e.conftest import SCREENSHOTS, VIEWPORT, chromium, require_browser, serve
 
 pytestmark = pytest.mark.e2e
 
@@ -105,11 +103,7 @@ class Server:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    import_or_skip("playwright.sync_api")
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is downloaded")
-    import uvicorn
-
+    require_browser()
     from app.main import create_app
     from app.services import jobs as jobs_mod
     from app.services.jobs import BenchmarkJobs
@@ -138,40 +132,25 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
                                   heartbeat_s=0.1, **extra)
     tokens = {name: add_user(db, name, role)[1]
               for name, role in [("ann", "annotator"), ("rev", "reviewer"), ("boss", "admin")]}
-    sock = _free_socket()
-    srv = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=srv.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not srv.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("the app did not start")
-        time.sleep(0.05)
     try:
-        yield Server(f"http://127.0.0.1:{sock.getsockname()[1]}", root, tokens, app, gate, frames)
+        with serve(app) as url:
+            try:
+                yield Server(url, root, tokens, app, gate, frames)
+            finally:
+                gate.hold = False
+                for _ in range(20):
+                    gate.release.release()
+                services.jobs.shutdown()
+                mp.undo()
     finally:
-        gate.hold = False
-        for _ in range(20):
-            gate.release.release()
-        services.jobs.shutdown()
-        mp.undo()
-        srv.should_exit = True
-        thread.join(timeout=10)
-        sock.close()
         db.dispose()
 
 
 @pytest.fixture(scope="module")
 def browser(server: Server) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
     SHOTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with chromium() as b:
+        yield b
 
 
 class Tab:

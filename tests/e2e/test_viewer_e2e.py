@@ -9,7 +9,6 @@ to ``artifacts/screenshots/viewer-*.png`` (git-ignored).
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -19,13 +18,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tests.optional import import_or_skip
+from tests.e2e.conftest import chromium, require_browser
 
 pytestmark = pytest.mark.e2e
 
 REPO = Path(__file__).resolve().parents[2]
 SCREENSHOTS = REPO / "artifacts" / "screenshots"
-CHROMIUM = os.environ.get("GLASSRECON_CHROMIUM", "/usr/bin/chromium")
 #: SwiftShader gives WebGL without a GPU; nothing else may reach the network.
 GL_ARGS = [
     "--no-sandbox",
@@ -57,9 +55,7 @@ class Site:
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
-    import_or_skip("playwright.sync_api")
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"browser tests need Debian's Chromium at {CHROMIUM}; no browser is downloaded")
+    require_browser()
     from app.main import create_app
     from app.services.users import add_user
     from app.viewer.testing import serve_in_thread
@@ -77,14 +73,8 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
 
 @pytest.fixture(scope="module")
 def gl_browser(site: Site) -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=GL_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with chromium(GL_ARGS) as b:
+        yield b
 
 
 @pytest.fixture
