@@ -13,41 +13,45 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, Literal
 
 from .protocol import Frame, decode_frame, encode_client_message, subprotocol
 
-__all__ = ["ViserProbe", "free_port", "serve_in_thread"]
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1 (racy by nature; fine for tests)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+__all__ = ["ViserProbe", "serve_in_thread"]
 
 
 @contextmanager
-def serve_in_thread(app: Any, *, timeout_s: float = 20.0) -> Iterator[str]:
-    """Serve ``app`` with uvicorn on 127.0.0.1 in a thread; yields its base URL
-    (``http://127.0.0.1:PORT``) and shuts it down (running the app's lifespan) on exit."""
+def serve_in_thread(app: Any, *, lifespan: Literal["on", "off"] = "on",
+                    timeout_s: float = 20.0) -> Iterator[str]:
+    """Serve ``app`` with uvicorn on 127.0.0.1 in a daemon thread; yields its base URL
+    (``http://127.0.0.1:PORT``). The socket is bound before the server starts (an
+    ephemeral port, no race with other processes for it). lifespan: run the app's
+    startup and shutdown (``on``: the 3D view needs it) or not. RuntimeError when the
+    server has not started within ``timeout_s`` or its thread died; on exit it is always
+    stopped (and the socket closed)."""
     import uvicorn
 
-    port = free_port()
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
-                                           lifespan="on"))
-    thread = threading.Thread(target=server.run, name=f"uvicorn-{port}", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + timeout_s
-    while not server.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError("uvicorn did not start")
-        time.sleep(0.02)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind(("127.0.0.1", 0))
+    sock.listen(128)
+    port = sock.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan=lifespan))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name=f"uvicorn-{port}",
+                              daemon=True)
     try:
+        thread.start()
+        deadline = time.monotonic() + timeout_s
+        while not server.started:
+            if not thread.is_alive() or time.monotonic() > deadline:
+                raise RuntimeError("the app did not start (uvicorn)")
+            time.sleep(0.02)
         yield f"http://127.0.0.1:{port}"
     finally:
         server.should_exit = True
-        thread.join(timeout_s)
+        if thread.is_alive():
+            thread.join(timeout_s)
+        sock.close()
 
 
 class ViserProbe:

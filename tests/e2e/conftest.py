@@ -9,11 +9,8 @@ from __future__ import annotations
 
 import json
 import os
-import socket
-import threading
-import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -69,14 +66,6 @@ class LiveServer:
             return exc.code, json.loads(exc.read() or b"null")
 
 
-def _free_socket() -> socket.socket:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind(("127.0.0.1", 0))
-    sock.listen(128)
-    return sock
-
-
 def require_browser() -> None:
     """Skip the calling test (or fixture) unless the browser tests can run here: the
     Python module ``playwright`` importable and Debian's Chromium at :data:`CHROMIUM`."""
@@ -86,32 +75,14 @@ def require_browser() -> None:
                     "no browser is ever downloaded")
 
 
-@contextmanager
-def serve(app: Any) -> Iterator[str]:
-    """Serve the ASGI ``app`` with uvicorn (lifespan off) in a daemon thread on an ephemeral
-    127.0.0.1 port; yields its base URL ``http://127.0.0.1:<port>``.
+def serve(app: Any) -> AbstractContextManager[str]:
+    """Serve the ASGI ``app`` (lifespan off) on an ephemeral 127.0.0.1 port in a thread;
+    the context yields its base URL and always stops it
+    (:func:`app.viewer.testing.serve_in_thread`). The app's database is left open:
+    callers that own it dispose of it themselves."""
+    from app.viewer.testing import serve_in_thread
 
-    Raises RuntimeError when the server has not started within 20 s or its thread died.
-    On exit the server is always stopped (``should_exit``, join up to 10 s, socket closed);
-    the app's database is left open: callers that own it dispose of it themselves."""
-    import uvicorn
-
-    sock = _free_socket()
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    try:
-        thread.start()
-        deadline = time.monotonic() + 20
-        while not server.started:
-            if time.monotonic() > deadline or not thread.is_alive():
-                raise RuntimeError("the app did not start")
-            time.sleep(0.05)
-        yield f"http://127.0.0.1:{sock.getsockname()[1]}"
-    finally:
-        server.should_exit = True
-        if thread.is_alive():
-            thread.join(timeout=10)
-        sock.close()
+    return serve_in_thread(app, lifespan="off")
 
 
 @contextmanager
