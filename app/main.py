@@ -55,7 +55,7 @@ def build_services(settings: Settings, db: Database | None = None) -> Services:
         size=settings.sample_cache_size,
     )
     locks = StemLocks()
-    return Services(
+    services = Services(
         settings=settings,
         db=database,
         store=store,
@@ -69,6 +69,9 @@ def build_services(settings: Settings, db: Database | None = None) -> Services:
         images=ImageService(store, cache_size=settings.image_cache_size),
         auth=Authenticator(database, cookie_name=settings.cookie_name),
     )
+    # a save's "suggested" / "edited" claims are checked against the suggestions
+    services.annotations.suggested_points = lambda stem: services.suggest.points_of(stem)
+    return services
 
 
 def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:

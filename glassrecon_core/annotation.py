@@ -24,6 +24,7 @@ from typing import Any, Literal, get_args
 import numpy as np
 import numpy.typing as npt
 
+from . import tolerances as tol
 from .errors import DatasetError
 
 __all__ = [
@@ -34,11 +35,34 @@ __all__ = [
     "annotation_from_json",
     "annotation_to_json",
     "load_annotation",
+    "verified_source",
 ]
 
 Source = Literal["suggested", "edited", "manual"]
 #: Where an instance's points came from (see the module docstring).
 SOURCES: tuple[Source, ...] = get_args(Source)
+
+
+def verified_source(claim: Source, points: npt.NDArray[np.floating[Any]],
+                    suggested: npt.NDArray[np.floating[Any]] | None) -> Source:
+    """The source an instance may keep, given what was suggested for its pane.
+
+    claim: what the client says; points: (N, 2) its pixels (u, v); suggested: (M, 2) the
+    suggestion's pixels for the same mask id (None or M = 0: nothing was suggested).
+    ``suggested`` only for the suggestion's own points (in order, to
+    ``tolerances.SOURCE_SAME_POINTS_PX``); a claimed
+    suggestion that differs is ``edited``; ``suggested`` or ``edited`` with nothing
+    suggested is ``manual``; ``manual`` stays ``manual``.
+    """
+    if claim == "manual":
+        return "manual"
+    if suggested is None or len(suggested) == 0:
+        return "manual"
+    if claim == "suggested":
+        p, q = np.asarray(points, dtype=np.float64), np.asarray(suggested, dtype=np.float64)
+        same = p.shape == q.shape and bool(np.all(np.abs(p - q) <= tol.SOURCE_SAME_POINTS_PX))
+        return "suggested" if same else "edited"
+    return "edited"
 
 
 @dataclass(frozen=True)

@@ -125,3 +125,6 @@ ALIGN_RANGE_MIN_RATIO = 1e-4
 #: Alignment (robust): a winner below this range ratio must beat global least squares on the
 #: flat-band one-sided cost to be kept (default of RobustOptions.collapse_ratio).
 ALIGN_RANGE_SUSPECT_RATIO = 0.1
+#: Annotation: points within this distance (pixels, per coordinate) of the suggestion's are
+#: the suggestion unchanged (source ``suggested``; see annotation.verified_source).
+SOURCE_SAME_POINTS_PX = 1e-6

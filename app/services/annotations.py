@@ -33,13 +33,15 @@ error and the files are rewritten the same way.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, cast
 
 import numpy as np
+import numpy.typing as npt
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
@@ -50,7 +52,7 @@ from app.services import audit
 from app.services.samples import LoadedSample, SampleStore, StemLocks, get_sample_row
 from app.services.storage import guard_database_write, write_error
 from app.services.users import UserInfo
-from glassrecon_core.annotation import Annotation, InstanceAnnotation, annotation_to_json
+from glassrecon_core.annotation import Annotation, InstanceAnnotation, annotation_to_json, verified_source
 from glassrecon_core.groundtruth import (
     GroundTruth,
     InstanceFit,
@@ -167,6 +169,10 @@ class AnnotationService:
     max_points: int = 64
     max_instances: int = 64
     max_points_total: int = 1024
+    #: ``stem -> {mask_id: (M, 2) suggested pixels}`` (the suggest service): a save's
+    #: ``suggested`` / ``edited`` claims are checked against it (verified_source); None:
+    #: claims are kept as sent.
+    suggested_points: Callable[[str], Mapping[int, npt.NDArray[np.float64]]] | None = None
 
     # ------------------------------------------------------------ validation and fit
 
@@ -298,6 +304,18 @@ class AnnotationService:
 
     # ------------------------------------------------------------ save
 
+    def _verify_sources(self, stem: str, annotation: Annotation) -> Annotation:
+        """``annotation`` with each claimed source checked against the suggestions of
+        ``stem`` (:func:`glassrecon_core.annotation.verified_source`); computed only when
+        an instance claims a suggestion."""
+        if self.suggested_points is None or all(i.source == "manual" for i in annotation.instances):
+            return annotation
+        sug = self.suggested_points(stem)
+        return dataclasses.replace(annotation, instances=tuple(
+            dataclasses.replace(inst, source=verified_source(
+                inst.source, inst.points, None if inst.mask_id is None else sug.get(inst.mask_id)))
+            for inst in annotation.instances))
+
     def save(
         self,
         stem: str,
@@ -315,7 +333,7 @@ class AnnotationService:
             with self.db.read() as s:
                 sample = get_sample_row(s, stem)
                 self._check_editable(s, sample, version, user)
-            annotation = self.parse(stem, items)
+            annotation = self._verify_sources(stem, self.parse(stem, items))
             smp = self.store.load(stem).sample
             gt = build_ground_truth(smp.depth_m, smp.mask, smp.intrinsics, annotation)
             fits = [fit_to_json(f, i) for i, f in enumerate(gt.instances)]

@@ -27,6 +27,9 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
+
 from app.errors import NotFound
 from app.services.annotations import fit_in_window, fit_to_json
 from app.services.cache import CODE_VERSION, prune, read_json_entry
@@ -102,6 +105,12 @@ class SuggestService:
         if cached:
             self.hits += 1
         return {**hit, "cached": cached}
+
+    def points_of(self, stem: str) -> dict[int, npt.NDArray[np.float64]]:
+        """{mask_id: (M, 2) float64 suggested pixels (u, v)} of ``stem`` (M = 0: none
+        could be chosen; no entry without a mask), from the same cache as :meth:`suggest`."""
+        return {int(i["mask_id"]): np.asarray(i["points"], dtype=np.float64).reshape(-1, 2)
+                for i in self.suggest(stem)["instances"]}
 
     def _path(self, stem: str, key: str) -> Path:
         return self.cache_root / CACHE_SUBDIR / stem / f"{key}.json"

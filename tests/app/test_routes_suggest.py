@@ -165,6 +165,55 @@ def test_source_is_saved_read_written_and_exported(env: Env) -> None:
     assert [i.get("source", "manual") for i in exported["instances"]] == [i["source"] for i in saved]
 
 
+def test_the_server_checks_a_claimed_suggestion(env: Env) -> None:
+    """A client's word is not enough: "suggested" points that are not the suggestion's are
+    saved as edited, and a claim for a pane with nothing suggested as manual; every view
+    (the save's answer, GET, the annotation file) shows the checked source."""
+    sug = [i for i in _suggest(env).json()["instances"] if i["points"]]
+    assert len(sug) >= 2
+    cur = env.client.get(ANN, headers=env.h("annotator")).json()
+    items = [{"mask_id": s["mask_id"], "points": s["points"], "source": "suggested"} for s in sug]
+    items[0]["points"] = [[u + 2, v] for u, v in items[0]["points"]]  # moved, still "suggested"
+    r = _save(env, items, cur["version"])
+    assert r.status_code == 200, r.text
+    want = ["edited"] + ["suggested"] * (len(items) - 1)
+    assert [i["source"] for i in r.json()["instances"]] == want
+    assert [i["source"] for i in env.client.get(ANN, headers=env.h("reviewer")).json()["instances"]] == want
+    ann = load_annotation(env.root / "annotations" / f"{STEM}.json")
+    assert [i.source for i in ann.instances] == want
+    # nothing suggested for this pane any more (its suggestion has no points): manual
+    from app.services.suggest import SuggestService
+
+    real = SuggestService.points_of
+
+    def without_first(self: SuggestService, stem: str) -> dict[int, Any]:
+        got = real(self, stem)
+        got[sug[0]["mask_id"]] = got[sug[0]["mask_id"]][:0]
+        return got
+
+    mp = pytest.MonkeyPatch()
+    try:
+        mp.setattr(SuggestService, "points_of", without_first)
+        items[0]["source"] = "edited"
+        r = _save(env, items, r.json()["version"])
+        assert r.status_code == 200, r.text
+        assert [i["source"] for i in r.json()["instances"]] == ["manual"] + want[1:]
+    finally:
+        mp.undo()
+
+
+def test_a_claimed_suggestion_on_a_sample_without_mask_is_manual(env: Env) -> None:
+    stem = STEMS[1]
+    (env.root / "masks" / f"{stem}.png").unlink()
+    ann = f"/api/samples/{stem}/annotation"
+    cur = env.client.get(ann, headers=env.h("annotator")).json()
+    r = env.client.put(ann, headers=env.h("annotator"), json={
+        "version": cur["version"], "submit": False,
+        "instances": [{"mask_id": None, "points": [[10, 10], [40, 10], [25, 30]], "source": "suggested"}]})
+    assert r.status_code == 200, r.text
+    assert [i["source"] for i in r.json()["instances"]] == ["manual"]
+
+
 def test_a_mask_save_keeps_the_source_of_the_saved_instances(env: Env) -> None:
     """A mask save refits the saved clicks (one unit with the annotation); it must not
     turn suggested or edited panes into manual ones, in the database or in the file."""

@@ -33,3 +33,19 @@ def test_bad_source() -> None:
         InstanceAnnotation(1, np.zeros((0, 2)), source="robot")  # type: ignore[arg-type]
     explicit = Annotation((InstanceAnnotation(1, np.zeros((0, 2)), source="manual"),))
     assert annotation_to_json(explicit) == {"instances": [{"mask_id": 1, "points": []}]}
+
+
+def test_verified_source_rules() -> None:
+    from glassrecon_core.annotation import verified_source
+
+    pts = np.array([[1.0, 2.0], [5.0, 6.0], [9.0, 1.0]])
+    assert verified_source("suggested", pts, pts.copy()) == "suggested"
+    assert verified_source("suggested", pts + 1e-9, pts) == "suggested"
+    assert verified_source("suggested", pts + [0.5, 0.0], pts) == "edited"
+    assert verified_source("suggested", pts[::-1], pts) == "edited"  # order matters
+    assert verified_source("suggested", pts[:2], pts) == "edited"
+    assert verified_source("edited", pts, pts) == "edited"
+    for claim in ("suggested", "edited"):
+        assert verified_source(claim, pts, None) == "manual"
+        assert verified_source(claim, pts, np.zeros((0, 2))) == "manual"
+    assert verified_source("manual", pts, pts) == "manual"
