@@ -210,6 +210,39 @@ def test_rerun_skips_frames_already_written(tmp_path: Path) -> None:
         run(other.path, out)
 
 
+def test_an_interrupted_first_import_is_resumed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C (or a crash) during the very first run: the next run into the same OUT finishes
+    the import instead of refusing the folder as "not empty and holds no import.json"."""
+    import glassrecon_core.io.importers.rosbag as rosbag_mod
+    from glassrecon_core.io.importers.bagexport import frame_stamps
+
+    rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=6)
+    out = tmp_path / "out"
+    real, calls = rosbag_mod.write_frame, []
+
+    def interrupted(*a: Any, **kw: Any) -> None:
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        real(*a, **kw)
+
+    monkeypatch.setattr(rosbag_mod, "write_frame", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run(rec.path, out, workers=1)
+    monkeypatch.setattr(rosbag_mod, "write_frame", real)
+    assert 0 < len(list_stems(out)) < 6
+    with pytest.raises(RecordingError, match="did not finish"):  # not exported half-done
+        frame_stamps(out)
+    rep = run(rec.path, out)
+    assert rep.kept == 6 and len(rep.present) == len(list_stems(out)) - len(rep.written)
+    assert list_stems(out) == [stamp_stem(t) for t in rec.colour_stamps]
+    r = json.loads((out / "import.json").read_text())
+    assert "incomplete" not in r and len(r["frames"]) == 6
+    other = write_rgbd_bag(tmp_path / "b.bag", "ros1", frames=2)
+    with pytest.raises(RecordingError, match="another recording"):
+        run(other.path, out)
+
+
 def test_output_folder_must_be_empty_or_an_import(tmp_path: Path) -> None:
     rec = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=2)
     (tmp_path / "busy").mkdir()

@@ -98,7 +98,8 @@ def test_import_tum_folder(tmp_path: Path) -> None:
     assert len(load_sequence(out)) == len(stems) - len(dropped)
     assert r["source"] == "tum" and r["counts"]["unpaired"] == 0 and r["depth_scale"] == 5000.0
     assert r["frames"][stems[1]]["dt_ms"] == pytest.approx(8.0, abs=0.01)
-    assert r["frames"][stems[1]]["stamp_ns"] == round(stamps[1] * 1e9)
+    # the stamp exactly as written in rgb.txt ("1305031102.208637"), not via a float64 (~100 ns off)
+    assert r["frames"][stems[1]]["stamp_ns"] == int(stems[1].replace(".", "")) * 1000
     # re-run: nothing rewritten
     again = import_tum(src, out)
     assert again.written == () and len(again.present) == len(stems)
@@ -119,6 +120,32 @@ def test_tum_cameras_intrinsics_file_and_max_dt(tmp_path: Path) -> None:
     assert (rep.intrinsics.fx, rep.intrinsics.width) == (40.0, W)
     assert guess_freiburg(tmp_path / "rgbd_dataset_freiburg3_long_office") == "fr3"
     assert not (tmp_path / "a").exists()
+
+
+def test_an_interrupted_first_import_is_resumed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C during the first run leaves frames but resumes next time (not "not empty")."""
+    import glassrecon_core.io.importers.tum as tum_mod
+
+    src = tmp_path / "rgbd_dataset_freiburg1_xyz"
+    make_tum(src, frames=5, gt=False)
+    out = tmp_path / "out"
+    real, calls = tum_mod.write_frame, []
+
+    def interrupted(*a: object, **kw: object) -> None:
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        real(*a, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(tum_mod, "write_frame", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        import_tum(src, out)
+    monkeypatch.setattr(tum_mod, "write_frame", real)
+    assert len(list_stems(out)) == 2
+    rep = import_tum(src, out)
+    assert len(rep.written) == 3 and len(rep.present) == 2 and len(list_stems(out)) == 5
+    r = json.loads((out / "import.json").read_text())
+    assert "incomplete" not in r and len(r["frames"]) == 5
 
 
 def test_tum_errors_write_nothing(tmp_path: Path) -> None:

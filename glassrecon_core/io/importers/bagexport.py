@@ -11,7 +11,6 @@ The bag is written under a temporary name and renamed when complete.
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -27,6 +26,7 @@ from glassrecon_core.io.dataset import list_stems, load_sample, read_depth_png, 
 from glassrecon_core.nav.sequence import CORRECTED_DIR, TUM_RGB, corrected_depth_path
 
 from .layout import IMPORT_FILE, BagsExtraMissing, RecordingError, read_import_record
+from .tum import stamp_text_ns
 
 __all__ = ["BagFormat", "ExportReport", "Storage", "export_depth_bag", "frame_stamps"]
 
@@ -54,6 +54,9 @@ def frame_stamps(root: str | Path) -> tuple[dict[str, int], str]:
     r = Path(root)
     rec = read_import_record(r)
     if rec is not None:
+        if rec.get("incomplete"):
+            raise RecordingError(f"{r / IMPORT_FILE}: the import into {r} did not finish; run the same "
+                                 "glassrecon import again to complete it")
         frames = rec.get("frames")
         if not isinstance(frames, dict):
             raise RecordingError(f"{r / IMPORT_FILE}: has no 'frames'")
@@ -69,11 +72,11 @@ def frame_stamps(root: str | Path) -> tuple[dict[str, int], str]:
             s = line.split("#", 1)[0].split()
             if len(s) >= 2:
                 try:
-                    t = float(s[0])
+                    t_ns = stamp_text_ns(s[0])
                 except ValueError:
                     raise RecordingError(f"{p}: timestamp is not a number: {s[0]!r}") from None
-                if math.isfinite(t) and t >= 0:
-                    out[Path(s[1]).stem] = int(round(t * 1e9))
+                if t_ns >= 0:
+                    out[Path(s[1]).stem] = t_ns
         return out, ""
     raise RecordingError(f"{r}: no {IMPORT_FILE} (written by glassrecon import) or {TUM_RGB}: "
                          "the frames' stamps are unknown")

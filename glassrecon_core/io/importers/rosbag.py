@@ -453,6 +453,13 @@ def import_rosbag(
         todo_c = {ci: dj for ci, dj in pairs.items() if ci not in present}
         todo_d = {dj: ci for ci, dj in todo_c.items()}
         out_p.mkdir(parents=True, exist_ok=True)
+        if record is None:
+            # claim OUT for this bag and topics before the first frame: an import interrupted
+            # (Ctrl-C, a crash) is then resumed by the next run instead of refused as foreign
+            write_import_record(out_p, {
+                "source": "rosbag", "bag": str(path.resolve()), "format": info.format,
+                "storage": info.storage, "topics": {k: {"name": v} for k, v in topics_rec.items()},
+                "incomplete": True, "frames": {}})
 
         # ------------------------------------------------ pass 2: decode and write the chosen frames
         written: list[str] = []
@@ -525,7 +532,7 @@ def import_rosbag(
             while inflight:
                 collect(inflight.popleft())
         finally:
-            pool.shutdown(wait=True)
+            pool.shutdown(wait=True, cancel_futures=True)  # Ctrl-C: finish what runs, start no more
         written.sort()
         # frames listed in pass 1 whose bytes never came back (the bag changed underneath)
         accounted = set(written) | {s for s, _ in skipped}

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
+from decimal import ROUND_HALF_EVEN, Decimal
 from pathlib import Path
 from typing import Any, Literal
 
@@ -50,6 +51,7 @@ __all__ = [
     "guess_freiburg",
     "import_tum",
     "read_tum_list",
+    "stamp_text_ns",
 ]
 
 #: TUM RGB-D depth PNGs: 5000 units per meter.
@@ -86,13 +88,33 @@ def guess_freiburg(folder: str | Path) -> str | None:
     return f"fr{m.group(1)}" if m else None
 
 
+def stamp_text_ns(text: str) -> int:
+    """A decimal seconds stamp as written in a TUM list (``1305031102.175304``), exactly in
+    integer nanoseconds (nearest; a float64 of such a stamp is off by up to ~120 ns).
+    ValueError when it is not a finite number."""
+    try:
+        d = Decimal(text.strip())
+    except ArithmeticError:  # decimal.InvalidOperation
+        raise ValueError(text) from None
+    if not d.is_finite():
+        raise ValueError(text)
+    return int((d * 1_000_000_000).to_integral_value(rounding=ROUND_HALF_EVEN))
+
+
 def read_tum_list(path: str | Path) -> tuple[npt.NDArray[np.float64], list[str]]:
     """``timestamp filename`` lines of rgb.txt / depth.txt: stamps (N,) float64 seconds and
     file names (relative to the folder), in file order. RecordingError names file and line."""
+    stamps, _, files = _read_tum_lines(path)
+    return stamps, files
+
+
+def _read_tum_lines(path: str | Path) -> tuple[npt.NDArray[np.float64], list[int], list[str]]:
+    """read_tum_list's stamps and files, and the stamps exactly in nanoseconds."""
     p = Path(path)
     if not p.is_file():
         raise RecordingError(f"{p}: not found (a TUM RGB-D folder has rgb.txt and depth.txt)")
     stamps: list[float] = []
+    stamps_ns: list[int] = []
     files: list[str] = []
     for no, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
         s = line.split("#", 1)[0].strip()
@@ -108,8 +130,9 @@ def read_tum_list(path: str | Path) -> tuple[npt.NDArray[np.float64], list[str]]
         if not math.isfinite(t):
             raise RecordingError(f"{p}:{no}: timestamp is not finite")
         stamps.append(t)
+        stamps_ns.append(stamp_text_ns(parts[0]))
         files.append(parts[1])
-    return np.asarray(stamps, dtype=np.float64), files
+    return np.asarray(stamps, dtype=np.float64), stamps_ns, files
 
 
 def _image_size(path: Path, what: str) -> tuple[bytes, npt.NDArray[Any]]:
@@ -143,7 +166,7 @@ def import_tum(
         raise RecordingError(f"TUM folder not found: {root}")
     if not (math.isfinite(max_dt_s) and max_dt_s >= 0):
         raise RecordingError(f"--max-dt must be >= 0 seconds, got {max_dt_s}")
-    rgb_t, rgb_f = read_tum_list(root / "rgb.txt")
+    rgb_t, rgb_ns, rgb_f = _read_tum_lines(root / "rgb.txt")
     dep_t, dep_f = read_tum_list(root / "depth.txt")
     if not rgb_f:
         raise RecordingError(f"{root / 'rgb.txt'}: lists no images")
@@ -218,6 +241,10 @@ def import_tum(
     elif out_p.is_dir() and any(out_p.iterdir()):
         raise RecordingError(f"output folder is not empty and holds no import.json: {out_p}")
     out_p.mkdir(parents=True, exist_ok=True)
+    if record is None:
+        # claim OUT before the first frame, so that an interrupted import is resumed, not refused
+        write_import_record(out_p, {"source": "tum", "folder": str(root.resolve()), "incomplete": True,
+                                    "frames": {}})
 
     written: list[str] = []
     present: list[str] = []
@@ -230,7 +257,7 @@ def import_tum(
         pose = traj.at(t_rgb, max_gap_s=TUM_MAX_POSE_GAP_S, tolerance_s=max_dt_s) if traj else None
         if traj is not None and pose is None:
             unposed.append(stem)
-        rec = {"stamp": t_rgb, "stamp_ns": int(round(t_rgb * 1e9)), "depth_stamp": t_dep,
+        rec = {"stamp": t_rgb, "stamp_ns": rgb_ns[int(i)], "depth_stamp": t_dep,
                "dt_ms": round((t_dep - t_rgb) * 1000, 3), "rgb_file": rgb_f[int(i)],
                "depth_file": dep_f[int(j)], "posed": pose is not None if traj else None}
         if frame_present(out_p, stem, pose=pose is not None):
