@@ -212,6 +212,36 @@ def test_export_bag_errors(corrected: tuple[Path, Any], tmp_path: Path,
     assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]
 
 
+def test_export_bag_overwrite_replaces_only_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--overwrite never deletes the sequence (OUT = the sequence or a folder above it), its
+    corrected depth, or a folder that is not a bag."""
+    root = tmp_path / "data"
+    seq = root / "seq"
+    write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=2)
+    assert _import(tmp_path / "a.bag", seq) == 0
+    (seq / "corrected_depths").mkdir()
+    for stem in list_stems(seq):
+        (seq / "corrected_depths" / f"{stem}.png").write_bytes((seq / "sensor_depths" / f"{stem}.png")
+                                                               .read_bytes())
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "keep.txt").write_text("x")
+    capsys.readouterr()
+    for out in (seq, root, notes, seq / "corrected_depths"):
+        assert main(["export-bag", str(seq), str(out), "--format", "ros2", "--overwrite"]) == 2
+        assert "not replaced" in (err := _one_line_error(capsys, "export-bag")) or "would replace" in err
+    assert len(list_stems(seq)) == 2 and (notes / "keep.txt").is_file()
+    assert len(list((seq / "corrected_depths").iterdir())) == 2
+    assert main(["export-bag", str(seq), str(tmp_path / "d.bag"), "--corrected-dir", str(tmp_path / "d.bag"),
+                 "--overwrite"]) == 2
+    assert "would replace the corrected depth" in _one_line_error(capsys, "export-bag")
+    # a bag is replaced
+    out = tmp_path / "bag2"
+    assert main(["export-bag", str(seq), str(out), "--format", "ros2"]) == 0
+    assert main(["export-bag", str(seq), str(out), "--format", "ros2", "--overwrite"]) == 0
+    assert (out / "metadata.yaml").is_file() and len(list_stems(seq)) == 2
+
+
 def test_import_tum_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     src = tmp_path / "rgbd_dataset_freiburg2_desk"
     make_tum(src, frames=4)

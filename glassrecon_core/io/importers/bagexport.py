@@ -171,6 +171,7 @@ def export_depth_bag(
         raise RecordingError(f"{dest}: a ROS 1 bag is a .bag file (name it {dest.name}.bag)")
     if dest.exists() and not overwrite:
         raise RecordingError(f"{dest} exists (use --overwrite to replace it)")
+    _check_replaceable(dest, fmt, root, corrected_dir)
     stamps, rec_frame = frame_stamps(root)
     fid = rec_frame if frame_id is None else frame_id
     stems = list_stems(root)
@@ -241,6 +242,28 @@ def export_depth_bag(
     return ExportReport(out=dest, written=tuple(have), missing=tuple(missing), topic=topic,
                         camera_info_topic=camera_info_topic, format=fmt,
                         storage="bag" if fmt == "ros1" else storage)
+
+
+def _check_replaceable(dest: Path, fmt: BagFormat, root: Path, corrected_dir: str | Path | None) -> None:
+    """RecordingError unless writing (and, with --overwrite, replacing) ``dest`` leaves the
+    sequence alone and replaces only a bag: OUT may not be the sequence, hold it, or hold its
+    corrected depth; an existing ROS 1 OUT must be a file, a ROS 2 OUT a bag folder
+    (metadata.yaml) or an empty folder."""
+    d = dest.resolve()
+    for what, p in (("the sequence", root), ("the corrected depth", corrected_dir)):
+        if p is None:
+            continue
+        q = Path(p).resolve()
+        if q == d or d in q.parents:
+            raise RecordingError(f"{dest}: the bag would replace {what} ({p}); write it elsewhere")
+    if not dest.exists():
+        return
+    if fmt == "ros1" and not dest.is_file():
+        raise RecordingError(f"{dest} exists and is not a bag file; not replaced")
+    if fmt == "ros2" and not (dest.is_dir() and ((dest / "metadata.yaml").is_file() or
+                                                 not any(dest.iterdir()))):
+        raise RecordingError(f"{dest} exists and is not a ROS 2 bag folder (no metadata.yaml); "
+                             "not replaced")
 
 
 def _intrinsics_json(path: Path) -> dict[str, Any]:
