@@ -242,6 +242,37 @@ def test_export_bag_overwrite_replaces_only_a_bag(tmp_path: Path, capsys: pytest
     assert (out / "metadata.yaml").is_file() and len(list_stems(seq)) == 2
 
 
+def test_unwritable_output_is_one_line(corrected: tuple[Path, Any], tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str],
+                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """An OUT under a file, or a full disk mid-import: exit 2 and one line naming the file and
+    the reason, not an OSError traceback."""
+    import errno
+
+    import glassrecon_core.io.importers.rosbag as rosbag_mod
+
+    seq, _ = corrected
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=2)
+    assert _import(tmp_path / "a.bag", afile / "out") == 2
+    assert "afile/out: cannot write (Not a directory: a file is where a folder must be)" in \
+        _one_line_error(capsys, "import")
+    src = tmp_path / "rgbd_dataset_freiburg2_desk"
+    make_tum(src, frames=2)
+    assert main(["import", "tum", str(src), str(afile / "out")]) == 2
+    assert "a file is where a folder must be" in _one_line_error(capsys, "import")
+    assert main(["export-bag", str(seq), str(afile / "x.bag")]) == 2
+    assert "a file is where a folder must be" in _one_line_error(capsys, "export-bag")
+
+    def full(*a: Any, **kw: Any) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "out" / "images"))
+
+    monkeypatch.setattr(rosbag_mod, "write_frame", full)
+    assert _import(tmp_path / "a.bag", tmp_path / "out") == 2
+    assert "out/images: cannot write (No space left on device)" in _one_line_error(capsys, "import")
+
+
 def test_import_tum_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     src = tmp_path / "rgbd_dataset_freiburg2_desk"
     make_tum(src, frames=4)

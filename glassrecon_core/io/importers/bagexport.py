@@ -25,7 +25,7 @@ from glassrecon_core.errors import GlassReconError
 from glassrecon_core.io.dataset import list_stems, load_sample, read_depth_png, sample_paths
 from glassrecon_core.nav.sequence import CORRECTED_DIR, TUM_RGB, corrected_depth_path
 
-from .layout import IMPORT_FILE, BagsExtraMissing, RecordingError, read_import_record
+from .layout import IMPORT_FILE, BagsExtraMissing, RecordingError, output_errors, read_import_record
 from .tum import stamp_text_ns
 
 __all__ = ["BagFormat", "ExportReport", "Storage", "export_depth_bag", "frame_stamps"]
@@ -192,8 +192,9 @@ def export_depth_bag(
         from rosbags.rosbag2 import StoragePlugin
         from rosbags.rosbag2 import Writer as Writer2
 
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".partial", dir=dest.parent))
+    with output_errors(dest):
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp_dir = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".partial", dir=dest.parent))
     tmp = tmp_dir / dest.name
     try:
         if fmt == "ros1":

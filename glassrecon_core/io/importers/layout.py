@@ -11,7 +11,8 @@ written again by the next run. ``import.json`` records where the frames came fro
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ __all__ = [
     "ImportReport",
     "RecordingError",
     "frame_present",
+    "output_errors",
     "read_import_record",
     "stamp_stem",
     "write_frame",
@@ -79,6 +81,20 @@ class ImportReport:
     def kept(self) -> int:
         """Frames in ``out`` from this recording (written now or before)."""
         return len(self.written) + len(self.present)
+
+
+@contextmanager
+def output_errors(out: str | Path) -> Iterator[None]:
+    """Turn an ``OSError`` of the block (OUT under a file, read-only, full disk) into one
+    RecordingError line naming the file and the system's reason."""
+    try:
+        yield
+    except OSError as exc:
+        where = exc.filename if exc.filename is not None else out
+        why = exc.strerror or str(exc)
+        if isinstance(exc, FileExistsError | NotADirectoryError):  # mkdir / open under a file
+            why += ": a file is where a folder must be"
+        raise RecordingError(f"{where}: cannot write ({why})") from None
 
 
 def stamp_stem(stamp_ns: int) -> str:

@@ -23,7 +23,7 @@ import os
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +38,7 @@ from .layout import (
     ImportReport,
     RecordingError,
     frame_present,
+    output_errors,
     read_import_record,
     stamp_stem,
     write_frame,
@@ -248,7 +249,7 @@ def import_rosbag(
     out_p = Path(out)
     path = resolve_bag_path(bag)
 
-    with open_bag(path) as reader:
+    with open_bag(path) as reader, ExitStack() as output:
         info = bag_info(reader, path)
         rgb_type = _check_topic(info, rgb_topic, "colour", (IMAGE, COMPRESSED))
         depth_type = _check_topic(info, depth_topic, "depth", (IMAGE, COMPRESSED))
@@ -423,6 +424,7 @@ def import_rosbag(
                 poses[ci] = t_wc
 
         # ------------------------------------------------ output folder
+        output.enter_context(output_errors(out_p))  # from here an OSError is OUT's: one line
         record = read_import_record(out_p) if out_p.is_dir() else None
         topics_rec = {"rgb": rgb_topic, "depth": depth_topic, "camera_info": camera_info_topic}
         if out_p.exists() and not out_p.is_dir():

@@ -36,6 +36,7 @@ from .layout import (
     ImportReport,
     RecordingError,
     frame_present,
+    output_errors,
     read_import_record,
     write_frame,
     write_import_record,
@@ -161,6 +162,20 @@ def import_tum(
     published ``camera`` (fr1/fr2/fr3), else the camera named in the folder
     (``...freiburg2...``). Stems are the colour files' stems (TUM's stamps). ``out`` must be new,
     empty, or an earlier import of the same folder (frames already there are skipped)."""
+    with output_errors(out):
+        return _import_tum(folder, out, camera=camera, intrinsics=intrinsics, max_dt_s=max_dt_s,
+                           on_progress=on_progress)
+
+
+def _import_tum(
+    folder: str | Path,
+    out: str | Path,
+    *,
+    camera: FreiburgCamera | None,
+    intrinsics: str | Path | None,
+    max_dt_s: float,
+    on_progress: Callable[[int, int], None] | None,
+) -> ImportReport:
     root = Path(folder)
     if not root.is_dir():
         raise RecordingError(f"TUM folder not found: {root}")
