@@ -13,7 +13,13 @@ import pytest
 
 from glassrecon_core.io.dataset import list_stems, load_sample
 from glassrecon_core.io.importers.layout import RecordingError
-from glassrecon_core.io.importers.tum import FREIBURG, guess_freiburg, import_tum, read_tum_list
+from glassrecon_core.io.importers.tum import (
+    FREIBURG,
+    guess_freiburg,
+    import_tum,
+    read_tum_list,
+    stamp_text_ns,
+)
 from glassrecon_core.nav.sequence import load_sequence, matrix_to_quaternion, read_poses
 
 W, H = 64, 48
@@ -166,3 +172,16 @@ def test_tum_errors_write_nothing(tmp_path: Path) -> None:
     assert not (tmp_path / "out").exists()
     stamps, files = read_tum_list(bad / "rgb.txt")
     assert len(stamps) == 2 and files[0].startswith("rgb/")
+
+
+def test_stamps_are_exact_nanoseconds(tmp_path: Path) -> None:
+    """A TUM stamp's decimal text to ns exactly (export-bag's stamps match the original's)."""
+    from glassrecon_core.io.importers.bagexport import frame_stamps
+
+    assert stamp_text_ns("1305031102.175304") == 1305031102175304000 != round(1305031102.175304 * 1e9)
+    assert stamp_text_ns("1.0000000015") == 1000000002 and stamp_text_ns("12") == 12 * 10**9
+    for bad in ("nan", "inf", "x1"):
+        with pytest.raises(ValueError):
+            stamp_text_ns(bad)
+    (tmp_path / "rgb.txt").write_text("# timestamp filename\n1305031102.175304 rgb/1305031102.175304.png\n")
+    assert frame_stamps(tmp_path) == ({"1305031102.175304": 1305031102175304000}, "")
