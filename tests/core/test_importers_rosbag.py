@@ -288,6 +288,14 @@ def test_missing_and_non_bags(tmp_path: Path) -> None:
     (tmp_path / "folder").mkdir()
     with pytest.raises(RecordingError, match="no metadata.yaml"):
         run(tmp_path / "folder", tmp_path / "out")
+    # a ROS 2 bag: its metadata.yaml names the folder; without one the error says how to recreate it
+    rec = write_rgbd_bag(tmp_path / "r2", "mcap", frames=2)
+    assert len(run(rec.path / "metadata.yaml", tmp_path / "ok").written) == 2
+    (rec.path / "metadata.yaml").unlink()
+    with pytest.raises(RecordingError, match=r"r2 has none \(ros2 bag reindex .*r2 recreates it\)"):
+        run(rec.path / "r2.mcap", tmp_path / "out")
+    with pytest.raises(RecordingError, match=r"no metadata.yaml\); it holds r2.mcap: ros2 bag reindex"):
+        run(rec.path, tmp_path / "out")
     assert not (tmp_path / "out").exists()
 
 

@@ -95,11 +95,19 @@ def resolve_bag_path(bag: str | Path) -> Path:
     p = Path(bag)
     if not p.exists():
         raise RecordingError(f"bag not found: {p}")
-    if p.is_file() and p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists():
+    if p.is_file() and p.name == "metadata.yaml":
+        p = p.parent
+    if p.is_file() and p.suffix in (".db3", ".mcap"):
+        if not (p.parent / "metadata.yaml").exists():
+            raise RecordingError(f"{p}: a ROS 2 bag file is read with its folder's metadata.yaml, and "
+                                 f"{p.parent} has none (ros2 bag reindex {p.parent} recreates it)")
         p = p.parent
     if p.is_dir():
         if not (p / "metadata.yaml").exists():
-            raise RecordingError(f"{p}: not a ROS 2 bag folder (no metadata.yaml)")
+            storage = sorted(f.name for f in p.iterdir() if f.suffix in (".db3", ".mcap"))
+            hint = (f"; it holds {', '.join(storage[:3])}: ros2 bag reindex {p} recreates the "
+                    "metadata.yaml") if storage else ""
+            raise RecordingError(f"{p}: not a ROS 2 bag folder (no metadata.yaml){hint}")
         return p
     if p.suffix != ".bag":
         raise RecordingError(f"{p}: not a bag (expected a ROS 1 .bag file or a ROS 2 bag folder)")
