@@ -214,7 +214,8 @@ def test_export_bag_errors(corrected: tuple[Path, Any], tmp_path: Path,
 
 def test_export_bag_overwrite_replaces_only_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """--overwrite never deletes the sequence (OUT = the sequence or a folder above it), its
-    corrected depth, or a folder that is not a bag."""
+    corrected depth, the bag it was imported from, or a folder that is not a bag."""
+    from rosbags.highlevel import AnyReader
     root = tmp_path / "data"
     seq = root / "seq"
     write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=2)
@@ -235,6 +236,10 @@ def test_export_bag_overwrite_replaces_only_a_bag(tmp_path: Path, capsys: pytest
     assert main(["export-bag", str(seq), str(tmp_path / "d.bag"), "--corrected-dir", str(tmp_path / "d.bag"),
                  "--overwrite"]) == 2
     assert "would replace the corrected depth" in _one_line_error(capsys, "export-bag")
+    assert main(["export-bag", str(seq), str(tmp_path / "a.bag"), "--overwrite"]) == 2  # the original
+    assert "is the recording" in _one_line_error(capsys, "export-bag")
+    with AnyReader([tmp_path / "a.bag"]) as reader:
+        assert RGB in reader.topics
     # a bag is replaced
     out = tmp_path / "bag2"
     assert main(["export-bag", str(seq), str(out), "--format", "ros2"]) == 0

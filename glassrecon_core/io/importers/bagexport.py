@@ -248,8 +248,8 @@ def export_depth_bag(
 def _check_replaceable(dest: Path, fmt: BagFormat, root: Path, corrected_dir: str | Path | None) -> None:
     """RecordingError unless writing (and, with --overwrite, replacing) ``dest`` leaves the
     sequence alone and replaces only a bag: OUT may not be the sequence, hold it, or hold its
-    corrected depth; an existing ROS 1 OUT must be a file, a ROS 2 OUT a bag folder
-    (metadata.yaml) or an empty folder."""
+    corrected depth, nor be the bag it was imported from; an existing ROS 1 OUT must be a
+    file, a ROS 2 OUT a bag folder (metadata.yaml) or an empty folder."""
     d = dest.resolve()
     for what, p in (("the sequence", root), ("the corrected depth", corrected_dir)):
         if p is None:
@@ -259,6 +259,14 @@ def _check_replaceable(dest: Path, fmt: BagFormat, root: Path, corrected_dir: st
             raise RecordingError(f"{dest}: the bag would replace {what} ({p}); write it elsewhere")
     if not dest.exists():
         return
+    try:
+        rec = read_import_record(root) or {}
+    except RecordingError:
+        rec = {}
+    src = rec.get("bag") if rec.get("source") == "rosbag" else None
+    if isinstance(src, str) and Path(src).resolve() == d:
+        raise RecordingError(f"{dest}: is the recording {root} was imported from; not replaced "
+                             "(write the corrected depth beside it)")
     if fmt == "ros1" and not dest.is_file():
         raise RecordingError(f"{dest} exists and is not a bag file; not replaced")
     if fmt == "ros2" and not (dest.is_dir() and ((dest / "metadata.yaml").is_file() or
