@@ -1,8 +1,10 @@
 """``glassrecon`` command line: one subcommand module per concern.
 
 Each module in ``_COMMAND_MODULES`` defines ``register(subparsers)`` which adds its
-subcommands and sets ``func(args) -> int`` on them. Errors of the GlassRecon family and
-:class:`~app.cli.common.CliError` become a one-line message on stderr and exit code 2.
+subcommands and sets ``func(args) -> int`` on them. Errors of the GlassRecon family,
+:class:`~app.cli.common.CliError` and an ``OSError`` (a file that could not be read or
+written: a full disk, a read-only folder) become a one-line message on stderr and exit
+code 2.
 
 Building the parser imports only the core: the web stack (the ``server`` extra) is imported
 by the commands that need it (``serve``, ``users``, ``export``, ``demo``) when they run, and
@@ -72,6 +74,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"glassrecon {args.command}: interrupted", file=sys.stderr)  # noqa: T201
         return 130
+    except OSError as exc:  # a file the command could not read or write: full, read-only ...
+        print(f"glassrecon {args.command}: error: {_os_error(exc)}", file=sys.stderr)  # noqa: T201
+        return 2
+
+
+def _os_error(exc: OSError) -> str:
+    """One line naming the file(s) and what the system said: ``PATH: Permission denied``."""
+    what = exc.strerror or str(exc) or type(exc).__name__
+    names = [str(n) for n in (exc.filename, exc.filename2) if n is not None]
+    return f"{' -> '.join(names)}: {what}" if names else what
 
 
 if __name__ == "__main__":  # pragma: no cover

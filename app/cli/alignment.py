@@ -33,7 +33,7 @@ from glassrecon_core.evaluation.table import (
 )
 from glassrecon_core.io import dataset as ds
 
-from .common import CliError, add_depth_scale, existing_dir
+from .common import CliError, add_depth_scale, existing_dir, output_file
 from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register", "run_align", "run_eval"]
@@ -122,6 +122,7 @@ def run_align(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in (".npy", ".png"):
         raise CliError(f"--out must end in .npy or .png, got {out}")
+    output_file(out, "--out")
     raw = _load_raw(Path(args.raw), args.depth_scale)
     prior = _load_array(Path(args.prior), "prior")
     if prior.shape != raw.shape:
@@ -200,6 +201,9 @@ def run_eval(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset).absolute()
     if args.workers < 1:
         raise CliError(f"--workers must be at least 1, got {args.workers}")
+    for flag, path in (("--json", args.json_out), ("--csv", args.csv_out)):
+        if path:  # before the work: a wrong path fails now, not after the last sample
+            output_file(path, flag)
     space, metric = resolve_space(root, args.prior, args.space)
     default = "global,local,robust" + (",none" if metric else "")
     methods = parse_methods(args.methods or default, metric=metric)

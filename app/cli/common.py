@@ -14,7 +14,16 @@ from tqdm import tqdm
 
 from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE, TEMP_GRACE_S, remove_stale_temps
 
-__all__ = ["CliError", "add_depth_scale", "clean_temps", "existing_dir", "output_dir", "progress"]
+__all__ = [
+    "CliError",
+    "add_depth_scale",
+    "clean_temps",
+    "existing_dir",
+    "output_dir",
+    "output_file",
+    "output_folder",
+    "progress",
+]
 
 T = TypeVar("T")
 
@@ -59,12 +68,43 @@ def existing_dir(path: str | Path, what: str = "dataset") -> Path:
     return p
 
 
+def _check_ancestors(path: Path, what: str) -> None:
+    """Raise CliError when the nearest existing ancestor of ``path`` is not a folder (the
+    command could not create ``path`` there)."""
+    for parent in path.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise CliError(f"{what} cannot be made: {parent} is a file, not a folder "
+                               f"(for {path})")
+            return
+
+
+def output_folder(path: str | Path, what: str = "output") -> Path:
+    """``path`` as a Path for a command to write files into (created when missing): raises
+    CliError when it, or the nearest existing folder above it, is not a folder. Checked
+    before any work, so a wrong path fails at once, in one line."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"{what} is not a folder: {out}")
+    _check_ancestors(out, what)
+    return out
+
+
+def output_file(path: str | Path, what: str = "output") -> Path:
+    """``path`` as a Path for a command to write one file to (its folders created when
+    missing): raises CliError when it is a folder, or a file stands where one of its folders
+    would be. Checked before any work, so a wrong path fails at once, in one line."""
+    out = Path(path)
+    if out.is_dir():
+        raise CliError(f"{what} is a folder, not a file: {out}")
+    _check_ancestors(out, what)
+    return out
+
+
 def output_dir(path: str | Path, *, overwrite: bool) -> Path:
     """``path`` as a Path for a command to write into: it must be a folder or not exist yet,
     and be empty unless ``overwrite`` (raises CliError otherwise)."""
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"output is not a folder: {out}")
+    out = output_folder(path)
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise CliError(f"output folder is not empty: {out} (use --overwrite to write into it)")
     return out

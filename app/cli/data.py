@@ -14,7 +14,7 @@ from glassrecon_core.io import dataset as ds
 from glassrecon_core.io.ply import write_ply
 from glassrecon_core.pointcloud import depth_to_point_cloud
 
-from .common import CliError, add_depth_scale, clean_temps, existing_dir
+from .common import CliError, add_depth_scale, clean_temps, existing_dir, output_file, output_folder
 from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register"]
@@ -72,7 +72,7 @@ def _groundtruth_one(root: Path, out: Path, depth_scale: float | None, stem: str
 
 def _groundtruth(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset).absolute()
-    out = Path(args.out).absolute() if args.out else root
+    out = output_folder(args.out, "--out").absolute() if args.out else root
     clean_temps(out)
     stems = args.stems or ds.list_stems(root)
     todo = [s for s in stems if ds.sample_paths(root, s).annotation.exists()]
@@ -106,6 +106,9 @@ def _groundtruth(args: argparse.Namespace) -> int:
 
 def _export_ply(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset)
+    if args.stride < 1:
+        raise CliError("--stride must be >= 1")
+    out_path = output_file(args.out, "--out")
     sample = ds.load_sample(root, args.stem, depth_scale=args.depth_scale, require_mask=False)
     paths = ds.sample_paths(root, args.stem)
     if args.depth == "raw":
@@ -118,11 +121,9 @@ def _export_ply(args: argparse.Namespace) -> int:
         if not paths.completed.exists():
             raise CliError(f"{paths.completed}: no completed depth (run 'glassrecon groundtruth')")
         depth = ds.read_gt(paths.completed)
-    if args.stride < 1:
-        raise CliError("--stride must be >= 1")
     points, colours = depth_to_point_cloud(depth, sample.intrinsics, rgb=sample.rgb,
                                            stride=args.stride)
-    out = write_ply(args.out, points, colours)
+    out = write_ply(out_path, points, colours)
     print(f"wrote {len(points)} points to {out}")  # noqa: T201
     return 0
 

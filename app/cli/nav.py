@@ -17,7 +17,7 @@ from glassrecon_core.io.dataset import write_json
 from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
-from .common import CliError, add_depth_scale, existing_dir, output_dir, progress
+from .common import CliError, add_depth_scale, existing_dir, output_dir, output_file, output_folder, progress
 from .executor import add_executor_arguments, executor_options, map_ordered
 
 __all__ = ["register", "run_correct", "run_map", "run_plan", "run_synth_seq"]
@@ -196,6 +196,8 @@ def run_correct(args: argparse.Namespace) -> int:
     from glassrecon_core.io.dataset import list_stems
 
     request = correct_request(args)
+    if args.out:
+        output_folder(args.out, "--out")
     stems = list_stems(root)
     if not stems:
         raise CliError(f"{root}: no frames in images/")
@@ -244,9 +246,7 @@ def run_map(args: argparse.Namespace) -> int:
     root = existing_dir(args.sequence, "sequence")
     floor = _floor(args.floor)
     seq = load_sequence(root)
-    out = Path(args.out) if args.out else root / NAV_DIR / args.depth
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out is not a folder: {out}")
+    out = output_folder(args.out if args.out else root / NAV_DIR / args.depth, "--out")
     fused = FusedMap(voxel_m=args.voxel, trunc_m=args.trunc, max_depth_m=args.max_depth,
                      device=args.device, min_weight=args.min_weight)
     t0 = time.perf_counter()
@@ -303,6 +303,9 @@ def run_plan(args: argparse.Namespace) -> int:
         raise CliError("--out names one path PNG: give one map, or use --compare for several")
     if not 1 <= args.scale <= 32:
         raise CliError(f"--scale must be in 1..32, got {args.scale}")
+    for flag, path in (("--out", args.out), ("--compare", args.compare)):
+        if path:  # before planning: a wrong path fails now, in one line
+            output_file(path, flag)
     overlays: list[tuple[Any, str]] = []
     start, goal = args.start, args.goal
     if args.scene:

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from app.cli.common import CliError, add_depth_scale, clean_temps, existing_dir
+from app.cli.common import CliError, add_depth_scale, clean_temps, existing_dir, output_folder
 
 __all__ = ["register"]
 
@@ -244,6 +244,7 @@ def _export(args: argparse.Namespace) -> int:
     from app.services import export
 
     root = existing_dir(args.dataset)
+    output_folder(args.out, "OUT")
     settings = _settings(dataset=root, db_url=args.db)
     clean_temps(settings.dataset)
     clean_temps(args.out)

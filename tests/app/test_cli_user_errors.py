@@ -1,0 +1,102 @@
+"""The command line as a new user meets it: wrong output paths, typos and odd inputs are
+one line on stderr (``glassrecon CMD: error: ...``, exit code 2) naming what is wrong, found
+before the work starts, never a traceback."""
+
+from __future__ import annotations
+
+import errno
+from pathlib import Path
+
+import pytest
+
+from app.cli import main
+
+from .conftest import STEMS
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 4-frame lobby sequence in a folder whose name has a space and a non-ASCII letter,
+    corrected and mapped (the map made with unknown space free, so a path exists)."""
+    root = tmp_path_factory.mktemp("seq") / "lobby ü"
+    assert main(["synth-seq", str(root), "--frames", "4", "--seed", "1", "--width", "80",
+                 "--height", "60"]) == 0
+    assert main(["map", str(root), "--voxel", "0.05", "--extent", "-0.5", "-0.5", "6.8", "8.4"]) == 0
+    return root
+
+
+@pytest.fixture
+def a_file(tmp_path: Path) -> Path:
+    f = tmp_path / "afile"
+    f.write_text("not a folder")
+    return f
+
+
+def _one_line_error(capsys: pytest.CaptureFixture[str], cmd: str, *needles: str) -> str:
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err
+    last = err.splitlines()[-1]
+    assert last.startswith(f"glassrecon {cmd}: error: "), err
+    for n in needles:
+        assert n in last, (n, last)
+    return last
+
+
+def test_file_outputs_under_a_file_or_onto_a_folder_are_one_line_errors(
+    dataset_dir: Path, sequence: Path, a_file: Path, tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    folder = tmp_path / "a folder"
+    folder.mkdir()
+    stem = STEMS[0]
+    raw = dataset_dir / "sensor_depths" / f"{stem}.png"
+    prior = dataset_dir / "priors" / "synthetic-depth" / f"{stem}.npy"
+    grid = sequence / "nav" / "raw" / "map.yaml"
+    scene = sequence / "nav_scene.json"
+    cases: list[tuple[str, list[str | Path], str]] = [
+        ("export-ply", [dataset_dir, stem, "--out", a_file / "x.ply"], "--out"),
+        ("export-ply", [dataset_dir, stem, "--out", folder], "--out is a folder"),
+        ("align", ["--raw", raw, "--prior", prior, "--out", a_file / "x.npy"], "--out"),
+        ("eval", [dataset_dir, "--prior", "synthetic-depth", "--json", a_file / "r.json"], "--json"),
+        ("eval", [dataset_dir, "--prior", "synthetic-depth", "--csv", folder], "--csv is a folder"),
+        ("plan", [grid, "--scene", scene, "--unknown", "free", "--out", a_file / "p.png"], "--out"),
+        ("plan", [grid, "--scene", scene, "--unknown", "free", "--compare", folder], "--compare"),
+    ]
+    for cmd, args, needle in cases:
+        assert main([cmd, *[str(a) for a in args]]) == 2, (cmd, args)
+        _one_line_error(capsys, cmd, needle)
+    # found before the work: eval printed no table, plan wrote no path next to the map
+    assert not (grid.parent / "path.png").exists()
+
+
+def test_folder_outputs_that_are_files_or_under_a_file_are_one_line_errors(
+    dataset_dir: Path, sequence: Path, a_file: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    cases: list[tuple[str, list[str | Path]]] = [
+        ("groundtruth", [dataset_dir, "--out", a_file]),
+        ("groundtruth", [dataset_dir, "--out", a_file / "gt"]),
+        ("correct", [sequence, "--prior", "synthetic-depth", "--out", a_file]),
+        ("map", [sequence, "--out", a_file / "m"]),
+        ("synth", [a_file / "new", "--count", "1", "--seed", "0"]),
+        ("synth-seq", [a_file / "new", "--frames", "1", "--seed", "0"]),
+        ("export", [dataset_dir, a_file / "out"]),
+    ]
+    for cmd, args in cases:
+        assert main([cmd, *[str(a) for a in args]]) == 2, (cmd, args)
+        _one_line_error(capsys, cmd, str(a_file.name))
+    assert not (dataset_dir / "groundtruth_report.json").exists()
+
+
+def test_a_file_the_system_refuses_is_one_line(dataset_dir: Path, monkeypatch: pytest.MonkeyPatch,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """A read-only folder or a full disk shows only when writing (root passes any permission
+    check, so the refusal is simulated): the file and the reason, exit code 2."""
+    from glassrecon_core.io import ply
+
+    def refuse(path: object, *a: object, **k: object) -> None:
+        raise PermissionError(errno.EACCES, "Permission denied", str(path))
+
+    monkeypatch.setattr(ply, "atomic_write", refuse)
+    out = dataset_dir / "ro" / "x.ply"
+    assert main(["export-ply", str(dataset_dir), STEMS[0], "--out", str(out)]) == 2
+    _one_line_error(capsys, "export-ply", str(out), "Permission denied")
