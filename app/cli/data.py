@@ -74,10 +74,16 @@ def _groundtruth(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset).absolute()
     out = output_folder(args.out, "--out").absolute() if args.out else root
     clean_temps(out)
-    stems = args.stems or ds.list_stems(root)
+    stems = ds.list_stems(root)
+    if args.stems:
+        unknown = sorted(set(args.stems) - set(stems))
+        if unknown:
+            raise CliError(f"unknown sample(s): {', '.join(unknown)} (not in {root / ds.IMAGES})")
+        stems = [s for s in stems if s in set(args.stems)]
     todo = [s for s in stems if ds.sample_paths(root, s).annotation.exists()]
     if not todo:
-        raise CliError(f"no sample in {root} has an annotation (annotations/<stem>.json)")
+        which = f"of {', '.join(stems)} " if args.stems else ""
+        raise CliError(f"no sample {which}in {root} has an annotation (annotations/<stem>.json)")
     report: dict[str, Any] = {"samples": {}, "failed": {}}
     n_planes = n_warn = 0
     work = functools.partial(_groundtruth_one, root, out, args.depth_scale)

@@ -100,3 +100,12 @@ def test_a_file_the_system_refuses_is_one_line(dataset_dir: Path, monkeypatch: p
     out = dataset_dir / "ro" / "x.ply"
     assert main(["export-ply", str(dataset_dir), STEMS[0], "--out", str(out)]) == 2
     _one_line_error(capsys, "export-ply", str(out), "Permission denied")
+
+
+def test_groundtruth_names_a_mistyped_stem(dataset_dir: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """Not "no sample has an annotation" (they all have one): the stem that is not there."""
+    assert main(["groundtruth", str(dataset_dir), "--stems", STEMS[0], "synth_9999"]) == 2
+    _one_line_error(capsys, "groundtruth", "unknown sample(s): synth_9999")
+    assert not (dataset_dir / "groundtruth_report.json").exists()
+    assert main(["groundtruth", str(dataset_dir), "--stems", STEMS[1]]) == 0
