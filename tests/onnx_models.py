@@ -163,8 +163,9 @@ def da3_5d(path: Path, views: Dim = 2, size: int = 504) -> Path:
     )
 
 
-def da3_4d(path: Path, size: int = 504, batch: Dim = "batch") -> Path:
-    """Depth Anything 3, single-image export: image (batch, 3, S, S) -> depth (batch, 1, S, S)."""
+def da3_4d(path: Path, size: Dim = 504, batch: Dim = "batch") -> Path:
+    """Depth Anything 3, single-image export: image (batch, 3, S, S) -> depth (batch, 1, S, S)
+    (a str ``size``: a dynamic-size export)."""
     nodes = [helper.make_node("Conv", ["image", "W", "B"], ["depth"])]
     return _save(
         path, nodes,

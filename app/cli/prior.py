@@ -55,9 +55,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "cores / workers when several workers share this machine)")
     p.add_argument("--input-size", type=int, default=None,
                    help="dynamic-size models only: dav2 short side (default 518), da3 square "
-                        "side (default 504), moge short side (default: the image's size)")
+                        "side, a multiple of 14 (default 504), moge short side (default: the "
+                        "image's size)")
     p.add_argument("--num-tokens", type=int, default=None,
-                   help="moge exports with a num_tokens input: ViT tokens (default 2500)")
+                   help="moge exports with a num_tokens input only: ViT tokens (default 2500)")
     p.add_argument("--cpu", action="store_true", help="use the CPU even if CUDA is available")
     add_executor_arguments(p)
     p.set_defaults(func=_prior)

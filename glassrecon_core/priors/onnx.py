@@ -132,12 +132,14 @@ class OnnxDepthPrior:
     then "depth". threads:
     onnxruntime intra-op threads (None: onnxruntime's default). providers: execution
     providers (None: CUDA when onnxruntime offers it, then CPU). input_size: for
-    dynamic-size inputs only, see :func:`model_input_hw`. num_tokens: value fed to a MoGe
-    ``num_tokens`` input (default MOGE_NUM_TOKENS).
+    dynamic-size inputs only, see :func:`model_input_hw` (da3: a multiple of PATCH_SIZE).
+    num_tokens: value fed to a MoGe ``num_tokens`` input (default MOGE_NUM_TOKENS); given
+    for a model without that input it is an error.
 
     Raises PriorError, one line naming the model file and what was expected vs found,
     for a missing or corrupt file, an image input of the wrong rank / channels / type,
-    extra inputs, or outputs of a shape the preset cannot use.
+    extra inputs, outputs of a shape the preset cannot use, or settings the model cannot
+    take (an input size of a fixed-size model, num_tokens without its input).
     """
 
     def __init__(
@@ -171,6 +173,12 @@ class OnnxDepthPrior:
         self._session = onnx_session(path, providers=providers, threads=threads)
         self.providers: tuple[str, ...] = tuple(self._session.get_providers())
         self._inspect_inputs()
+        if num_tokens is not None and self._tokens_input is None:
+            # it would change nothing, yet be recorded as a setting of the run's output
+            raise PriorError(
+                f"{path}: num_tokens={num_tokens} given, but the model has no num_tokens input "
+                "(only MoGe exports with one take it)"
+            )
         self._inspect_outputs()
         self._cache_key: str | None = None
 
@@ -235,6 +243,13 @@ class OnnxDepthPrior:
                     f"{self.model_path}: preset '{self.preset}' needs input sides that are "
                     f"multiples of {PATCH_SIZE}, got {input_size[0]}x{input_size[1]} (h x w)"
                 )
+        # da3 uses an int as the square's side as it is (dav2 rounds its sides to multiples)
+        if isinstance(input_size, int) and self.preset == "da3" and input_size % PATCH_SIZE:
+            lo = max(PATCH_SIZE, input_size // PATCH_SIZE * PATCH_SIZE)
+            raise PriorError(
+                f"{self.model_path}: preset 'da3' needs an input size that is a multiple of "
+                f"{PATCH_SIZE} (the ViT patch), got {input_size}; try {lo} or {lo + PATCH_SIZE}"
+            )
 
     def _inspect_inputs(self) -> None:
         inputs = list(self._session.get_inputs())

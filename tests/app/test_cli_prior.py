@@ -191,3 +191,27 @@ def test_bad_dataset_or_name(models: dict[str, Path], tmp_path: Path,
     assert _run(dataset, "--model", models["dav2"], "--preset", "dav2", "--name", "p",
                 "--threads", "0") == 2
     assert "--threads" in capsys.readouterr().err
+
+
+def test_settings_the_model_cannot_take_are_refused_before_any_file(
+    dataset: Path, models: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A dynamic da3 export at a side that is not a multiple of the ViT patch (14) would fail
+    inside a real network; --num-tokens for a model without that input would change nothing
+    but be recorded in prior.json (and then refuse a re-run without it)."""
+    da3_dynamic = om.da3_4d(tmp_path / "da3_dynamic.onnx", size="S")
+    cases = [
+        (da3_dynamic, "da3", ["--input-size", "500"], "multiple of 14"),
+        (models["dav2_dynamic"], "dav2", ["--num-tokens", "1200"], "no num_tokens input"),
+        (models["da3"], "da3", ["--num-tokens", "1200"], "no num_tokens input"),
+    ]
+    for model, preset, extra, needle in cases:
+        rc = _run(dataset, "--model", model, "--preset", preset, "--name", "p", *extra)
+        err = capsys.readouterr().err.strip()
+        assert rc == 2, (preset, extra)
+        assert len(err.splitlines()) == 1 and err.startswith("glassrecon prior: error: ")
+        assert needle in err and str(model) in err
+        assert not (dataset / "priors" / "p").exists()
+    assert _run(dataset, "--model", da3_dynamic, "--preset", "da3", "--name", "p",
+                "--input-size", "504") == 0
+    assert ds.read_prior(dataset, "p", "a", shape=(H, W)).shape == (H, W)
