@@ -95,10 +95,49 @@ def _db_url(args: argparse.Namespace) -> str:
     return default_db_url(existing_dir(args.dataset))
 
 
-def _open(args: argparse.Namespace) -> Any:
+def _open(args: argparse.Namespace, *, create: bool = False) -> Any:
+    """The command's database. Only ``create`` (``users add``) may make a new SQLite file:
+    the other actions on a file that is not there (a mistyped --db or --dataset) say so
+    instead of making an empty database and finding nobody in it."""
     from app.db import open_database
 
-    return open_database(_db_url(args))
+    url = _db_url(args)
+    if _is_memory_sqlite(url):
+        raise CliError(f"--db {url}: an in-memory database ends with the command; give a "
+                       "file (sqlite:///PATH) or a server")
+    if not create:
+        missing = _missing_sqlite_file(url)
+        if missing is not None:
+            raise CliError(f"no database at {missing} (check --db / --dataset; 'glassrecon "
+                           "users add' or 'glassrecon serve' creates it)")
+    return open_database(url)
+
+
+def _is_memory_sqlite(url: str) -> bool:
+    import sqlalchemy as sa
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        parsed = sa.engine.make_url(url)
+    except ArgumentError:
+        return False
+    return parsed.get_backend_name() == "sqlite" and parsed.database in (None, "", ":memory:")
+
+
+def _missing_sqlite_file(url: str) -> Path | None:
+    """The file of a SQLite ``url`` when it does not exist, else None (other backends, an
+    in-memory database, or a URL the database layer will reject itself)."""
+    import sqlalchemy as sa
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        parsed = sa.engine.make_url(url)
+    except ArgumentError:
+        return None
+    if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
+        return None
+    path = Path(str(parsed.database))
+    return None if path.exists() else path
 
 
 def _settings(**kwargs: Any) -> Any:
@@ -191,11 +230,12 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _with_db(args: argparse.Namespace, action: Any) -> Any:
-    """Run ``action(db)`` on the command's database; app errors become one-line CLI errors."""
+def _with_db(args: argparse.Namespace, action: Any, *, create: bool = False) -> Any:
+    """Run ``action(db)`` on the command's database (made when missing only if ``create``);
+    app errors become one-line CLI errors."""
     from app.errors import AppError
 
-    db = _open(args)
+    db = _open(args, create=create)
     try:
         return action(db)
     except AppError as exc:
@@ -207,7 +247,7 @@ def _with_db(args: argparse.Namespace, action: Any) -> Any:
 def _users_add(args: argparse.Namespace) -> int:
     from app.services import users
 
-    info, token = _with_db(args, lambda db: users.add_user(db, args.name, args.role))
+    info, token = _with_db(args, lambda db: users.add_user(db, args.name, args.role), create=True)
     print(f"created {info.role} {info.name!r}; their token (shown only now):")  # noqa: T201
     print(token)  # noqa: T201
     return 0
@@ -233,8 +273,12 @@ def _users_set_active(args: argparse.Namespace) -> int:
 def _users_list(args: argparse.Namespace) -> int:
     from app.services import users
 
-    for u in _with_db(args, users.list_users):
+    found = _with_db(args, users.list_users)
+    for u in found:
         print(f"{u.name}\t{u.role}\t{'active' if u.active else 'disabled'}")  # noqa: T201
+    if not found:
+        print("no users yet ('glassrecon users add NAME --role ROLE' makes one)",  # noqa: T201
+              file=sys.stderr)
     return 0
 
 

@@ -67,3 +67,27 @@ def test_users_cli_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 def test_serve_rejects_a_non_dataset(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["serve", str(tmp_path)]) == 2
     assert "no images/ folder" in capsys.readouterr().err
+
+
+def test_users_on_a_database_that_is_not_there(tmp_path: Path, dataset_dir: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """A mistyped --db (or a dataset never served) is named, not made into an empty database
+    that lists nobody; only ``users add`` creates one. An in-memory URL is refused (it would
+    end with the command), in one line."""
+    typo = tmp_path / "typo" / "annotations.db"
+    for argv in (["list"], ["token", "ann"], ["disable", "ann"], ["enable", "ann"]):
+        assert main(["users", *argv, "--db", f"sqlite:///{typo}"]) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("glassrecon users: error: no database at ") and str(typo) in err
+        assert not typo.parent.exists()
+    assert main(["users", "list", "--dataset", str(dataset_dir)]) == 2
+    assert "no database at" in capsys.readouterr().err
+    assert not (dataset_dir / ".glassrecon").exists()
+    for url in ("sqlite://", "sqlite:///:memory:"):
+        assert main(["users", "list", "--db", url]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and "in-memory" in lines[0], lines
+    assert main(["users", "add", "ann", "--role", "annotator", "--db", f"sqlite:///{typo}"]) == 0
+    assert typo.is_file()
+    capsys.readouterr()
+    assert main(["users", "disable", "ann", "--db", f"sqlite:///{typo}"]) == 0
