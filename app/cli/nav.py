@@ -7,6 +7,7 @@ only: the work is in :mod:`glassrecon_core.nav.sequence`, :mod:`~glassrecon_core
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 from typing import Any, Literal
@@ -164,14 +165,19 @@ def run_synth_seq(args: argparse.Namespace) -> int:
     ext = f"--extent {b[0] - 0.5:.1f} {b[1] - 0.5:.1f} {b[2] + 0.5:.1f} {b[3] + 0.5:.1f}"
     sx, sy = lay.start_xy
     gx, gy = lay.goal_xy
+
+    def q(p: Path) -> str:  # the next commands copy-paste into a shell, spaces and all
+        return shlex.quote(str(p))
+
+    nav = out / NAV_DIR
     _out(f"wrote {len(seq.frames)} frames ({args.width}x{args.height}) with poses to {out}",
          f"glass: {', '.join(g.name for g in lay.glass)}; opening at x "
          f"{lay.openings[0].polygon_xy[:, 0].min():.2f}..{lay.openings[0].polygon_xy[:, 0].max():.2f} m; "
          f"start ({sx:.2f}, {sy:.2f}), goal ({gx:.2f}, {gy:.2f}) (world x east, y north, z up)",
-         f"next: glassrecon correct {out} --prior {DEPTH_PRIOR_NAME}",
-         f"      glassrecon map {out} --depth raw {ext}; glassrecon map {out} --depth corrected {ext}",
-         f"      glassrecon plan {out}/{NAV_DIR}/raw/map.yaml {out}/{NAV_DIR}/corrected/map.yaml "
-         f"--scene {out}/nav_scene.json --compare {out}/{NAV_DIR}/compare.png")
+         f"next: glassrecon correct {q(out)} --prior {DEPTH_PRIOR_NAME}",
+         f"      glassrecon map {q(out)} --depth raw {ext}; glassrecon map {q(out)} --depth corrected {ext}",
+         f"      glassrecon plan {q(nav / 'raw' / 'map.yaml')} {q(nav / 'corrected' / 'map.yaml')} "
+         f"--scene {q(out / 'nav_scene.json')} --compare {q(nav / 'compare.png')}")
     return 0
 
 
@@ -258,6 +264,10 @@ def run_map(args: argparse.Namespace) -> int:
     t_fuse = time.perf_counter() - t0
     grid = occupancy_grid(fused, resolution_m=args.resolution, band_m=tuple(args.band), floor_z=floor,
                           up=args.up, extent_xy=tuple(args.extent) if args.extent else None)
+    if not len(fused.surface_points()[0]):  # else Open3D fails to write an empty mesh.ply
+        raise CliError(f"no surface in the fused map of {len(seq)} frame(s): no voxel was seen "
+                       f"often enough (TSDF weight above --min-weight {args.min_weight:g}); fuse "
+                       "more overlapping frames or lower --min-weight (0: seen once)")
     out.mkdir(parents=True, exist_ok=True)
     fused.write_ply(out / "mesh.ply", kind="mesh")
     fused.write_ply(out / "cloud.ply", kind="points")

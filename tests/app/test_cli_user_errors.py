@@ -109,3 +109,37 @@ def test_groundtruth_names_a_mistyped_stem(dataset_dir: Path,
     _one_line_error(capsys, "groundtruth", "unknown sample(s): synth_9999")
     assert not (dataset_dir / "groundtruth_report.json").exists()
     assert main(["groundtruth", str(dataset_dir), "--stems", STEMS[1]]) == 0
+
+
+def test_synth_seq_next_commands_paste_into_a_shell(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """The printed next steps run as printed, also for a folder name with a space."""
+    import shlex
+
+    out = tmp_path / "my lobby"
+    assert main(["synth-seq", str(out), "--frames", "4", "--seed", "1", "--width", "80",
+                 "--height", "60"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    nxt = [ln.strip().removeprefix("next:").strip() for ln in lines[2:]]
+    commands = [shlex.split(c) for line in nxt for c in line.split(";")]
+    assert [c[:2] for c in commands] == [["glassrecon", "correct"], ["glassrecon", "map"],
+                                         ["glassrecon", "map"], ["glassrecon", "plan"]]
+    assert commands[0][2] == str(out) and commands[3][2] == str(out / "nav" / "raw" / "map.yaml")
+    for argv in commands[:2]:
+        assert main(argv[1:]) == 0, argv
+    assert (out / "nav" / "raw" / "map.yaml").is_file()
+
+
+def test_map_with_no_surface_says_why_and_writes_nothing(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """Two frames that overlap too little: no voxel passes --min-weight 1. Was: "mesh.ply:
+    Open3D could not write the PLY" after the map folder was made."""
+    seq = tmp_path / "short"
+    assert main(["synth-seq", str(seq), "--frames", "2", "--seed", "3", "--width", "80",
+                 "--height", "60"]) == 0
+    capsys.readouterr()
+    assert main(["map", str(seq)]) == 2
+    _one_line_error(capsys, "map", "no surface", "--min-weight 1")
+    assert not (seq / "nav").exists()
+    assert main(["map", str(seq), "--min-weight", "0"]) == 0
+    assert (seq / "nav" / "raw" / "mesh.ply").is_file()
