@@ -78,6 +78,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    choices=["unlabeled", "in_progress", "labeled", "accepted", "rejected"],
                    help="export samples with this status (repeatable; default accepted)")
     e.add_argument("--priors", action="store_true", help="include precomputed priors")
+    e.add_argument("--overwrite", action="store_true",
+                   help="write into an OUT that has files (those of the same names are replaced, "
+                   "the others kept)")
     e.set_defaults(func=_export)
 
 
@@ -288,10 +291,15 @@ def _export(args: argparse.Namespace) -> int:
     from app.services import export
 
     root = existing_dir(args.dataset)
-    output_folder(args.out, "OUT")
+    out = output_folder(args.out, "OUT")
     settings = _settings(dataset=root, db_url=args.db)
     clean_temps(settings.dataset)
-    clean_temps(args.out)
+    clean_temps(out)
+    if not args.overwrite and out.is_dir() and out.resolve() != root.resolve():
+        held = next((p for p in sorted(out.rglob("*")) if not p.is_dir()), None)
+        if held is not None:  # another dataset, or an earlier export: never mixed silently
+            raise CliError(f"OUT is not empty: {out} holds {held.relative_to(out)} (use "
+                           "--overwrite to write into it, or choose a new folder)")
     services = build_services(settings)
     try:
         services.index.refresh()
@@ -306,4 +314,9 @@ def _export(args: argparse.Namespace) -> int:
     finally:
         services.db.dispose()
     print(f"exported {n} sample(s) to {args.out}")  # noqa: T201
+    if not n:
+        wanted = ", ".join(args.status or ["accepted"])
+        print(f"glassrecon export: warning: no sample has status {wanted}: nothing but "  # noqa: T201
+              "export.json was written (accept samples in the web app, or choose --status)",
+              file=sys.stderr)
     return 0

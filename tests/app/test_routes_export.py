@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import io
 import json
+import shutil
 import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from app.cli import main
 from glassrecon_core.annotation import load_annotation
@@ -78,3 +80,28 @@ def test_export_of_a_dataset_folder_named_in_any_script(tmp_path: Path, synth_te
     finally:
         env.client.close()
         env.services.db.dispose()
+
+
+def test_cli_export_never_mixes_into_a_folder_with_files(
+    env: Env, tmp_path: Path, synth_template: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """OUT with files (another dataset, an earlier export) is refused unless --overwrite:
+    it would get this export's files mixed with its own; nothing accepted is said."""
+    other = tmp_path / "other dataset"
+    shutil.copytree(synth_template, other)
+    before = sorted(p.relative_to(other) for p in other.rglob("*"))
+    assert main(["export", str(env.root), str(other)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("glassrecon export: error: OUT is not empty")
+    assert "--overwrite" in err[0]
+    assert sorted(p.relative_to(other) for p in other.rglob("*")) == before  # untouched
+
+    out = tmp_path / "out"
+    assert main(["export", str(env.root), str(out)]) == 0
+    assert "no sample has status accepted" in capsys.readouterr().err
+    _accept(env, STEMS[1])
+    assert main(["export", str(env.root), str(out)]) == 2
+    assert "OUT is not empty" in capsys.readouterr().err
+    assert main(["export", str(env.root), str(out), "--overwrite"]) == 0
+    assert capsys.readouterr().err == ""
+    assert json.loads((out / "export.json").read_text())["samples"][0]["stem"] == STEMS[1]
