@@ -300,6 +300,7 @@ def run_map(args: argparse.Namespace) -> int:
 def run_plan(args: argparse.Namespace) -> int:
     from glassrecon_core.nav.mapping import load_occupancy_map
     from glassrecon_core.nav.planning import (
+        PlanningError,
         compose_side_by_side,
         draw_plan,
         plan_path,
@@ -335,8 +336,11 @@ def run_plan(args: argparse.Namespace) -> int:
         if not yp.is_file():
             raise CliError(f"map not found: {yp}")
         grid = load_occupancy_map(yp)
-        plan = plan_path(grid, (start[0], start[1]), (goal[0], goal[1]), radius_m=args.radius,
-                         unknown=args.unknown, smooth=not args.no_smooth)
+        try:
+            plan = plan_path(grid, (start[0], start[1]), (goal[0], goal[1]), radius_m=args.radius,
+                             unknown=args.unknown, smooth=not args.no_smooth)
+        except PlanningError as exc:  # several maps: say which one
+            raise CliError(f"{yp}: {exc}") from None
         label = yp.parent.name or yp.stem
         img = draw_plan(grid, plan, scale=args.scale, title=label, overlays=overlays)
         png = Path(args.out) if args.out else yp.parent / "path.png"

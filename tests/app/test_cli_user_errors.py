@@ -143,3 +143,10 @@ def test_map_with_no_surface_says_why_and_writes_nothing(tmp_path: Path,
     assert not (seq / "nav").exists()
     assert main(["map", str(seq), "--min-weight", "0"]) == 0
     assert (seq / "nav" / "raw" / "mesh.ply").is_file()
+
+
+def test_plan_names_the_map_a_start_does_not_fit(sequence: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    grid = sequence / "nav" / "raw" / "map.yaml"
+    assert main(["plan", str(grid), "--start", "-50", "0", "--goal", "1", "1"]) == 2
+    _one_line_error(capsys, "plan", f"{grid}: start (-50.000, 0.000) is outside the map")
