@@ -685,6 +685,16 @@ def read_prior(
     return arr.astype(np.float32)
 
 
+def _npy_magic(path: Path) -> bool | None:
+    """Whether ``path`` starts as a .npy file does (None: it could not be read)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(6)
+    except OSError:
+        return None
+    return head == b"\x93NUMPY" if head else None
+
+
 def read_array_2d(path: str | Path, what: str = "array") -> npt.NDArray[np.float32]:
     """A 2-D numeric ``.npy`` (leading singleton axes dropped) as (H, W) float32; errors name the
     file and ``what`` it should hold. Non-finite values are kept."""
@@ -694,6 +704,9 @@ def read_array_2d(path: str | Path, what: str = "array") -> npt.NDArray[np.float
     try:
         arr = np.load(p, allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
+        if _npy_magic(p) is False:  # numpy then talks of pickled data: say what it is instead
+            raise DatasetError(f"{p}: unreadable .npy (not a NumPy .npy file; the {what} "
+                               "must be one)") from None
         raise DatasetError(f"{p}: unreadable .npy ({exc or 'empty or truncated'})") from exc
     while arr.ndim > 2 and arr.shape[0] == 1:  # (1, H, W), (1, 1, H, W): leading axes only
         arr = arr[0]

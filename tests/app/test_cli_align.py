@@ -96,6 +96,18 @@ def test_align_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert not (tmp_path / "o.npy").exists()
 
 
+def test_a_prior_that_is_not_a_npy_file_is_named_so(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """A PNG given as --prior: numpy's own message talks of pickled data and allow_pickle,
+    which sends a new user the wrong way."""
+    raw, _, _ = _inputs(tmp_path)
+    assert main(["align", "--raw", str(raw), "--prior", str(raw), "--out",
+                 str(tmp_path / "o.npy")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("glassrecon align: error:") and len(err.splitlines()) == 1
+    assert "not a NumPy .npy file" in err and "pickle" not in err
+
+
 def test_align_planes_from_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """``--method planes`` with ``--mask`` and ``--intrinsics`` writes what the core's
     align_planes gives, and beats the blind robust fit on the glass of a synthetic sample."""
