@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
 from collections.abc import Sequence
 
@@ -60,6 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_depth_scale(args)
         return int(args.func(args) or 0)
     except (GlassReconError, CliError) as exc:
         print(f"glassrecon {args.command}: error: {exc}", file=sys.stderr)  # noqa: T201
@@ -77,6 +79,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # a file the command could not read or write: full, read-only ...
         print(f"glassrecon {args.command}: error: {_os_error(exc)}", file=sys.stderr)  # noqa: T201
         return 2
+
+
+def _check_depth_scale(args: argparse.Namespace) -> None:
+    """``--depth-scale`` (every command that has it): a finite number > 0, checked once before
+    the work (0 was read as "not given" by some commands, and a negative one skipped every
+    sample one by one)."""
+    value = getattr(args, "depth_scale", None)
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise CliError(f"--depth-scale must be positive, got {value:g}")
 
 
 def _os_error(exc: OSError) -> str:

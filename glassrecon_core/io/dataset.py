@@ -536,7 +536,8 @@ def load_sample(
             f"{paths.intrinsics}: intrinsics are for {intr.width}x{intr.height} but the RGB "
             f"image is {shape[1]}x{shape[0]}"
         )
-    scale = depth_scale or intr.depth_scale or default_depth_scale
+    # an explicit depth_scale wins, also a wrong one (0 is refused, never read as 'not given')
+    scale = depth_scale if depth_scale is not None else (intr.depth_scale or default_depth_scale)
     depth = read_depth_png(paths.sensor_depth, scale)
     _check_shape(paths.sensor_depth, "sensor depth", depth.shape, shape)
     if paths.mask.exists() or require_mask:

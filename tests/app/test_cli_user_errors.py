@@ -150,3 +150,31 @@ def test_plan_names_the_map_a_start_does_not_fit(sequence: Path,
     grid = sequence / "nav" / "raw" / "map.yaml"
     assert main(["plan", str(grid), "--start", "-50", "0", "--goal", "1", "1"]) == 2
     _one_line_error(capsys, "plan", f"{grid}: start (-50.000, 0.000) is outside the map")
+
+
+def test_a_depth_scale_of_zero_or_less_is_refused_by_every_command(
+    dataset_dir: Path, sequence: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """0 was read as "not given" (groundtruth, correct, map ran with the JSON's scale) and a
+    negative scale skipped every sample of eval one by one."""
+    cases: list[tuple[str, list[str | Path]]] = [
+        ("groundtruth", [dataset_dir]),
+        ("eval", [dataset_dir, "--prior", "synthetic-depth"]),
+        ("export-ply", [dataset_dir, STEMS[0], "--out", tmp_path / "x.ply"]),
+        ("correct", [sequence, "--prior", "synthetic-depth", "--out", tmp_path / "c"]),
+        ("map", [sequence, "--out", tmp_path / "m"]),
+    ]
+    for scale in ("0", "-1", "nan"):
+        for cmd, args in cases:
+            assert main([cmd, *[str(a) for a in args], "--depth-scale", scale]) == 2, (cmd, scale)
+            _one_line_error(capsys, cmd, "--depth-scale must be positive")
+    assert not (dataset_dir / "groundtruth_report.json").exists()
+    assert not any((tmp_path / n).exists() for n in ("x.ply", "c", "m"))
+
+
+def test_load_sample_does_not_read_a_zero_depth_scale_as_not_given(dataset_dir: Path) -> None:
+    from glassrecon_core.errors import DatasetError
+    from glassrecon_core.io.dataset import load_sample
+
+    with pytest.raises(DatasetError, match="depth_scale must be positive"):
+        load_sample(dataset_dir, STEMS[0], depth_scale=0.0)
