@@ -145,6 +145,14 @@ def require_open3d() -> Any:
     return o3d
 
 
+def _o3d_message(exc: BaseException) -> str:
+    """The message of an Open3D error on one line: without its colour codes and the C++
+    signature and source position in front of it."""
+    text = " ".join(re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).split())
+    m = re.search(r"\.(?:cpp|h|cu):\d+: (.*)$", text)
+    return (m.group(1) if m else text).strip() or type(exc).__name__
+
+
 def up_rotation(up: UpAxis) -> _F64:
     """R_map_world (3, 3) float64: rows are the map's x, y and up axes in world
     coordinates (right-handed), so map = R @ world."""
@@ -216,12 +224,18 @@ class FusedMap:
         try:
             self._dev = o3c.Device(device)
         except RuntimeError as exc:
-            raise MapError(f"Open3D device {device!r} is not available ({exc})") from None
+            raise MapError(f"Open3D device {device!r} is not available ({_o3d_message(exc)})") from None
+        if self._dev.get_type() == o3c.Device.DeviceType.CUDA and not o3c.cuda.is_available():
+            raise MapError(f"Open3D device {device!r} is not available: this Open3D has no CUDA "
+                           "(an open3d-cpu build) or sees no GPU; use CPU:0")
         # colour is always stored: Open3D 0.20 fails to extract an empty cloud without it
-        self._vol = o3d.t.geometry.VoxelBlockGrid(
-            attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3c.float32,) * 3,
-            attr_channels=((1), (1), (3)), voxel_size=self.voxel_m,
-            block_resolution=8, block_count=20000, device=self._dev)
+        try:
+            self._vol = o3d.t.geometry.VoxelBlockGrid(
+                attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3c.float32,) * 3,
+                attr_channels=((1), (1), (3)), voxel_size=self.voxel_m,
+                block_resolution=8, block_count=20000, device=self._dev)
+        except RuntimeError as exc:  # e.g. "Unimplemented device"
+            raise MapError(f"Open3D device {device!r} cannot hold the map ({_o3d_message(exc)})") from None
 
     @property
     def n_frames(self) -> int:

@@ -178,3 +178,19 @@ def test_load_sample_does_not_read_a_zero_depth_scale_as_not_given(dataset_dir: 
 
     with pytest.raises(DatasetError, match="depth_scale must be positive"):
         load_sample(dataset_dir, STEMS[0], depth_scale=0.0)
+
+
+def test_map_on_a_device_open3d_lacks_is_one_line(sequence: Path, tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """Was a RuntimeError traceback ("Unimplemented device") for CUDA:0 on a CPU build, and a
+    multi-line message with colour codes for a misspelt device."""
+    import open3d as o3d
+
+    devices = {"foo": 'Invalid device type "foo"', "SYCL:0": "Open3D device 'SYCL:0'"}
+    if not o3d.core.cuda.is_available():
+        devices["CUDA:0"] = "use CPU:0"
+    for device, needle in devices.items():
+        assert main(["map", str(sequence), "--device", device, "--out", str(tmp_path / "m")]) == 2
+        line = _one_line_error(capsys, "map", needle)
+        assert "\x1b" not in line and ".cpp:" not in line, line
+    assert not (tmp_path / "m").exists()
