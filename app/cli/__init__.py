@@ -14,6 +14,7 @@ when it is not installed they say so in one line naming the extra (exit code 2).
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import math
 import sys
@@ -54,12 +55,38 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in _COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    _remember_parsers(sub)
     return parser
+
+
+def _remember_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Let each (sub)command's parser find itself in the parsed arguments (``_parser``), so
+    that an unknown option is reported by the command it was given to."""
+    for p in sub.choices.values():
+        p.set_defaults(_parser=p)
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                _remember_parsers(action)
+
+
+def _unknown_arguments(parser: argparse.ArgumentParser, extra: list[str]) -> str:
+    """argparse's "unrecognized arguments" plus, for a mistyped option, the closest ones."""
+    known = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    hints = []
+    for word in extra:
+        if word.startswith("--"):
+            close = difflib.get_close_matches(word.split("=", 1)[0], known, n=2, cutoff=0.6)
+            if close:
+                hints.append(f"{word.split('=', 1)[0]}: did you mean {' or '.join(close)}?")
+    return f"unrecognized arguments: {' '.join(extra)}" + (f" ({'; '.join(hints)})" if hints else "")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # "glassrecon CMD: error: ..." (exit 2), as for every other mistake in CMD's line
+        getattr(args, "_parser", parser).error(_unknown_arguments(getattr(args, "_parser", parser),
+                                                                  extra))
     try:
         _check_depth_scale(args)
         return int(args.func(args) or 0)

@@ -194,3 +194,26 @@ def test_map_on_a_device_open3d_lacks_is_one_line(sequence: Path, tmp_path: Path
         line = _one_line_error(capsys, "map", needle)
         assert "\x1b" not in line and ".cpp:" not in line, line
     assert not (tmp_path / "m").exists()
+
+
+def test_a_mistyped_option_is_reported_by_its_command_with_a_hint(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Was "glassrecon: error: unrecognized arguments" (no command named, no hint)."""
+    cases = [
+        (["prior", "d", "--model", "m.onnx", "--preset", "dav2", "--name", "n", "--input_size", "5"],
+         "glassrecon prior: error: unrecognized arguments: --input_size 5", "--input-size"),
+        (["users", "list", "--dataset", "d", "--rolle", "admin"], "glassrecon users list: error:", None),
+        (["users", "add", "ann", "--dataset", "d", "--role", "admin", "--tokn"],
+         "glassrecon users add: error:", None),
+        (["synth", "out", "--count", "1", "--seed", "0", "stray"],
+         "glassrecon synth: error: unrecognized arguments: stray", None),
+    ]
+    for argv, start, hint in cases:
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert last.startswith(start), last
+        if hint:
+            assert f"did you mean {hint}?" in last, last
