@@ -33,7 +33,7 @@ from glassrecon_core.evaluation.table import (
 )
 from glassrecon_core.io import dataset as ds
 
-from .common import CliError, add_depth_scale, existing_dir, output_file
+from .common import CliError, add_depth_scale, existing_dir, list_samples, output_file
 from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register", "run_align", "run_eval"]
@@ -207,6 +207,7 @@ def run_eval(args: argparse.Namespace) -> int:
     space, metric = resolve_space(root, args.prior, args.space)
     default = "global,local,robust" + (",none" if metric else "")
     methods = parse_methods(args.methods or default, metric=metric)
+    list_samples(root, command="eval")  # says which images it leaves out
     stems, lacking = eligible_stems(root, args.prior)
     if args.stems:
         wanted = set(args.stems)

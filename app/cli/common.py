@@ -12,13 +12,22 @@ from typing import TypeVar
 
 from tqdm import tqdm
 
-from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE, TEMP_GRACE_S, remove_stale_temps
+from glassrecon_core.errors import DatasetError
+from glassrecon_core.io.dataset import (
+    DEFAULT_DEPTH_SCALE,
+    IMAGES,
+    TEMP_GRACE_S,
+    list_stems,
+    remove_stale_temps,
+    validate_stem,
+)
 
 __all__ = [
     "CliError",
     "add_depth_scale",
     "clean_temps",
     "existing_dir",
+    "list_samples",
     "output_dir",
     "output_file",
     "output_folder",
@@ -122,3 +131,30 @@ def clean_temps(folder: str | Path) -> list[Path]:
         print(f"removed a temporary file left by an interrupted write: {f}",  # noqa: T201
               file=sys.stderr)
     return removed
+
+
+_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+def list_samples(root: str | Path, *, command: str) -> list[str]:
+    """The sample stems of the dataset ``root`` (:func:`~glassrecon_core.io.dataset.list_stems`),
+    saying on stderr which images no command will see: a file name that is not a valid sample
+    name (a space, a non-ASCII letter ...), or a second image of one stem (``a.png`` and
+    ``a.jpg``). They used to be left out without a word."""
+    stems = list_stems(root)
+    by_stem: dict[str, list[str]] = {}
+    for f in sorted((Path(root) / IMAGES).iterdir()):
+        if f.suffix.lower() not in _IMAGE_SUFFIXES or not f.is_file():
+            continue
+        try:
+            validate_stem(f.stem)
+        except DatasetError:
+            print(f"glassrecon {command}: warning: {f} is left out: sample names use letters, "  # noqa: T201
+                  "digits, '.', '_', '-' (rename it)", file=sys.stderr)
+            continue
+        by_stem.setdefault(f.stem, []).append(f.name)
+    for stem, names in by_stem.items():
+        if len(names) > 1:
+            print(f"glassrecon {command}: warning: sample {stem} has {len(names)} images "  # noqa: T201
+                  f"({', '.join(names)}); only one is used: keep one", file=sys.stderr)
+    return stems

@@ -14,7 +14,15 @@ from glassrecon_core.io import dataset as ds
 from glassrecon_core.io.ply import write_ply
 from glassrecon_core.pointcloud import depth_to_point_cloud
 
-from .common import CliError, add_depth_scale, clean_temps, existing_dir, output_file, output_folder
+from .common import (
+    CliError,
+    add_depth_scale,
+    clean_temps,
+    existing_dir,
+    list_samples,
+    output_file,
+    output_folder,
+)
 from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register"]
@@ -74,7 +82,7 @@ def _groundtruth(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset).absolute()
     out = output_folder(args.out, "--out").absolute() if args.out else root
     clean_temps(out)
-    stems = ds.list_stems(root)
+    stems = list_samples(root, command="groundtruth")
     if args.stems:
         unknown = sorted(set(args.stems) - set(stems))
         if unknown:

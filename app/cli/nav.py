@@ -18,7 +18,16 @@ from glassrecon_core.io.dataset import write_json
 from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
-from .common import CliError, add_depth_scale, existing_dir, output_dir, output_file, output_folder, progress
+from .common import (
+    CliError,
+    add_depth_scale,
+    existing_dir,
+    list_samples,
+    output_dir,
+    output_file,
+    output_folder,
+    progress,
+)
 from .executor import add_executor_arguments, executor_options, map_ordered
 
 __all__ = ["register", "run_correct", "run_map", "run_plan", "run_synth_seq"]
@@ -199,12 +208,10 @@ def correct_request(args: argparse.Namespace) -> AlignRequest:
 
 def run_correct(args: argparse.Namespace) -> int:
     root = existing_dir(args.sequence, "sequence").absolute()
-    from glassrecon_core.io.dataset import list_stems
-
     request = correct_request(args)
     if args.out:
         output_folder(args.out, "--out")
-    stems = list_stems(root)
+    stems = list_samples(root, command="correct")
     if not stems:
         raise CliError(f"{root}: no frames in images/")
     opts = executor_options(args, shared=(root,), writes=(Path(args.out or root / CORRECTED_DIR),))

@@ -23,7 +23,7 @@ from glassrecon_core.errors import DatasetError, PriorError
 from glassrecon_core.io import dataset as ds
 from glassrecon_core.priors import PRESETS, OnnxDepthPrior, Preset
 
-from .common import CliError, clean_temps, existing_dir
+from .common import CliError, clean_temps, existing_dir, list_samples
 from .executor import TaskError, add_executor_arguments, executor_options, run_tasks, worker_cached
 
 __all__ = ["register"]
@@ -124,7 +124,10 @@ def _is_valid_prior(path: Path) -> bool:
         arr = np.load(path, mmap_mode="r", allow_pickle=False)
     except (OSError, ValueError, EOFError):
         return False
-    return int(np.squeeze(arr).ndim) == 2 if arr.size else False
+    shape = tuple(arr.shape)
+    while len(shape) > 2 and shape[0] == 1:  # (1, H, W): leading axes only, as read_array_2d
+        shape = shape[1:]
+    return len(shape) == 2 and arr.size > 0  # not squeeze: a 1 x W image's prior is 2-D too
 
 
 def _check_existing(root: Path, name: str, info: ds.PriorInfo, overwrite: bool) -> None:
@@ -159,7 +162,7 @@ def _check_existing(root: Path, name: str, info: ds.PriorInfo, overwrite: bool) 
 def _prior(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset).absolute()
     clean_temps(root / ds.PRIORS_DIR)
-    stems = ds.list_stems(root)
+    stems = list_samples(root, command="prior")
     if not stems:
         raise CliError(f"{root / ds.IMAGES}: no images (.png, .jpg, .jpeg)")
     ds.prior_path(root, args.name, stems[0])  # validates the name before any work

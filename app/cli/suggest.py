@@ -23,7 +23,7 @@ from glassrecon_core.suggest import (
     write_suggestions,
 )
 
-from .common import CliError, add_depth_scale, existing_dir
+from .common import CliError, add_depth_scale, existing_dir, list_samples
 from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["SuggestOutcome", "register", "run_suggest", "suggest_one"]
@@ -95,7 +95,7 @@ def run_suggest(args: argparse.Namespace) -> int:
     except GlassReconError as exc:
         raise CliError(str(exc).replace("suggest: ring_px", "--ring-px").replace(
             "suggest: seed", "--seed")) from None
-    stems = ds.list_stems(root)
+    stems = list_samples(root, command="suggest")
     if args.stems:
         unknown = sorted(set(args.stems) - set(stems))
         if unknown:

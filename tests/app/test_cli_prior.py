@@ -215,3 +215,24 @@ def test_settings_the_model_cannot_take_are_refused_before_any_file(
     assert _run(dataset, "--model", da3_dynamic, "--preset", "da3", "--name", "p",
                 "--input-size", "504") == 0
     assert ds.read_prior(dataset, "p", "a", shape=(H, W)).shape == (H, W)
+
+
+def test_images_left_out_are_named_and_a_one_row_image_resumes(
+    dataset: Path, models: dict[str, Path], capsys: pytest.CaptureFixture[str],
+) -> None:
+    """An image whose name is not a sample name (a space, an accent) or a second image of
+    one stem used to be left out without a word; the prior of a 1 x W image was taken for
+    invalid (squeezed to 1-D) and recomputed on every run."""
+    img = dataset / "images"
+    cv2.imwrite(str(img / "my photo é.png"), np.full((H, W, 3), 90, np.uint8))
+    cv2.imwrite(str(img / "a.jpg"), np.full((H, W, 3), 90, np.uint8))
+    cv2.imwrite(str(img / "row.png"), np.full((1, W, 3), 90, np.uint8))
+    args = (dataset, "--model", models["dav2"], "--preset", "dav2", "--name", "p")
+    assert _run(*args) == 0
+    out, err = capsys.readouterr()
+    assert "4 computed" in out
+    assert f"glassrecon prior: warning: {img / 'my photo é.png'} is left out" in err
+    assert "warning: sample a has 2 images (a.jpg, a.png)" in err
+    assert ds.read_prior(dataset, "p", "row", shape=(1, W)).shape == (1, W)
+    assert _run(*args) == 0
+    assert "0 computed, 4 already present" in capsys.readouterr().out
