@@ -12,9 +12,27 @@ from typing import TypeVar
 
 from tqdm import tqdm
 
-from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE, TEMP_GRACE_S, remove_stale_temps
+from glassrecon_core.errors import DatasetError
+from glassrecon_core.io.dataset import (
+    DEFAULT_DEPTH_SCALE,
+    IMAGES,
+    TEMP_GRACE_S,
+    list_stems,
+    remove_stale_temps,
+    validate_stem,
+)
 
-__all__ = ["CliError", "add_depth_scale", "clean_temps", "existing_dir", "output_dir", "progress"]
+__all__ = [
+    "CliError",
+    "add_depth_scale",
+    "clean_temps",
+    "existing_dir",
+    "list_samples",
+    "output_dir",
+    "output_file",
+    "output_folder",
+    "progress",
+]
 
 T = TypeVar("T")
 
@@ -59,12 +77,43 @@ def existing_dir(path: str | Path, what: str = "dataset") -> Path:
     return p
 
 
+def _check_ancestors(path: Path, what: str) -> None:
+    """Raise CliError when the nearest existing ancestor of ``path`` is not a folder (the
+    command could not create ``path`` there)."""
+    for parent in path.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise CliError(f"{what} cannot be made: {parent} is a file, not a folder "
+                               f"(for {path})")
+            return
+
+
+def output_folder(path: str | Path, what: str = "output") -> Path:
+    """``path`` as a Path for a command to write files into (created when missing): raises
+    CliError when it, or the nearest existing folder above it, is not a folder. Checked
+    before any work, so a wrong path fails at once, in one line."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"{what} is not a folder: {out}")
+    _check_ancestors(out, what)
+    return out
+
+
+def output_file(path: str | Path, what: str = "output") -> Path:
+    """``path`` as a Path for a command to write one file to (its folders created when
+    missing): raises CliError when it is a folder, or a file stands where one of its folders
+    would be. Checked before any work, so a wrong path fails at once, in one line."""
+    out = Path(path)
+    if out.is_dir():
+        raise CliError(f"{what} is a folder, not a file: {out}")
+    _check_ancestors(out, what)
+    return out
+
+
 def output_dir(path: str | Path, *, overwrite: bool) -> Path:
     """``path`` as a Path for a command to write into: it must be a folder or not exist yet,
     and be empty unless ``overwrite`` (raises CliError otherwise)."""
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"output is not a folder: {out}")
+    out = output_folder(path)
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise CliError(f"output folder is not empty: {out} (use --overwrite to write into it)")
     return out
@@ -82,3 +131,30 @@ def clean_temps(folder: str | Path) -> list[Path]:
         print(f"removed a temporary file left by an interrupted write: {f}",  # noqa: T201
               file=sys.stderr)
     return removed
+
+
+_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+def list_samples(root: str | Path, *, command: str) -> list[str]:
+    """The sample stems of the dataset ``root`` (:func:`~glassrecon_core.io.dataset.list_stems`),
+    saying on stderr which images no command will see: a file name that is not a valid sample
+    name (a space, a non-ASCII letter ...), or a second image of one stem (``a.png`` and
+    ``a.jpg``). They used to be left out without a word."""
+    stems = list_stems(root)
+    by_stem: dict[str, list[str]] = {}
+    for f in sorted((Path(root) / IMAGES).iterdir()):
+        if f.suffix.lower() not in _IMAGE_SUFFIXES or not f.is_file():
+            continue
+        try:
+            validate_stem(f.stem)
+        except DatasetError:
+            print(f"glassrecon {command}: warning: {f} is left out: sample names use letters, "  # noqa: T201
+                  "digits, '.', '_', '-' (rename it)", file=sys.stderr)
+            continue
+        by_stem.setdefault(f.stem, []).append(f.name)
+    for stem, names in by_stem.items():
+        if len(names) > 1:
+            print(f"glassrecon {command}: warning: sample {stem} has {len(names)} images "  # noqa: T201
+                  f"({', '.join(names)}); only one is used: keep one", file=sys.stderr)
+    return stems

@@ -7,6 +7,7 @@ only: the work is in :mod:`glassrecon_core.nav.sequence`, :mod:`~glassrecon_core
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 from typing import Any, Literal
@@ -17,7 +18,16 @@ from glassrecon_core.io.dataset import write_json
 from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
-from .common import CliError, add_depth_scale, existing_dir, output_dir, progress
+from .common import (
+    CliError,
+    add_depth_scale,
+    existing_dir,
+    list_samples,
+    output_dir,
+    output_file,
+    output_folder,
+    progress,
+)
 from .executor import add_executor_arguments, executor_options, map_ordered
 
 __all__ = ["register", "run_correct", "run_map", "run_plan", "run_synth_seq"]
@@ -164,14 +174,19 @@ def run_synth_seq(args: argparse.Namespace) -> int:
     ext = f"--extent {b[0] - 0.5:.1f} {b[1] - 0.5:.1f} {b[2] + 0.5:.1f} {b[3] + 0.5:.1f}"
     sx, sy = lay.start_xy
     gx, gy = lay.goal_xy
+
+    def q(p: Path) -> str:  # the next commands copy-paste into a shell, spaces and all
+        return shlex.quote(str(p))
+
+    nav = out / NAV_DIR
     _out(f"wrote {len(seq.frames)} frames ({args.width}x{args.height}) with poses to {out}",
          f"glass: {', '.join(g.name for g in lay.glass)}; opening at x "
          f"{lay.openings[0].polygon_xy[:, 0].min():.2f}..{lay.openings[0].polygon_xy[:, 0].max():.2f} m; "
          f"start ({sx:.2f}, {sy:.2f}), goal ({gx:.2f}, {gy:.2f}) (world x east, y north, z up)",
-         f"next: glassrecon correct {out} --prior {DEPTH_PRIOR_NAME}",
-         f"      glassrecon map {out} --depth raw {ext}; glassrecon map {out} --depth corrected {ext}",
-         f"      glassrecon plan {out}/{NAV_DIR}/raw/map.yaml {out}/{NAV_DIR}/corrected/map.yaml "
-         f"--scene {out}/nav_scene.json --compare {out}/{NAV_DIR}/compare.png")
+         f"next: glassrecon correct {q(out)} --prior {DEPTH_PRIOR_NAME}",
+         f"      glassrecon map {q(out)} --depth raw {ext}; glassrecon map {q(out)} --depth corrected {ext}",
+         f"      glassrecon plan {q(nav / 'raw' / 'map.yaml')} {q(nav / 'corrected' / 'map.yaml')} "
+         f"--scene {q(out / 'nav_scene.json')} --compare {q(nav / 'compare.png')}")
     return 0
 
 
@@ -193,10 +208,10 @@ def correct_request(args: argparse.Namespace) -> AlignRequest:
 
 def run_correct(args: argparse.Namespace) -> int:
     root = existing_dir(args.sequence, "sequence").absolute()
-    from glassrecon_core.io.dataset import list_stems
-
     request = correct_request(args)
-    stems = list_stems(root)
+    if args.out:
+        output_folder(args.out, "--out")
+    stems = list_samples(root, command="correct")
     if not stems:
         raise CliError(f"{root}: no frames in images/")
     opts = executor_options(args, shared=(root,), writes=(Path(args.out or root / CORRECTED_DIR),))
@@ -244,9 +259,7 @@ def run_map(args: argparse.Namespace) -> int:
     root = existing_dir(args.sequence, "sequence")
     floor = _floor(args.floor)
     seq = load_sequence(root)
-    out = Path(args.out) if args.out else root / NAV_DIR / args.depth
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out is not a folder: {out}")
+    out = output_folder(args.out if args.out else root / NAV_DIR / args.depth, "--out")
     fused = FusedMap(voxel_m=args.voxel, trunc_m=args.trunc, max_depth_m=args.max_depth,
                      device=args.device, min_weight=args.min_weight)
     t0 = time.perf_counter()
@@ -258,6 +271,10 @@ def run_map(args: argparse.Namespace) -> int:
     t_fuse = time.perf_counter() - t0
     grid = occupancy_grid(fused, resolution_m=args.resolution, band_m=tuple(args.band), floor_z=floor,
                           up=args.up, extent_xy=tuple(args.extent) if args.extent else None)
+    if not len(fused.surface_points()[0]):  # else Open3D fails to write an empty mesh.ply
+        raise CliError(f"no surface in the fused map of {len(seq)} frame(s): no voxel was seen "
+                       f"often enough (TSDF weight above --min-weight {args.min_weight:g}); fuse "
+                       "more overlapping frames or lower --min-weight (0: seen once)")
     out.mkdir(parents=True, exist_ok=True)
     fused.write_ply(out / "mesh.ply", kind="mesh")
     fused.write_ply(out / "cloud.ply", kind="points")
@@ -290,6 +307,7 @@ def run_map(args: argparse.Namespace) -> int:
 def run_plan(args: argparse.Namespace) -> int:
     from glassrecon_core.nav.mapping import load_occupancy_map
     from glassrecon_core.nav.planning import (
+        PlanningError,
         compose_side_by_side,
         draw_plan,
         plan_path,
@@ -303,6 +321,9 @@ def run_plan(args: argparse.Namespace) -> int:
         raise CliError("--out names one path PNG: give one map, or use --compare for several")
     if not 1 <= args.scale <= 32:
         raise CliError(f"--scale must be in 1..32, got {args.scale}")
+    for flag, path in (("--out", args.out), ("--compare", args.compare)):
+        if path:  # before planning: a wrong path fails now, in one line
+            output_file(path, flag)
     overlays: list[tuple[Any, str]] = []
     start, goal = args.start, args.goal
     if args.scene:
@@ -322,8 +343,11 @@ def run_plan(args: argparse.Namespace) -> int:
         if not yp.is_file():
             raise CliError(f"map not found: {yp}")
         grid = load_occupancy_map(yp)
-        plan = plan_path(grid, (start[0], start[1]), (goal[0], goal[1]), radius_m=args.radius,
-                         unknown=args.unknown, smooth=not args.no_smooth)
+        try:
+            plan = plan_path(grid, (start[0], start[1]), (goal[0], goal[1]), radius_m=args.radius,
+                             unknown=args.unknown, smooth=not args.no_smooth)
+        except PlanningError as exc:  # several maps: say which one
+            raise CliError(f"{yp}: {exc}") from None
         label = yp.parent.name or yp.stem
         img = draw_plan(grid, plan, scale=args.scale, title=label, overlays=overlays)
         png = Path(args.out) if args.out else yp.parent / "path.png"

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from app.cli.common import CliError, add_depth_scale, clean_temps, existing_dir
+from app.cli.common import CliError, add_depth_scale, clean_temps, existing_dir, output_folder
 
 __all__ = ["register"]
 
@@ -78,6 +78,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    choices=["unlabeled", "in_progress", "labeled", "accepted", "rejected"],
                    help="export samples with this status (repeatable; default accepted)")
     e.add_argument("--priors", action="store_true", help="include precomputed priors")
+    e.add_argument("--overwrite", action="store_true",
+                   help="write into an OUT that has files (those of the same names are replaced, "
+                   "the others kept)")
     e.set_defaults(func=_export)
 
 
@@ -95,10 +98,49 @@ def _db_url(args: argparse.Namespace) -> str:
     return default_db_url(existing_dir(args.dataset))
 
 
-def _open(args: argparse.Namespace) -> Any:
+def _open(args: argparse.Namespace, *, create: bool = False) -> Any:
+    """The command's database. Only ``create`` (``users add``) may make a new SQLite file:
+    the other actions on a file that is not there (a mistyped --db or --dataset) say so
+    instead of making an empty database and finding nobody in it."""
     from app.db import open_database
 
-    return open_database(_db_url(args))
+    url = _db_url(args)
+    if _is_memory_sqlite(url):
+        raise CliError(f"--db {url}: an in-memory database ends with the command; give a "
+                       "file (sqlite:///PATH) or a server")
+    if not create:
+        missing = _missing_sqlite_file(url)
+        if missing is not None:
+            raise CliError(f"no database at {missing} (check --db / --dataset; 'glassrecon "
+                           "users add' or 'glassrecon serve' creates it)")
+    return open_database(url)
+
+
+def _is_memory_sqlite(url: str) -> bool:
+    import sqlalchemy as sa
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        parsed = sa.engine.make_url(url)
+    except ArgumentError:
+        return False
+    return parsed.get_backend_name() == "sqlite" and parsed.database in (None, "", ":memory:")
+
+
+def _missing_sqlite_file(url: str) -> Path | None:
+    """The file of a SQLite ``url`` when it does not exist, else None (other backends, an
+    in-memory database, or a URL the database layer will reject itself)."""
+    import sqlalchemy as sa
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        parsed = sa.engine.make_url(url)
+    except ArgumentError:
+        return None
+    if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
+        return None
+    path = Path(str(parsed.database))
+    return None if path.exists() else path
 
 
 def _settings(**kwargs: Any) -> Any:
@@ -191,11 +233,12 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _with_db(args: argparse.Namespace, action: Any) -> Any:
-    """Run ``action(db)`` on the command's database; app errors become one-line CLI errors."""
+def _with_db(args: argparse.Namespace, action: Any, *, create: bool = False) -> Any:
+    """Run ``action(db)`` on the command's database (made when missing only if ``create``);
+    app errors become one-line CLI errors."""
     from app.errors import AppError
 
-    db = _open(args)
+    db = _open(args, create=create)
     try:
         return action(db)
     except AppError as exc:
@@ -207,7 +250,7 @@ def _with_db(args: argparse.Namespace, action: Any) -> Any:
 def _users_add(args: argparse.Namespace) -> int:
     from app.services import users
 
-    info, token = _with_db(args, lambda db: users.add_user(db, args.name, args.role))
+    info, token = _with_db(args, lambda db: users.add_user(db, args.name, args.role), create=True)
     print(f"created {info.role} {info.name!r}; their token (shown only now):")  # noqa: T201
     print(token)  # noqa: T201
     return 0
@@ -233,8 +276,12 @@ def _users_set_active(args: argparse.Namespace) -> int:
 def _users_list(args: argparse.Namespace) -> int:
     from app.services import users
 
-    for u in _with_db(args, users.list_users):
+    found = _with_db(args, users.list_users)
+    for u in found:
         print(f"{u.name}\t{u.role}\t{'active' if u.active else 'disabled'}")  # noqa: T201
+    if not found:
+        print("no users yet ('glassrecon users add NAME --role ROLE' makes one)",  # noqa: T201
+              file=sys.stderr)
     return 0
 
 
@@ -244,9 +291,15 @@ def _export(args: argparse.Namespace) -> int:
     from app.services import export
 
     root = existing_dir(args.dataset)
+    out = output_folder(args.out, "OUT")
     settings = _settings(dataset=root, db_url=args.db)
     clean_temps(settings.dataset)
-    clean_temps(args.out)
+    clean_temps(out)
+    if not args.overwrite and out.is_dir() and out.resolve() != root.resolve():
+        held = next((p for p in sorted(out.rglob("*")) if not p.is_dir()), None)
+        if held is not None:  # another dataset, or an earlier export: never mixed silently
+            raise CliError(f"OUT is not empty: {out} holds {held.relative_to(out)} (use "
+                           "--overwrite to write into it, or choose a new folder)")
     services = build_services(settings)
     try:
         services.index.refresh()
@@ -261,4 +314,9 @@ def _export(args: argparse.Namespace) -> int:
     finally:
         services.db.dispose()
     print(f"exported {n} sample(s) to {args.out}")  # noqa: T201
+    if not n:
+        wanted = ", ".join(args.status or ["accepted"])
+        print(f"glassrecon export: warning: no sample has status {wanted}: nothing but "  # noqa: T201
+              "export.json was written (accept samples in the web app, or choose --status)",
+              file=sys.stderr)
     return 0

@@ -536,7 +536,8 @@ def load_sample(
             f"{paths.intrinsics}: intrinsics are for {intr.width}x{intr.height} but the RGB "
             f"image is {shape[1]}x{shape[0]}"
         )
-    scale = depth_scale or intr.depth_scale or default_depth_scale
+    # an explicit depth_scale wins, also a wrong one (0 is refused, never read as 'not given')
+    scale = depth_scale if depth_scale is not None else (intr.depth_scale or default_depth_scale)
     depth = read_depth_png(paths.sensor_depth, scale)
     _check_shape(paths.sensor_depth, "sensor depth", depth.shape, shape)
     if paths.mask.exists() or require_mask:
@@ -685,6 +686,16 @@ def read_prior(
     return arr.astype(np.float32)
 
 
+def _npy_magic(path: Path) -> bool | None:
+    """Whether ``path`` starts as a .npy file does (None: it could not be read)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(6)
+    except OSError:
+        return None
+    return head == b"\x93NUMPY" if head else None
+
+
 def read_array_2d(path: str | Path, what: str = "array") -> npt.NDArray[np.float32]:
     """A 2-D numeric ``.npy`` (leading singleton axes dropped) as (H, W) float32; errors name the
     file and ``what`` it should hold. Non-finite values are kept."""
@@ -694,6 +705,9 @@ def read_array_2d(path: str | Path, what: str = "array") -> npt.NDArray[np.float
     try:
         arr = np.load(p, allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
+        if _npy_magic(p) is False:  # numpy then talks of pickled data: say what it is instead
+            raise DatasetError(f"{p}: unreadable .npy (not a NumPy .npy file; the {what} "
+                               "must be one)") from None
         raise DatasetError(f"{p}: unreadable .npy ({exc or 'empty or truncated'})") from exc
     while arr.ndim > 2 and arr.shape[0] == 1:  # (1, H, W), (1, 1, H, W): leading axes only
         arr = arr[0]

@@ -191,3 +191,48 @@ def test_bad_dataset_or_name(models: dict[str, Path], tmp_path: Path,
     assert _run(dataset, "--model", models["dav2"], "--preset", "dav2", "--name", "p",
                 "--threads", "0") == 2
     assert "--threads" in capsys.readouterr().err
+
+
+def test_settings_the_model_cannot_take_are_refused_before_any_file(
+    dataset: Path, models: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A dynamic da3 export at a side that is not a multiple of the ViT patch (14) would fail
+    inside a real network; --num-tokens for a model without that input would change nothing
+    but be recorded in prior.json (and then refuse a re-run without it)."""
+    da3_dynamic = om.da3_4d(tmp_path / "da3_dynamic.onnx", size="S")
+    cases = [
+        (da3_dynamic, "da3", ["--input-size", "500"], "multiple of 14"),
+        (models["dav2_dynamic"], "dav2", ["--num-tokens", "1200"], "no num_tokens input"),
+        (models["da3"], "da3", ["--num-tokens", "1200"], "no num_tokens input"),
+    ]
+    for model, preset, extra, needle in cases:
+        rc = _run(dataset, "--model", model, "--preset", preset, "--name", "p", *extra)
+        err = capsys.readouterr().err.strip()
+        assert rc == 2, (preset, extra)
+        assert len(err.splitlines()) == 1 and err.startswith("glassrecon prior: error: ")
+        assert needle in err and str(model) in err
+        assert not (dataset / "priors" / "p").exists()
+    assert _run(dataset, "--model", da3_dynamic, "--preset", "da3", "--name", "p",
+                "--input-size", "504") == 0
+    assert ds.read_prior(dataset, "p", "a", shape=(H, W)).shape == (H, W)
+
+
+def test_images_left_out_are_named_and_a_one_row_image_resumes(
+    dataset: Path, models: dict[str, Path], capsys: pytest.CaptureFixture[str],
+) -> None:
+    """An image whose name is not a sample name (a space, an accent) or a second image of
+    one stem used to be left out without a word; the prior of a 1 x W image was taken for
+    invalid (squeezed to 1-D) and recomputed on every run."""
+    img = dataset / "images"
+    cv2.imwrite(str(img / "my photo é.png"), np.full((H, W, 3), 90, np.uint8))
+    cv2.imwrite(str(img / "a.jpg"), np.full((H, W, 3), 90, np.uint8))
+    cv2.imwrite(str(img / "row.png"), np.full((1, W, 3), 90, np.uint8))
+    args = (dataset, "--model", models["dav2"], "--preset", "dav2", "--name", "p")
+    assert _run(*args) == 0
+    out, err = capsys.readouterr()
+    assert "4 computed" in out
+    assert f"glassrecon prior: warning: {img / 'my photo é.png'} is left out" in err
+    assert "warning: sample a has 2 images (a.jpg, a.png)" in err
+    assert ds.read_prior(dataset, "p", "row", shape=(1, W)).shape == (1, W)
+    assert _run(*args) == 0
+    assert "0 computed, 4 already present" in capsys.readouterr().out
