@@ -47,6 +47,10 @@ def make_engine(url: str, *, pool_size: int = 10) -> Engine:
     except ArgumentError as exc:
         raise DatabaseError(f"invalid database URL: {exc}") from None
     backend = parsed.get_backend_name()
+    if backend == "sqlite" and parsed.database in (None, "", ":memory:"):
+        raise DatabaseError(f"{url}: an in-memory SQLite database would lose every user, "
+                            "annotation and review when the process ends; give a file "
+                            "(sqlite:////path/to/glassrecon.db)")
     if backend == "sqlite":
         path = _sqlite_file(parsed)
         if path is not None:

@@ -78,6 +78,15 @@ def test_sqlite_runs_in_wal_with_full_sync(tmp_path: Path) -> None:
     db.dispose()
 
 
+@pytest.mark.parametrize("url", ["sqlite://", "sqlite:///:memory:"])
+def test_an_in_memory_database_is_refused_in_one_line(url: str) -> None:
+    from app.db import DatabaseError
+
+    with pytest.raises(DatabaseError, match="in-memory SQLite database would lose every user") as e:
+        open_database(url)
+    assert "\n" not in str(e.value)
+
+
 # ------------------------------------------------------------------ users
 
 
