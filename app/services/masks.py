@@ -141,7 +141,7 @@ class MaskService:
             raise InvalidInput("instances", "give either instances (polygons) or png, not both")
         try:
             if instances is not None:
-                parsed = parse_polygon_instances(list(instances), shape)
+                parsed = parse_polygon_instances(list(instances), shape, keep=list(keep or ()))
                 kept = check_keep(list(keep or ()), stored, parsed)
                 return rasterize_instances(parsed, shape, stored=stored, keep=kept)
             if keep:

@@ -116,6 +116,7 @@ def parse_polygon_instances(
     *,
     max_vertices: int = MAX_POLYGON_VERTICES,
     max_total_vertices: int = MAX_TOTAL_VERTICES,
+    keep: Sequence[Any] = (),
 ) -> tuple[PolygonInstance, ...]:
     """Validate request instances ``[{"id": 1, "polygons": [[[u, v], ...], ...]}, ...]``
     against an image of ``shape`` (H, W).
@@ -124,7 +125,9 @@ def parse_polygon_instances(
     none twice; an instance has at least one polygon; a polygon has 3..``max_vertices``
     vertices, all of them ``[u, v]`` finite numbers inside the image (u in [-0.5, W - 0.5],
     v in [-0.5, H - 0.5], the pixel edges); at most ``max_total_vertices`` in all; 255
-    is not the only id (a mask whose only value is 255 is binary and read back split).
+    is not the only id (a mask whose only value is 255 is binary and read back split)
+    unless ``keep`` (the request's ids of the stored mask to keep, validated by
+    :func:`check_keep`) names another one; :func:`rasterize_instances` checks what is left.
     """
     h, w = int(shape[0]), int(shape[1])
     seen: dict[int, int] = {}
@@ -171,7 +174,8 @@ def parse_polygon_instances(
                         f"(u in [-0.5, {w - 0.5:g}], v in [-0.5, {h - 0.5:g}])", field=f"{pw}[{k}]")
             parsed.append(np.asarray(poly, dtype=np.float64).reshape(-1, 2))
         out.append(PolygonInstance(id=mid, polygons=tuple(parsed)))
-    if list(seen) == [MAX_INSTANCE_ID]:  # the design's binary form: read back split 1..K
+    others = [k for k in keep if k != MAX_INSTANCE_ID]
+    if list(seen) == [MAX_INSTANCE_ID] and not others:  # the binary form: read back split
         raise MaskError(f"{MAX_INSTANCE_ID} as the only id reads back as a binary mask (split "
                         f"into instances 1..K); use an id in 1..{MAX_INSTANCE_ID - 1}",
                         field=f"instances[{seen[MAX_INSTANCE_ID]}].id")
@@ -231,7 +235,9 @@ def rasterize_instances(
     each instance's id where its polygons' union is, later instances over earlier ones.
 
     keep: ids of ``stored`` (an (H, W) id mask) copied first, pixel for pixel (instances an
-    editor did not touch); the polygons are drawn over them."""
+    editor did not touch); the polygons are drawn over them. MaskError (naming the 255 in
+    ``keep`` or ``instances``) when 255 is the only id left: that mask would read back as a
+    binary mask, split into 1..K."""
     out = np.zeros((int(shape[0]), int(shape[1])), dtype=np.uint8)
     if keep:
         if stored is None:
@@ -242,7 +248,27 @@ def rasterize_instances(
     for inst in instances:
         for poly in inst.polygons:
             cv2.fillPoly(out, [_fixed(poly)], int(inst.id), lineType=cv2.LINE_8, shift=_SHIFT)
+    _refuse_binary_form(out, instances, keep)
     return out
+
+
+def _refuse_binary_form(out: npt.NDArray[np.uint8], instances: Sequence[PolygonInstance],
+                        keep: Sequence[int]) -> None:
+    """MaskError when 255 is the only id left in ``out`` (the others drawn over by it or not
+    kept): such a mask is the design's binary form, which every reader splits into 1..K."""
+    if MAX_INSTANCE_ID not in keep and all(i.id != MAX_INSTANCE_ID for i in instances):
+        return
+    present = np.flatnonzero(np.bincount(out.ravel(), minlength=MAX_INSTANCE_ID + 1))
+    if present.tolist() != [0, MAX_INSTANCE_ID]:
+        return
+    if MAX_INSTANCE_ID in keep:
+        where = f"keep[{list(keep).index(MAX_INSTANCE_ID)}]"
+    else:
+        where = f"instances[{[i.id for i in instances].index(MAX_INSTANCE_ID)}].id"
+    raise MaskError(f"{MAX_INSTANCE_ID} would be the only id left in the mask (the other "
+                    f"instances are drawn over or not kept), which reads back as a binary "
+                    f"mask (split into instances 1..K); use an id in 1..{MAX_INSTANCE_ID - 1}",
+                    field=where)
 
 
 def mask_for_storage(mask: npt.NDArray[Any], *, field: str = "mask") -> npt.NDArray[np.uint8]:

@@ -437,3 +437,34 @@ def test_a_mask_save_that_cannot_be_written_commits_nothing(
     assert r.status_code == 200, r.text  # not 409: the failed save committed nothing
     assert r.json()["version"] == v + 1
     assert _stored(env.root).max() == 1 and _stored(env.root)[30, 30] == 1
+
+
+# ------------------------------------------------------------------ found by a hostile client
+
+
+@pytest.mark.parametrize(("body", "field"), [
+    # 7 drawn first, then 255 over all of it: only 255 would be left
+    ({"instances": [{"id": 7, "polygons": [[[20, 20], [30, 20], [30, 30]]]},
+                    {"id": 255, "polygons": [[[0, 0], [100, 0], [100, 100], [0, 100]]]}]},
+     "instances[1].id"),
+    # 255 kept, everything else dropped
+    ({"instances": [], "keep": [255]}, "keep[0]"),
+])
+def test_a_mask_left_with_only_id_255_is_refused(env: Env, body: dict[str, Any], field: str) -> None:
+    """A mask whose only id is 255 is the binary form, read back split into 1..K: the save's
+    answer would say 255 while GET, mask.png and the clicks' panes say 1."""
+    setup = _put(env, {"version": _version(env), "instances": [
+        {"id": 3, "polygons": [SQUARE]}, {"id": 255, "polygons": [TRIANGLE]}]})
+    assert setup.status_code == 200, setup.text
+    assert sorted(np.unique(_stored(env.root)).tolist()) == [0, 3, 255]
+    before = dataset.sample_paths(env.root, STEM).mask.read_bytes()
+    v = _version(env)
+    r = _put(env, {"version": v, **body})
+    assert r.status_code == 422, r.text
+    assert r.json()["field"] == field and "255" in r.json()["detail"]
+    assert dataset.sample_paths(env.root, STEM).mask.read_bytes() == before and _version(env) == v
+    # 255 next to another surviving id is fine, and every view shows the same ids
+    ok = _put(env, {"version": v, "instances": [{"id": 255, "polygons": [TRIANGLE]}], "keep": [3]})
+    assert ok.status_code == 200, ok.text
+    got = env.client.get(URL, headers=env.h("reviewer")).json()
+    assert [i["id"] for i in ok.json()["instances"]] == [i["id"] for i in got["instances"]] == [3, 255]
