@@ -18,7 +18,7 @@ from app.deps import ServicesDep
 from app.routes.samples import StemPath
 from app.schemas import ErrorOut
 from app.services.masks import MaskService
-from glassrecon_core.masks import MAX_POLYGON_VERTICES, MAX_TOTAL_VERTICES
+from glassrecon_core.masks import MAX_EDGE_ROWS, MAX_POLYGON_VERTICES, MAX_TOTAL_VERTICES
 from glassrecon_core.masks.segment import MAX_PROMPT_POINTS
 
 __all__ = ["router"]
@@ -44,7 +44,9 @@ class MaskInstanceIn(_Strict):
     polygons: list[list[Vertex]] = Field(
         max_length=1024,
         description="the instance is the union of these polygons (cv2.fillPoly: pixel centres "
-        f"inside); 3..{MAX_POLYGON_VERTICES} vertices each, {MAX_TOTAL_VERTICES} in all")
+        f"inside, non-zero winding); 3..{MAX_POLYGON_VERTICES} vertices each, "
+        f"{MAX_TOTAL_VERTICES} in all, whose edges cross at most {MAX_EDGE_ROWS} pixel rows "
+        "together")
 
 
 class MaskPut(_Strict):

@@ -14,6 +14,7 @@ from .coco import (
     read_coco,
 )
 from .polygons import (
+    MAX_EDGE_ROWS,
     MAX_INSTANCE_ID,
     MAX_POLYGON_VERTICES,
     MAX_TOTAL_VERTICES,
@@ -23,6 +24,7 @@ from .polygons import (
     check_keep,
     decode_mask_png,
     encode_mask_png,
+    fill_polygon,
     mask_for_storage,
     mask_summary,
     parse_polygon_instances,
@@ -54,6 +56,7 @@ __all__ = [
     "DEFAULT_CATEGORY",
     "MASK_INPUT_SIZE",
     "MASK_THRESHOLD",
+    "MAX_EDGE_ROWS",
     "MAX_INSTANCE_ID",
     "MAX_POLYGON_VERTICES",
     "MAX_PROMPT_POINTS",
@@ -74,6 +77,7 @@ __all__ = [
     "encode_instance",
     "encode_mask_png",
     "export_coco",
+    "fill_polygon",
     "import_coco",
     "mask_for_storage",
     "mask_summary",

@@ -6,8 +6,11 @@ editor sends:
 
 - **polygons**: each instance is the union of its polygons; a pixel belongs to a polygon
   when OpenCV's ``cv2.fillPoly`` fills it (pixel centres inside, plus the pixels the edges
-  pass through); vertices are ``[u, v]`` pixels with pixel centres at integers and may be
-  fractional (kept to 1/256 px). Later instances are drawn over earlier ones.
+  pass through) or, where a polygon crosses itself, when the polygon winds around its
+  centre an even, non-zero number of times (fillPoly's even-odd rule would leave the middle
+  of a pentagram empty; a browser's canvas and this module use the non-zero rule,
+  :func:`fill_polygon`); vertices are ``[u, v]`` pixels with pixel centres at integers and
+  may be fractional (kept to 1/256 px). Later instances are drawn over earlier ones.
 - **PNG**: an 8-bit greyscale PNG of exactly the image's size whose values are the ids.
 
 :func:`trace_instances` goes back from a mask to polygons: the outer contours of each
@@ -38,6 +41,7 @@ from glassrecon_core.matching import instance_ids, instance_stats
 
 __all__ = [
     "MAX_INSTANCE_ID",
+    "MAX_EDGE_ROWS",
     "MAX_POLYGON_VERTICES",
     "MAX_TOTAL_VERTICES",
     "SIMPLIFY_PX",
@@ -46,6 +50,7 @@ __all__ = [
     "check_keep",
     "decode_mask_png",
     "encode_mask_png",
+    "fill_polygon",
     "mask_for_storage",
     "mask_summary",
     "parse_polygon_instances",
@@ -61,6 +66,10 @@ MAX_INSTANCE_ID = 255
 MAX_POLYGON_VERTICES = 10_000
 #: ... and in all polygons of one request together.
 MAX_TOTAL_VERTICES = 100_000
+#: Most pixel rows the edges of one request's polygons may cross together (the sum of |dv|
+#: over every edge): what filling them costs. An outline crosses about twice its height,
+#: so 255 panes each as tall as a 1024-row image stay far below it.
+MAX_EDGE_ROWS = 1_000_000
 #: Polygon simplification tolerance of :func:`trace_polygons`, pixels (Douglas-Peucker).
 SIMPLIFY_PX = 1.0
 #: Fractional bits of the fixed-point vertices handed to cv2.fillPoly (1/256 px).
@@ -116,6 +125,7 @@ def parse_polygon_instances(
     *,
     max_vertices: int = MAX_POLYGON_VERTICES,
     max_total_vertices: int = MAX_TOTAL_VERTICES,
+    max_edge_rows: int = MAX_EDGE_ROWS,
     keep: Sequence[Any] = (),
 ) -> tuple[PolygonInstance, ...]:
     """Validate request instances ``[{"id": 1, "polygons": [[[u, v], ...], ...]}, ...]``
@@ -124,7 +134,8 @@ def parse_polygon_instances(
     Rules (each violation raises MaskError naming the field): ids are integers 1..255,
     none twice; an instance has at least one polygon; a polygon has 3..``max_vertices``
     vertices, all of them ``[u, v]`` finite numbers inside the image (u in [-0.5, W - 0.5],
-    v in [-0.5, H - 0.5], the pixel edges); at most ``max_total_vertices`` in all; 255
+    v in [-0.5, H - 0.5], the pixel edges); at most ``max_total_vertices`` in all, whose
+    edges cross at most ``max_edge_rows`` pixel rows together (sum of |dv|); 255
     is not the only id (a mask whose only value is 255 is binary and read back split)
     unless ``keep`` (the request's ids of the stored mask to keep, validated by
     :func:`check_keep`) names another one; :func:`rasterize_instances` checks what is left.
@@ -132,6 +143,7 @@ def parse_polygon_instances(
     h, w = int(shape[0]), int(shape[1])
     seen: dict[int, int] = {}
     total = 0
+    rows = 0.0
     out = []
     for i, item in enumerate(items):
         where = f"instances[{i}]"
@@ -172,7 +184,13 @@ def parse_polygon_instances(
                     raise MaskError(
                         f"[{u:g}, {v:g}] lies outside the {w}x{h} image "
                         f"(u in [-0.5, {w - 0.5:g}], v in [-0.5, {h - 0.5:g}])", field=f"{pw}[{k}]")
-            parsed.append(np.asarray(poly, dtype=np.float64).reshape(-1, 2))
+            arr = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
+            rows += float(np.abs(np.diff(arr[:, 1], append=arr[:1, 1])).sum())
+            if rows > max_edge_rows:
+                raise MaskError(f"the polygons' edges may cross at most {max_edge_rows} pixel "
+                                f"rows in all (the sum of |dv| over every edge; {pw} goes "
+                                f"past it): draw fewer or simpler polygons", field=pw)
+            parsed.append(arr)
         out.append(PolygonInstance(id=mid, polygons=tuple(parsed)))
     others = [k for k in keep if k != MAX_INSTANCE_ID]
     if list(seen) == [MAX_INSTANCE_ID] and not others:  # the binary form: read back split
@@ -187,15 +205,67 @@ def _fixed(poly: npt.ArrayLike) -> npt.NDArray[np.int32]:
     return np.round(p * (1 << _SHIFT)).astype(np.int32)
 
 
+def _winding_field(q: npt.NDArray[np.float64], shape: tuple[int, int]) -> npt.NDArray[np.int64]:
+    """(h, w) winding numbers of the closed polygon ``q`` (N, 2) [u, v] around every pixel
+    centre of a (h, w) grid: signed crossings of each row's ray to the right of the centre,
+    accumulated per row (cost: the rows the edges cross, plus h * w)."""
+    h, w = shape
+    ax, ay = q[:, 0], q[:, 1]
+    bx, by = np.roll(ax, -1), np.roll(ay, -1)
+    lo, hi = np.minimum(ay, by), np.maximum(ay, by)
+    r0 = np.ceil(lo).astype(np.int64)  # rows r with lo <= r < hi
+    n = np.ceil(hi).astype(np.int64) - r0
+    keep = n > 0
+    ax, ay, bx, by, r0, n = ax[keep], ay[keep], bx[keep], by[keep], r0[keep], n[keep]
+    # |winding| <= half the edges a row crosses: below 4 on every row, nothing is wound twice
+    r0c = np.clip(r0, 0, h)
+    active = np.cumsum(np.bincount(r0c, minlength=h + 1)
+                       - np.bincount(np.clip(r0 + n, 0, h), minlength=h + 1))
+    if active.max(initial=0) < 4:
+        return np.zeros((h, w), np.int64)
+    edge = np.repeat(np.arange(len(n)), n)
+    rows = r0[edge] + (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n))
+    x = ax[edge] + (rows - ay[edge]) * (bx - ax)[edge] / (by - ay)[edge]
+    sign = np.where(by > ay, 1, -1)[edge]
+    col = np.clip(np.ceil(x), 0, w).astype(np.int64)  # centres c < x see this crossing
+    width = w + 1
+    diff = (np.bincount(rows * width, weights=sign, minlength=h * width)
+            - np.bincount(rows * width + col, weights=sign, minlength=h * width))
+    return np.cumsum(diff.reshape(h, width), axis=1)[:, :w].round().astype(np.int64)
+
+
+def fill_polygon(out: npt.NDArray[np.uint8], poly: npt.ArrayLike, value: int) -> None:
+    """Set ``value`` in ``out`` (H, W) uint8 (in place) on the pixels of one polygon (N, 2)
+    [u, v] pixels (vertices kept to 1/256 px): ``cv2.fillPoly``'s pixels (centres inside,
+    plus the pixels its edges cross) and, where the polygon crosses itself, the parts it
+    winds around twice or more, which fillPoly's even-odd rule leaves empty: the non-zero
+    winding rule, as a browser's canvas fills the same outline."""
+    fixed = _fixed(poly)
+    h, w = out.shape
+    q = fixed.reshape(-1, 2).astype(np.float64) / (1 << _SHIFT)
+    x0, y0 = max(int(math.floor(q[:, 0].min())), 0), max(int(math.floor(q[:, 1].min())), 0)
+    x1, y1 = min(int(math.ceil(q[:, 0].max())) + 1, w), min(int(math.ceil(q[:, 1].max())) + 1, h)
+    if x0 >= x1 or y0 >= y1:
+        return
+    crop = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillPoly(crop, [fixed - (np.array([x0, y0], np.int32) << _SHIFT)], 1,
+                 lineType=cv2.LINE_8, shift=_SHIFT)
+    # where the winding number is odd fillPoly agrees (and its edge rounding rules); an even,
+    # non-zero one is a part wound around twice, which even-odd leaves empty
+    wn = _winding_field(q - [x0, y0], crop.shape)
+    out[y0:y1, x0:x1][(crop != 0) | ((wn != 0) & (wn % 2 == 0))] = value
+
+
 def rasterize_polygons(
     polygons: Sequence[npt.ArrayLike], shape: tuple[int, int]
 ) -> npt.NDArray[np.bool_]:
-    """(H, W) bool: the union of ``polygons`` (each (N, 2) [u, v] pixels), each filled by
-    ``cv2.fillPoly`` on its own (so overlaps and self-overlaps never cancel)."""
+    """(H, W) bool: the union of ``polygons`` (each (N, 2) [u, v] pixels), each filled on
+    its own by :func:`fill_polygon` (so overlaps never cancel, nor do the parts a polygon
+    winds around twice)."""
     out = np.zeros((int(shape[0]), int(shape[1])), dtype=np.uint8)
     for poly in polygons:
         if np.asarray(poly).size:
-            cv2.fillPoly(out, [_fixed(poly)], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+            fill_polygon(out, poly, 1)
     return out.astype(bool)
 
 
@@ -247,7 +317,7 @@ def rasterize_instances(
             out[src == k] = int(k)
     for inst in instances:
         for poly in inst.polygons:
-            cv2.fillPoly(out, [_fixed(poly)], int(inst.id), lineType=cv2.LINE_8, shift=_SHIFT)
+            fill_polygon(out, poly, int(inst.id))
     _refuse_binary_form(out, instances, keep)
     return out
 

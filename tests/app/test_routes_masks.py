@@ -468,3 +468,36 @@ def test_a_mask_left_with_only_id_255_is_refused(env: Env, body: dict[str, Any],
     assert ok.status_code == 200, ok.text
     got = env.client.get(URL, headers=env.h("reviewer")).json()
     assert [i["id"] for i in ok.json()["instances"]] == [i["id"] for i in got["instances"]] == [3, 255]
+
+
+def _mask_png(env: Env) -> np.ndarray:
+    r = env.client.get(f"/api/samples/{STEM}/mask.png", headers=env.h("reviewer"))
+    assert r.status_code == 200
+    return cv2.imdecode(np.frombuffer(r.content, np.uint8), cv2.IMREAD_UNCHANGED)
+
+
+def test_a_self_intersecting_polygon_is_stored_as_the_page_shows_it(env: Env) -> None:
+    """The page fills outlines with the canvas' non-zero rule: a pentagram is a filled star
+    there, and must be one in the stored mask (fillPoly's even-odd rule left a hole)."""
+    star = [[80 + 50 * float(np.cos(np.radians(90 + 144 * k))),
+             60 - 50 * float(np.sin(np.radians(90 + 144 * k)))] for k in range(5)]
+    r = _put(env, {"version": _version(env), "instances": [{"id": 2, "polygons": [star]}]})
+    assert r.status_code == 200, r.text
+    for m in (_stored(env.root), _mask_png(env)):
+        assert m[60, 80] == 2 and m[60, 20] == 0 and m[5, 80] == 0
+    got = env.client.get(URL, headers=env.h("reviewer")).json()["instances"]
+    assert [i["holes"] for i in got] == [False] and got[0]["pixels"] == r.json()["area"]
+
+
+def test_polygons_whose_edges_cross_too_many_rows_are_422_before_filling(env: Env) -> None:
+    from glassrecon_core.masks import MAX_EDGE_ROWS
+
+    n = MAX_EDGE_ROWS // (H - 1) + 10  # a zigzag from top to bottom, each edge H - 1 rows
+    assert n <= MAX_POLYGON_VERTICES
+    zigzag = [[i % W, (H - 1) * (i % 2)] for i in range(n)]
+    before = dataset.sample_paths(env.root, STEM).mask.read_bytes()
+    v = _version(env)
+    r = _put(env, {"version": v, "instances": [{"id": 1, "polygons": [zigzag]}]})
+    assert r.status_code == 422, r.text
+    assert r.json()["field"] == "instances[0].polygons[0]" and "rows" in r.json()["detail"]
+    assert dataset.sample_paths(env.root, STEM).mask.read_bytes() == before and _version(env) == v

@@ -175,3 +175,50 @@ def test_storage_form_splits_binary_masks():
     s = M.mask_summary(stored)
     assert s["count"] == 2 and s["area"] == 16 + 25
     assert M.mask_summary(None) == {"count": 0, "area": 0, "instances": []}
+
+
+def _pentagram(cx: float = 40, cy: float = 30, r: float = 25) -> list[list[float]]:
+    return [[cx + r * np.cos(np.radians(90 + 144 * k)), cy - r * np.sin(np.radians(90 + 144 * k))]
+            for k in range(5)]
+
+
+def test_self_intersecting_polygons_fill_by_the_non_zero_rule():
+    """The browser's canvas fills the outline with the non-zero rule; fillPoly's even-odd
+    rule alone left the middle of a pentagram (wound twice) empty."""
+    star = np.array(_pentagram())
+    m = M.rasterize_polygons([star], SHAPE)
+    assert m[30, 40]  # the centre, wound around twice
+    ref = np.zeros(SHAPE, np.uint8)
+    cv2.fillPoly(ref, [np.round(star * 256).astype(np.int32)], 1, shift=8)
+    assert not ref[30, 40] and (ref.astype(bool) <= m).all()  # everything fillPoly fills, more
+    t = np.linspace(0, 4 * np.pi, 120, endpoint=False)  # a circle drawn twice round
+    twice = M.rasterize_polygons([np.stack([40 + 20 * np.cos(t), 30 + 20 * np.sin(t)], 1)], SHAPE)
+    assert twice[30, 40] and twice[30, 55]
+    # an outer ring and an inner loop the other way round: winding 0 inside, a real hole
+    ring = [[5, 5], [70, 5], [70, 55], [5, 55], [5, 30], [25, 30], [25, 45], [50, 45],
+            [50, 15], [25, 15], [25, 30], [5, 30]]
+    m = M.rasterize_polygons([np.array(ring, float)], SHAPE)
+    assert m[10, 10] and not m[30, 40]
+    inst = M.rasterize_instances(_parse([{"id": 4, "polygons": [_pentagram()]}]), SHAPE)
+    assert inst[30, 40] == 4
+
+
+def test_simple_polygons_are_filled_exactly_as_fillpoly():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = int(rng.integers(3, 30))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+        rad = rng.uniform(1, 35, n)
+        p = np.clip(np.stack([40 + rad * np.cos(ang), 30 + rad * np.sin(ang)], 1), -0.5, [79.5, 59.5])
+        ref = np.zeros(SHAPE, np.uint8)
+        cv2.fillPoly(ref, [np.round(p * 256).astype(np.int32)], 1, shift=8)
+        assert np.array_equal(M.rasterize_polygons([p], SHAPE), ref.astype(bool))
+
+
+def test_edge_rows_are_bounded_before_any_filling():
+    zigzag = [[float(i % 80), float(59 * (i % 2))] for i in range(1000)]  # 1000 * 59 rows
+    with pytest.raises(MaskError, match="pixel rows") as exc:
+        _parse([{"id": 1, "polygons": [zigzag[:500]]}, {"id": 2, "polygons": [zigzag]}],
+               max_edge_rows=50_000)
+    assert exc.value.field == "instances[1].polygons[0]"
+    assert len(_parse([{"id": 1, "polygons": [zigzag]}], max_edge_rows=60_000)) == 1
