@@ -116,6 +116,11 @@ def _decode(segmentation: Any, height: int, width: int) -> npt.NDArray[np.bool_]
                                and math.isfinite(x) for x in poly)):
                 raise GlassReconError(
                     f"polygon {i} must be a flat list of 3 or more x, y pairs of finite numbers")
+            xs, ys = poly[0::2], poly[1::2]
+            if not (all(-w <= x <= 2 * w for x in xs) and all(-h <= y <= 2 * h for y in ys)):
+                raise GlassReconError(
+                    f"polygon {i} has points far outside the {w}x{h} image (x must be in "
+                    f"[{-w}, {2 * w}], y in [{-h}, {2 * h}])")
             polys.append([float(x) for x in poly])
         rle = mu.merge(mu.frPyObjects(polys, h, w))
     elif isinstance(segmentation, Mapping) and "counts" in segmentation:
@@ -131,7 +136,11 @@ def _decode(segmentation: Any, height: int, width: int) -> npt.NDArray[np.bool_]
                 raise GlassReconError(f"RLE counts add up to {sum(counts)}, not {h}x{w} = {h * w}")
             rle = mu.frPyObjects({"counts": counts, "size": [h, w]}, h, w)
         elif isinstance(counts, str | bytes):
-            rle = {"counts": counts.encode() if isinstance(counts, str) else counts, "size": [h, w]}
+            raw = counts.encode() if isinstance(counts, str) else counts
+            total = sum(_compressed_counts(raw))
+            if total != h * w:
+                raise GlassReconError(f"RLE counts add up to {total}, not {h}x{w} = {h * w}")
+            rle = {"counts": raw, "size": [h, w]}
         else:
             raise GlassReconError("RLE counts must be a list or a string")
     else:
@@ -144,6 +153,35 @@ def _decode(segmentation: Any, height: int, width: int) -> npt.NDArray[np.bool_]
     if m.ndim == 3:
         m = m[..., 0]
     return m.astype(bool)
+
+
+def _compressed_counts(raw: bytes) -> list[int]:
+    """The run lengths of a COCO compressed RLE string (``rleFrString`` of pycocotools,
+    which does not check them: a short or corrupt string decodes to whatever memory holds).
+    Raises GlassReconError for a character outside '0'..'o', a cut-off run or a negative
+    run length."""
+    counts: list[int] = []
+    p = 0
+    while p < len(raw):
+        x, k, more = 0, 0, True
+        while more:
+            if p >= len(raw):
+                raise GlassReconError("compressed RLE counts end inside a run length")
+            c = raw[p] - 48
+            if not 0 <= c < 64:
+                raise GlassReconError(f"compressed RLE counts hold {chr(raw[p])!r} (only '0'..'o')")
+            x |= (c & 0x1F) << (5 * k)
+            more = bool(c & 0x20)
+            p += 1
+            k += 1
+            if not more and c & 0x10:
+                x |= -1 << (5 * k)
+        if len(counts) > 2:
+            x += counts[-2]
+        if x < 0:
+            raise GlassReconError(f"compressed RLE run {len(counts)} has a negative length")
+        counts.append(x)
+    return counts
 
 
 def encode_instance(binary: npt.NDArray[np.bool_], *, mode: SegmentationMode = "auto"
@@ -265,6 +303,17 @@ def read_coco(path: str | Path) -> dict[str, Any]:
     return data
 
 
+def _ref(x: Any) -> int | str | None:
+    """A COCO id usable as a key (an integer or a string), else None."""
+    return x if isinstance(x, int | str) and not isinstance(x, bool) else None
+
+
+def _order(a: Mapping[str, Any]) -> tuple[int, int | str]:
+    """Annotations are drawn in id order: integers first, then strings, then the rest."""
+    ref = _ref(a.get("id"))
+    return (0, ref) if isinstance(ref, int) else (1, ref) if isinstance(ref, str) else (2, "")
+
+
 def _assign_ids(anns: list[dict[str, Any]]) -> list[int]:
     """Instance ids of an image's annotations: their ``attributes.glassrecon_id`` when every
     one has a distinct id in 1..255 (not 255 alone: that reads as a binary mask), else
@@ -295,7 +344,11 @@ def import_coco(
     per-entry report; with ``dry_run`` nothing is written."""
     r = Path(root)
     cats = [c for c in data.get("categories", []) if isinstance(c, Mapping)]
-    chosen = {c.get("id") for c in cats if c.get("name") == category}
+    named = [c.get("id") for c in cats if c.get("name") == category]
+    chosen = {ref for ref in map(_ref, named) if ref is not None}
+    if named and not chosen:
+        raise GlassReconError(f"the COCO category {category!r} needs an integer id, got "
+                              f"{', '.join(repr(x) for x in named)}")
     if not chosen:
         names = ", ".join(repr(c.get("name")) for c in cats) or "none"
         raise GlassReconError(f"the COCO file has no category named {category!r} (categories: {names})")
@@ -306,7 +359,18 @@ def import_coco(
         if not isinstance(a, Mapping):
             entries.append(CocoEntry("annotation", "?", "error", "not a JSON object"))
             continue
-        by_image.setdefault(a.get("image_id"), []).append(dict(a))
+        image_ref = _ref(a.get("image_id"))
+        if image_ref is None:
+            entries.append(CocoEntry("annotation", str(a.get("id")), "error",
+                                     f"image_id {a.get('image_id')!r} must be an integer or a string"))
+            continue
+        by_image.setdefault(image_ref, []).append(dict(a))
+    images = [img for img in data.get("images", []) if isinstance(img, Mapping)]
+    uses: dict[int | str, int] = {}
+    for img in images:
+        ref = _ref(img.get("id"))
+        if ref is not None:
+            uses[ref] = uses.get(ref, 0) + 1
     written = []
     seen_stems: dict[str, str] = {}
     for img in data.get("images", []):
@@ -316,7 +380,18 @@ def import_coco(
         name = str(img.get("file_name", ""))
         base = name.replace("\\", "/").rsplit("/", 1)[-1]
         stem = Path(base).stem
-        anns = sorted(by_image.pop(img.get("id"), []), key=lambda a: (str(type(a.get("id"))), a.get("id")))
+        image_ref = _ref(img.get("id"))
+        if image_ref is None:
+            entries.append(CocoEntry("image", name, "error",
+                                     f"id {img.get('id')!r} must be an integer or a string"))
+            continue
+        if uses[image_ref] > 1:  # whose annotations are whose cannot be told: none is written
+            n_anns = len(by_image.pop(image_ref, []))
+            entries.append(CocoEntry("image", name, "error",
+                                     f"image id {image_ref!r} is used by {uses[image_ref]} images "
+                                     f"({n_anns} annotation(s) ignored)"))
+            continue
+        anns = sorted(by_image.pop(image_ref, []), key=_order)
         if stem not in stems:
             entries.append(CocoEntry("image", name, "skipped",
                                      f"no sample named {stem!r} in {r} ({len(anns)} annotation(s) ignored)"))
@@ -342,9 +417,10 @@ def import_coco(
                                      f"{paths.mask} exists (use --overwrite to replace it)", stem))
             continue
         good: list[tuple[dict[str, Any], npt.NDArray[np.bool_]]] = []
+        refused = 0
         for a in anns:
             ref = str(a.get("id"))
-            if a.get("category_id") not in chosen:
+            if _ref(a.get("category_id")) not in chosen:
                 entries.append(CocoEntry("annotation", ref, "skipped",
                                          f"category {a.get('category_id')!r} is not {category!r}", stem))
                 continue
@@ -353,6 +429,7 @@ def import_coco(
             except GlassReconError as exc:
                 entries.append(CocoEntry("annotation", ref, "error", f"malformed segmentation: {exc}",
                                          stem))
+                refused += 1
                 continue
             if not m.any():
                 entries.append(CocoEntry("annotation", ref, "skipped", "empty segmentation", stem))
@@ -363,19 +440,35 @@ def import_coco(
                                      f"{len(good)} instances; a uint8 mask holds at most {MAX_INSTANCE_ID}",
                                      stem))
             continue
+        if refused and not good:  # an unreadable file must not blank a mask
+            entries.append(CocoEntry("image", name, "error",
+                                     f"none of its {refused} {category!r} annotation(s) could be "
+                                     f"read; {paths.mask} left as it is", stem))
+            continue
         ids = _assign_ids([a for a, _ in good])
         out = np.zeros((h, w), np.uint8)
-        for mid, (a, m) in zip(ids, good, strict=True):
+        for mid, (_a, m) in zip(ids, good, strict=True):
             out[m] = mid
-            entries.append(CocoEntry("annotation", str(a.get("id")), "imported",
-                                     f"instance {mid}, {int(m.sum())} px", stem))
+        left = np.bincount(out.ravel(), minlength=MAX_INSTANCE_ID + 1)
+        pixels = [int(left[mid]) for mid in ids]
+        if np.flatnonzero(left).tolist() == [0, MAX_INSTANCE_ID]:  # would read back as binary
+            out[out == MAX_INSTANCE_ID] = 1  # the only instance left (the others are covered)
+            ids = [1 if mid == MAX_INSTANCE_ID else mid for mid in ids]
+        for mid, px, (a, _m) in zip(ids, pixels, good, strict=True):
+            if px:
+                entries.append(CocoEntry("annotation", str(a.get("id")), "imported",
+                                         f"instance {mid}, {px} px", stem))
+            else:
+                entries.append(CocoEntry("annotation", str(a.get("id")), "skipped",
+                                         "covered entirely by later annotations", stem))
         stored = mask_for_storage(out, field=name)
         if not dry_run:
             with dataset.atomic_write(paths.mask) as f:
                 f.write(encode_mask_png(stored))
         written.append(stem)
         entries.append(CocoEntry("image", name, "imported",
-                                 f"{len(good)} instance(s) -> {paths.mask}", stem))
+                                 f"{sum(px > 0 for px in pixels)} instance(s) -> {paths.mask}",
+                                 stem))
     for image_id, anns in by_image.items():
         for a in anns:
             entries.append(CocoEntry("annotation", str(a.get("id")), "error",

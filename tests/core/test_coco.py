@@ -123,3 +123,109 @@ def test_import_reports_per_entry_and_keeps_existing(source: Path, tmp_path: Pat
     assert "synth_0002" in again.written
     with pytest.raises(GlassReconError, match="no category named 'window'"):
         coco.import_coco(dst, data, category="window")
+
+
+def _img(i, name, w=W, h=H):
+    return {"id": i, "file_name": name, "width": w, "height": h}
+
+
+SQUARE = [[10, 10, 30, 10, 30, 30, 10, 30]]
+
+
+def test_ids_of_any_json_type_are_reported_not_a_crash(source: Path, tmp_path: Path):
+    """A list or object as an id (image, image_id, category_id, annotation id) raised
+    TypeError (unhashable, unorderable) out of the whole import."""
+    dst = _empty_copy(source, tmp_path / "dst")
+    data = {
+        "images": [_img([1], "synth_0000.png"), _img(2, "synth_0001.png")],
+        "categories": [{"id": 1, "name": "glass"}],
+        "annotations": [
+            {"id": 1, "image_id": [1], "category_id": 1, "segmentation": SQUARE},
+            {"id": {}, "image_id": 2, "category_id": 1, "segmentation": SQUARE},
+            {"id": {}, "image_id": 2, "category_id": [1], "segmentation": SQUARE},
+            {"id": 4, "image_id": 2, "category_id": 1, "segmentation": [[40, 40, 50, 40, 50, 50]]},
+        ],
+    }
+    report = coco.import_coco(dst, data)
+    assert report.written == ("synth_0001",)
+    msgs = [e.message for e in report.problems]
+    assert any("id [1] must be" in m for m in msgs) and any("image_id [1] must be" in m for m in msgs)
+    assert any("category [1] is not 'glass'" in m for m in msgs)
+    m = dataset.read_mask(dataset.sample_paths(dst, "synth_0001").mask)
+    assert sorted(np.unique(m).tolist()) == [0, 1, 2]
+    with pytest.raises(GlassReconError, match="needs an integer id"):
+        coco.import_coco(dst, {**data, "categories": [{"id": [1], "name": "glass"}]})
+
+
+def test_duplicate_image_ids_write_nothing_for_them(source: Path, tmp_path: Path):
+    """Two images with one id: all the annotations went to the first, and the second
+    (with --overwrite) got an empty mask over its real one."""
+    dst = tmp_path / "dst"
+    shutil.copytree(source, dst)
+    before = {s: dataset.sample_paths(dst, s).mask.read_bytes() for s in ("synth_0000", "synth_0001")}
+    data = {"images": [_img(1, "synth_0000.png"), _img(1, "synth_0001.png"), _img(2, "synth_0002.png")],
+            "categories": [{"id": 1, "name": "glass"}],
+            "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "segmentation": SQUARE},
+                            {"id": 2, "image_id": 2, "category_id": 1, "segmentation": SQUARE}]}
+    report = coco.import_coco(dst, data, overwrite=True)
+    assert report.written == ("synth_0002",)
+    errs = [e for e in report.problems if e.what == "image"]
+    assert len(errs) == 2 and all("used by 2 images" in e.message for e in errs)
+    for s, b in before.items():
+        assert dataset.sample_paths(dst, s).mask.read_bytes() == b
+
+
+def test_unreadable_annotations_never_blank_an_existing_mask(source: Path, tmp_path: Path):
+    dst = tmp_path / "dst"
+    shutil.copytree(source, dst)
+    before = dataset.sample_paths(dst, "synth_0001").mask.read_bytes()
+    data = {"images": [_img(1, "synth_0001.png")], "categories": [{"id": 1, "name": "glass"}],
+            "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "segmentation": [[1, 2, 3]]}]}
+    report = coco.import_coco(dst, data, overwrite=True)
+    assert report.written == () and "left as it is" in report.problems[-1].message
+    assert dataset.sample_paths(dst, "synth_0001").mask.read_bytes() == before
+
+
+@pytest.mark.parametrize(("seg", "message"), [
+    ({"counts": "0", "size": [H, W]}, "add up to 0"),  # pycocotools decoded it to garbage
+    ({"counts": "P0", "size": [H, W]}, "add up to 0"),
+    ({"counts": "abc", "size": [H, W]}, "end inside a run"),
+    ({"counts": "0~", "size": [H, W]}, "'~'"),
+    ([[10, 10, 5e8, 10, 50, 50]], "far outside"),  # pycocotools crashed the process
+    ([[10, 10, 20, -1e9, 50, 50]], "far outside"),
+])
+def test_malformed_segmentations_are_refused_before_pycocotools(seg, message):
+    with pytest.raises(GlassReconError, match=message):
+        coco.decode_segmentation(seg, H, W)
+
+
+def test_compressed_rle_still_decodes_exactly():
+    from pycocotools import mask as mu
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        m = rng.random((H, W)) < rng.random()
+        rle = mu.encode(np.asfortranarray(m.astype(np.uint8)))
+        seg = {"counts": rle["counts"].decode(), "size": [H, W]}
+        assert np.array_equal(coco.decode_segmentation(seg, H, W), m)
+
+
+def test_overlaps_are_reported_as_they_are_stored(source: Path, tmp_path: Path):
+    """Later annotations are drawn over earlier ones: one covered entirely is not an
+    instance, and a 255 left alone (the binary form, read back split) becomes 1."""
+    dst = _empty_copy(source, tmp_path / "dst")
+    big = [[0, 0, 60, 0, 60, 60, 0, 60]]
+    data = {"images": [_img(1, "synth_0000.png")], "categories": [{"id": 1, "name": "glass"}],
+            "annotations": [
+                {"id": 1, "image_id": 1, "category_id": 1, "segmentation": SQUARE,
+                 "attributes": {"glassrecon_id": 3}},
+                {"id": 2, "image_id": 1, "category_id": 1, "segmentation": big,
+                 "attributes": {"glassrecon_id": 255}}]}
+    report = coco.import_coco(dst, data)
+    by_ref = {(e.what, e.ref): e for e in report.entries}
+    assert by_ref[("annotation", "1")].status == "skipped"
+    assert "covered" in by_ref[("annotation", "1")].message
+    assert by_ref[("annotation", "2")].message.startswith("instance 1,")
+    assert "1 instance(s)" in by_ref[("image", "synth_0000.png")].message
+    raw = cv2.imread(str(dataset.sample_paths(dst, "synth_0000").mask), cv2.IMREAD_UNCHANGED)
+    assert sorted(np.unique(raw).tolist()) == [0, 1]
