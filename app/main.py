@@ -83,6 +83,8 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     services.index.refresh()
     services.masks.reconcile_files()  # masks saved just before a crash, then their GT
     services.annotations.reconcile_files()
+    if st.segmentation_enabled:  # SAM models that cannot work fail the start, not a click
+        services.masks.segmenter()
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:

@@ -21,7 +21,8 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-__all__ = ["BEST_INDEX", "IOU", "RADIUS", "decoder", "encoder", "wrong_decoder"]
+__all__ = ["BEST_INDEX", "IOU", "RADIUS", "SAM_DECODER_INPUTS", "decoder", "encoder", "signature_decoder",
+           "wrong_decoder"]
 
 OPSET = 17
 #: Radius of the proposal disk around the first point, pixels of the 1024 frame.
@@ -156,3 +157,28 @@ def wrong_decoder(path: Path) -> Path:
     return _save(path, nodes,
                  [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, 8, 8])],
                  [helper.make_tensor_value_info("masks", TensorProto.FLOAT, [1, 3, 8, 8])], [])
+
+
+SAM_DECODER_INPUTS: dict[str, tuple[int, list[Any]]] = {
+    "image_embeddings": (TensorProto.FLOAT, [1, 256, 64, 64]),
+    "point_coords": (TensorProto.FLOAT, [1, "num_points", 2]),
+    "point_labels": (TensorProto.FLOAT, [1, "num_points"]),
+    "mask_input": (TensorProto.FLOAT, [1, 1, 256, 256]),
+    "has_mask_input": (TensorProto.FLOAT, [1]),
+    "orig_im_size": (TensorProto.FLOAT, [2]),
+}
+
+
+def signature_decoder(path: Path, **changed: tuple[int, list[Any]]) -> Path:
+    """A model with the decoder's six inputs (``changed``: name -> (onnx element type,
+    shape) instead of SAM's) that only loads: masks = mask_input, iou_predictions =
+    has_mask_input (for signature checks, not for segmenting)."""
+    sig = {**SAM_DECODER_INPUTS, **changed}
+    nodes = [helper.make_node("Identity", ["mask_input"], ["masks"]),
+             helper.make_node("Identity", ["has_mask_input"], ["iou_predictions"])]
+    mt, ms = sig["mask_input"]
+    ht, hs = sig["has_mask_input"]
+    return _save(path, nodes,
+                 [helper.make_tensor_value_info(n, t, s) for n, (t, s) in sig.items()],
+                 [helper.make_tensor_value_info("masks", mt, ms),
+                  helper.make_tensor_value_info("iou_predictions", ht, hs)], [])

@@ -345,7 +345,7 @@ class MaskService:
             get_sample_row(s, stem)
         rgb = self.store.load(stem).sample.rgb
         try:
-            check_prompt(points, labels, box, rgb.shape[:2])
+            check_prompt(points, labels, box, rgb.shape[:2], size=seg.input_size)
         except MaskError as exc:
             raise _invalid(exc) from None
         try:

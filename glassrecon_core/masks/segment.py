@@ -70,6 +70,9 @@ MAX_PROMPT_POINTS = 64
 #: The names of the decoder inputs of ``scripts/export_onnx_model.py``, in its order.
 DECODER_INPUTS = ("image_embeddings", "point_coords", "point_labels", "mask_input",
                   "has_mask_input", "orig_im_size")
+#: The rank of each decoder input (all float32), as the export writes them.
+_DECODER_RANKS = {"image_embeddings": 4, "point_coords": 3, "point_labels": 2, "mask_input": 4,
+                  "has_mask_input": 1, "orig_im_size": 1}
 #: Where the app keeps cached embeddings, relative to the dataset root.
 CACHE_DIR = ".glassrecon/sam-cache"
 
@@ -128,13 +131,19 @@ def check_prompt(
     shape: tuple[int, int],
     *,
     max_points: int = MAX_PROMPT_POINTS,
+    size: int = SAM_INPUT_SIZE,
 ) -> None:
     """Validate a prompt for an image of ``shape`` (H, W); MaskError names the field.
 
     points: [[u, v], ...] pixels inside the image; labels: one per point, 1 (glass) or 0
     (not glass); box: [u0, v0, u1, v1] inside the image with u0 < u1, v0 < v1, or None.
-    At least one point or a box; at most ``max_points`` points."""
+    At least one point or a box; at most ``max_points`` points. An image whose short side
+    SAM's resize to ``size`` (the encoder's input side) would round to 0 pixels is refused
+    (MaskError without a field)."""
     h, w = int(shape[0]), int(shape[1])
+    if min(resized_hw((h, w), size)) < 1:  # SAM's resize (and its decoder's crop): empty
+        raise MaskError(f"the {w}x{h} image is too thin for Segment Anything: its short side "
+                        f"resizes to 0 of {size} pixels")
 
     def inside(u: float, v: float) -> bool:
         return -0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5
@@ -208,6 +217,10 @@ def _dim(d: Any) -> int | None:
     return d if isinstance(d, int) and d > 0 else None
 
 
+def _shape(dims: Sequence[int | None]) -> str:
+    return "(" + ", ".join("?" if d is None else str(d) for d in dims) + ")"
+
+
 class SamSegmenter:
     """Segment Anything from two local ONNX files (see the module docstring).
 
@@ -258,7 +271,8 @@ class SamSegmenter:
                 f"{self.encoder_path}: the encoder needs one float32 input (1, 3, S, S), "
                 f"found {found}")
         shape = enc_in[0].shape
-        if _dim(shape[1]) not in (None, 3) or _dim(shape[2]) != _dim(shape[3]):
+        if (_dim(shape[0]) not in (None, 1) or _dim(shape[1]) not in (None, 3)
+                or _dim(shape[2]) != _dim(shape[3])):
             raise SegmentationError(
                 f"{self.encoder_path}: the encoder needs a square RGB input (1, 3, S, S), found {found}")
         self.encoder_input = enc_in[0].name
@@ -276,8 +290,25 @@ class SamSegmenter:
             raise SegmentationError(
                 f"{self.decoder_path}: the decoder needs the inputs of segment-anything's "
                 f"scripts/export_onnx_model.py ({', '.join(DECODER_INPUTS)}); found {have}")
+        for n, rank in _DECODER_RANKS.items():
+            inp = names[n]
+            if inp.type != "tensor(float)" or len(inp.shape) != rank:
+                raise SegmentationError(
+                    f"{self.decoder_path}: the decoder input '{n}' must be float32 of rank "
+                    f"{rank} (as segment-anything's scripts/export_onnx_model.py writes it), "
+                    f"found {inp.type} {list(inp.shape)}")
+        if _dim(names["orig_im_size"].shape[0]) not in (None, 2):
+            raise SegmentationError(f"{self.decoder_path}: the decoder input 'orig_im_size' "
+                                    f"must hold (H, W), found {list(names['orig_im_size'].shape)}")
         emb = names["image_embeddings"].shape
         self.embedding_shape = tuple(_dim(d) for d in emb)
+        enc_shape = tuple(_dim(d) for d in enc_out[0].shape)
+        if any(a is not None and b is not None and a != b
+               for a, b in zip(enc_shape, self.embedding_shape, strict=True)):
+            raise SegmentationError(
+                f"{self.encoder_path} and {self.decoder_path} do not fit together: the encoder "
+                f"writes embeddings {_shape(enc_shape)}, the decoder reads image_embeddings "
+                f"{_shape(self.embedding_shape)} (export both from the same SAM model)")
         mask_in = names["mask_input"].shape
         self.mask_input_size = (_dim(mask_in[2]) or MASK_INPUT_SIZE,
                                 _dim(mask_in[3]) or MASK_INPUT_SIZE) if len(mask_in) == 4 \
@@ -377,7 +408,7 @@ class SamSegmenter:
         H, W = int(img.shape[0]), int(img.shape[1])
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         labs = np.asarray(labels, dtype=np.int64).reshape(-1)
-        check_prompt(pts.tolist(), labs.tolist(), box, (H, W))
+        check_prompt(pts.tolist(), labs.tolist(), box, (H, W), size=self.input_size)
         emb = self.embedding(img)
         coords, plabels = prompt_arrays(pts, labs, box, (H, W), self.input_size)
         feeds = {

@@ -501,3 +501,19 @@ def test_polygons_whose_edges_cross_too_many_rows_are_422_before_filling(env: En
     assert r.status_code == 422, r.text
     assert r.json()["field"] == "instances[0].polygons[0]" and "rows" in r.json()["detail"]
     assert dataset.sample_paths(env.root, STEM).mask.read_bytes() == before and _version(env) == v
+
+
+def test_sam_models_that_do_not_fit_stop_the_server_at_start(dataset_dir: Path, tmp_path: Path,
+                                                              capsys) -> None:
+    """They loaded lazily: the server started, /api/meta said segmentation works, and the
+    first click got a 503."""
+    from app.cli import main
+
+    enc = sam_models.encoder(tmp_path / "enc512.onnx", size=512)
+    dec = sam_models.decoder(tmp_path / "dec.onnx")
+    with pytest.raises(Exception, match="do not fit together"):
+        make_env(dataset_dir, sam_encoder=enc, sam_decoder=dec)
+    assert main(["serve", str(dataset_dir), "--sam-encoder", str(enc), "--sam-decoder", str(dec),
+                 "--port", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "do not fit together" in err and "enc512.onnx" in err and "Traceback" not in err

@@ -107,3 +107,33 @@ def test_wrong_models_are_refused(models, tmp_path):
     corrupt.write_bytes(b"not onnx")
     with pytest.raises(SegmentationError, match="not a loadable ONNX model"):
         S.SamSegmenter(corrupt, models["dec"])
+
+
+def test_models_that_do_not_fit_are_refused_at_load(models, tmp_path):
+    """An encoder for another input size, or a decoder input of another type or rank,
+    loaded fine and failed at the first click (503 'inference failed' or 'does not fit')."""
+    from onnx import TensorProto
+
+    small = sam_models.encoder(tmp_path / "enc512.onnx", size=512)  # embeddings 32x32
+    with pytest.raises(SegmentationError, match=r"do not fit together.*\(1, 256, 32, 32\).*"
+                                                r"\(1, 256, 64, 64\)"):
+        S.SamSegmenter(small, models["dec"])
+    S.SamSegmenter(models["enc"], sam_models.signature_decoder(tmp_path / "ok.onnx"))
+    for name, sig, what in [
+        ("orig_im_size", (TensorProto.INT64, [2]), "'orig_im_size' must be float32"),
+        ("point_labels", (TensorProto.INT32, [1, "n"]), "'point_labels' must be float32"),
+        ("point_coords", (TensorProto.FLOAT, ["n", 2]), "'point_coords' must be float32 of rank 3"),
+        ("orig_im_size", (TensorProto.FLOAT, [3]), "must hold \\(H, W\\)"),
+    ]:
+        dec = sam_models.signature_decoder(tmp_path / f"{name}.onnx", **{name: sig})
+        with pytest.raises(SegmentationError, match=what):
+            S.SamSegmenter(models["enc"], dec)
+
+
+def test_a_very_thin_image_is_refused_before_the_models():
+    """SAM resizes a 1x3000 image to 0x1024: cv2.resize raised a bare cv2.error (a 500)."""
+    assert S.resized_hw((1, 3000)) == (0, 1024)
+    with pytest.raises(MaskError, match="too thin") as exc:
+        S.check_prompt([[1500, 0]], [1], None, (1, 3000))
+    assert exc.value.field is None
+    S.check_prompt([[1500, 1]], [1], None, (2, 3000))  # int(0.68 + 0.5) = 1 row: fine
