@@ -274,8 +274,8 @@ def check_keep(
     instances: Sequence[PolygonInstance] = (), *, field: str = "keep",
 ) -> tuple[int, ...]:
     """Validate ``keep``, ids of the stored (H, W) id mask to keep pixel for pixel: each
-    present in ``stored``, none twice, none also given as polygons. MaskError names
-    ``keep[i]``."""
+    present in ``stored`` and at most 255 (a 16-bit mask made elsewhere may hold more), none
+    twice, none also given as polygons. MaskError names ``keep[i]``."""
     present = set() if stored is None else {int(i) for i in np.unique(np.asarray(stored)) if i}
     given = {inst.id for inst in instances}
     out: list[int] = []
@@ -286,6 +286,10 @@ def check_keep(
         if k not in present:
             ids = ", ".join(str(x) for x in sorted(present)) or "none"
             raise MaskError(f"instance {k} is not in the stored mask (ids: {ids})", field=where)
+        if k > MAX_INSTANCE_ID:  # a 16-bit mask made elsewhere: a save writes uint8 ids
+            raise MaskError(f"instance {k} cannot be kept: a saved mask holds ids "
+                            f"1..{MAX_INSTANCE_ID}; send it as polygons (or a PNG) with an id "
+                            f"in 1..{MAX_INSTANCE_ID - 1}", field=where)
         if k in out:
             raise MaskError(f"instance {k} is listed twice", field=where)
         if k in given:

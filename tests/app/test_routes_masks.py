@@ -517,3 +517,26 @@ def test_sam_models_that_do_not_fit_stop_the_server_at_start(dataset_dir: Path, 
                  "--port", "0"]) == 2
     err = capsys.readouterr().err
     assert "do not fit together" in err and "enc512.onnx" in err and "Traceback" not in err
+
+
+def test_keeping_an_id_above_255_of_a_16_bit_mask_is_422(env: Env) -> None:
+    """A 16-bit mask made elsewhere reads with ids above 255; keeping one raised
+    OverflowError (a 500) when it was copied into the uint8 mask."""
+    p = dataset.sample_paths(env.root, STEM).mask
+    m = _stored(env.root).astype(np.uint16)
+    m[m == 3] = 300
+    cv2.imwrite(str(p), m)
+    got = env.client.get(URL, headers=env.h("annotator")).json()
+    assert [i["id"] for i in got["instances"]] == [1, 2, 300]
+    before = p.read_bytes()
+    r = _put(env, {"version": got["version"], "instances": [], "keep": [1, 300]})
+    assert r.status_code == 422, r.text
+    assert r.json()["field"] == "keep[1]" and "1..255" in r.json()["detail"]
+    assert p.read_bytes() == before and _version(env) == got["version"]
+    # as polygons with a uint8 id it saves, and the others are kept
+    out = env.client.get(URL + "?exact=true", headers=env.h("annotator")).json()
+    polys = next(i["polygons"] for i in out["instances"] if i["id"] == 300)
+    r = _put(env, {"version": got["version"], "instances": [{"id": 3, "polygons": polys}],
+                   "keep": [1, 2]})
+    assert r.status_code == 200, r.text
+    assert np.array_equal(_stored(env.root) == 3, m == 300)
