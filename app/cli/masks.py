@@ -50,16 +50,29 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.set_defaults(func=_export)
 
 
+def _writable_file(path: str, flag: str) -> Path:
+    """``path`` as a file to write: CliError (before any work) when it is a directory."""
+    p = Path(path)
+    if p.is_dir():
+        raise CliError(f"{flag} {p} is a directory; give a file name")
+    return p
+
+
 def _import(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset)
+    report_path = _writable_file(args.report, "--report") if args.report else None
     report = import_coco(root, read_coco(args.file), category=args.category,
                          overwrite=args.overwrite, dry_run=args.dry_run)
     for entry in report.problems:
         where = f" ({entry.stem})" if entry.stem else ""
         print(f"{entry.status} {entry.what} {entry.ref}{where}: {entry.message}",  # noqa: T201
               file=sys.stderr)
-    if args.report:
-        dataset.write_json(args.report, report.to_json())
+    if report_path is not None:
+        try:
+            dataset.write_json(report_path, report.to_json())
+        except OSError as exc:
+            raise CliError(f"cannot write the report {report_path}: {exc.strerror or exc} "
+                           f"(the import itself is done)") from None
     verb = "would write" if args.dry_run else "wrote"
     n_ann = sum(e.what == "annotation" and e.status == "imported" for e in report.entries)
     print(f"{verb} {len(report.written)} mask(s) with {n_ann} instance(s); "  # noqa: T201
@@ -71,12 +84,15 @@ def _import(args: argparse.Namespace) -> int:
 
 def _export(args: argparse.Namespace) -> int:
     root = existing_dir(args.dataset)
-    out = Path(args.file)
+    out = _writable_file(args.file, "FILE.json")
     if out.exists() and not args.overwrite:
         raise CliError(f"{out} exists (use --overwrite to replace it)")
     data = export_coco(root, category=args.category, mode=args.segmentation)
-    with dataset.atomic_write(out, "w") as f:
-        json.dump(data, f)
+    try:
+        with dataset.atomic_write(out, "w") as f:
+            json.dump(data, f)
+    except OSError as exc:
+        raise CliError(f"cannot write {out}: {exc.strerror or exc}") from None
     n_poly = sum(isinstance(a["segmentation"], list) for a in data["annotations"])
     print(f"wrote {len(data['images'])} image(s), {len(data['annotations'])} instance(s) "  # noqa: T201
           f"({n_poly} as polygons, {len(data['annotations']) - n_poly} as RLE) to {out}")

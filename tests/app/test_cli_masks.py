@@ -63,3 +63,22 @@ def test_serve_needs_both_sam_models(dataset_dir: Path, tmp_path: Path, capsys) 
     assert main(["serve", str(dataset_dir), "--sam-encoder", str(enc),
                  "--sam-decoder", str(tmp_path / "missing.onnx")]) == 2
     assert "SAM decoder model not found" in capsys.readouterr().err
+
+
+def test_a_directory_as_output_is_one_line_before_any_work(dataset_dir: Path, tmp_path: Path,
+                                                           capsys) -> None:
+    """export-coco to a directory and import-coco --report to one raised IsADirectoryError
+    (a traceback), the import after it had already written the masks."""
+    out = tmp_path / "glass.json"
+    assert main(["masks", "export-coco", str(dataset_dir), str(out)]) == 0
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    capsys.readouterr()
+    assert main(["masks", "export-coco", str(dataset_dir), str(folder), "--overwrite"]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    dst = tmp_path / "dst"
+    shutil.copytree(dataset_dir, dst, ignore=shutil.ignore_patterns("masks", ".glassrecon"))
+    assert main(["masks", "import-coco", str(dst), str(out), "--report", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "--report" in err and "is a directory" in err and "Traceback" not in err
+    assert not (dst / "masks").exists()  # refused before anything was written
