@@ -217,12 +217,6 @@ def _winding_field(q: npt.NDArray[np.float64], shape: tuple[int, int]) -> npt.ND
     n = np.ceil(hi).astype(np.int64) - r0
     keep = n > 0
     ax, ay, bx, by, r0, n = ax[keep], ay[keep], bx[keep], by[keep], r0[keep], n[keep]
-    # |winding| <= half the edges a row crosses: below 4 on every row, nothing is wound twice
-    r0c = np.clip(r0, 0, h)
-    active = np.cumsum(np.bincount(r0c, minlength=h + 1)
-                       - np.bincount(np.clip(r0 + n, 0, h), minlength=h + 1))
-    if active.max(initial=0) < 4:
-        return np.zeros((h, w), np.int64)
     edge = np.repeat(np.arange(len(n)), n)
     rows = r0[edge] + (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n))
     x = ax[edge] + (rows - ay[edge]) * (bx - ax)[edge] / (by - ay)[edge]
@@ -234,6 +228,23 @@ def _winding_field(q: npt.NDArray[np.float64], shape: tuple[int, int]) -> npt.ND
     return np.cumsum(diff.reshape(h, width), axis=1)[:, :w].round().astype(np.int64)
 
 
+def _may_wind_twice(fixed: npt.NDArray[np.int32]) -> bool:
+    """Whether a polygon (fixed-point (N, 1, 2)) could wind around a pixel centre twice: it
+    needs 5 or more edges and a pixel row crossed by 4 or more of them (|winding| is at most
+    half the edges a row crosses). O(N log N), no pixels touched."""
+    if len(fixed) < 5:
+        return False
+    v = fixed[:, 0, 1].astype(np.int64)
+    lo, hi = np.minimum(v, np.roll(v, -1)), np.maximum(v, np.roll(v, -1))
+    r0, r1 = -((-lo) // (1 << _SHIFT)), -((-hi) // (1 << _SHIFT))  # rows r0 <= r < r1
+    crossing = r1 > r0
+    if int(crossing.sum()) < 4:
+        return False
+    starts, ends = np.sort(r0[crossing]), np.sort(r1[crossing])
+    active = np.arange(1, len(starts) + 1) - np.searchsorted(ends, starts, side="right")
+    return bool(active.max() >= 4)
+
+
 def fill_polygon(out: npt.NDArray[np.uint8], poly: npt.ArrayLike, value: int) -> None:
     """Set ``value`` in ``out`` (H, W) uint8 (in place) on the pixels of one polygon (N, 2)
     [u, v] pixels (vertices kept to 1/256 px): ``cv2.fillPoly``'s pixels (centres inside,
@@ -241,6 +252,9 @@ def fill_polygon(out: npt.NDArray[np.uint8], poly: npt.ArrayLike, value: int) ->
     winds around twice or more, which fillPoly's even-odd rule leaves empty: the non-zero
     winding rule, as a browser's canvas fills the same outline."""
     fixed = _fixed(poly)
+    if not _may_wind_twice(fixed):  # fillPoly's even-odd rule is the non-zero rule here
+        cv2.fillPoly(out, [fixed], int(value), lineType=cv2.LINE_8, shift=_SHIFT)
+        return
     h, w = out.shape
     q = fixed.reshape(-1, 2).astype(np.float64) / (1 << _SHIFT)
     x0, y0 = max(int(math.floor(q[:, 0].min())), 0), max(int(math.floor(q[:, 1].min())), 0)
