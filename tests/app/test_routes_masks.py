@@ -437,3 +437,106 @@ def test_a_mask_save_that_cannot_be_written_commits_nothing(
     assert r.status_code == 200, r.text  # not 409: the failed save committed nothing
     assert r.json()["version"] == v + 1
     assert _stored(env.root).max() == 1 and _stored(env.root)[30, 30] == 1
+
+
+# ------------------------------------------------------------------ found by a hostile client
+
+
+@pytest.mark.parametrize(("body", "field"), [
+    # 7 drawn first, then 255 over all of it: only 255 would be left
+    ({"instances": [{"id": 7, "polygons": [[[20, 20], [30, 20], [30, 30]]]},
+                    {"id": 255, "polygons": [[[0, 0], [100, 0], [100, 100], [0, 100]]]}]},
+     "instances[1].id"),
+    # 255 kept, everything else dropped
+    ({"instances": [], "keep": [255]}, "keep[0]"),
+])
+def test_a_mask_left_with_only_id_255_is_refused(env: Env, body: dict[str, Any], field: str) -> None:
+    """A mask whose only id is 255 is the binary form, read back split into 1..K: the save's
+    answer would say 255 while GET, mask.png and the clicks' panes say 1."""
+    setup = _put(env, {"version": _version(env), "instances": [
+        {"id": 3, "polygons": [SQUARE]}, {"id": 255, "polygons": [TRIANGLE]}]})
+    assert setup.status_code == 200, setup.text
+    assert sorted(np.unique(_stored(env.root)).tolist()) == [0, 3, 255]
+    before = dataset.sample_paths(env.root, STEM).mask.read_bytes()
+    v = _version(env)
+    r = _put(env, {"version": v, **body})
+    assert r.status_code == 422, r.text
+    assert r.json()["field"] == field and "255" in r.json()["detail"]
+    assert dataset.sample_paths(env.root, STEM).mask.read_bytes() == before and _version(env) == v
+    # 255 next to another surviving id is fine, and every view shows the same ids
+    ok = _put(env, {"version": v, "instances": [{"id": 255, "polygons": [TRIANGLE]}], "keep": [3]})
+    assert ok.status_code == 200, ok.text
+    got = env.client.get(URL, headers=env.h("reviewer")).json()
+    assert [i["id"] for i in ok.json()["instances"]] == [i["id"] for i in got["instances"]] == [3, 255]
+
+
+def _mask_png(env: Env) -> np.ndarray:
+    r = env.client.get(f"/api/samples/{STEM}/mask.png", headers=env.h("reviewer"))
+    assert r.status_code == 200
+    return cv2.imdecode(np.frombuffer(r.content, np.uint8), cv2.IMREAD_UNCHANGED)
+
+
+def test_a_self_intersecting_polygon_is_stored_as_the_page_shows_it(env: Env) -> None:
+    """The page fills outlines with the canvas' non-zero rule: a pentagram is a filled star
+    there, and must be one in the stored mask (fillPoly's even-odd rule left a hole)."""
+    star = [[80 + 50 * float(np.cos(np.radians(90 + 144 * k))),
+             60 - 50 * float(np.sin(np.radians(90 + 144 * k)))] for k in range(5)]
+    r = _put(env, {"version": _version(env), "instances": [{"id": 2, "polygons": [star]}]})
+    assert r.status_code == 200, r.text
+    for m in (_stored(env.root), _mask_png(env)):
+        assert m[60, 80] == 2 and m[60, 20] == 0 and m[5, 80] == 0
+    got = env.client.get(URL, headers=env.h("reviewer")).json()["instances"]
+    assert [i["holes"] for i in got] == [False] and got[0]["pixels"] == r.json()["area"]
+
+
+def test_polygons_whose_edges_cross_too_many_rows_are_422_before_filling(env: Env) -> None:
+    from glassrecon_core.masks import MAX_EDGE_ROWS
+
+    n = MAX_EDGE_ROWS // (H - 1) + 10  # a zigzag from top to bottom, each edge H - 1 rows
+    assert n <= MAX_POLYGON_VERTICES
+    zigzag = [[i % W, (H - 1) * (i % 2)] for i in range(n)]
+    before = dataset.sample_paths(env.root, STEM).mask.read_bytes()
+    v = _version(env)
+    r = _put(env, {"version": v, "instances": [{"id": 1, "polygons": [zigzag]}]})
+    assert r.status_code == 422, r.text
+    assert r.json()["field"] == "instances[0].polygons[0]" and "rows" in r.json()["detail"]
+    assert dataset.sample_paths(env.root, STEM).mask.read_bytes() == before and _version(env) == v
+
+
+def test_sam_models_that_do_not_fit_stop_the_server_at_start(dataset_dir: Path, tmp_path: Path,
+                                                              capsys) -> None:
+    """They loaded lazily: the server started, /api/meta said segmentation works, and the
+    first click got a 503."""
+    from app.cli import main
+
+    enc = sam_models.encoder(tmp_path / "enc512.onnx", size=512)
+    dec = sam_models.decoder(tmp_path / "dec.onnx")
+    with pytest.raises(Exception, match="do not fit together"):
+        make_env(dataset_dir, sam_encoder=enc, sam_decoder=dec)
+    assert main(["serve", str(dataset_dir), "--sam-encoder", str(enc), "--sam-decoder", str(dec),
+                 "--port", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "do not fit together" in err and "enc512.onnx" in err and "Traceback" not in err
+
+
+def test_keeping_an_id_above_255_of_a_16_bit_mask_is_422(env: Env) -> None:
+    """A 16-bit mask made elsewhere reads with ids above 255; keeping one raised
+    OverflowError (a 500) when it was copied into the uint8 mask."""
+    p = dataset.sample_paths(env.root, STEM).mask
+    m = _stored(env.root).astype(np.uint16)
+    m[m == 3] = 300
+    cv2.imwrite(str(p), m)
+    got = env.client.get(URL, headers=env.h("annotator")).json()
+    assert [i["id"] for i in got["instances"]] == [1, 2, 300]
+    before = p.read_bytes()
+    r = _put(env, {"version": got["version"], "instances": [], "keep": [1, 300]})
+    assert r.status_code == 422, r.text
+    assert r.json()["field"] == "keep[1]" and "1..255" in r.json()["detail"]
+    assert p.read_bytes() == before and _version(env) == got["version"]
+    # as polygons with a uint8 id it saves, and the others are kept
+    out = env.client.get(URL + "?exact=true", headers=env.h("annotator")).json()
+    polys = next(i["polygons"] for i in out["instances"] if i["id"] == 300)
+    r = _put(env, {"version": got["version"], "instances": [{"id": 3, "polygons": polys}],
+                   "keep": [1, 2]})
+    assert r.status_code == 200, r.text
+    assert np.array_equal(_stored(env.root) == 3, m == 300)
