@@ -131,8 +131,11 @@ class ImageService:
             mask = self.store.load(stem).sample.mask
             if style == "overlay":
                 return encode_png(colormap.instance_overlay(mask, alpha=alpha)), {}
-            if int(mask.max(initial=0)) > 255:
-                raise InvalidInput("style", "more than 255 instances: use style=overlay")
+            top = int(mask.max(initial=0))
+            if top > 255:  # ids, not a count: a 16-bit mask made elsewhere may skip numbers
+                n = int(np.count_nonzero(np.unique(mask)))
+                raise InvalidInput("style", f"instance ids above 255 (the largest is {top}, "
+                                   f"{n} instance(s)) do not fit the 8-bit ids PNG: use style=overlay")
             return encode_png(mask.astype(np.uint8), rgb=False), {}
 
         return self._serve(etag_of("mask", stem, sig, style, alpha), if_none_match,

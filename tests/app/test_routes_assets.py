@@ -150,3 +150,17 @@ def test_sample_page_routes(env: Env) -> None:
         assert env.client.get(f"/{page}/{STEM}").status_code in (401, 303, 307)
     assert env.client.get(f"/nosuchpage/{STEM}", headers=env.h("annotator")).status_code == 404
     assert env.client.get("/annotate/..%2Fetc", headers=env.h("annotator")).status_code in (404, 422)
+
+
+def test_mask_ids_above_255_say_which(env: Env) -> None:
+    """A 16-bit mask made elsewhere with ids 1, 2 and 300: the ids PNG cannot hold 300 and
+    says so (3 instances, not "more than 255"); the overlay still works."""
+    m = np.zeros((H, W), np.uint16)
+    m[2:10, 2:10], m[12:20, 2:10], m[2:10, 20:30] = 1, 2, 300
+    assert cv2.imwrite(str(env.root / "masks" / f"{STEM}.png"), m)
+    h = env.h("reviewer")
+    r = env.client.get(f"{BASE}/mask.png?style=ids", headers=h)
+    assert r.status_code == 422 and r.json()["field"] == "style", r.text
+    assert "the largest is 300, 3 instance(s)" in r.json()["detail"]
+    r = env.client.get(f"{BASE}/mask.png?style=overlay", headers=h)
+    assert r.status_code == 200 and _png(r.content).shape == (H, W, 4)
