@@ -39,6 +39,7 @@ from .polygons import MAX_INSTANCE_ID, encode_mask_png, mask_for_storage
 
 __all__ = [
     "DEFAULT_CATEGORY",
+    "UNMASKED_KEY",
     "CocoEntry",
     "CocoReport",
     "SegmentationMode",
@@ -50,6 +51,9 @@ __all__ = [
 ]
 
 DEFAULT_CATEGORY = "glass"
+#: An image key of GlassRecon's COCO export: the sample had no mask file (not yet masked),
+#: as opposed to a mask with no glass; the import writes no mask for such an image.
+UNMASKED_KEY = "glassrecon_unmasked"
 SegmentationMode = Literal["auto", "polygon", "rle"]
 
 
@@ -211,7 +215,9 @@ def export_coco(
 ) -> dict[str, Any]:
     """The COCO JSON (a dict) of the samples ``stems`` (default: all) of dataset ``root``:
     every sample is an image (file name = the RGB's base name), every instance of its mask
-    an annotation of ``category``; samples without a mask file have no annotations."""
+    an annotation of ``category``; samples without a mask file have no annotations and are
+    marked ``"glassrecon_unmasked": true`` (:data:`UNMASKED_KEY`), so that an import keeps
+    them unmasked instead of writing an empty ("no glass") mask."""
     if mode not in ("auto", "polygon", "rle"):
         raise GlassReconError(f"unknown segmentation mode {mode!r}: use auto, polygon or rle")
     r = Path(root)
@@ -227,7 +233,7 @@ def export_coco(
             ids = None
             h, w = dataset.read_rgb(paths.rgb).shape[:2]
         images.append({"id": image_id, "file_name": paths.rgb.name, "width": int(w),
-                       "height": int(h)})
+                       "height": int(h), **({} if has_mask else {UNMASKED_KEY: True})})
         if ids is None:
             continue
         for mid in (int(i) for i in np.unique(ids) if i != 0):
@@ -392,6 +398,11 @@ def import_coco(
                                      f"({n_anns} annotation(s) ignored)"))
             continue
         anns = sorted(by_image.pop(image_ref, []), key=_order)
+        if img.get(UNMASKED_KEY) is True and not anns:  # exported from a sample without a mask
+            entries.append(CocoEntry("image", name, "skipped",
+                                     "not masked where it was exported (no glass marked yet): no "
+                                     "mask written", stem if stem in stems else None))
+            continue
         if stem not in stems:
             entries.append(CocoEntry("image", name, "skipped",
                                      f"no sample named {stem!r} in {r} ({len(anns)} annotation(s) ignored)"))

@@ -229,3 +229,28 @@ def test_overlaps_are_reported_as_they_are_stored(source: Path, tmp_path: Path):
     assert "1 instance(s)" in by_ref[("image", "synth_0000.png")].message
     raw = cv2.imread(str(dataset.sample_paths(dst, "synth_0000").mask), cv2.IMREAD_UNCHANGED)
     assert sorted(np.unique(raw).tolist()) == [0, 1]
+
+
+def test_a_sample_without_mask_stays_unmasked_through_a_round_trip(source: Path, tmp_path: Path):
+    """"No glass marked yet" (no mask file) and "no glass" (an empty mask) differ: the export
+    marks the first, the import writes no mask for it; an empty mask stays an empty mask, and
+    a plain COCO image without annotations (another tool's) is still an empty mask."""
+    src = tmp_path / "src"
+    shutil.copytree(source, src)
+    dataset.sample_paths(src, "synth_0000").mask.unlink()  # not masked yet
+    cv2.imwrite(str(dataset.sample_paths(src, "synth_0002").mask), np.zeros((H, W), np.uint8))
+    data = coco.export_coco(src)
+    flags = {i["file_name"]: i.get(coco.UNMASKED_KEY) for i in data["images"]}
+    assert flags == {"synth_0000.png": True, "synth_0001.png": None, "synth_0002.png": None}
+    dst = _empty_copy(src, tmp_path / "dst")
+    report = coco.import_coco(dst, json.loads(json.dumps(data)))
+    assert sorted(report.written) == ["synth_0001", "synth_0002"]
+    assert not dataset.sample_paths(dst, "synth_0000").mask.exists()
+    assert any(e.stem == "synth_0000" and e.status == "skipped" and "not masked" in e.message
+               for e in report.entries)
+    assert not cv2.imread(str(dataset.sample_paths(dst, "synth_0002").mask), cv2.IMREAD_UNCHANGED).any()
+    plain = json.loads(json.dumps(data))
+    for img in plain["images"]:
+        img.pop(coco.UNMASKED_KEY, None)
+    dst2 = _empty_copy(src, tmp_path / "dst2")
+    assert "synth_0000" in coco.import_coco(dst2, plain).written  # COCO's own meaning: no glass
