@@ -171,8 +171,11 @@ def fit_instance(
     than ``max_window_fraction`` of the image is not worth it and the whole image is used.
 
     A sample without any glass marked yet gives the warning ``no_instance`` (and no plane
-    target), never an error.
+    target), never an error. Raises DegenerateGeometryError when depth, mask and
+    intrinsics differ in (H, W).
     """
+    if _has_glass is None:  # the public entry (not the cropped call below)
+        _check_shapes("fit_instance", depth_m, instances, intrinsics)
     has_glass = _has_glass if _has_glass is not None else (
         bool(boxes) if boxes is not None else bool(np.any(np.asarray(instances))))
     if boxes is not None and has_glass:
@@ -184,11 +187,14 @@ def fit_instance(
             sub = Intrinsics(fx=intr.fx, fy=intr.fy, cx=intr.cx - x0, cy=intr.cy - y0,
                              width=x1 - x0, height=y1 - y0, depth_scale=intr.depth_scale)
             offset = np.array([x0, y0], dtype=np.float64)
+            given = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+            # Round to pixels in full-image coordinates: rounding after the shift would
+            # move a half-integer click by one pixel (round half to even) when x0 or y0 is odd.
             cropped = fit_instance(
                 np.asarray(depth_m)[y0:y1, x0:x1], np.asarray(instances)[y0:y1, x0:x1], sub,
-                np.asarray(points_uv, dtype=np.float64).reshape(-1, 2) - offset,
+                np.round(given) - offset,
                 mask_id=mask_id, window_px=window_px, ring_px=ring_px, _has_glass=True)
-            return dataclasses.replace(cropped, points_uv=cropped.points_uv + offset)
+            return dataclasses.replace(cropped, points_uv=given)
     ids = np.asarray(instances)
     h, w = ids.shape
     pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
@@ -279,6 +285,21 @@ def fit_instance(
     )
 
 
+def _check_shapes(
+    what: str,
+    depth_m: npt.ArrayLike,
+    instances: npt.ArrayLike,
+    intrinsics: Intrinsics,
+) -> None:
+    """DegenerateGeometryError unless depth and mask are both the camera's (H, W)."""
+    ds, ms = np.shape(depth_m), np.shape(instances)
+    if ds != ms or ds != intrinsics.shape:
+        raise DegenerateGeometryError(
+            f"{what}: depth {ds}, mask {ms} and intrinsics {intrinsics.shape} "
+            "must have the same (H, W)"
+        )
+
+
 def _fit_window(
     points_uv: npt.ArrayLike,
     boxes: Mapping[int, tuple[int, int, int, int]],
@@ -358,11 +379,7 @@ def build_ground_truth(
     """
     d = np.asarray(depth_m, dtype=np.float32)
     ids = np.asarray(instances)
-    if d.shape != ids.shape or d.shape != intrinsics.shape:
-        raise DegenerateGeometryError(
-            f"ground truth: depth {d.shape}, mask {ids.shape} and intrinsics "
-            f"{intrinsics.shape} must have the same (H, W)"
-        )
+    _check_shapes("ground truth", d, ids, intrinsics)
     sensor = np.where(sensor_valid(d), d, np.float32(0.0)).astype(np.float32)
     gt = sensor.copy()
     gt[ids != 0] = 0.0

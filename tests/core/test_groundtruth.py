@@ -131,3 +131,36 @@ def test_windowed_fit_equals_the_full_image_fit() -> None:
         np.testing.assert_array_equal(win.points_uv, full.points_uv)
         assert win.hull_ratio == pytest.approx(full.hull_ratio)
         assert win.border_jump_m == pytest.approx(full.border_jump_m)
+
+
+@pytest.mark.parametrize("shift", [0.5, -0.5, 0.4999])
+def test_windowed_fit_equals_the_full_fit_for_fractional_clicks(shift: float) -> None:
+    # Clicks at half pixels: rounding them after the window shift (by an odd x0/y0) read
+    # the neighbouring pixel, so live feedback and the final GT fitted different planes.
+    from glassrecon_core.matching import instance_stats
+
+    sc = make_scene(seed=2)
+    ids = instance_ids(sc.mask)
+    boxes = {st.mask_id: st.bbox for st in instance_stats(ids)}
+    d = sc.sensor_m.astype(np.float32)
+    clicks = np.array(sc.clicks[1], float) + shift
+    full = fit_instance(d, ids, K, clicks, mask_id=2)
+    win = fit_instance(d, ids, K, clicks, mask_id=2, boxes=boxes, max_window_fraction=1.0)
+    assert full.plane is not None and win.plane is not None
+    np.testing.assert_array_equal(win.point_depths_m, full.point_depths_m)
+    np.testing.assert_allclose(win.plane.normal, full.plane.normal, atol=1e-12)
+    np.testing.assert_array_equal(win.points_uv, clicks)  # the clicks as given
+
+
+def test_fit_instance_refuses_mismatched_shapes() -> None:
+    from glassrecon_core.errors import DegenerateGeometryError
+
+    sc = make_scene()
+    ids = instance_ids(sc.mask)
+    d = sc.sensor_m.astype(np.float32)
+    with pytest.raises(DegenerateGeometryError, match=r"fit_instance: depth \(100, 320\)"):
+        fit_instance(d[:100], ids, K, sc.clicks[0])
+    with pytest.raises(DegenerateGeometryError, match="intrinsics"):
+        fit_instance(d, ids, Intrinsics(FX, FY, CX, CY, 2 * W, 2 * H), sc.clicks[0])
+    with pytest.raises(DegenerateGeometryError, match="mask"):
+        fit_instance(d, ids.ravel(), K, sc.clicks[0])
