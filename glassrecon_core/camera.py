@@ -59,7 +59,13 @@ class Intrinsics:
             raise IntrinsicsError(
                 f"intrinsics: focal lengths must be positive, got fx={self.fx}, fy={self.fy}"
             )
-        if int(self.width) != self.width or int(self.height) != self.height:
+        if not all(
+            isinstance(v, int | float | np.integer | np.floating)
+            and not isinstance(v, bool)
+            and math.isfinite(v)
+            and int(v) == v
+            for v in (self.width, self.height)
+        ):
             raise IntrinsicsError(
                 f"intrinsics: width and height must be integers, got {self.width}x{self.height}"
             )
@@ -95,7 +101,7 @@ class Intrinsics:
         """Build from a 3x3 matrix (nested or flat row-major list of 9 numbers)."""
         try:
             mat = np.asarray(K, dtype=np.float64).reshape(3, 3)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise IntrinsicsError(f"intrinsics: camera matrix must be 3x3 numbers ({exc})") from exc
         if not np.all(np.isfinite(mat)):
             raise IntrinsicsError("intrinsics: camera matrix contains NaN or inf")
@@ -147,7 +153,23 @@ def _number(data: Mapping[str, Any], key: str, where: str) -> float:
     value = data[key]
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise IntrinsicsError(f"{where}: '{key}' must be a number, got {value!r}")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # a JSON integer beyond float range
+        raise IntrinsicsError(
+            f"{where}: '{key}' is out of range (an integer of {len(str(value))} digits)"
+        ) from None
+
+
+def _size(value: Any, key: str, where: str) -> int:
+    """An image size from JSON: an integer, or a float with an integer value (640.0)."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or (isinstance(value, float) and not (math.isfinite(value) and value.is_integer()))
+    ):
+        raise IntrinsicsError(f"{where}: '{key}' must be an integer, got {value!r}")
+    return int(value)
 
 
 def parse_intrinsics(
@@ -170,14 +192,10 @@ def parse_intrinsics(
     h = data.get("height", height)
     if w is None or h is None:
         raise IntrinsicsError(f"{where}: image width/height unknown (not in the file or given)")
-    if isinstance(w, bool) or isinstance(h, bool) or not isinstance(w, int | float):
-        raise IntrinsicsError(f"{where}: width/height must be integers, got {w!r}x{h!r}")
-    scale_raw = data.get("depth_scale")
+    w, h = _size(w, "width", where), _size(h, "height", where)
     depth_scale = None
-    if scale_raw is not None:
-        if isinstance(scale_raw, bool) or not isinstance(scale_raw, int | float):
-            raise IntrinsicsError(f"{where}: 'depth_scale' must be a number, got {scale_raw!r}")
-        depth_scale = float(scale_raw)
+    if data.get("depth_scale") is not None:
+        depth_scale = _number(data, "depth_scale", where)
     try:
         if all(k in data for k in ("fx", "fy", "cx", "cy")):
             return Intrinsics(
@@ -228,11 +246,13 @@ def parse_matterport_conf(
     where: str = "conf",
 ) -> Intrinsics:
     """Parse the ``index``-th ``intrinsics_matrix fx 0 cx 0 fy cy 0 0 1`` line of a Matterport3D
-    ``.conf`` file. Size comes from ``width``/``height`` or a ``dimensions W H`` line, else
-    Matterport3D's 1280x1024."""
+    ``.conf`` file. Size comes from ``width``/``height`` (each as given), else a
+    ``dimensions W H`` line, else Matterport3D's 1280x1024. ``index`` >= 0."""
     mats = re.findall(r"^\s*intrinsics_matrix\s+(.+)$", text, flags=re.MULTILINE)
     if not mats:
         raise IntrinsicsError(f"{where}: no 'intrinsics_matrix' line found")
+    if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+        raise IntrinsicsError(f"{where}: intrinsics_matrix index must be an integer >= 0, got {index!r}")
     if index >= len(mats):
         raise IntrinsicsError(f"{where}: has {len(mats)} intrinsics_matrix lines, asked for {index}")
     try:
@@ -243,9 +263,11 @@ def parse_matterport_conf(
         raise IntrinsicsError(
             f"{where}: intrinsics_matrix needs 9 numbers, got {len(values)}"
         )
-    if width is None or height is None:
+    if width is None or height is None:  # fill in only what the caller did not give
         dims = re.search(r"^\s*dimensions\s+(\d+)\s+(\d+)", text, flags=re.MULTILINE)
-        width, height = (int(dims.group(1)), int(dims.group(2))) if dims else (1280, 1024)
+        file_w, file_h = (int(dims.group(1)), int(dims.group(2))) if dims else (1280, 1024)
+        width = file_w if width is None else width
+        height = file_h if height is None else height
     try:
         return Intrinsics.from_matrix(values, width, height)
     except IntrinsicsError as exc:

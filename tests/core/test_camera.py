@@ -131,3 +131,54 @@ def test_scaled_intrinsics_keep_pixel_geometry() -> None:
     half = WANT.scaled(320, 240)
     assert (half.width, half.height) == (320, 240)
     assert half.fx == pytest.approx(250.0)
+
+
+@pytest.mark.parametrize(
+    ("size", "match"),
+    [
+        ({"width": 640.5, "height": 480}, "'width' must be an integer, got 640.5"),
+        ({"width": 640, "height": 480.7}, "'height' must be an integer, got 480.7"),
+        ({"width": 640, "height": "abc"}, "'height' must be an integer"),
+        ({"width": float("nan"), "height": 480}, "'width' must be an integer"),
+        ({"width": float("inf"), "height": 480}, "'width' must be an integer"),
+        ({"width": 640, "height": True}, "'height' must be an integer"),
+    ],
+)
+def test_a_bad_image_size_is_an_intrinsics_error_not_truncated(size: dict, match: str) -> None:
+    # 640.5 was silently truncated to 640; a string or NaN height crashed in int().
+    with pytest.raises(IntrinsicsError, match=f"x.json: {match}"):
+        parse_intrinsics({"fx": 500, "fy": 500, "cx": 320, "cy": 240, **size}, where="x.json")
+
+
+def test_integral_float_sizes_are_accepted() -> None:
+    got = parse_intrinsics({"fx": 500, "fy": 510, "cx": 320, "cy": 240, "width": 640.0, "height": 480.0})
+    assert got == WANT and isinstance(got.width, int)
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        {"fx": 10**400, "fy": 500, "cx": 320, "cy": 240},
+        {"fx": 500, "fy": 500, "cx": 320, "cy": 240, "depth_scale": 10**400},
+        {"K": [[10**400, 0, 320], [0, 500, 240], [0, 0, 1]]},
+    ],
+)
+def test_json_integers_beyond_float_range_are_intrinsics_errors(data: dict) -> None:
+    with pytest.raises(IntrinsicsError, match="x.json: .*(out of range|3x3 numbers)"):
+        parse_intrinsics(data, width=640, height=480, where="x.json")
+
+
+def test_intrinsics_size_none_is_an_intrinsics_error() -> None:
+    with pytest.raises(IntrinsicsError, match="width and height must be integers"):
+        Intrinsics(500.0, 500.0, 320.0, 240.0, None, 480)  # type: ignore[arg-type]
+
+
+def test_matterport_conf_index_and_partial_size() -> None:
+    text = "intrinsics_matrix 500 0 320 0 510 240 0 0 1\ndimensions 800 600\n"
+    for bad in (-1, -5):  # -1 silently picked the last line; -5 raised IndexError
+        with pytest.raises(IntrinsicsError, match="a.conf: intrinsics_matrix index must be"):
+            parse_matterport_conf(text, index=bad, where="a.conf")
+    # a given width is kept (it was replaced by the file's), the height comes from the file
+    got = parse_matterport_conf(text, width=640)
+    assert (got.width, got.height) == (640, 600)
+    assert parse_matterport_conf(text).shape == (600, 800)
