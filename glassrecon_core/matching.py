@@ -37,6 +37,7 @@ def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
     m = np.asarray(mask)
     if m.ndim != 2:
         raise MatchError(f"instance_ids: mask must be (H, W), got shape {m.shape}")
+    _check_ids("instance_ids", m)
     values = np.unique(m)
     nonzero = values[values != 0]
     if nonzero.size == 0:
@@ -53,6 +54,23 @@ def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
     remap = np.zeros(n, dtype=np.int32)
     remap[order] = np.arange(1, n, dtype=np.int32)
     return remap[labels]
+
+
+_ID_MAX = int(np.iinfo(np.int32).max)
+_HULL_LIMIT_PX = float(2**30)
+
+
+def _check_ids(where: str, ids: npt.NDArray[Any]) -> None:
+    """MatchError unless ``ids`` holds integer (or bool) ids in 0..2^31 - 1 (int32)."""
+    if ids.dtype.kind not in "biu":
+        raise MatchError(f"{where}: instance ids must be integers, got dtype {ids.dtype}")
+    if ids.size and ids.dtype.kind != "b":
+        lo, hi = int(ids.min()), int(ids.max())
+        if lo < 0 or hi > _ID_MAX:
+            raise MatchError(
+                f"{where}: instance ids must lie in 0..{_ID_MAX} (0 = not glass), "
+                f"got {lo}..{hi}"
+            )
 
 
 @dataclass(frozen=True)
@@ -93,14 +111,18 @@ def instance_stats(instances: npt.NDArray[np.integer[Any]]) -> list[InstanceStat
 def hull_mask(points_uv: npt.ArrayLike, shape: tuple[int, int]) -> npt.NDArray[np.bool_]:
     """Filled convex hull of pixel points as an (H, W) bool mask.
 
-    points_uv: (N, 2) pixels (u = column, v = row). Fewer than 3 distinct points give
-    the rasterised points or segment (still a non-empty mask when inside the image).
+    points_uv: (N, 2) finite pixels (u = column, v = row). Fewer than 3 distinct points
+    give the rasterised points or segment (still a non-empty mask when inside the image).
     """
     pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    if not np.isfinite(pts).all():
+        raise MatchError("hull_mask: points must be finite")
     out = np.zeros(shape, dtype=np.uint8)
     if pts.shape[0] == 0:
         return out.astype(bool)
-    ipts = np.round(pts).astype(np.int32)
+    # int32 for OpenCV: a point beyond 2^30 px (it wrapped around before) is moved to
+    # 2^30 px, which changes the hull inside any image by far less than a pixel's angle
+    ipts = np.clip(np.round(pts), -_HULL_LIMIT_PX, _HULL_LIMIT_PX).astype(np.int32)
     hull = cv2.convexHull(ipts.reshape(-1, 1, 2))
     cv2.fillConvexPoly(out, hull, 1)
     cv2.polylines(out, [hull], isClosed=True, color=1, thickness=1)
@@ -143,19 +165,29 @@ def match_instance(
     best ratio is below ``min_ratio``. Ties go to the lower id.
     """
     ids = np.asarray(instances)
-    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    if ids.ndim != 2:
+        raise MatchError(f"{where}: the instance mask must be (H, W), got shape {ids.shape}")
+    _check_ids(where, ids)
+    raw = np.asarray(points_uv, dtype=np.float64)
+    if raw.ndim > 2 or (raw.ndim == 2 and raw.shape[1] != 2) or raw.size % 2:
+        raise MatchError(f"{where}: points must be (N, 2) pixels [u, v], got shape {raw.shape}")
+    pts = raw.reshape(-1, 2)
     if pts.shape[0] == 0:
         raise MatchError(f"{where}: no points to match")
+    bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
+    if bad.size:
+        raise MatchError(f"{where}: point {int(bad[0]) + 1} is not finite: {pts[bad[0]].tolist()}")
     hull = hull_mask(pts, (int(ids.shape[0]), int(ids.shape[1])))
     area = int(hull.sum())
     if area == 0:
         raise MatchError(f"{where}: the points' hull lies outside the image")
-    inside = ids[hull]
-    counts = np.bincount(inside.astype(np.int64).ravel(), minlength=int(ids.max(initial=0)) + 1)
     present = [int(i) for i in np.unique(ids) if i != 0]
     if not present:
         raise MatchError(f"{where}: the mask has no glass instance")
-    ratios = {i: float(counts[i]) / area if i < counts.size else 0.0 for i in present}
+    # counts per id under the hull (no bincount up to the largest id: ids may be sparse)
+    hit, n_hit = np.unique(ids[hull], return_counts=True)
+    counts = dict(zip(hit.tolist(), n_hit.tolist(), strict=True))
+    ratios = {i: float(counts.get(i, 0)) / area for i in present}
     best = max(present, key=lambda i: (ratios[i], -i))
     if ratios[best] < min_ratio:
         raise MatchError(

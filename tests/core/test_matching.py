@@ -98,3 +98,63 @@ def test_instance_stats_many_instances_one_pass() -> None:
     st = instance_stats(ids)
     assert len(st) == 100 and all(s.pixel_count == 6 for s in st)
     assert st[11].bbox == (5, 4, 8, 6)  # id 12: row 1, column 1
+
+
+def _two_panes() -> np.ndarray:
+    ids = np.zeros((20, 20), np.int32)
+    ids[2:8, 2:8] = 1
+    ids[12:18, 12:18] = 3
+    return ids
+
+
+@pytest.mark.parametrize(
+    ("points", "ids", "match"),
+    [
+        ([[np.nan, 3], [6, 3], [6, 6]], _two_panes(), "x: point 1 is not finite"),
+        ([[3, 3], [np.inf, 3], [6, 6]], _two_panes(), "x: point 2 is not finite"),
+        ([[3, 3, 3], [6, 3, 3]], _two_panes(), r"x: points must be \(N, 2\)"),
+        ([[3, 3]], np.ones(5, np.int32), r"x: the instance mask must be \(H, W\)"),
+        ([[3, 3], [6, 3], [6, 6]], _two_panes() * 0.5, "x: instance ids must be integers"),
+        ([[3, 3], [6, 3], [6, 6]], np.where(_two_panes() == 3, -1, _two_panes()),
+         "x: instance ids must lie in"),
+    ],
+)
+def test_hostile_match_inputs_are_match_errors(points: list, ids: np.ndarray, match: str) -> None:
+    # Before: NaN clicks were cast to INT_MIN and matched anyway (ratio 0.75), a (N, 3) array
+    # was silently reshaped, float ids made "instance 0" the match, a 1-D mask raised
+    # IndexError and negative ids a numpy error (or were matched).
+    with pytest.raises(MatchError, match=match):
+        match_instance(points, ids, where="x")
+
+
+def test_far_points_do_not_wrap_around_int32() -> None:
+    ids = _two_panes()
+    near = match_instance([[1e3, 3], [6, 3], [6, 6]], ids)
+    far = match_instance([[1e12, 3], [6, 3], [6, 6]], ids)  # wrapped to garbage before
+    assert far.ratio == pytest.approx(near.ratio) and far.mask_id == near.mask_id == 1
+
+
+def test_sparse_huge_ids_match_without_a_table_up_to_the_largest_id() -> None:
+    ids = _two_panes().astype(np.int64)
+    ids[ids == 3] = 2_000_000_000
+    got = match_instance([[13, 13], [16, 13], [16, 16]], ids)
+    assert got.mask_id == 2_000_000_000 and got.ratio == 1.0
+
+
+def test_match_is_independent_of_id_numbering() -> None:
+    ids = _two_panes()
+    renum = np.select([ids == 1, ids == 3], [41, 7], 0).astype(np.int32)
+    for pts in ([[3, 3], [6, 3], [6, 6]], [[13, 13], [16, 13], [16, 16]], [[3, 3], [14, 14], [3, 14]]):
+        a, b = match_instance(pts, ids), match_instance(pts, renum)
+        assert sorted(a.ratios.values())[-2] < a.ratio  # no tie (ties go to the lower id)
+        assert {1: 41, 3: 7}[a.mask_id] == b.mask_id and a.ratio == b.ratio
+
+
+@pytest.mark.parametrize(
+    "mask",
+    [np.full((3, 3), 0.5), np.array([[0, -3], [1, 0]], np.int16), np.array([[0, 4_000_000_000]], np.uint32)],
+)
+def test_instance_ids_refuse_non_integer_negative_or_overflowing_ids(mask: np.ndarray) -> None:
+    # uint32 4e9 wrapped to -294967296 in int32; float NaN crashed; negative ids were kept
+    with pytest.raises(MatchError, match="instance_ids: instance ids must"):
+        instance_ids(mask)
