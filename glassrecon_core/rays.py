@@ -3,7 +3,8 @@
 Pixel (u, v) has ray r = K^-1 [u, v, 1]^T (z = 1), so the point on the ray at parameter
 lambda has z-depth lambda. With the plane n . P + d = 0: lambda = -d / (n . r).
 Degenerate cases give 0 (invalid), never inf, NaN or a negative depth: rays (nearly)
-parallel to the plane, and planes hit behind the camera (lambda <= 0).
+parallel to the plane, planes hit behind the camera (lambda <= 0), and (float32 maps)
+depths beyond float32's range.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def ray_plane_depth(
     """
     out = np.zeros(intrinsics.shape, dtype=np.float32)
     if mask is None:
-        return _depth_from_rays(pixel_rays(intrinsics), plane).astype(np.float32)
+        return _to_float32(_depth_from_rays(pixel_rays(intrinsics), plane))
     m = np.asarray(mask, dtype=bool)
     if m.shape != intrinsics.shape:
         raise GlassReconError(
@@ -55,6 +56,14 @@ def ray_plane_depth(
             f"but intrinsics are {intrinsics.width}x{intrinsics.height}"
         )
     vv, uu = np.nonzero(m)
-    out[vv, uu] = ray_plane_depth_pixels(intrinsics, plane, uu, vv).astype(np.float32)
+    out[vv, uu] = _to_float32(ray_plane_depth_pixels(intrinsics, plane, uu, vv))
     return out
 
+
+def _to_float32(z: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
+    """float32 depths; one beyond float32's range (a far plane at a grazing angle) is 0
+    (invalid), never inf."""
+    with np.errstate(over="ignore"):
+        z32 = z.astype(np.float32)
+    z32[~np.isfinite(z32)] = 0.0
+    return z32

@@ -61,3 +61,12 @@ def test_hits_lie_on_the_plane(nx: float, ny: float, d: float, u: int, v: int) -
         assert abs(float(plane.signed_distance(p)[0])) < 1e-9 * max(1.0, float(z[0]))
     else:
         assert z[0] == 0
+
+
+def test_float32_overflow_gives_zero_not_inf() -> None:
+    # a far plane seen at a grazing angle: z = offset / |n . r| beyond float32's 3.4e38
+    k = Intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480)
+    plane = Plane(np.array([0.0, 1.0, -1e-6]), 1e33)  # row 240: z = 1e39
+    for z in (ray_plane_depth(k, plane), ray_plane_depth(k, plane, mask=np.ones((480, 640), bool))):
+        assert np.isfinite(z).all() and (z >= 0).all()
+        assert (z > 0).any() and (z == 0).any()
