@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 
@@ -85,7 +86,9 @@ class FitWarning:
     """A problem with an instance's clicks, in words.
 
     code: one of "too_few_points", "collinear", "no_depth", "outside_image",
-    "inside_glass", "low_hull_ratio", "mask_mismatch", "no_instance".
+    "inside_glass", "low_hull_ratio", "mask_mismatch", "no_instance", "plane_misses_pane"
+    (part of the pane gets no depth from the plane), "plane_too_far" (part of it lies
+    beyond ``DEPTH_VALID_MAX_M``: the plane is seen almost edge-on).
     point_index: the click it concerns, if one.
     """
 
@@ -271,6 +274,7 @@ def fit_instance(
             residuals[idx] = pfit.residuals_m
             if target is not None:
                 border = _border_jump(depth_m, ids, intrinsics, pfit.plane, target, ring_px)
+                warnings.extend(_plane_off_pane(ids == target, intrinsics, pfit.plane, target))
     return InstanceFit(
         mask_id=target,
         matched_id=matched_id,
@@ -326,6 +330,43 @@ def _fit_window(
     if x1 <= x0 or y1 <= y0 or (x1 - x0) * (y1 - y0) > max_fraction * w * h:
         return None
     return x0, y0, x1, y1
+
+
+def _plane_off_pane(
+    region: npt.NDArray[np.bool_], intrinsics: Intrinsics, plane: Plane, mask_id: int
+) -> list[FitWarning]:
+    """Warnings when the plane gives part of the pane no depth (its rays meet the plane
+    behind the camera or run parallel to it) or a depth beyond DEPTH_VALID_MAX_M (seen
+    almost edge-on). A pixel is fine iff n . r(u, v) < -offset / DEPTH_VALID_MAX_M, a
+    half-plane of the image (n . r is affine in u, v): checking the corners of the pane's
+    convex hull suffices, and only a pane that fails is checked pixel by pixel."""
+    nz = cv2.findNonZero(region.astype(np.uint8))
+    if nz is None:
+        return []
+    hull = cv2.convexHull(nz).reshape(-1, 2)
+    z = ray_plane_depth_pixels(intrinsics, plane, hull[:, 0], hull[:, 1])
+    if bool(np.all((z > 0) & (z < tol.DEPTH_VALID_MAX_M))):
+        return []
+    vv, uu = np.nonzero(region)
+    z = ray_plane_depth_pixels(intrinsics, plane, uu, vv)
+    out = []
+    miss, far = float(np.mean(z <= 0)), float(np.mean(z >= tol.DEPTH_VALID_MAX_M))
+    if miss > 0:
+        out.append(FitWarning(
+            "plane_misses_pane",
+            f"the plane misses {_percent(miss)} of instance {mask_id} (its rays meet the plane "
+            "behind the camera or run parallel to it): those pixels get no ground truth; "
+            "check the clicks"))
+    if far > 0:
+        out.append(FitWarning(
+            "plane_too_far",
+            f"the plane puts {_percent(far)} of instance {mask_id} beyond "
+            f"{tol.DEPTH_VALID_MAX_M:g} m (it is seen almost edge-on): check the clicks"))
+    return out
+
+
+def _percent(x: float) -> str:
+    return f"{100 * x:.1f} %" if x >= 0.001 else "under 0.1 %"
 
 
 def _border_jump(

@@ -2,6 +2,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from glassrecon_core.annotation import Annotation, InstanceAnnotation
 from glassrecon_core.camera import Intrinsics
@@ -164,3 +166,72 @@ def test_fit_instance_refuses_mismatched_shapes() -> None:
         fit_instance(d, ids, Intrinsics(FX, FY, CX, CY, 2 * W, 2 * H), sc.clicks[0])
     with pytest.raises(DegenerateGeometryError, match="mask"):
         fit_instance(d, ids.ravel(), K, sc.clicks[0])
+
+
+def test_a_plane_seen_edge_on_warns_where_it_gives_no_or_far_depth() -> None:
+    # A wall at x = 1 m, parallel to the optical axis: pane pixels just right of the
+    # principal point get depths beyond 100 m, those left of it none at all. Before, the
+    # fit was "ok" without a word while part of the pane silently got no GT.
+    from glassrecon_core.camera import pixel_rays
+
+    k = Intrinsics(300.0, 300.0, 160.0, 120.0, 320, 240)
+    x = pixel_rays(k)[..., 0]
+    wall = np.where(x > 1e-9, 1.0 / np.maximum(x, 1e-9), 0.0)
+    depth = np.where(wall < 90, wall, 0).astype(np.float32)
+    ids = np.zeros((240, 320), np.int32)
+    ids[80:160, 157:205] = 1
+    depth[ids > 0] = 0
+    clicks = [[165, 70], [210, 70], [210, 170], [165, 170]]
+    gt = build_ground_truth(depth, ids, k, Annotation((InstanceAnnotation(1, np.array(clicks, float)),)))
+    f = gt.instances[0]
+    assert f.ok
+    codes = {w.code for w in f.warnings}
+    assert {"plane_misses_pane", "plane_too_far"} <= codes
+    z = gt.gt_depth_m[ids == 1]
+    assert np.isfinite(z).all() and (z >= 0).all() and (z == 0).any()
+    # the same clicks on a pane away from the principal point: no such warning
+    ids2 = np.zeros((240, 320), np.int32)
+    ids2[80:160, 175:205] = 1
+    f2 = fit_instance(np.where(ids2 > 0, 0, depth), ids2, k, clicks, mask_id=1)
+    assert f2.ok and not {"plane_misses_pane", "plane_too_far"} & {w.code for w in f2.warnings}
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    tilt=st.floats(-1.2, 1.2), yaw=st.floats(-1.2, 1.2), dist=st.floats(0.5, 8.0),
+    box=st.tuples(st.integers(10, 150), st.integers(10, 100), st.integers(3, 140), st.integers(1, 120)),
+    renumber=st.integers(2, 1000),
+)
+def test_gt_invariants_on_random_planes(
+    tilt: float, yaw: float, dist: float, box: tuple[int, int, int, int], renumber: int
+) -> None:
+    # GT > 0 and finite where written, 0 on glass without depth; every written pane pixel
+    # lies on the fitted plane; unit normal, offset >= 0; the same GT whatever the id.
+    from glassrecon_core.camera import backproject_pixels, pixel_rays
+
+    n = np.array([np.sin(yaw), np.sin(tilt), -np.cos(yaw) * np.cos(tilt)])
+    n /= np.linalg.norm(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = -dist / (pixel_rays(K) @ n)
+    depth = np.where((z > 0.05) & (z < 50), z, 0).astype(np.float32)
+    u0, v0, bw, bh = box
+    u1, v1 = min(u0 + bw, W - 12), min(v0 + bh, H - 12)
+    ids = np.zeros((H, W), np.int32)
+    ids[v0:v1, u0:u1] = 1
+    depth[ids > 0] = 0
+    clicks = np.array([[u0 - 6, v0 - 6], [u1 + 5, v0 - 6], [u1 + 5, v1 + 5], [u0 - 6, v1 + 5]], float)
+    ann = Annotation((InstanceAnnotation(None, clicks),))
+    gt = build_ground_truth(depth, ids, K, ann)
+    g = gt.gt_depth_m
+    assert np.isfinite(g).all() and (g >= 0).all()
+    f = gt.instances[0]
+    if f.plane is not None:
+        assert abs(np.linalg.norm(f.plane.normal) - 1) < 1e-12 and f.plane.offset >= 0
+    if f.ok:
+        vv, uu = np.nonzero((ids == 1) & (g > 0))
+        p = backproject_pixels(K, uu, vv, g[vv, uu].astype(np.float64))
+        tol_m = 1e-6 * np.maximum(1.0, p[:, 2])  # float32 rounding of the depth
+        assert np.all(np.abs(f.plane.signed_distance(p)) <= tol_m * 10)
+    ids2 = np.where(ids > 0, renumber, 0).astype(np.int32)
+    gt2 = build_ground_truth(depth, ids2, K, ann)
+    np.testing.assert_array_equal(gt2.gt_depth_m, g)
