@@ -17,6 +17,7 @@ from .errors import MatchError
 __all__ = [
     "HullMatch",
     "InstanceStats",
+    "check_instance_ids",
     "hull_mask",
     "instance_ids",
     "instance_stats",
@@ -37,7 +38,7 @@ def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
     m = np.asarray(mask)
     if m.ndim != 2:
         raise MatchError(f"instance_ids: mask must be (H, W), got shape {m.shape}")
-    _check_ids("instance_ids", m)
+    check_instance_ids("instance_ids", m)
     values = np.unique(m)
     nonzero = values[values != 0]
     if nonzero.size == 0:
@@ -60,8 +61,9 @@ _ID_MAX = int(np.iinfo(np.int32).max)
 _HULL_LIMIT_PX = float(2**30)
 
 
-def _check_ids(where: str, ids: npt.NDArray[Any]) -> None:
-    """MatchError unless ``ids`` holds integer (or bool) ids in 0..2^31 - 1 (int32)."""
+def check_instance_ids(where: str, ids: npt.NDArray[Any]) -> None:
+    """MatchError (naming ``where``) unless ``ids`` (any shape) holds integer (or bool)
+    instance ids in 0..2^31 - 1 (int32; 0 = not glass)."""
     if ids.dtype.kind not in "biu":
         raise MatchError(f"{where}: instance ids must be integers, got dtype {ids.dtype}")
     if ids.size and ids.dtype.kind != "b":
@@ -89,6 +91,7 @@ def instance_stats(instances: npt.NDArray[np.integer[Any]]) -> list[InstanceStat
     ids = np.asarray(instances)
     if ids.ndim != 2:
         raise MatchError(f"instance_stats: mask must be (H, W), got shape {ids.shape}")
+    check_instance_ids("instance_stats", ids)
     rows, cols = np.nonzero(ids)
     if rows.size == 0:
         return []
@@ -167,7 +170,7 @@ def match_instance(
     ids = np.asarray(instances)
     if ids.ndim != 2:
         raise MatchError(f"{where}: the instance mask must be (H, W), got shape {ids.shape}")
-    _check_ids(where, ids)
+    check_instance_ids(where, ids)
     raw = np.asarray(points_uv, dtype=np.float64)
     if raw.ndim > 2 or (raw.ndim == 2 and raw.shape[1] != 2) or raw.size % 2:
         raise MatchError(f"{where}: points must be (N, 2) pixels [u, v], got shape {raw.shape}")

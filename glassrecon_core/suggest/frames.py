@@ -63,7 +63,7 @@ from glassrecon_core.conventions import sensor_valid
 from glassrecon_core.errors import DegenerateGeometryError, GlassReconError
 from glassrecon_core.groundtruth import fit_instance, point_depths
 from glassrecon_core.io.dataset import validate_stem, write_json
-from glassrecon_core.matching import instance_stats, ring_mask
+from glassrecon_core.matching import check_instance_ids, instance_stats, ring_mask
 from glassrecon_core.planes import Plane, fit_plane
 from glassrecon_core.rays import ray_plane_depth_pixels
 
@@ -435,6 +435,7 @@ def _checked(depth_m: npt.ArrayLike, instances: npt.ArrayLike, intrinsics: Intri
         raise DegenerateGeometryError(
             f"suggest: depth {d.shape}, mask {ids.shape} and intrinsics {intrinsics.shape} "
             "must have the same (H, W)")
+    check_instance_ids("suggest", ids)
     return d, ids
 
 
@@ -465,7 +466,8 @@ def suggest_instance(
     0 = not glass. box: the instance's bounding box ``(x0, y0, x1, y1)`` pixels (x1, y1
     exclusive; :func:`~glassrecon_core.matching.instance_stats`), computed when None.
     Never raises on bad geometry: a suggestion without a plane has confidence 0 and a
-    warning. Raises DegenerateGeometryError when the shapes disagree.
+    warning. Raises DegenerateGeometryError when the shapes disagree and MatchError
+    when the ids are not integers in 0..2^31 - 1.
     """
     opts = options or SuggestOptions()
     d_full, ids_full = _checked(depth_m, instances, intrinsics)
@@ -476,7 +478,12 @@ def suggest_instance(
             return _empty(mask_id, ring, "no_points", f"instance {mask_id} is not in the mask")
         box = (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
     win = tol.POINT_DEPTH_WINDOW_PX
-    c = _crop(d_full, ids_full, intrinsics, box, ring + win + 2)
+    bx0, by0 = max(int(box[0]), 0), max(int(box[1]), 0)
+    bx1, by1 = min(int(box[2]), intrinsics.width), min(int(box[3]), intrinsics.height)
+    if bx1 <= bx0 or by1 <= by0:  # a stale or foreign box: nothing of the image
+        return _empty(mask_id, ring, "no_points",
+                      f"instance {mask_id}'s box {tuple(box)} lies outside the image")
+    c = _crop(d_full, ids_full, intrinsics, (bx0, by0, bx1, by1), ring + win + 2)
     m = c.ids == mask_id
     glass = c.ids != 0
     valid = sensor_valid(c.depth) & ~glass
@@ -715,7 +722,8 @@ def suggest_sample(
     (0 = not glass). boxes: the instances' bounding boxes ``{id: (x0, y0, x1, y1)}`` when
     known (:func:`~glassrecon_core.matching.instance_stats`; saves a pass over the mask).
     A mask without instances gives no suggestions and a ``reason``. Raises
-    DegenerateGeometryError when the shapes disagree.
+    DegenerateGeometryError when the shapes disagree and MatchError when the ids are not
+    integers in 0..2^31 - 1.
     """
     t0 = time.perf_counter()
     opts = options or SuggestOptions()

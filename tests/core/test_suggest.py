@@ -218,3 +218,48 @@ def test_ring_width_scales_with_the_image() -> None:
     assert ring_width_px(160, 120) == 3
     assert ring_width_px(48, 48) == 3
 
+
+
+def _wall_scene() -> tuple[Intrinsics, np.ndarray, np.ndarray]:
+    from glassrecon_core.camera import pixel_rays
+
+    k = Intrinsics(300.0, 300.0, 159.5, 119.5, 320, 240)
+    n = np.array([0.1, 0.05, -1.0])
+    z = (-3.0 / (pixel_rays(k) @ (n / np.linalg.norm(n)))).astype(np.float32)
+    ids = np.zeros((240, 320), np.int32)
+    ids[50:150, 50:150] = 1
+    return k, np.where(ids > 0, 0, z).astype(np.float32), ids
+
+
+@pytest.mark.parametrize(
+    ("ids", "match"),
+    [(lambda i: -i, "suggest: instance ids must lie in"),
+     (lambda i: i.astype(np.float64), "suggest: instance ids must be integers")],
+)
+def test_suggest_refuses_negative_or_float_ids(ids, match: str) -> None:  # type: ignore[no-untyped-def]
+    # negative ids crashed in the random generator's seed (ValueError); float ids gave a
+    # plane with a bogus hull_mismatch
+    from glassrecon_core.errors import MatchError
+
+    k, d, i = _wall_scene()
+    with pytest.raises(MatchError, match=match):
+        suggest_sample(d, ids(i), k)
+
+
+def test_suggest_with_a_box_outside_the_image_gives_no_points_not_an_intrinsics_error() -> None:
+    k, d, ids = _wall_scene()
+    s = suggest_sample(d, ids, k, boxes={1: (500, 500, 600, 600)})
+    assert not s.instances[0].ok and s.instances[0].warnings[0].code == "no_points"
+    assert "outside the image" in s.instances[0].warnings[0].message
+
+
+def test_suggestions_do_not_depend_on_other_ids() -> None:
+    k, d, ids = _wall_scene()
+    ids[60:70, 200:300] = 3
+    d = np.where(ids > 0, 0, d).astype(np.float32)
+    a = suggest_sample(d, ids, k)
+    b = suggest_sample(d, np.where(ids == 3, 250, ids).astype(np.int32), k)
+    sa, sb = a.for_mask(1), b.for_mask(1)
+    assert sa is not None and sb is not None and sa.plane is not None and sb.plane is not None
+    np.testing.assert_array_equal(sa.points_uv, sb.points_uv)
+    np.testing.assert_array_equal(sa.plane.normal, sb.plane.normal)
