@@ -338,13 +338,15 @@ def _plane_off_pane(
     """Warnings when the plane gives part of the pane no depth (its rays meet the plane
     behind the camera or run parallel to it) or a depth beyond DEPTH_VALID_MAX_M (seen
     almost edge-on). A pixel is fine iff n . r(u, v) < -offset / DEPTH_VALID_MAX_M, a
-    half-plane of the image (n . r is affine in u, v): checking the corners of the pane's
-    convex hull suffices, and only a pane that fails is checked pixel by pixel."""
-    nz = cv2.findNonZero(region.astype(np.uint8))
-    if nz is None:
+    half-plane of the image (n . r is affine in u, v): when the 4 corner pixels of the
+    pane's bounding box are fine, every pixel is; only a pane that fails is checked pixel
+    by pixel."""
+    x, y, bw, bh = cv2.boundingRect(region.view(np.uint8))
+    if bw == 0 or bh == 0:
         return []
-    hull = cv2.convexHull(nz).reshape(-1, 2)
-    z = ray_plane_depth_pixels(intrinsics, plane, hull[:, 0], hull[:, 1])
+    cu = np.array([x, x + bw - 1, x + bw - 1, x], dtype=np.float64)
+    cv = np.array([y, y, y + bh - 1, y + bh - 1], dtype=np.float64)
+    z = ray_plane_depth_pixels(intrinsics, plane, cu, cv)
     if bool(np.all((z > 0) & (z < tol.DEPTH_VALID_MAX_M))):
         return []
     vv, uu = np.nonzero(region)

@@ -59,6 +59,7 @@ def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
 
 _ID_MAX = int(np.iinfo(np.int32).max)
 _HULL_LIMIT_PX = float(2**30)
+_BINCOUNT_MAX_ID = 1 << 16
 
 
 def check_instance_ids(where: str, ids: npt.NDArray[Any]) -> None:
@@ -187,9 +188,14 @@ def match_instance(
     present = [int(i) for i in np.unique(ids) if i != 0]
     if not present:
         raise MatchError(f"{where}: the mask has no glass instance")
-    # counts per id under the hull (no bincount up to the largest id: ids may be sparse)
-    hit, n_hit = np.unique(ids[hull], return_counts=True)
-    counts = dict(zip(hit.tolist(), n_hit.tolist(), strict=True))
+    inside = ids[hull]
+    top = int(inside.max(initial=0))
+    if top <= _BINCOUNT_MAX_ID:
+        table = np.bincount(inside.astype(np.int64), minlength=top + 1)
+        counts = {i: int(c) for i, c in enumerate(table.tolist()) if c}
+    else:  # sparse huge ids: no table up to the largest one
+        hit, n_hit = np.unique(inside, return_counts=True)
+        counts = dict(zip(hit.tolist(), n_hit.tolist(), strict=True))
     ratios = {i: float(counts.get(i, 0)) / area for i in present}
     best = max(present, key=lambda i: (ratios[i], -i))
     if ratios[best] < min_ratio:
