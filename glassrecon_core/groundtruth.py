@@ -28,7 +28,7 @@ from . import tolerances as tol
 from .annotation import Annotation
 from .camera import Intrinsics, backproject_pixels
 from .conventions import finite_or_none, sensor_valid
-from .errors import DegenerateGeometryError, MatchError
+from .errors import DegenerateGeometryError, GlassReconError, MatchError
 from .io.dataset import COMPLETED_DIR, GT_DIR, validate_stem, write_npy
 from .matching import match_instance, ring_mask
 from .planes import Plane, fit_plane
@@ -61,8 +61,10 @@ def point_depths(
     valid depth or the point lies outside the image.
     """
     d = np.asarray(depth_m, dtype=np.float64)
+    if d.ndim != 2:
+        raise DegenerateGeometryError(f"point_depths: depth must be (H, W), got shape {d.shape}")
     h, w = d.shape
-    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    pts = _points("point_depths", points_uv)
     ok = sensor_valid(d)
     if exclude is not None:
         ok &= ~np.asarray(exclude, dtype=bool)
@@ -175,10 +177,13 @@ def fit_instance(
 
     A sample without any glass marked yet gives the warning ``no_instance`` (and no plane
     target), never an error. Raises DegenerateGeometryError when depth, mask and
-    intrinsics differ in (H, W).
+    intrinsics differ in (H, W), the depth is not float, or the points are not (N, 2)
+    numbers; GlassReconError for a negative ``window_px`` or ``ring_px`` < 1.
     """
     if _has_glass is None:  # the public entry (not the cropped call below)
         _check_shapes("fit_instance", depth_m, instances, intrinsics)
+        _check_options("fit_instance", window_px, ring_px)
+        points_uv = _points("fit_instance", points_uv)
     has_glass = _has_glass if _has_glass is not None else (
         bool(boxes) if boxes is not None else bool(np.any(np.asarray(instances))))
     if boxes is not None and has_glass:
@@ -295,13 +300,41 @@ def _check_shapes(
     instances: npt.ArrayLike,
     intrinsics: Intrinsics,
 ) -> None:
-    """DegenerateGeometryError unless depth and mask are both the camera's (H, W)."""
+    """DegenerateGeometryError unless depth and mask are both the camera's (H, W) and the
+    depth is float meters (an integer map is sensor units: convert it with depth_scale)."""
     ds, ms = np.shape(depth_m), np.shape(instances)
     if ds != ms or ds != intrinsics.shape:
         raise DegenerateGeometryError(
             f"{what}: depth {ds}, mask {ms} and intrinsics {intrinsics.shape} "
             "must have the same (H, W)"
         )
+    kind = np.asarray(depth_m).dtype.kind
+    if kind != "f":
+        raise DegenerateGeometryError(
+            f"{what}: depth must be float meters, got dtype {np.asarray(depth_m).dtype} "
+            "(sensor units? divide by the depth scale first)"
+        )
+
+
+def _check_options(what: str, window_px: Any, ring_px: Any) -> None:
+    for name, value, lo in (("window_px", window_px, 0), ("ring_px", ring_px, 1)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
+            raise GlassReconError(f"{what}: {name} must be an integer >= {lo}, got {value!r}")
+
+
+def _points(what: str, points_uv: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Clicks as (N, 2) float64; DegenerateGeometryError when they are not numbers [u, v]."""
+    try:
+        raw = np.asarray(points_uv, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DegenerateGeometryError(f"{what}: points must be numbers [[u, v], ...] ({exc})") from None
+    if raw.size == 0:
+        return raw.reshape(0, 2)
+    if raw.shape == (2,):  # one click as [u, v]
+        return raw.reshape(1, 2)
+    if raw.ndim != 2 or raw.shape[1] != 2:
+        raise DegenerateGeometryError(f"{what}: points must be (N, 2) [u, v], got shape {raw.shape}")
+    return raw
 
 
 def _fit_window(
@@ -420,9 +453,10 @@ def build_ground_truth(
     annotations claim the same instance, the later one wins and the earlier gets a
     "mask_mismatch" warning.
     """
+    _check_shapes("ground truth", depth_m, instances, intrinsics)
+    _check_options("ground truth", window_px, tol.BORDER_RING_PX)
     d = np.asarray(depth_m, dtype=np.float32)
     ids = np.asarray(instances)
-    _check_shapes("ground truth", d, ids, intrinsics)
     sensor = np.where(sensor_valid(d), d, np.float32(0.0)).astype(np.float32)
     gt = sensor.copy()
     gt[ids != 0] = 0.0

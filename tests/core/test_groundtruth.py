@@ -235,3 +235,26 @@ def test_gt_invariants_on_random_planes(
     ids2 = np.where(ids > 0, renumber, 0).astype(np.int32)
     gt2 = build_ground_truth(depth, ids2, K, ann)
     np.testing.assert_array_equal(gt2.gt_depth_m, g)
+
+
+def test_hostile_fit_inputs_raise_glassrecon_errors() -> None:
+    # each raised a bare numpy ValueError, or (uint16 depth, window_px=-1) silently
+    # gave no depth at all
+    from glassrecon_core.errors import DegenerateGeometryError, GlassReconError
+
+    sc = make_scene()
+    ids = instance_ids(sc.mask)
+    d = sc.sensor_m.astype(np.float32)
+    with pytest.raises(DegenerateGeometryError, match=r"fit_instance: points must be \(N, 2\)"):
+        fit_instance(d, ids, K, [[1, 2, 3]] * 3)
+    with pytest.raises(DegenerateGeometryError, match="fit_instance: points must be numbers"):
+        fit_instance(d, ids, K, [["a", "b"]] * 3)
+    with pytest.raises(GlassReconError, match="fit_instance: ring_px must be an integer >= 1"):
+        fit_instance(d, ids, K, sc.clicks[0], ring_px=-1)
+    with pytest.raises(GlassReconError, match="fit_instance: window_px must be an integer >= 0"):
+        fit_instance(d, ids, K, sc.clicks[0], window_px=-1)
+    with pytest.raises(DegenerateGeometryError, match="ground truth: depth must be float meters"):
+        build_ground_truth((d * 1000).astype(np.uint16), ids, K, Annotation(()))
+    with pytest.raises(DegenerateGeometryError, match=r"point_depths: depth must be \(H, W\)"):
+        point_depths(np.ones(5), [[1, 1]])
+    assert fit_instance(d, ids, K, sc.clicks[0][0]).points_uv.shape == (1, 2)  # one [u, v]
