@@ -144,9 +144,9 @@ def depth_cloud(
     """The points of the ``select`` pixels of a depth map, with colours and errors.
 
     depth_m: (H, W) float, meters (z-depth). select: (H, W) bool, pixels to keep; those
-    with depth <= 0 or non-finite are dropped as well. rgb: (H, W, 3) uint8, or None
-    (grey). reference_m: (H, W) float, meters, e.g. the ground truth; valid where finite
-    and > ``GT_VALID_MIN_M``. Points are in raster order.
+    with depth <= 0 or non-finite are dropped as well. rgb: (H, W, 3) uint8 (RGBA,
+    or grey (H, W) / (H, W, 1), also), or None (grey). reference_m: (H, W) float, meters,
+    e.g. the ground truth; valid where finite and > ``GT_VALID_MIN_M``. Points are in raster order.
     """
     d = np.asarray(depth_m)
     sel = _check_mask("depth_cloud: select", select)
@@ -164,6 +164,11 @@ def depth_cloud(
         img = np.asarray(rgb)
         if img.shape[:2] != d.shape:
             raise GlassReconError(f"depth_cloud: rgb {img.shape} and depth {d.shape} differ in size")
+        if img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 1):  # grey: as RGB
+            img = np.repeat(img.reshape(d.shape + (1,)), 3, axis=2)
+        if img.ndim != 3 or img.shape[2] not in (3, 4):
+            raise GlassReconError(
+                f"depth_cloud: rgb must be (H, W), (H, W, 1), (H, W, 3) or (H, W, 4), got {img.shape}")
         colours = np.ascontiguousarray(img[vv, uu, :3], dtype=np.uint8)
     error = np.full(vv.size, np.nan, dtype=np.float32)
     if reference_m is not None:

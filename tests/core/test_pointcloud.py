@@ -156,3 +156,25 @@ def test_depth_cloud_points_colours_and_errors() -> None:
     grey = depth_cloud(depth, INTR, select=np.zeros((120, 160), bool))
     assert grey.size == 0 and grey.rgb.shape == (0, 3)
     assert np.all(robust_bounds(grey.points_m)[0] == 0)
+
+
+@pytest.mark.parametrize("shape", [(4, 5), (4, 5, 1), (4, 5, 3), (4, 5, 4)])
+def test_depth_cloud_takes_grey_rgb_and_rgba_images(shape: tuple[int, ...]) -> None:
+    # a grey (H, W) image raised IndexError; (H, W, 1) gave (N, 1) colours
+    from glassrecon_core.camera import Intrinsics
+    from glassrecon_core.pointcloud import depth_cloud
+
+    k = Intrinsics(10.0, 10.0, 2.0, 1.5, 5, 4)
+    img = np.full(shape, 77, np.uint8)
+    c = depth_cloud(np.ones((4, 5), np.float32), k, select=np.ones((4, 5), bool), rgb=img)
+    assert c.rgb.shape == (20, 3) and np.all(c.rgb == 77)
+
+
+def test_depth_cloud_refuses_an_odd_channel_count() -> None:
+    from glassrecon_core.camera import Intrinsics
+    from glassrecon_core.errors import GlassReconError
+    from glassrecon_core.pointcloud import depth_cloud
+
+    k = Intrinsics(10.0, 10.0, 2.0, 1.5, 5, 4)
+    with pytest.raises(GlassReconError, match="depth_cloud: rgb must be"):
+        depth_cloud(np.ones((4, 5)), k, select=np.ones((4, 5), bool), rgb=np.zeros((4, 5, 2), np.uint8))
