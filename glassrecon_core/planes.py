@@ -76,7 +76,10 @@ def fit_plane(
     (message prefixed with ``where``) for fewer than 3 points, non-finite points, or
     points that are (nearly) collinear: sigma_2 / sigma_1 < ``collinear_ratio``.
     """
-    p = np.asarray(points_m, dtype=np.float64)
+    try:
+        p = np.asarray(points_m, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DegenerateGeometryError(f"{where}: points must be (N, 3) numbers ({exc})") from None
     if p.ndim != 2 or p.shape[1] != 3:
         raise DegenerateGeometryError(f"{where}: points must be (N, 3), got shape {p.shape}")
     if p.shape[0] < tol.MIN_PLANE_POINTS:
@@ -102,6 +105,7 @@ def fit_plane(
     offset = -float(normal @ centroid)
     if offset < 0:
         normal, offset = -normal, -offset
+    offset += 0.0  # a plane through the camera: 0.0, not -0.0 (JSON "-0.0")
     plane = Plane(normal=normal, offset=offset)
     residuals = plane.signed_distance(p)
     flatness = float(sigma[2]) / float(sigma[1]) if sigma[1] > 0 else 0.0

@@ -86,3 +86,15 @@ def test_plane_normalises_and_refuses_zero_normal() -> None:
     np.testing.assert_allclose(p.normal, [0, 0, 1])
     with pytest.raises(DegenerateGeometryError):
         Plane(np.zeros(3), 1.0)
+
+
+def test_non_numeric_points_and_a_plane_through_the_camera() -> None:
+    import math
+
+    from glassrecon_core.errors import DegenerateGeometryError
+    from glassrecon_core.planes import fit_plane
+
+    with pytest.raises(DegenerateGeometryError, match=r"clicks: points must be \(N, 3\) numbers"):
+        fit_plane([["a", "b", "c"]] * 3, where="clicks")  # a bare ValueError before
+    plane = fit_plane([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]]).plane
+    assert plane.offset == 0.0 and math.copysign(1.0, plane.offset) == 1.0  # was -0.0
