@@ -90,7 +90,7 @@ class FitWarning:
     code: one of "too_few_points", "collinear", "no_depth", "outside_image",
     "inside_glass", "low_hull_ratio", "mask_mismatch", "no_instance", "plane_misses_pane"
     (part of the pane gets no depth from the plane), "plane_too_far" (part of it lies
-    beyond ``DEPTH_VALID_MAX_M``: the plane is seen almost edge-on).
+    outside the sensor's valid range, beyond 100 m: the plane is seen almost edge-on).
     point_index: the click it concerns, if one.
     """
 
@@ -369,34 +369,35 @@ def _plane_off_pane(
     region: npt.NDArray[np.bool_], intrinsics: Intrinsics, plane: Plane, mask_id: int
 ) -> list[FitWarning]:
     """Warnings when the plane gives part of the pane no depth (its rays meet the plane
-    behind the camera or run parallel to it) or a depth beyond DEPTH_VALID_MAX_M (seen
-    almost edge-on). A pixel is fine iff n . r(u, v) < -offset / DEPTH_VALID_MAX_M, a
-    half-plane of the image (n . r is affine in u, v): when the 4 corner pixels of the
-    pane's bounding box are fine, every pixel is; only a pane that fails is checked pixel
-    by pixel."""
+    behind the camera or run parallel to it) or one outside the sensor's valid range
+    (:func:`~glassrecon_core.conventions.sensor_valid`: beyond 100 m when seen almost
+    edge-on). A pixel's depth is in range iff n . r(u, v) lies in an interval, and n . r
+    is affine in (u, v): the good pixels form a band of the image, so when the 4 corner
+    pixels of the pane's bounding box are good every pixel is; only a pane that fails is
+    checked pixel by pixel."""
     x, y, bw, bh = cv2.boundingRect(region.view(np.uint8))
     if bw == 0 or bh == 0:
         return []
     cu = np.array([x, x + bw - 1, x + bw - 1, x], dtype=np.float64)
     cv = np.array([y, y, y + bh - 1, y + bh - 1], dtype=np.float64)
-    z = ray_plane_depth_pixels(intrinsics, plane, cu, cv)
-    if bool(np.all((z > 0) & (z < tol.DEPTH_VALID_MAX_M))):
+    if bool(np.all(sensor_valid(ray_plane_depth_pixels(intrinsics, plane, cu, cv)))):
         return []
     vv, uu = np.nonzero(region)
     z = ray_plane_depth_pixels(intrinsics, plane, uu, vv)
+    miss = z <= 0
+    off = ~miss & ~sensor_valid(z)
     out = []
-    miss, far = float(np.mean(z <= 0)), float(np.mean(z >= tol.DEPTH_VALID_MAX_M))
-    if miss > 0:
+    if miss.any():
         out.append(FitWarning(
             "plane_misses_pane",
-            f"the plane misses {_percent(miss)} of instance {mask_id} (its rays meet the plane "
-            "behind the camera or run parallel to it): those pixels get no ground truth; "
-            "check the clicks"))
-    if far > 0:
+            f"the plane misses {_percent(float(miss.mean()))} of instance {mask_id} (its rays "
+            "meet the plane behind the camera or run parallel to it): those pixels get no "
+            "ground truth; check the clicks"))
+    if off.any():
         out.append(FitWarning(
             "plane_too_far",
-            f"the plane puts {_percent(far)} of instance {mask_id} beyond "
-            f"{tol.DEPTH_VALID_MAX_M:g} m (it is seen almost edge-on): check the clicks"))
+            f"the plane puts {_percent(float(off.mean()))} of instance {mask_id} outside the "
+            "sensor's range (beyond 100 m: it is seen almost edge-on): check the clicks"))
     return out
 
 
