@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 
@@ -27,7 +28,7 @@ from . import tolerances as tol
 from .annotation import Annotation
 from .camera import Intrinsics, backproject_pixels
 from .conventions import finite_or_none, sensor_valid
-from .errors import DegenerateGeometryError, MatchError
+from .errors import DegenerateGeometryError, GlassReconError, MatchError
 from .io.dataset import COMPLETED_DIR, GT_DIR, validate_stem, write_npy
 from .matching import match_instance, ring_mask
 from .planes import Plane, fit_plane
@@ -60,8 +61,10 @@ def point_depths(
     valid depth or the point lies outside the image.
     """
     d = np.asarray(depth_m, dtype=np.float64)
+    if d.ndim != 2:
+        raise DegenerateGeometryError(f"point_depths: depth must be (H, W), got shape {d.shape}")
     h, w = d.shape
-    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    pts = _points("point_depths", points_uv)
     ok = sensor_valid(d)
     if exclude is not None:
         ok &= ~np.asarray(exclude, dtype=bool)
@@ -85,7 +88,9 @@ class FitWarning:
     """A problem with an instance's clicks, in words.
 
     code: one of "too_few_points", "collinear", "no_depth", "outside_image",
-    "inside_glass", "low_hull_ratio", "mask_mismatch", "no_instance".
+    "inside_glass", "low_hull_ratio", "mask_mismatch", "no_instance", "plane_misses_pane"
+    (part of the pane gets no depth from the plane), "plane_too_far" (part of it lies
+    outside the sensor's valid range, beyond 100 m: the plane is seen almost edge-on).
     point_index: the click it concerns, if one.
     """
 
@@ -171,8 +176,14 @@ def fit_instance(
     than ``max_window_fraction`` of the image is not worth it and the whole image is used.
 
     A sample without any glass marked yet gives the warning ``no_instance`` (and no plane
-    target), never an error.
+    target), never an error. Raises DegenerateGeometryError when depth, mask and
+    intrinsics differ in (H, W), the depth is not float, or the points are not (N, 2)
+    numbers; GlassReconError for a negative ``window_px`` or ``ring_px`` < 1.
     """
+    if _has_glass is None:  # the public entry (not the cropped call below)
+        _check_shapes("fit_instance", depth_m, instances, intrinsics)
+        _check_options("fit_instance", window_px, ring_px)
+        points_uv = _points("fit_instance", points_uv)
     has_glass = _has_glass if _has_glass is not None else (
         bool(boxes) if boxes is not None else bool(np.any(np.asarray(instances))))
     if boxes is not None and has_glass:
@@ -184,11 +195,14 @@ def fit_instance(
             sub = Intrinsics(fx=intr.fx, fy=intr.fy, cx=intr.cx - x0, cy=intr.cy - y0,
                              width=x1 - x0, height=y1 - y0, depth_scale=intr.depth_scale)
             offset = np.array([x0, y0], dtype=np.float64)
+            given = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+            # Round to pixels in full-image coordinates: rounding after the shift would
+            # move a half-integer click by one pixel (round half to even) when x0 or y0 is odd.
             cropped = fit_instance(
                 np.asarray(depth_m)[y0:y1, x0:x1], np.asarray(instances)[y0:y1, x0:x1], sub,
-                np.asarray(points_uv, dtype=np.float64).reshape(-1, 2) - offset,
+                np.round(given) - offset,
                 mask_id=mask_id, window_px=window_px, ring_px=ring_px, _has_glass=True)
-            return dataclasses.replace(cropped, points_uv=cropped.points_uv + offset)
+            return dataclasses.replace(cropped, points_uv=given)
     ids = np.asarray(instances)
     h, w = ids.shape
     pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
@@ -265,6 +279,7 @@ def fit_instance(
             residuals[idx] = pfit.residuals_m
             if target is not None:
                 border = _border_jump(depth_m, ids, intrinsics, pfit.plane, target, ring_px)
+                warnings.extend(_plane_off_pane(ids == target, intrinsics, pfit.plane, target))
     return InstanceFit(
         mask_id=target,
         matched_id=matched_id,
@@ -277,6 +292,49 @@ def fit_instance(
         border_jump_m=border,
         warnings=tuple(warnings),
     )
+
+
+def _check_shapes(
+    what: str,
+    depth_m: npt.ArrayLike,
+    instances: npt.ArrayLike,
+    intrinsics: Intrinsics,
+) -> None:
+    """DegenerateGeometryError unless depth and mask are both the camera's (H, W) and the
+    depth is float meters (an integer map is sensor units: convert it with depth_scale)."""
+    ds, ms = np.shape(depth_m), np.shape(instances)
+    if ds != ms or ds != intrinsics.shape:
+        raise DegenerateGeometryError(
+            f"{what}: depth {ds}, mask {ms} and intrinsics {intrinsics.shape} "
+            "must have the same (H, W)"
+        )
+    kind = np.asarray(depth_m).dtype.kind
+    if kind != "f":
+        raise DegenerateGeometryError(
+            f"{what}: depth must be float meters, got dtype {np.asarray(depth_m).dtype} "
+            "(sensor units? divide by the depth scale first)"
+        )
+
+
+def _check_options(what: str, window_px: Any, ring_px: Any) -> None:
+    for name, value, lo in (("window_px", window_px, 0), ("ring_px", ring_px, 1)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
+            raise GlassReconError(f"{what}: {name} must be an integer >= {lo}, got {value!r}")
+
+
+def _points(what: str, points_uv: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Clicks as (N, 2) float64; DegenerateGeometryError when they are not numbers [u, v]."""
+    try:
+        raw = np.asarray(points_uv, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DegenerateGeometryError(f"{what}: points must be numbers [[u, v], ...] ({exc})") from None
+    if raw.size == 0:
+        return raw.reshape(0, 2)
+    if raw.shape == (2,):  # one click as [u, v]
+        return raw.reshape(1, 2)
+    if raw.ndim != 2 or raw.shape[1] != 2:
+        raise DegenerateGeometryError(f"{what}: points must be (N, 2) [u, v], got shape {raw.shape}")
+    return raw
 
 
 def _fit_window(
@@ -305,6 +363,46 @@ def _fit_window(
     if x1 <= x0 or y1 <= y0 or (x1 - x0) * (y1 - y0) > max_fraction * w * h:
         return None
     return x0, y0, x1, y1
+
+
+def _plane_off_pane(
+    region: npt.NDArray[np.bool_], intrinsics: Intrinsics, plane: Plane, mask_id: int
+) -> list[FitWarning]:
+    """Warnings when the plane gives part of the pane no depth (its rays meet the plane
+    behind the camera or run parallel to it) or one outside the sensor's valid range
+    (:func:`~glassrecon_core.conventions.sensor_valid`: beyond 100 m when seen almost
+    edge-on). A pixel's depth is in range iff n . r(u, v) lies in an interval, and n . r
+    is affine in (u, v): the good pixels form a band of the image, so when the 4 corner
+    pixels of the pane's bounding box are good every pixel is; only a pane that fails is
+    checked pixel by pixel."""
+    x, y, bw, bh = cv2.boundingRect(region.view(np.uint8))
+    if bw == 0 or bh == 0:
+        return []
+    cu = np.array([x, x + bw - 1, x + bw - 1, x], dtype=np.float64)
+    cv = np.array([y, y, y + bh - 1, y + bh - 1], dtype=np.float64)
+    if bool(np.all(sensor_valid(ray_plane_depth_pixels(intrinsics, plane, cu, cv)))):
+        return []
+    vv, uu = np.nonzero(region)
+    z = ray_plane_depth_pixels(intrinsics, plane, uu, vv)
+    miss = z <= 0
+    off = ~miss & ~sensor_valid(z)
+    out = []
+    if miss.any():
+        out.append(FitWarning(
+            "plane_misses_pane",
+            f"the plane misses {_percent(float(miss.mean()))} of instance {mask_id} (its rays "
+            "meet the plane behind the camera or run parallel to it): those pixels get no "
+            "ground truth; check the clicks"))
+    if off.any():
+        out.append(FitWarning(
+            "plane_too_far",
+            f"the plane puts {_percent(float(off.mean()))} of instance {mask_id} outside the "
+            "sensor's range (beyond 100 m: it is seen almost edge-on): check the clicks"))
+    return out
+
+
+def _percent(x: float) -> str:
+    return f"{100 * x:.1f} %" if x >= 0.001 else "under 0.1 %"
 
 
 def _border_jump(
@@ -356,13 +454,10 @@ def build_ground_truth(
     annotations claim the same instance, the later one wins and the earlier gets a
     "mask_mismatch" warning.
     """
+    _check_shapes("ground truth", depth_m, instances, intrinsics)
+    _check_options("ground truth", window_px, tol.BORDER_RING_PX)
     d = np.asarray(depth_m, dtype=np.float32)
     ids = np.asarray(instances)
-    if d.shape != ids.shape or d.shape != intrinsics.shape:
-        raise DegenerateGeometryError(
-            f"ground truth: depth {d.shape}, mask {ids.shape} and intrinsics "
-            f"{intrinsics.shape} must have the same (H, W)"
-        )
     sensor = np.where(sensor_valid(d), d, np.float32(0.0)).astype(np.float32)
     gt = sensor.copy()
     gt[ids != 0] = 0.0

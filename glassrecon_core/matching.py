@@ -17,6 +17,7 @@ from .errors import MatchError
 __all__ = [
     "HullMatch",
     "InstanceStats",
+    "check_instance_ids",
     "hull_mask",
     "instance_ids",
     "instance_stats",
@@ -37,6 +38,7 @@ def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
     m = np.asarray(mask)
     if m.ndim != 2:
         raise MatchError(f"instance_ids: mask must be (H, W), got shape {m.shape}")
+    check_instance_ids("instance_ids", m)
     values = np.unique(m)
     nonzero = values[values != 0]
     if nonzero.size == 0:
@@ -55,6 +57,25 @@ def instance_ids(mask: npt.NDArray[Any]) -> npt.NDArray[np.int32]:
     return remap[labels]
 
 
+_ID_MAX = int(np.iinfo(np.int32).max)
+_HULL_LIMIT_PX = float(2**30)
+_BINCOUNT_MAX_ID = 1 << 16
+
+
+def check_instance_ids(where: str, ids: npt.NDArray[Any]) -> None:
+    """MatchError (naming ``where``) unless ``ids`` (any shape) holds integer (or bool)
+    instance ids in 0..2^31 - 1 (int32; 0 = not glass)."""
+    if ids.dtype.kind not in "biu":
+        raise MatchError(f"{where}: instance ids must be integers, got dtype {ids.dtype}")
+    if ids.size and ids.dtype.kind != "b":
+        lo, hi = int(ids.min()), int(ids.max())
+        if lo < 0 or hi > _ID_MAX:
+            raise MatchError(
+                f"{where}: instance ids must lie in 0..{_ID_MAX} (0 = not glass), "
+                f"got {lo}..{hi}"
+            )
+
+
 @dataclass(frozen=True)
 class InstanceStats:
     """One instance of an id mask: its id, pixel count and bounding box
@@ -71,6 +92,7 @@ def instance_stats(instances: npt.NDArray[np.integer[Any]]) -> list[InstanceStat
     ids = np.asarray(instances)
     if ids.ndim != 2:
         raise MatchError(f"instance_stats: mask must be (H, W), got shape {ids.shape}")
+    check_instance_ids("instance_stats", ids)
     rows, cols = np.nonzero(ids)
     if rows.size == 0:
         return []
@@ -93,14 +115,18 @@ def instance_stats(instances: npt.NDArray[np.integer[Any]]) -> list[InstanceStat
 def hull_mask(points_uv: npt.ArrayLike, shape: tuple[int, int]) -> npt.NDArray[np.bool_]:
     """Filled convex hull of pixel points as an (H, W) bool mask.
 
-    points_uv: (N, 2) pixels (u = column, v = row). Fewer than 3 distinct points give
-    the rasterised points or segment (still a non-empty mask when inside the image).
+    points_uv: (N, 2) finite pixels (u = column, v = row). Fewer than 3 distinct points
+    give the rasterised points or segment (still a non-empty mask when inside the image).
     """
     pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    if not np.isfinite(pts).all():
+        raise MatchError("hull_mask: points must be finite")
     out = np.zeros(shape, dtype=np.uint8)
     if pts.shape[0] == 0:
         return out.astype(bool)
-    ipts = np.round(pts).astype(np.int32)
+    # int32 for OpenCV: a point beyond 2^30 px (it wrapped around before) is moved to
+    # 2^30 px, which changes the hull inside any image by far less than a pixel's angle
+    ipts = np.clip(np.round(pts), -_HULL_LIMIT_PX, _HULL_LIMIT_PX).astype(np.int32)
     hull = cv2.convexHull(ipts.reshape(-1, 1, 2))
     cv2.fillConvexPoly(out, hull, 1)
     cv2.polylines(out, [hull], isClosed=True, color=1, thickness=1)
@@ -143,19 +169,34 @@ def match_instance(
     best ratio is below ``min_ratio``. Ties go to the lower id.
     """
     ids = np.asarray(instances)
-    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    if ids.ndim != 2:
+        raise MatchError(f"{where}: the instance mask must be (H, W), got shape {ids.shape}")
+    check_instance_ids(where, ids)
+    raw = np.asarray(points_uv, dtype=np.float64)
+    if raw.ndim > 2 or (raw.ndim == 2 and raw.shape[1] != 2) or raw.size % 2:
+        raise MatchError(f"{where}: points must be (N, 2) pixels [u, v], got shape {raw.shape}")
+    pts = raw.reshape(-1, 2)
     if pts.shape[0] == 0:
         raise MatchError(f"{where}: no points to match")
+    bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
+    if bad.size:
+        raise MatchError(f"{where}: point {int(bad[0]) + 1} is not finite: {pts[bad[0]].tolist()}")
     hull = hull_mask(pts, (int(ids.shape[0]), int(ids.shape[1])))
     area = int(hull.sum())
     if area == 0:
         raise MatchError(f"{where}: the points' hull lies outside the image")
-    inside = ids[hull]
-    counts = np.bincount(inside.astype(np.int64).ravel(), minlength=int(ids.max(initial=0)) + 1)
     present = [int(i) for i in np.unique(ids) if i != 0]
     if not present:
         raise MatchError(f"{where}: the mask has no glass instance")
-    ratios = {i: float(counts[i]) / area if i < counts.size else 0.0 for i in present}
+    inside = ids[hull]
+    top = int(inside.max(initial=0))
+    if top <= _BINCOUNT_MAX_ID:
+        table = np.bincount(inside.astype(np.int64), minlength=top + 1)
+        counts = {i: int(c) for i, c in enumerate(table.tolist()) if c}
+    else:  # sparse huge ids: no table up to the largest one
+        hit, n_hit = np.unique(inside, return_counts=True)
+        counts = dict(zip(hit.tolist(), n_hit.tolist(), strict=True))
+    ratios = {i: float(counts.get(i, 0)) / area for i in present}
     best = max(present, key=lambda i: (ratios[i], -i))
     if ratios[best] < min_ratio:
         raise MatchError(

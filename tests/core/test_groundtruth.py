@@ -2,6 +2,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from glassrecon_core.annotation import Annotation, InstanceAnnotation
 from glassrecon_core.camera import Intrinsics
@@ -131,3 +133,128 @@ def test_windowed_fit_equals_the_full_image_fit() -> None:
         np.testing.assert_array_equal(win.points_uv, full.points_uv)
         assert win.hull_ratio == pytest.approx(full.hull_ratio)
         assert win.border_jump_m == pytest.approx(full.border_jump_m)
+
+
+@pytest.mark.parametrize("shift", [0.5, -0.5, 0.4999])
+def test_windowed_fit_equals_the_full_fit_for_fractional_clicks(shift: float) -> None:
+    # Clicks at half pixels: rounding them after the window shift (by an odd x0/y0) read
+    # the neighbouring pixel, so live feedback and the final GT fitted different planes.
+    from glassrecon_core.matching import instance_stats
+
+    sc = make_scene(seed=2)
+    ids = instance_ids(sc.mask)
+    boxes = {st.mask_id: st.bbox for st in instance_stats(ids)}
+    d = sc.sensor_m.astype(np.float32)
+    clicks = np.array(sc.clicks[1], float) + shift
+    full = fit_instance(d, ids, K, clicks, mask_id=2)
+    win = fit_instance(d, ids, K, clicks, mask_id=2, boxes=boxes, max_window_fraction=1.0)
+    assert full.plane is not None and win.plane is not None
+    np.testing.assert_array_equal(win.point_depths_m, full.point_depths_m)
+    np.testing.assert_allclose(win.plane.normal, full.plane.normal, atol=1e-12)
+    np.testing.assert_array_equal(win.points_uv, clicks)  # the clicks as given
+
+
+def test_fit_instance_refuses_mismatched_shapes() -> None:
+    from glassrecon_core.errors import DegenerateGeometryError
+
+    sc = make_scene()
+    ids = instance_ids(sc.mask)
+    d = sc.sensor_m.astype(np.float32)
+    with pytest.raises(DegenerateGeometryError, match=r"fit_instance: depth \(100, 320\)"):
+        fit_instance(d[:100], ids, K, sc.clicks[0])
+    with pytest.raises(DegenerateGeometryError, match="intrinsics"):
+        fit_instance(d, ids, Intrinsics(FX, FY, CX, CY, 2 * W, 2 * H), sc.clicks[0])
+    with pytest.raises(DegenerateGeometryError, match="mask"):
+        fit_instance(d, ids.ravel(), K, sc.clicks[0])
+
+
+def test_a_plane_seen_edge_on_warns_where_it_gives_no_or_far_depth() -> None:
+    # A wall at x = 1 m, parallel to the optical axis: pane pixels just right of the
+    # principal point get depths beyond 100 m, those left of it none at all. Before, the
+    # fit was "ok" without a word while part of the pane silently got no GT.
+    from glassrecon_core.camera import pixel_rays
+
+    k = Intrinsics(300.0, 300.0, 160.0, 120.0, 320, 240)
+    x = pixel_rays(k)[..., 0]
+    wall = np.where(x > 1e-9, 1.0 / np.maximum(x, 1e-9), 0.0)
+    depth = np.where(wall < 90, wall, 0).astype(np.float32)
+    ids = np.zeros((240, 320), np.int32)
+    ids[80:160, 157:205] = 1
+    depth[ids > 0] = 0
+    clicks = [[165, 70], [210, 70], [210, 170], [165, 170]]
+    gt = build_ground_truth(depth, ids, k, Annotation((InstanceAnnotation(1, np.array(clicks, float)),)))
+    f = gt.instances[0]
+    assert f.ok
+    codes = {w.code for w in f.warnings}
+    assert {"plane_misses_pane", "plane_too_far"} <= codes
+    z = gt.gt_depth_m[ids == 1]
+    assert np.isfinite(z).all() and (z >= 0).all() and (z == 0).any()
+    # the same clicks on a pane away from the principal point: no such warning
+    ids2 = np.zeros((240, 320), np.int32)
+    ids2[80:160, 175:205] = 1
+    f2 = fit_instance(np.where(ids2 > 0, 0, depth), ids2, k, clicks, mask_id=1)
+    assert f2.ok and not {"plane_misses_pane", "plane_too_far"} & {w.code for w in f2.warnings}
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    tilt=st.floats(-1.2, 1.2), yaw=st.floats(-1.2, 1.2), dist=st.floats(0.5, 8.0),
+    box=st.tuples(st.integers(10, 150), st.integers(10, 100), st.integers(3, 140), st.integers(1, 120)),
+    renumber=st.integers(2, 1000),
+)
+def test_gt_invariants_on_random_planes(
+    tilt: float, yaw: float, dist: float, box: tuple[int, int, int, int], renumber: int
+) -> None:
+    # GT > 0 and finite where written, 0 on glass without depth; every written pane pixel
+    # lies on the fitted plane; unit normal, offset >= 0; the same GT whatever the id.
+    from glassrecon_core.camera import backproject_pixels, pixel_rays
+
+    n = np.array([np.sin(yaw), np.sin(tilt), -np.cos(yaw) * np.cos(tilt)])
+    n /= np.linalg.norm(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = -dist / (pixel_rays(K) @ n)
+    depth = np.where((z > 0.05) & (z < 50), z, 0).astype(np.float32)
+    u0, v0, bw, bh = box
+    u1, v1 = min(u0 + bw, W - 12), min(v0 + bh, H - 12)
+    ids = np.zeros((H, W), np.int32)
+    ids[v0:v1, u0:u1] = 1
+    depth[ids > 0] = 0
+    clicks = np.array([[u0 - 6, v0 - 6], [u1 + 5, v0 - 6], [u1 + 5, v1 + 5], [u0 - 6, v1 + 5]], float)
+    ann = Annotation((InstanceAnnotation(None, clicks),))
+    gt = build_ground_truth(depth, ids, K, ann)
+    g = gt.gt_depth_m
+    assert np.isfinite(g).all() and (g >= 0).all()
+    f = gt.instances[0]
+    if f.plane is not None:
+        assert abs(np.linalg.norm(f.plane.normal) - 1) < 1e-12 and f.plane.offset >= 0
+    if f.ok:
+        vv, uu = np.nonzero((ids == 1) & (g > 0))
+        p = backproject_pixels(K, uu, vv, g[vv, uu].astype(np.float64))
+        tol_m = 1e-6 * np.maximum(1.0, p[:, 2])  # float32 rounding of the depth
+        assert np.all(np.abs(f.plane.signed_distance(p)) <= tol_m * 10)
+    ids2 = np.where(ids > 0, renumber, 0).astype(np.int32)
+    gt2 = build_ground_truth(depth, ids2, K, ann)
+    np.testing.assert_array_equal(gt2.gt_depth_m, g)
+
+
+def test_hostile_fit_inputs_raise_glassrecon_errors() -> None:
+    # each raised a bare numpy ValueError, or (uint16 depth, window_px=-1) silently
+    # gave no depth at all
+    from glassrecon_core.errors import DegenerateGeometryError, GlassReconError
+
+    sc = make_scene()
+    ids = instance_ids(sc.mask)
+    d = sc.sensor_m.astype(np.float32)
+    with pytest.raises(DegenerateGeometryError, match=r"fit_instance: points must be \(N, 2\)"):
+        fit_instance(d, ids, K, [[1, 2, 3]] * 3)
+    with pytest.raises(DegenerateGeometryError, match="fit_instance: points must be numbers"):
+        fit_instance(d, ids, K, [["a", "b"]] * 3)
+    with pytest.raises(GlassReconError, match="fit_instance: ring_px must be an integer >= 1"):
+        fit_instance(d, ids, K, sc.clicks[0], ring_px=-1)
+    with pytest.raises(GlassReconError, match="fit_instance: window_px must be an integer >= 0"):
+        fit_instance(d, ids, K, sc.clicks[0], window_px=-1)
+    with pytest.raises(DegenerateGeometryError, match="ground truth: depth must be float meters"):
+        build_ground_truth((d * 1000).astype(np.uint16), ids, K, Annotation(()))
+    with pytest.raises(DegenerateGeometryError, match=r"point_depths: depth must be \(H, W\)"):
+        point_depths(np.ones(5), [[1, 1]])
+    assert fit_instance(d, ids, K, sc.clicks[0][0]).points_uv.shape == (1, 2)  # one [u, v]
