@@ -13,6 +13,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from glassrecon_core.groundtruth import FIT_WARNING_CODES
+
 __all__ = [
     "AnnotationOut",
     "AnnotationPut",
@@ -148,8 +150,7 @@ class PlaneOut(BaseModel):
 
 
 class FitWarningOut(BaseModel):
-    code: str = Field(description="too_few_points, collinear, no_depth, inside_glass, "
-                      "low_hull_ratio, mask_mismatch, no_instance, outside_image")
+    code: str = Field(description=", ".join(FIT_WARNING_CODES))
     message: str
     point_index: int | None = None
 

@@ -35,6 +35,7 @@ from .planes import Plane, fit_plane
 from .rays import ray_plane_depth, ray_plane_depth_pixels
 
 __all__ = [
+    "FIT_WARNING_CODES",
     "FitWarning",
     "GroundTruth",
     "InstanceFit",
@@ -83,15 +84,22 @@ def point_depths(
     return out
 
 
+#: Every code a FitWarning has (the annotate page has a sentence for each: fit_feedback.js).
+FIT_WARNING_CODES: tuple[str, ...] = (
+    "too_few_points", "collinear", "no_depth", "outside_image", "inside_glass",
+    "low_hull_ratio", "mask_mismatch", "no_instance", "plane_misses_pane", "plane_too_far",
+)
+
+
 @dataclass(frozen=True)
 class FitWarning:
     """A problem with an instance's clicks, in words.
 
-    code: one of "too_few_points", "collinear", "no_depth", "outside_image",
-    "inside_glass", "low_hull_ratio", "mask_mismatch", "no_instance", "plane_misses_pane"
-    (part of the pane gets no depth from the plane), "plane_too_far" (part of it lies
-    outside the sensor's valid range, beyond 100 m: the plane is seen almost edge-on).
-    point_index: the click it concerns, if one.
+    code: one of :data:`FIT_WARNING_CODES`: "too_few_points", "collinear", "no_depth",
+    "outside_image", "inside_glass", "low_hull_ratio", "mask_mismatch", "no_instance",
+    "plane_misses_pane" (part of the pane gets no depth from the plane), "plane_too_far"
+    (part of it lies outside the sensor's valid range, beyond 100 m: the plane is seen
+    almost edge-on). point_index: the click it concerns, if one.
     """
 
     code: str

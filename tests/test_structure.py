@@ -133,3 +133,18 @@ def test_the_depth_scale_flag_is_declared_once() -> None:
                     isinstance(a, ast.Constant) and a.value == "--depth-scale" for a in node.args):
                 hits.append(_rel(p))
     assert sorted(set(hits)) == ["app/cli/common.py"]
+
+
+def test_every_fit_warning_code_is_listed_and_has_a_sentence_on_the_page() -> None:
+    """The codes the ground truth emits are FIT_WARNING_CODES, and the annotate page words
+    each one (static/js/fit_feedback.js), so no annotator sees a bare code."""
+    import re
+
+    from glassrecon_core.groundtruth import FIT_WARNING_CODES
+
+    core = (ROOT / "glassrecon_core" / "groundtruth.py").read_text()
+    emitted = set(re.findall(r'FitWarning\(\s*"([a-z_]+)"', core))
+    assert emitted and emitted <= set(FIT_WARNING_CODES), emitted - set(FIT_WARNING_CODES)
+    js = (ROOT / "static" / "js" / "fit_feedback.js").read_text()
+    worded = set(re.findall(r'case "([a-z_]+)":', js))
+    assert set(FIT_WARNING_CODES) <= worded, set(FIT_WARNING_CODES) - worded

@@ -63,6 +63,12 @@ export function warningText(w, { keyOf = (id) => String(id) } = {}) {
     }
     case "no_instance":
       return "This instance is not in the mask any more.";
+    case "plane_misses_pane":
+      return "The plane through these points turns away from the camera over part of the pane, "
+        + "which then gets no depth: check the points (all on the frame, around the pane).";
+    case "plane_too_far":
+      return "The plane through these points is seen almost edge-on, so part of the pane would "
+        + "lie beyond the sensor's range: check the points (all on the frame, around the pane).";
     default:
       return w.message || w.code;
   }
