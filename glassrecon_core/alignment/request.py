@@ -64,6 +64,9 @@ from .common import (
 from .dispatch import align
 
 __all__ = [
+    "MAX_DRAWN_PIXELS",
+    "MAX_OPTION_INT",
+    "MAX_PATCHES",
     "MAX_SEED",
     "OPTION_PREFIX",
     "SPACE_CHOICES",
@@ -83,6 +86,16 @@ SPACE_CHOICES: tuple[str, ...] = ("auto", "depth", "disparity")
 OptionValue = int | float | str | bool | None
 #: Largest seed (seeds are 0 .. 2**31 - 1, what every consumer can store).
 MAX_SEED = 2**31 - 1
+#: Largest value of an integer option (iterations, pixel counts, rows, ...): the defaults
+#: are at most 16384; a larger value only asks for work nobody waits for (an aligner
+#: given ``rows=10**12`` loops for hours, ``iterations=10**20`` fails in numpy).
+MAX_OPTION_INT = 1_000_000
+#: Largest ``rows * cols`` grid of ``local`` / ``robust`` (defaults 16 and 64; one Python
+#: step per patch).
+MAX_PATCHES = 65_536
+#: Largest ``rows * cols * iterations * sample_size`` (the pixels drawn, int64 each:
+#: 2**25 is 256 MiB; the defaults draw 16000 and 5120).
+MAX_DRAWN_PIXELS = 2**25
 #: Query-parameter prefix of an option: ``opt.iterations=200``.
 OPTION_PREFIX = "opt."
 _REQUEST_KEYS = ("method", "space", "seed", "use_mask", "options")
@@ -155,6 +168,8 @@ def _check_option(method: str, name: str, value: Any) -> OptionValue:
         if isinstance(value, bool) or not isinstance(value, int | np.integer):
             raise AlignRequestError(where, f"must be an integer, got {value!r}")
         out = int(value)
+        if out > MAX_OPTION_INT:
+            raise AlignRequestError(where, f"must be at most {MAX_OPTION_INT}, got {out}")
     elif kind in ("float", "float?"):
         if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
             raise AlignRequestError(where, f"must be a number, got {value!r}")
@@ -176,11 +191,24 @@ def _check_values(method: str, opts: Mapping[str, OptionValue]) -> None:
     if cls is None or not opts:
         return
     try:
-        cls(**opts)
+        full = cls(**opts)
     except AlignmentError as exc:
         text = str(exc).removeprefix("align: ")
         name = text.split(" ", 1)[0]
         raise AlignRequestError(f"options.{name}" if name in opts else "options", text) from None
+    # the work the options ask for, with the defaults of those not given
+    patches = full.rows * full.cols
+    if patches > MAX_PATCHES:
+        name = "rows" if "rows" in opts else "cols"
+        raise AlignRequestError(f"options.{name}", f"rows x cols must be at most {MAX_PATCHES}, "
+                                                   f"got {full.rows} x {full.cols}")
+    drawn = patches * full.iterations * full.sample_size
+    if drawn > MAX_DRAWN_PIXELS:
+        name = next((n for n in ("iterations", "sample_size", "rows", "cols") if n in opts), "options")
+        raise AlignRequestError(f"options.{name}",
+                                f"rows x cols x iterations x sample_size must be at most "
+                                f"{MAX_DRAWN_PIXELS}, got {full.rows} x {full.cols} x "
+                                f"{full.iterations} x {full.sample_size} = {drawn}")
 
 
 def parse_option(method: str, name: str, text: str) -> OptionValue:

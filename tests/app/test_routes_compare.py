@@ -277,12 +277,20 @@ def test_a_bad_request_field_is_422_naming_it(env: Env) -> None:
         ({"prior": PRIOR, "methods": ["robust"], "options": {"robust": {"use_mask": False}}},
          "options.use_mask"),
         ({"prior": PRIOR, "methods": ["global"], "space": "sideways"}, "space"),
+        # unbounded work: a 500 from numpy (iterations), hours of looping (rows)
+        ({"prior": PRIOR, "methods": ["robust"], "options": {"robust": {"iterations": 10**20}}},
+         "options.iterations"),
+        ({"prior": PRIOR, "methods": ["local"], "options": {"local": {"rows": 10**12}}},
+         "options.rows"),
     ):
         r = _align(env, body)
         assert r.status_code == 422, (body, r.text)
         assert r.json().get("field") == field, r.json()
     h = env.h("annotator")
     r = env.client.get(f"{URL}/{PRIOR}/robust/depth.png?opt.iterations=abc", headers=h)
+    assert r.status_code == 422 and r.json()["field"] == "options.iterations"
+    r = env.client.get(f"{URL}/{PRIOR}/robust/depth.png?opt.iterations=100000000000000000000",
+                       headers=h)
     assert r.status_code == 422 and r.json()["field"] == "options.iterations"
 
 

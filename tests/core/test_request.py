@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from glassrecon_core.alignment import METHODS, align
 from glassrecon_core.alignment.request import (
+    MAX_OPTION_INT,
     MAX_SEED,
     AlignRequest,
     AlignRequestError,
@@ -147,6 +148,25 @@ def test_options_checked_together_and_parsed_from_text() -> None:
     with pytest.raises(AlignRequestError) as info:
         AlignRequest.from_dict({"method": "global", "mask": True})
     assert info.value.field == "mask"
+
+
+@pytest.mark.parametrize(("method", "options", "field"), [
+    ("local", {"rows": 10**12}, "options.rows"),  # the aligner looped for hours
+    ("robust", {"iterations": 10**20}, "options.iterations"),  # numpy raised a ValueError
+    ("robust", {"refine_iterations": 10**9}, "options.refine_iterations"),
+    ("robust", {"screen_pixels": MAX_OPTION_INT + 1}, "options.screen_pixels"),
+    ("planes", {"rows": 300, "cols": 300}, "options.rows"),
+    ("local", {"iterations": 100_000, "sample_size": 100}, "options.iterations"),
+    ("robust", {"sample_size": 100_000}, "options.sample_size"),
+])
+def test_options_asking_for_unbounded_work_are_refused(method: str, options: dict[str, Any],
+                                                       field: str) -> None:
+    with pytest.raises(AlignRequestError) as info:
+        AlignRequest(method, options=options)  # type: ignore[arg-type]
+    assert info.value.field == field and "at most" in info.value.message
+    # the limits are far above what the defaults ask for
+    AlignRequest("local", options={"rows": 16, "cols": 16, "iterations": 1000, "sample_size": 10})
+    AlignRequest("robust", options={"iterations": 256, "polish_pixels": MAX_OPTION_INT})
 
 
 def test_requests_for_several_methods() -> None:
