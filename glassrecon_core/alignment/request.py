@@ -68,6 +68,7 @@ __all__ = [
     "MAX_OPTION_INT",
     "MAX_PATCHES",
     "MAX_SEED",
+    "NO_FIT_STATEMENT",
     "OPTION_PREFIX",
     "SPACE_CHOICES",
     "AlignRequest",
@@ -96,6 +97,8 @@ MAX_PATCHES = 65_536
 #: Largest ``rows * cols * iterations * sample_size`` (the pixels drawn, int64 each:
 #: 2**25 is 256 MiB; the defaults draw 16000 and 5120).
 MAX_DRAWN_PIXELS = 2**25
+#: The mask statement of ``none`` (the metric prior as is: no fit the mask could take part in).
+NO_FIT_STATEMENT = "no fit (the metric prior as is): the glass mask takes no part"
 #: Query-parameter prefix of an option: ``opt.iterations=200``.
 OPTION_PREFIX = "opt."
 _REQUEST_KEYS = ("method", "space", "seed", "use_mask", "options")
@@ -421,7 +424,8 @@ def mask_statement(use_mask: bool, used: bool | None = None, *, method: str | No
     """How the glass mask took part: requested (``use_mask``) and, when known, whether
     the aligner used it (``used``: robust ignores a mask that leaves too few pixels).
     ``method`` ``planes`` (a method that always uses the mask, marked †): the pane planes
-    use it, and ``use_mask`` / ``used`` describe its robust fit."""
+    use it, and ``use_mask`` / ``used`` describe its robust fit. ``method`` ``none`` fits
+    nothing, whatever ``use_mask`` says: :data:`NO_FIT_STATEMENT`."""
     if method is not None and uses_glass_mask(method):
         if not use_mask:
             fit = "robust fit blind"
@@ -430,6 +434,8 @@ def mask_statement(use_mask: bool, used: bool | None = None, *, method: str | No
         else:
             fit = "robust fit leaves glass pixels out"
         return f"† glass mask used by the pane planes ({fit})"
+    if method == "none":  # nothing is fitted: the mask cannot be "ignored (too few pixels)"
+        return NO_FIT_STATEMENT
     if not use_mask:
         return "glass mask not used (blind, as published)"
     if used is False:

@@ -404,7 +404,8 @@ async function run() {
     const cached = res.methods.filter((m) => m.cached).length;
     $("run-info").textContent = `${res.width}×${res.height} px · ${res.glass_pixels} glass pixels · `
       + `${cached} of ${res.methods.length} from the cache · ${Math.round(performance.now() - t0)} ms`;
-    const ignored = res.methods.filter((m) => m.use_mask && m.mask_used === false).map((m) => m.method);
+    const ignored = res.methods.filter((m) => m.use_mask && m.mask_used === false
+      && m.method !== "none").map((m) => m.method);
     const info = $("request-info");
     info.textContent = `Seed ${res.seed} · ${maskStatement(res.use_mask)}`
       + (ignored.length ? ` · ignored by ${ignored.join(", ")} (too few valid pixels outside it)` : "")

@@ -139,6 +139,7 @@ export function maskStatement(useMask, used = null, method = null) {
         : "robust fit leaves glass pixels out";
     return `† glass mask used by the pane planes (${fit})`;
   }
+  if (method === "none") return "no fit (the metric prior as is): the glass mask takes no part";
   if (!useMask) return "glass mask not used (blind, as published)";
   if (used === false) return "glass mask given but not used (too few valid pixels outside it)";
   return "glass mask used (glass pixels left out of the fit)";

@@ -153,6 +153,12 @@ def test_metric_prior_allows_none(env: Env) -> None:
     none = d["methods"][0]
     assert d["metric"] is True and none["method"] == "none"
     assert (none["scale"], none["shift"]) == (1.0, 0.0) and none["image"]["absrel"] == 0.0
+    # with use_mask, none still fits nothing: its statement must not blame too few pixels
+    d = _align(env, {"prior": "metric-gt", "methods": ["none", "global"], "use_mask": True}).json()
+    none, glob = d["methods"]
+    assert none["mask_used"] is False and "too few" not in none["mask_statement"]
+    assert none["mask_statement"].startswith("no fit")
+    assert glob["mask_used"] is True and glob["mask_statement"].startswith("glass mask used")
 
 
 def test_pngs_with_etag(env: Env) -> None:

@@ -209,3 +209,8 @@ def test_mask_statements() -> None:
     assert mask_statement(True).startswith("glass mask used")
     assert mask_statement(True, False).startswith("glass mask given but not used")
     assert "glass mask used" in AlignRequest("global", use_mask=True).describe()
+    # none fits nothing: never "given but not used (too few valid pixels outside it)"
+    for use_mask, used in ((True, False), (False, False), (True, None)):
+        text = mask_statement(use_mask, used, method="none")
+        assert "too few" not in text and "no fit" in text, text
+    assert mask_statement(True, False, method="robust").startswith("glass mask given but not used")
