@@ -67,6 +67,8 @@ __all__ = [
     "MAX_DRAWN_PIXELS",
     "MAX_OPTION_INT",
     "MAX_PATCHES",
+    "MAX_REFINE_LOOPS",
+    "MAX_SCREENED",
     "MAX_SEED",
     "NO_FIT_STATEMENT",
     "OPTION_PREFIX",
@@ -97,6 +99,14 @@ MAX_PATCHES = 65_536
 #: Largest ``rows * cols * iterations * sample_size`` (the pixels drawn, int64 each:
 #: 2**25 is 256 MiB; the defaults draw 16000 and 5120).
 MAX_DRAWN_PIXELS = 2**25
+#: Largest refinement loops of ``robust`` / ``planes``: ``refine_iterations`` and
+#: ``polish_iterations`` (defaults 1 and 4; a least-squares pass over up to
+#: ``refine_pixels`` / ``polish_pixels`` each), ``top_k`` (default 4) and ``top_k *
+#: refine_iterations``.
+MAX_REFINE_LOOPS = 1000
+#: Largest ``rows * cols * iterations * screen_pixels`` of ``robust`` / ``planes`` (every
+#: candidate scored on every screened pixel; the defaults score 524288).
+MAX_SCREENED = 2**30
 #: The mask statement of ``none`` (the metric prior as is: no fit the mask could take part in).
 NO_FIT_STATEMENT = "no fit (the metric prior as is): the glass mask takes no part"
 #: Query-parameter prefix of an option: ``opt.iterations=200``.
@@ -212,6 +222,25 @@ def _check_values(method: str, opts: Mapping[str, OptionValue]) -> None:
                                 f"rows x cols x iterations x sample_size must be at most "
                                 f"{MAX_DRAWN_PIXELS}, got {full.rows} x {full.cols} x "
                                 f"{full.iterations} x {full.sample_size} = {drawn}")
+    if not hasattr(full, "screen_pixels"):  # local
+        return
+    for name in ("refine_iterations", "polish_iterations", "top_k"):
+        if getattr(full, name) > MAX_REFINE_LOOPS:
+            raise AlignRequestError(f"options.{name}", f"must be at most {MAX_REFINE_LOOPS}, "
+                                                       f"got {getattr(full, name)}")
+    if full.top_k * full.refine_iterations > MAX_REFINE_LOOPS:
+        name = "top_k" if "top_k" in opts else "refine_iterations"
+        raise AlignRequestError(f"options.{name}", f"top_k x refine_iterations must be at most "
+                                                   f"{MAX_REFINE_LOOPS}, got {full.top_k} x "
+                                                   f"{full.refine_iterations}")
+    screened = patches * full.iterations * full.screen_pixels
+    if screened > MAX_SCREENED:
+        name = next((n for n in ("screen_pixels", "iterations", "rows", "cols") if n in opts),
+                    "options")
+        raise AlignRequestError(f"options.{name}",
+                                f"rows x cols x iterations x screen_pixels must be at most "
+                                f"{MAX_SCREENED}, got {full.rows} x {full.cols} x "
+                                f"{full.iterations} x {full.screen_pixels} = {screened}")
 
 
 def parse_option(method: str, name: str, text: str) -> OptionValue:

@@ -153,7 +153,11 @@ def test_options_checked_together_and_parsed_from_text() -> None:
 @pytest.mark.parametrize(("method", "options", "field"), [
     ("local", {"rows": 10**12}, "options.rows"),  # the aligner looped for hours
     ("robust", {"iterations": 10**20}, "options.iterations"),  # numpy raised a ValueError
-    ("robust", {"refine_iterations": 10**9}, "options.refine_iterations"),
+    ("robust", {"refine_iterations": 10**6}, "options.refine_iterations"),  # ~1000 s at VGA
+    ("robust", {"polish_iterations": 10**6}, "options.polish_iterations"),
+    ("planes", {"top_k": 10**6}, "options.top_k"),
+    ("robust", {"top_k": 100, "refine_iterations": 100}, "options.top_k"),
+    ("robust", {"screen_pixels": 10**6, "iterations": 10_000}, "options.screen_pixels"),
     ("robust", {"screen_pixels": MAX_OPTION_INT + 1}, "options.screen_pixels"),
     ("planes", {"rows": 300, "cols": 300}, "options.rows"),
     ("local", {"iterations": 100_000, "sample_size": 100}, "options.iterations"),
@@ -166,7 +170,9 @@ def test_options_asking_for_unbounded_work_are_refused(method: str, options: dic
     assert info.value.field == field and "at most" in info.value.message
     # the limits are far above what the defaults ask for
     AlignRequest("local", options={"rows": 16, "cols": 16, "iterations": 1000, "sample_size": 10})
-    AlignRequest("robust", options={"iterations": 256, "polish_pixels": MAX_OPTION_INT})
+    AlignRequest("robust", options={"iterations": 256, "polish_pixels": MAX_OPTION_INT,
+                                    "screen_pixels": 4096, "top_k": 16, "refine_iterations": 8,
+                                    "polish_iterations": 100})
 
 
 def test_requests_for_several_methods() -> None:
