@@ -64,7 +64,13 @@ from .common import (
 from .dispatch import align
 
 __all__ = [
+    "MAX_DRAWN_PIXELS",
+    "MAX_OPTION_INT",
+    "MAX_PATCHES",
+    "MAX_REFINE_LOOPS",
+    "MAX_SCREENED",
     "MAX_SEED",
+    "NO_FIT_STATEMENT",
     "OPTION_PREFIX",
     "SPACE_CHOICES",
     "AlignRequest",
@@ -83,6 +89,26 @@ SPACE_CHOICES: tuple[str, ...] = ("auto", "depth", "disparity")
 OptionValue = int | float | str | bool | None
 #: Largest seed (seeds are 0 .. 2**31 - 1, what every consumer can store).
 MAX_SEED = 2**31 - 1
+#: Largest value of an integer option (iterations, pixel counts, rows, ...): the defaults
+#: are at most 16384; a larger value only asks for work nobody waits for (an aligner
+#: given ``rows=10**12`` loops for hours, ``iterations=10**20`` fails in numpy).
+MAX_OPTION_INT = 1_000_000
+#: Largest ``rows * cols`` grid of ``local`` / ``robust`` (defaults 16 and 64; one Python
+#: step per patch).
+MAX_PATCHES = 65_536
+#: Largest ``rows * cols * iterations * sample_size`` (the pixels drawn, int64 each:
+#: 2**25 is 256 MiB; the defaults draw 16000 and 5120).
+MAX_DRAWN_PIXELS = 2**25
+#: Largest refinement loops of ``robust`` / ``planes``: ``refine_iterations`` and
+#: ``polish_iterations`` (defaults 1 and 4; a least-squares pass over up to
+#: ``refine_pixels`` / ``polish_pixels`` each), ``top_k`` (default 4) and ``top_k *
+#: refine_iterations``.
+MAX_REFINE_LOOPS = 1000
+#: Largest ``rows * cols * iterations * screen_pixels`` of ``robust`` / ``planes`` (every
+#: candidate scored on every screened pixel; the defaults score 524288).
+MAX_SCREENED = 2**30
+#: The mask statement of ``none`` (the metric prior as is: no fit the mask could take part in).
+NO_FIT_STATEMENT = "no fit (the metric prior as is): the glass mask takes no part"
 #: Query-parameter prefix of an option: ``opt.iterations=200``.
 OPTION_PREFIX = "opt."
 _REQUEST_KEYS = ("method", "space", "seed", "use_mask", "options")
@@ -155,6 +181,8 @@ def _check_option(method: str, name: str, value: Any) -> OptionValue:
         if isinstance(value, bool) or not isinstance(value, int | np.integer):
             raise AlignRequestError(where, f"must be an integer, got {value!r}")
         out = int(value)
+        if out > MAX_OPTION_INT:
+            raise AlignRequestError(where, f"must be at most {MAX_OPTION_INT}, got {out}")
     elif kind in ("float", "float?"):
         if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
             raise AlignRequestError(where, f"must be a number, got {value!r}")
@@ -176,11 +204,43 @@ def _check_values(method: str, opts: Mapping[str, OptionValue]) -> None:
     if cls is None or not opts:
         return
     try:
-        cls(**opts)
+        full = cls(**opts)
     except AlignmentError as exc:
         text = str(exc).removeprefix("align: ")
         name = text.split(" ", 1)[0]
         raise AlignRequestError(f"options.{name}" if name in opts else "options", text) from None
+    # the work the options ask for, with the defaults of those not given
+    patches = full.rows * full.cols
+    if patches > MAX_PATCHES:
+        name = "rows" if "rows" in opts else "cols"
+        raise AlignRequestError(f"options.{name}", f"rows x cols must be at most {MAX_PATCHES}, "
+                                                   f"got {full.rows} x {full.cols}")
+    drawn = patches * full.iterations * full.sample_size
+    if drawn > MAX_DRAWN_PIXELS:
+        name = next((n for n in ("iterations", "sample_size", "rows", "cols") if n in opts), "options")
+        raise AlignRequestError(f"options.{name}",
+                                f"rows x cols x iterations x sample_size must be at most "
+                                f"{MAX_DRAWN_PIXELS}, got {full.rows} x {full.cols} x "
+                                f"{full.iterations} x {full.sample_size} = {drawn}")
+    if not hasattr(full, "screen_pixels"):  # local
+        return
+    for name in ("refine_iterations", "polish_iterations", "top_k"):
+        if getattr(full, name) > MAX_REFINE_LOOPS:
+            raise AlignRequestError(f"options.{name}", f"must be at most {MAX_REFINE_LOOPS}, "
+                                                       f"got {getattr(full, name)}")
+    if full.top_k * full.refine_iterations > MAX_REFINE_LOOPS:
+        name = "top_k" if "top_k" in opts else "refine_iterations"
+        raise AlignRequestError(f"options.{name}", f"top_k x refine_iterations must be at most "
+                                                   f"{MAX_REFINE_LOOPS}, got {full.top_k} x "
+                                                   f"{full.refine_iterations}")
+    screened = patches * full.iterations * full.screen_pixels
+    if screened > MAX_SCREENED:
+        name = next((n for n in ("screen_pixels", "iterations", "rows", "cols") if n in opts),
+                    "options")
+        raise AlignRequestError(f"options.{name}",
+                                f"rows x cols x iterations x screen_pixels must be at most "
+                                f"{MAX_SCREENED}, got {full.rows} x {full.cols} x "
+                                f"{full.iterations} x {full.screen_pixels} = {screened}")
 
 
 def parse_option(method: str, name: str, text: str) -> OptionValue:
@@ -393,7 +453,8 @@ def mask_statement(use_mask: bool, used: bool | None = None, *, method: str | No
     """How the glass mask took part: requested (``use_mask``) and, when known, whether
     the aligner used it (``used``: robust ignores a mask that leaves too few pixels).
     ``method`` ``planes`` (a method that always uses the mask, marked †): the pane planes
-    use it, and ``use_mask`` / ``used`` describe its robust fit."""
+    use it, and ``use_mask`` / ``used`` describe its robust fit. ``method`` ``none`` fits
+    nothing, whatever ``use_mask`` says: :data:`NO_FIT_STATEMENT`."""
     if method is not None and uses_glass_mask(method):
         if not use_mask:
             fit = "robust fit blind"
@@ -402,6 +463,8 @@ def mask_statement(use_mask: bool, used: bool | None = None, *, method: str | No
         else:
             fit = "robust fit leaves glass pixels out"
         return f"† glass mask used by the pane planes ({fit})"
+    if method == "none":  # nothing is fitted: the mask cannot be "ignored (too few pixels)"
+        return NO_FIT_STATEMENT
     if not use_mask:
         return "glass mask not used (blind, as published)"
     if used is False:

@@ -153,6 +153,12 @@ def test_metric_prior_allows_none(env: Env) -> None:
     none = d["methods"][0]
     assert d["metric"] is True and none["method"] == "none"
     assert (none["scale"], none["shift"]) == (1.0, 0.0) and none["image"]["absrel"] == 0.0
+    # with use_mask, none still fits nothing: its statement must not blame too few pixels
+    d = _align(env, {"prior": "metric-gt", "methods": ["none", "global"], "use_mask": True}).json()
+    none, glob = d["methods"]
+    assert none["mask_used"] is False and "too few" not in none["mask_statement"]
+    assert none["mask_statement"].startswith("no fit")
+    assert glob["mask_used"] is True and glob["mask_statement"].startswith("glass mask used")
 
 
 def test_pngs_with_etag(env: Env) -> None:
@@ -277,12 +283,20 @@ def test_a_bad_request_field_is_422_naming_it(env: Env) -> None:
         ({"prior": PRIOR, "methods": ["robust"], "options": {"robust": {"use_mask": False}}},
          "options.use_mask"),
         ({"prior": PRIOR, "methods": ["global"], "space": "sideways"}, "space"),
+        # unbounded work: a 500 from numpy (iterations), hours of looping (rows)
+        ({"prior": PRIOR, "methods": ["robust"], "options": {"robust": {"iterations": 10**20}}},
+         "options.iterations"),
+        ({"prior": PRIOR, "methods": ["local"], "options": {"local": {"rows": 10**12}}},
+         "options.rows"),
     ):
         r = _align(env, body)
         assert r.status_code == 422, (body, r.text)
         assert r.json().get("field") == field, r.json()
     h = env.h("annotator")
     r = env.client.get(f"{URL}/{PRIOR}/robust/depth.png?opt.iterations=abc", headers=h)
+    assert r.status_code == 422 and r.json()["field"] == "options.iterations"
+    r = env.client.get(f"{URL}/{PRIOR}/robust/depth.png?opt.iterations=100000000000000000000",
+                       headers=h)
     assert r.status_code == 422 and r.json()["field"] == "options.iterations"
 
 

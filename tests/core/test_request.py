@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from glassrecon_core.alignment import METHODS, align
 from glassrecon_core.alignment.request import (
+    MAX_OPTION_INT,
     MAX_SEED,
     AlignRequest,
     AlignRequestError,
@@ -149,6 +150,31 @@ def test_options_checked_together_and_parsed_from_text() -> None:
     assert info.value.field == "mask"
 
 
+@pytest.mark.parametrize(("method", "options", "field"), [
+    ("local", {"rows": 10**12}, "options.rows"),  # the aligner looped for hours
+    ("robust", {"iterations": 10**20}, "options.iterations"),  # numpy raised a ValueError
+    ("robust", {"refine_iterations": 10**6}, "options.refine_iterations"),  # ~1000 s at VGA
+    ("robust", {"polish_iterations": 10**6}, "options.polish_iterations"),
+    ("planes", {"top_k": 10**6}, "options.top_k"),
+    ("robust", {"top_k": 100, "refine_iterations": 100}, "options.top_k"),
+    ("robust", {"screen_pixels": 10**6, "iterations": 10_000}, "options.screen_pixels"),
+    ("robust", {"screen_pixels": MAX_OPTION_INT + 1}, "options.screen_pixels"),
+    ("planes", {"rows": 300, "cols": 300}, "options.rows"),
+    ("local", {"iterations": 100_000, "sample_size": 100}, "options.iterations"),
+    ("robust", {"sample_size": 100_000}, "options.sample_size"),
+])
+def test_options_asking_for_unbounded_work_are_refused(method: str, options: dict[str, Any],
+                                                       field: str) -> None:
+    with pytest.raises(AlignRequestError) as info:
+        AlignRequest(method, options=options)  # type: ignore[arg-type]
+    assert info.value.field == field and "at most" in info.value.message
+    # the limits are far above what the defaults ask for
+    AlignRequest("local", options={"rows": 16, "cols": 16, "iterations": 1000, "sample_size": 10})
+    AlignRequest("robust", options={"iterations": 256, "polish_pixels": MAX_OPTION_INT,
+                                    "screen_pixels": 4096, "top_k": 16, "refine_iterations": 8,
+                                    "polish_iterations": 100})
+
+
 def test_requests_for_several_methods() -> None:
     reqs = requests_for(["global", "robust"], seed=4, use_mask=True, options={"robust": {"top_k": 2}})
     assert reqs == (AlignRequest("global", seed=4, use_mask=True),
@@ -189,3 +215,8 @@ def test_mask_statements() -> None:
     assert mask_statement(True).startswith("glass mask used")
     assert mask_statement(True, False).startswith("glass mask given but not used")
     assert "glass mask used" in AlignRequest("global", use_mask=True).describe()
+    # none fits nothing: never "given but not used (too few valid pixels outside it)"
+    for use_mask, used in ((True, False), (False, False), (True, None)):
+        text = mask_statement(use_mask, used, method="none")
+        assert "too few" not in text and "no fit" in text, text
+    assert mask_statement(True, False, method="robust").startswith("glass mask given but not used")
