@@ -345,19 +345,22 @@ def test_commands_on_a_local_cluster_match_the_local_run(
         assert outs[0] == outs[1] and len(outs[0]) >= 3, cmd
 
 
-def test_a_worker_killed_mid_run_on_a_local_cluster(
-    heavy_reference: tuple[Path, dict[str, bytes]], heavy_model: Path, tmp_path: Path,
-) -> None:
+def prior_survives_a_killed_worker(heavy_reference: tuple[Path, dict[str, bytes]], heavy_model: Path,
+                                   tmp_path: Path, executor_args: list[str],
+                                   victim: Callable[[subprocess.Popen[str]], int], *,
+                                   wait_s: float = 60) -> None:
+    """Run ``glassrecon prior`` (the heavy model, ``executor_args``) on a copy of the heavy
+    dataset, SIGKILL the worker ``victim(proc)`` names once two priors exist, and check that
+    the run still completes with every prior, byte for byte, and no partial file."""
     root = tmp_path / "data"
     shutil.copytree(heavy_reference[0], root)
     out = root / "priors" / "h"
     proc = start_cli(["prior", str(root), "--model", str(heavy_model), "--preset", "dav2",
-                      "--name", "h", "--threads", "1", "--executor", "dask", "--workers", "2"])
+                      "--name", "h", "--threads", "1", *executor_args])
     try:
-        workers = wait_for(lambda: len(spawned_workers(proc.pid)) == 2 and spawned_workers(proc.pid),
-                           60, "2 worker processes")
-        wait_for(lambda: npy_count(out) >= 2, 60, "the first priors")
-        os.kill(workers[0].pid, signal.SIGKILL)
+        pid = victim(proc)
+        wait_for(lambda: npy_count(out) >= 2, wait_s, "the first priors")
+        os.kill(pid, signal.SIGKILL)
         killed_at = npy_count(out)
         stdout, stderr = proc.communicate(timeout=120)
     finally:
@@ -366,6 +369,18 @@ def test_a_worker_killed_mid_run_on_a_local_cluster(
     assert proc.returncode == 0, stderr
     assert f"{N_HEAVY} computed, 0 already present, 0 failed" in stdout
     assert assert_only_complete_priors(out, heavy_reference[1]) == N_HEAVY
+
+
+def test_a_worker_killed_mid_run_on_a_local_cluster(
+    heavy_reference: tuple[Path, dict[str, bytes]], heavy_model: Path, tmp_path: Path,
+) -> None:
+    def first_worker(proc: subprocess.Popen[str]) -> int:
+        workers = wait_for(lambda: len(spawned_workers(proc.pid)) == 2 and spawned_workers(proc.pid),
+                           60, "2 worker processes")
+        return int(workers[0].pid)
+
+    prior_survives_a_killed_worker(heavy_reference, heavy_model, tmp_path,
+                                   ["--executor", "dask", "--workers", "2"], first_worker)
 
 
 def test_ctrl_c_cancels_and_leaves_only_complete_files(

@@ -6,7 +6,6 @@ an unreachable scheduler, and a worker that cannot see the dataset."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
 import socket
@@ -25,17 +24,14 @@ from app.cli import executor as ex
 from app.cli import main
 from tests import onnx_models as om
 from tests.app.test_executor import (
-    N_HEAVY,
     PRIOR,
-    assert_only_complete_priors,
     cli_env,
     eval_csv,
     eval_report,
     heavy_model,  # noqa: F401 - fixtures
     heavy_reference,  # noqa: F401
-    npy_count,
+    prior_survives_a_killed_worker,
     spawned_workers,
-    start_cli,
     tree_bytes,
     wait_for,
     write_images,
@@ -232,24 +228,11 @@ def test_a_worker_killed_mid_run_is_replaced_and_the_run_completes(
     cluster: Cluster, heavy_reference: tuple[Path, dict[str, bytes]], heavy_model: Path,  # noqa: F811
     tmp_path: Path,
 ) -> None:
-    root = tmp_path / "data"
-    shutil.copytree(heavy_reference[0], root)
-    out = root / "priors" / "h"
     victim = spawned_workers(cluster.workers[0].pid)
     assert len(victim) == 1  # the worker process under its nanny
-    proc = start_cli(["prior", str(root), "--model", str(heavy_model), "--preset", "dav2",
-                      "--name", "h", "--threads", "1", "--scheduler", cluster.address])
-    try:
-        wait_for(lambda: npy_count(out) >= 2, 90, "the first priors")
-        os.kill(victim[0].pid, signal.SIGKILL)
-        killed_at = npy_count(out)
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        proc.kill()
-    assert killed_at < N_HEAVY, "the run ended before the kill: make the model heavier"
-    assert proc.returncode == 0, stderr
-    assert f"{N_HEAVY} computed, 0 already present, 0 failed" in stdout
-    assert assert_only_complete_priors(out, heavy_reference[1]) == N_HEAVY
+    prior_survives_a_killed_worker(heavy_reference, heavy_model, tmp_path,
+                                   ["--scheduler", cluster.address], lambda _proc: int(victim[0].pid),
+                                   wait_s=90)
     _wait_workers(cluster.address, 2)  # the nanny restarted it, for the next tests
     assert spawned_workers(cluster.workers[0].pid)[0].pid != victim[0].pid
 
