@@ -190,29 +190,44 @@ def pytest_runtest_makereport(item: pytest.Item, call: Any) -> Iterator[Any]:
     setattr(item, f"rep_{report.when}", report)
 
 
+@contextmanager
+def failure_evidence(request: pytest.FixtureRequest, folder: Path) -> Iterator[list[tuple[Any, list[str]]]]:
+    """For a fixture that makes browser contexts: yields a list to append ``(context, JS
+    error log)`` pairs to. On exit, when the test failed, every page of each context is saved
+    as ``folder/FAILED-<test>-<n>-<k>.png`` with its log ``FAILED-<test>-<n>.log``; then the
+    contexts are closed. The test's old FAILED files are removed first."""
+    name = request.node.name
+    for old in folder.glob(f"FAILED-{name}-*"):
+        old.unlink(missing_ok=True)
+    made: list[tuple[Any, list[str]]] = []
+    try:
+        yield made
+    finally:
+        rep = getattr(request.node, "rep_call", None)
+        failed = rep is not None and rep.failed
+        for n, (context, errors) in enumerate(made):
+            if failed:
+                folder.mkdir(parents=True, exist_ok=True)
+                for k, page in enumerate(context.pages):
+                    try:
+                        page.screenshot(path=str(folder / f"FAILED-{name}-{n}-{k}.png"))
+                    except Exception:  # noqa: BLE001 - best effort
+                        pass
+                (folder / f"FAILED-{name}-{n}.log").write_text("\n".join(errors))
+            context.close()
+
+
 @pytest.fixture
 def session(browser: Any, live_server: LiveServer, request: pytest.FixtureRequest
             ) -> Iterator[Callable[[str | None], Session]]:
     """make(user) -> a signed-in :class:`Session` (None: signed out). On failure each
-    page is saved as ``artifacts/screenshots/FAILED-<test>-<n>.png`` with its JS log."""
-    made: list[Session] = []
-    for old in SCREENSHOTS.glob(f"FAILED-{request.node.name}-*"):
-        old.unlink(missing_ok=True)
+    page is saved as ``artifacts/screenshots/FAILED-<test>-<n>-<k>.png`` with its JS log
+    (:func:`failure_evidence`)."""
+    with failure_evidence(request, SCREENSHOTS) as made:
 
-    def make(user: str | None) -> Session:
-        s = Session(browser, live_server, user)
-        made.append(s)
-        return s
+        def make(user: str | None) -> Session:
+            s = Session(browser, live_server, user)
+            made.append((s.context, s.errors))
+            return s
 
-    yield make
-    rep = getattr(request.node, "rep_call", None)
-    for n, s in enumerate(made):
-        if rep is not None and rep.failed:
-            SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-            stem = f"FAILED-{request.node.name}-{n}"
-            try:
-                s.page.screenshot(path=str(SCREENSHOTS / f"{stem}.png"))
-            except Exception:  # noqa: BLE001 - best effort
-                pass
-            (SCREENSHOTS / f"{stem}.log").write_text("\n".join(s.errors))
-        s.close()
+        yield make

@@ -21,7 +21,7 @@ from urllib.parse import quote
 import numpy as np
 import pytest
 
-from tests.e2e.conftest import SCREENSHOTS, VIEWPORT, chromium, require_browser, serve
+from tests.e2e.conftest import SCREENSHOTS, VIEWPORT, chromium, failure_evidence, require_browser, serve
 
 pytestmark = pytest.mark.e2e
 
@@ -176,26 +176,14 @@ class Tab:
 @pytest.fixture
 def tab(browser: Any, server: Server,
         request: pytest.FixtureRequest) -> Iterator[Callable[[str | None], Tab]]:
-    made: list[Tab] = []
-    for old in SHOTS.glob(f"FAILED-{request.node.name}-*"):
-        old.unlink(missing_ok=True)
+    with failure_evidence(request, SHOTS) as made:
 
-    def make(user: str | None) -> Tab:
-        t = Tab(browser, server, user)
-        made.append(t)
-        return t
+        def make(user: str | None) -> Tab:
+            t = Tab(browser, server, user)
+            made.append((t.context, t.errors))
+            return t
 
-    yield make
-    rep = getattr(request.node, "rep_call", None)
-    for n, t in enumerate(made):
-        if rep is not None and rep.failed:
-            for k, pg in enumerate(t.context.pages):
-                try:
-                    pg.screenshot(path=str(SHOTS / f"FAILED-{request.node.name}-{n}-{k}.png"))
-                except Exception:  # noqa: BLE001 - best effort
-                    pass
-            (SHOTS / f"FAILED-{request.node.name}-{n}.log").write_text("\n".join(t.errors))
-        t.context.close()
+        yield make
 
 
 def shots(page: Any, name: str, *, full_page: bool = False) -> None:
