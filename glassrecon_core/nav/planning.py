@@ -125,7 +125,10 @@ def require_scikit_image() -> Any:
 
 
 def _line_cells(r0: int, c0: int, r1: int, c1: int) -> tuple[_I64, _I64]:
-    rr, cc = require_scikit_image().draw.line(r0, c0, r1, c1)
+    """The cells of a segment (skimage.draw.line; plan_path checked that it is installed)."""
+    from skimage.draw import line  # noqa: PLC0415
+
+    rr, cc = line(r0, c0, r1, c1)
     return rr.astype(np.int64), cc.astype(np.int64)
 
 
