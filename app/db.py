@@ -24,7 +24,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from glassrecon_core.errors import GlassReconError
 
-__all__ = ["Database", "DatabaseError", "make_engine", "migrate", "open_database"]
+__all__ = ["Database", "DatabaseError", "make_engine", "migrate", "open_database", "sqlite_file"]
 
 MIGRATIONS_DIR = Path(__file__).resolve().parent / "migrations"
 _SQLITE_BUSY_MS = 30_000
@@ -34,27 +34,33 @@ class DatabaseError(GlassReconError):
     """The database cannot be opened, reached or migrated."""
 
 
-def _sqlite_file(url: sa.engine.URL) -> Path | None:
-    if url.get_backend_name() != "sqlite" or not url.database or url.database == ":memory:":
+def _parse(url: str) -> sa.engine.URL:
+    try:
+        return sa.engine.make_url(url)
+    except ArgumentError as exc:
+        raise DatabaseError(f"invalid database URL: {exc}") from None
+
+
+def sqlite_file(url: str) -> Path | None:
+    """The file of a SQLite ``url`` (None for another backend). DatabaseError for an
+    invalid URL, and for an in-memory SQLite database, which would lose everything."""
+    parsed = _parse(url)
+    if parsed.get_backend_name() != "sqlite":
         return None
-    return Path(url.database)
+    if parsed.database in (None, "", ":memory:"):
+        raise DatabaseError(f"{url}: an in-memory SQLite database would lose every user, "
+                            "annotation and review when the process ends; give a file "
+                            "(sqlite:////path/to/glassrecon.db)")
+    return Path(str(parsed.database))
 
 
 def make_engine(url: str, *, pool_size: int = 10) -> Engine:
     """An engine for ``url`` with this project's settings (see the module docstring)."""
-    try:
-        parsed = sa.engine.make_url(url)
-    except ArgumentError as exc:
-        raise DatabaseError(f"invalid database URL: {exc}") from None
+    path = sqlite_file(url)  # checks the URL
+    parsed = _parse(url)
     backend = parsed.get_backend_name()
-    if backend == "sqlite" and parsed.database in (None, "", ":memory:"):
-        raise DatabaseError(f"{url}: an in-memory SQLite database would lose every user, "
-                            "annotation and review when the process ends; give a file "
-                            "(sqlite:////path/to/glassrecon.db)")
-    if backend == "sqlite":
-        path = _sqlite_file(parsed)
-        if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
+    if path is not None:  # SQLite
+        path.parent.mkdir(parents=True, exist_ok=True)
         engine = sa.create_engine(
             parsed,
             connect_args={"check_same_thread": False, "timeout": _SQLITE_BUSY_MS / 1000},

@@ -105,9 +105,6 @@ def _open(args: argparse.Namespace, *, create: bool = False) -> Any:
     from app.db import open_database
 
     url = _db_url(args)
-    if _is_memory_sqlite(url):
-        raise CliError(f"--db {url}: an in-memory database ends with the command; give a "
-                       "file (sqlite:///PATH) or a server")
     if not create:
         missing = _missing_sqlite_file(url)
         if missing is not None:
@@ -116,31 +113,13 @@ def _open(args: argparse.Namespace, *, create: bool = False) -> Any:
     return open_database(url)
 
 
-def _is_memory_sqlite(url: str) -> bool:
-    import sqlalchemy as sa
-    from sqlalchemy.exc import ArgumentError
-
-    try:
-        parsed = sa.engine.make_url(url)
-    except ArgumentError:
-        return False
-    return parsed.get_backend_name() == "sqlite" and parsed.database in (None, "", ":memory:")
-
-
 def _missing_sqlite_file(url: str) -> Path | None:
-    """The file of a SQLite ``url`` when it does not exist, else None (other backends, an
-    in-memory database, or a URL the database layer will reject itself)."""
-    import sqlalchemy as sa
-    from sqlalchemy.exc import ArgumentError
+    """The file of a SQLite ``url`` when it does not exist, else None (other backends);
+    DatabaseError (one line) for an invalid or in-memory URL."""
+    from app.db import sqlite_file
 
-    try:
-        parsed = sa.engine.make_url(url)
-    except ArgumentError:
-        return None
-    if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
-        return None
-    path = Path(str(parsed.database))
-    return None if path.exists() else path
+    path = sqlite_file(url)
+    return None if path is None or path.exists() else path
 
 
 def _settings(**kwargs: Any) -> Any:
