@@ -34,6 +34,7 @@ from glassrecon_core.errors import GlassReconError
 
 __all__ = [
     "AppError",
+    "allowed_methods",
     "Conflict",
     "Forbidden",
     "InvalidInput",
@@ -197,8 +198,6 @@ def install_error_handlers(app: FastAPI) -> None:
                 "field": "body"})
         headers = exc.headers
         if exc.status_code == 405:  # every method of the path, not the first route's only
-            from app.routes import allowed_methods
-
             allow = allowed_methods(request.app, request.url.path)
             if allow is not None:
                 headers = {**(headers or {}), "Allow": allow}
@@ -235,3 +234,23 @@ class InsufficientStorage(AppError):
 
 
 __all__ += ["InsufficientStorage", "StorageUnavailable"]
+
+
+def allowed_methods(app: Any, path: str) -> str | None:
+    """The ``Allow`` header of a 405 for ``path``: every method the OpenAPI schema gives
+    the paths that match it (Starlette names only the first matching route's methods, so
+    a path served by two routes, ``GET`` and ``PUT /api/samples/{stem}/annotation``, said
+    ``GET``); None when no documented path matches (the route's own header stands)."""
+    methods: set[str] = set()
+    for template, ops in app.openapi().get("paths", {}).items():
+        pattern = re.sub(r"\\\{[^/{}]+\\\}", "[^/]+", re.escape(template))
+        if re.fullmatch(pattern, path):
+            methods |= {m.upper() for m in ops if m.upper() in _ORDER}
+    if not methods:
+        return None
+    if "GET" in methods:
+        methods.add("HEAD")
+    return ", ".join(sorted(methods, key=_ORDER.index))
+
+
+_ORDER = ["GET", "HEAD", "POST", "PUT", "PATCH", "DELETE"]

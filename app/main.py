@@ -17,11 +17,12 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
+from app import urls
 from app.auth import Authenticator, AuthMiddleware
 from app.db import Database, open_database
 from app.errors import install_error_handlers
 from app.openapi import install_api_docs, install_openapi
-from app.routes import include_routers
+from app.routes import include_routers, route_table
 from app.security import SecurityHeadersMiddleware
 from app.services import Services
 from app.services.annotations import AnnotationService
@@ -129,10 +130,14 @@ def create_app(settings: Settings | None = None, **overrides: Any) -> FastAPI:
     app.add_middleware(
         AuthMiddleware, authenticator=services.auth, max_body_bytes=st.max_body_bytes
     )
-    if st.viewer_enabled:
-        from app.viewer import mount_viewer
+    if st.viewer_enabled:  # the 3D view: built here, where it is mounted
+        from app.viewer.backend import ServicesBackend
+        from app.viewer.relay import mount_viewer
+        from app.viewer.server import ViewerServer
 
-        mount_viewer(app)
+        viewer = ViewerServer(ServicesBackend(services), budget=st.viewer_point_budget)
+        services.viewer = mount_viewer(app, viewer)  # stopped by services.shutdown
+    urls.use_routes(route_table())  # the answers' links, from the routes' names
     app.add_middleware(SecurityHeadersMiddleware)  # outermost: every answer gets them
 
     return app

@@ -19,6 +19,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 __all__ = [
     "ROLES",
     "STATUSES",
+    "STATUS_LABELS",
     "AuditEntry",
     "Base",
     "Instance",
@@ -36,6 +37,10 @@ Role = Literal["annotator", "reviewer", "admin"]
 ROLES: tuple[Role, ...] = ("annotator", "reviewer", "admin")
 Status = Literal["unlabeled", "in_progress", "labeled", "accepted", "rejected"]
 STATUSES: tuple[Status, ...] = ("unlabeled", "in_progress", "labeled", "accepted", "rejected")
+#: The words the pages show for the statuses (static/js/api.js STATUS_LABELS says the same;
+#: tests/app/test_viewer_server.py checks that they agree): the 3D view and the demo use these.
+STATUS_LABELS: dict[str, str] = {"unlabeled": "Unlabeled", "in_progress": "In progress",
+                                 "labeled": "Labeled", "accepted": "Accepted", "rejected": "Rejected"}
 
 
 def utcnow() -> dt.datetime:

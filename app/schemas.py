@@ -32,6 +32,9 @@ __all__ = [
     "InstanceOut",
     "IntrinsicsOut",
     "LoginRequest",
+    "EditSessionOut",
+    "EditSessionsOut",
+    "NextSampleOut",
     "MetaOut",
     "PlaneOut",
     "ReindexOut",
@@ -309,6 +312,24 @@ class ReindexOut(BaseModel):
     added: int = Field(description="samples new to the index")
 
 
+class MethodOut(BaseModel):
+    """A registered alignment method (:func:`glassrecon_core.alignment.request.describe_methods`)."""
+
+    name: str
+    label: str = Field(description="its name in pickers and tables")
+    description: str
+    needs_mask: bool = Field(description="always uses the glass mask (marked †)")
+    needs_intrinsics: bool = Field(description="needs the sample's camera intrinsics")
+    default: bool = Field(description="in the default method set (compare page, eval, benchmark)")
+    metric_only: bool = Field(description="only for a prior marked metric (none)")
+    fits: bool = Field(default=True, description="false: it fits nothing (none), the glass "
+                       "mask takes no part")
+    mask_statements: dict[str, str] = Field(description="how it states its glass mask use: "
+                                            "blind, used, ignored")
+    options: dict[str, Any] = Field(description="its options as a JSON Schema object (defaults, "
+                                    "bounds, descriptions)")
+
+
 class MetaOut(BaseModel):
     dataset: str
     statuses: list[str]
@@ -320,3 +341,37 @@ class MetaOut(BaseModel):
     review_thresholds: dict[str, float]
     version: str
     segmentation: bool = False
+    methods: list[MethodOut] = Field(default_factory=list, description="the registered alignment "
+                                     "methods, in order")
+    mask_note: str = Field(default="", description="the note under a table with a method marked †")
+    mask_statements: dict[str, str] = Field(default_factory=dict, description="how the glass "
+                                            "mask took part, for no particular method: blind, "
+                                            "used, ignored")
+    option_prefix: str = Field(default="opt.", description="query prefix of an option")
+
+
+class NextSampleOut(BaseModel):
+    after: str = Field(description="the sample the search started after")
+    stem: str | None = Field(description="the next sample that still needs this user's work "
+                             "(stem order, wrapping round); null: none is left")
+    status: Status | None
+    remaining: int = Field(description="samples that still need this user's work, besides `after`")
+
+
+class EditSessionOut(BaseModel):
+    user: str | None
+    started_at: str
+    ended_at: str
+    saves: int = Field(description="saves (autosaves, explicit saves and mask saves) in the session")
+    from_version: int
+    to_version: int
+    submitted: bool = Field(description="the session ended with a submit for review")
+
+
+class EditSessionsOut(BaseModel):
+    stem: str
+    saves: int = Field(description="every save of the sample: each one is a version")
+    submits: int
+    gap_s: int = Field(description="a pause longer than this (or another user, a submit or a "
+                       "review) starts a new session")
+    sessions: list[EditSessionOut] = Field(description="newest first")

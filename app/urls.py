@@ -4,9 +4,13 @@ A service that links to another resource (a sample's images and endpoints, the c
 answer's PNGs and 3D view, a benchmark's result files, a navigation map's files) takes
 the link from here, and this module takes it from the route itself: :func:`path_for` is
 Starlette's ``url_path_for`` on the route's name (its endpoint function's name) over the
-app's routers (:data:`app.routes.ROUTERS` and the 3D view's, imported on first use). So
-each path is written once, in its route's decorator; a moved route moves its links, and a
-renamed one fails ``tests/app/test_urls.py``, which follows every link of every answer.
+route table :func:`app.main.create_app` gives it (:func:`use_routes` with
+:func:`app.routes.route_table`: the routers of :data:`app.routes.ROUTERS` and the 3D
+view's). This module imports no route module: the routes are above the services, which
+link through here. So each path is written once, in its route's decorator; a moved route
+moves its links, and a renamed one fails ``tests/app/test_urls.py``, which follows every
+link of every answer. A service used without an app (a script, a test) calls
+``urls.use_routes(app.routes.route_table())`` first.
 
 Paths are relative to the app's root, as the pages fetch them. Path parameters are sample
 stems, prior, method and map names, which the services have validated (letters, digits,
@@ -15,13 +19,12 @@ stems, prior, method and map names, which the services have validated (letters, 
 
 from __future__ import annotations
 
-import functools
-import importlib
+import threading
 from collections.abc import Iterable
 from typing import TYPE_CHECKING, Literal
 from urllib.parse import quote
 
-from starlette.routing import Router
+from starlette.routing import BaseRoute, Router
 
 if TYPE_CHECKING:
     from glassrecon_core.alignment.request import AlignRequest
@@ -33,8 +36,10 @@ __all__ = [
     "depth_png",
     "nav_compare",
     "nav_file",
+    "nav_frame",
     "path_for",
     "sample_link",
+    "use_routes",
     "viewer_link",
 ]
 
@@ -45,16 +50,29 @@ SampleRoute = Literal["sample_detail", "rgb", "mask", "sensor_depth", "get_annot
                       "fit", "review", "sample_reviews", "sample_history", "align_sample"]
 
 
-@functools.cache
-def _routes() -> Router:
-    """Every route of the app's routers (as the app includes them: no extra prefix)."""
-    from app.routes import ROUTERS
-    from app.viewer.relay import router as viewer_router
+#: The route table (:func:`use_routes`); None until an app is made.
+_table: Router | None = None
+_table_lock = threading.Lock()
 
-    table = Router()
-    for name in ROUTERS:
-        table.routes.extend(importlib.import_module(name).router.routes)
-    table.routes.extend(viewer_router.routes)
+
+def use_routes(routes: Iterable[BaseRoute]) -> None:
+    """Build links from ``routes`` (``create_app`` gives the app's route table). Every app
+    of a process has the same routes, so a second call adds the routes of names not seen
+    yet and keeps the others: links never depend on which app was made last."""
+    global _table
+    with _table_lock:
+        have = list(_table.routes) if _table is not None else []
+        names = {getattr(r, "name", None) for r in have}
+        table = Router()
+        table.routes.extend([*have, *(r for r in routes if getattr(r, "name", None) not in names)])
+        _table = table
+
+
+def _routes() -> Router:
+    table = _table
+    if table is None:
+        raise RuntimeError("no route table for the links: app.main.create_app gives it "
+                           "(or urls.use_routes(app.routes.route_table()))")
     return table
 
 
@@ -95,6 +113,11 @@ def benchmark_result(prior: str, fmt: Literal["json", "csv"]) -> str:
 def nav_file(name: str, file: str) -> str:
     """File ``file`` (map.png, path.json, ...) of navigation map ``name``."""
     return path_for("nav_file", name=name, file=file)
+
+
+def nav_frame(stem: str, image: str) -> str:
+    """Colour map ``image`` (depth.png, uncertainty.png) of frame ``stem`` on the nav page."""
+    return path_for("nav_frame", stem=stem, image=image)
 
 
 def nav_compare() -> str:

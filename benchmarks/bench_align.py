@@ -60,7 +60,8 @@ from glassrecon_core import tolerances as tol
 from glassrecon_core.alignment import Method, Space, align, plain_local_loop
 from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.evaluation.metrics import depth_metrics
-from glassrecon_core.evaluation.table import SampleResult, evaluate_arrays, evaluate_method, summarize
+from glassrecon_core.evaluation.pipeline import evaluate_arrays, evaluate_method
+from glassrecon_core.evaluation.table import SampleResult, summarize
 from glassrecon_core.suggest import suggest_sample
 from glassrecon_core.synthetic import SceneConfig, generate_sample
 

@@ -117,7 +117,7 @@ def main() -> int:
     for method in ("local", "robust"):
         ints = {n: f for n, f in rq.option_schema(method).items()
                 if f["type"] == "integer" and n != "min_patch_valid"}
-        least = {n: rq._INT_MIN[n] for n in ints}
+        least = {n: f["minimum"] for n, f in ints.items()}
         for name, f in ints.items():  # the corners: one option at its largest, the rest least
             if f["maximum"] > f["default"]:
                 cases.append((method, {**least, name: f["maximum"]}))

@@ -47,7 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from app.cli import executor as ex  # noqa: E402
+from app import executor as ex  # noqa: E402
 from app.cli import main  # noqa: E402
 from glassrecon_core.io.dataset import list_stems  # noqa: E402
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset  # noqa: E402
@@ -204,7 +204,7 @@ def bench(args: argparse.Namespace) -> None:
                       f"| {cpu:.2f} | {cpu / base[1]:.2f}x |", flush=True)
 
         from app.cli.prior import _ModelSpec, _prior_one
-        from glassrecon_core.evaluation.table import evaluate_sample_safe
+        from glassrecon_core.evaluation.pipeline import evaluate_sample_safe
         from glassrecon_core.priors import model_sha256
 
         tasks = {

@@ -2,6 +2,7 @@
 
     python benchmarks/bench_import.py [--frames 300] [--memory-sizes 100,300,1000]
                                       [--kind ros1|sqlite3|mcap] [--colour rgb8|jpeg]
+    python benchmarks/bench_import.py --against /path/to/main-clone [--frames 60] [--repeat 5]
 
 A 640x480 RGB-D recording is generated at 30 Hz (colour ``--colour``: raw rgb8 Images or
 JPEG CompressedImages; depth 16UC1 4 ms after each colour frame; a CameraInfo per frame)
@@ -134,9 +135,9 @@ print(json.dumps({"frames": len(rep.written), "seconds": secs, "maxrss_kb": rss,
 """
 
 
-def _env() -> dict[str, str]:
+def _env(repo: Path | None = None) -> dict[str, str]:
     env = dict(os.environ)
-    env["PYTHONPATH"] = f"{REPO}{os.pathsep}{env['PYTHONPATH']}" if env.get("PYTHONPATH") else str(REPO)
+    env["PYTHONPATH"] = str(repo or REPO)  # that tree's glassrecon_core, never another one's
     return env
 
 
@@ -148,9 +149,9 @@ def generate(path: Path, kind: str, frames: int, colour: str) -> float:
     return sum(f.stat().st_size for f in files) / 1e6
 
 
-def measure(bag: Path, out: Path, *, trace: bool) -> dict[str, float]:
+def measure(bag: Path, out: Path, *, trace: bool, repo: Path | None = None) -> dict[str, float]:
     res = subprocess.run([sys.executable, "-c", _MEASURE, str(bag), str(out), "1" if trace else "0"],
-                         check=True, capture_output=True, text=True, env=_env())
+                         check=True, capture_output=True, text=True, env=_env(repo))
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
@@ -304,7 +305,13 @@ def main() -> None:
     ap.add_argument("--formats", action="store_true", help="measure every format instead (see above)")
     ap.add_argument("--format-frames", type=int, default=30, help="frames per format (default 30)")
     ap.add_argument("--hostile", action="store_true", help="only the hostile-PNG measurement")
+    ap.add_argument("--against", metavar="DIR", default=None,
+                    help="another checkout (e.g. a clone of main): the throughput bag imported by it and "
+                         "by this tree in turn, --repeat times each (child processes), median and worst")
     args = ap.parse_args()
+    if args.against:
+        bench_against(Path(args.against).resolve(), args)
+        return
     if args.hostile:
         bench_hostile(REPO)
         return
@@ -362,6 +369,33 @@ def main() -> None:
             (n0, r0, t0_), (n1, r1, t1_) = rows[0], rows[-1]
             print(f"  {n1} vs {n0} frames: peak RSS x{r1 / r0:.2f} ({r1 - r0:+.1f} MB), "
                   f"tracemalloc peak x{t1_ / t0_:.2f} ({t1_ - t0_:+.1f} MB)")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def bench_against(other: Path, args: argparse.Namespace) -> None:
+    """The same bag imported by ``other``'s tree and this one, alternately (ABAB..., so that
+    a change of the machine's load falls on both), each run a child process."""
+    import statistics
+
+    root = Path(tempfile.mkdtemp(prefix="bench_against_", dir=args.tmp))
+    ext = ".bag" if args.kind == "ros1" else ""
+    try:
+        bag = root / f"ab{ext}"
+        mb = generate(bag, args.kind, args.frames, args.colour)
+        print(f"{args.frames} frames {W}x{H} ({args.colour} + 16UC1, {args.kind}, {mb:.0f} MB), "
+              f"{os.cpu_count()} CPUs; {other} (baseline) vs {REPO} (this tree), alternating")
+        fps: dict[str, list[float]] = {"baseline": [], "this tree": []}
+        for r in range(max(1, args.repeat)):
+            for name, repo in (("baseline", other), ("this tree", REPO)):
+                m = measure(bag, root / f"out_{r}_{len(fps[name])}_{name[0]}", trace=False, repo=repo)
+                assert m["frames"] == args.frames, m
+                fps[name].append(m["frames"] / m["seconds"])
+        for name, v in fps.items():
+            print(f"  {name:>9}: median {statistics.median(v):.1f} frames/s, worst {min(v):.1f} "
+                  f"({', '.join(f'{x:.1f}' for x in v)})")
+        ratio = statistics.median(fps["this tree"]) / statistics.median(fps["baseline"])
+        print(f"  this tree / baseline (medians): x{ratio:.2f}")
     finally:
         shutil.rmtree(root, ignore_errors=True)
 

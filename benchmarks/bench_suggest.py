@@ -58,13 +58,13 @@ from typing import Any
 import numpy as np
 
 from glassrecon_core import tolerances as tol
+from glassrecon_core.alignment import MASK_NOTE, method_label
 from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.camera import Intrinsics
-from glassrecon_core.evaluation.table import evaluate_method
+from glassrecon_core.evaluation.pipeline import evaluate_method
 from glassrecon_core.groundtruth import build_ground_truth
 from glassrecon_core.io.dataset import Sample, write_sample
 from glassrecon_core.suggest import SampleSuggestions, suggest_sample
-from glassrecon_core.suggest.planes_method import MASK_NOTE, method_label
 from glassrecon_core.synthetic import Pane, SceneConfig, SyntheticSample, generate_sample
 
 SUITES: dict[str, dict[str, Any]] = {

@@ -24,7 +24,7 @@ import numpy as np
 
 from app.main import create_app
 from app.services.users import add_user
-from app.viewer import mount_viewer
+from app.viewer import viewer_of
 from app.viewer.scene import CAMERA_NODE, PriorInput, build_sample_scene
 from app.viewer.testing import ViserProbe, serve_in_thread
 from glassrecon_core.io import dataset
@@ -50,7 +50,7 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp()) / "ds"
     write_synthetic_dataset(tmp, count=1, seed=0, config=SceneConfig(width=640, height=480))
     app = create_app(dataset=tmp, reindex_interval_s=0)
-    viewer = mount_viewer(app)
+    viewer = viewer_of(app)  # create_app built and mounted it
     user, token = add_user(app.state.services.db, "bench", "reviewer")
     rng = np.random.default_rng(0)
     pts = rng.normal(size=(args.points, 3)).astype(np.float32)

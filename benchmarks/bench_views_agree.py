@@ -12,6 +12,8 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
+from app import urls
+from app.routes import route_table
 from app.services.compare import CompareService
 from app.services.samples import SampleStore
 from app.viewer import scene as vs
@@ -25,6 +27,7 @@ def main() -> None:
     write_synthetic_dataset(root, count=1, seed=3, config=SceneConfig(
         width=320, height=240, n_panes=1, coverage="large", failure="see_through"))
     stem, prior = "synth_0000", "synthetic-depth"
+    urls.use_routes(route_table())  # the answers' links, without an app
     store = SampleStore(root)
     svc = CompareService(store, root / ".glassrecon")
     sample = store.load(stem).sample
@@ -35,7 +38,7 @@ def main() -> None:
     for method in ("global", "local", "robust"):
         for use_mask in (False, True):
             req = AlignRequest(method, use_mask=use_mask)
-            c = svc.align(stem, prior, [req])["methods"][0]["image"]["absrel"]
+            c = svc.align(stem, prior, [req]).methods[0].image.absrel  # type: ignore[union-attr]
             sc = vs.build_sample_scene(sample, prior=pi, request=req)
             assert sc.prior_score is not None
             print(f"| {method} | {'used' if use_mask else 'not used'} | {c:.4f} | "

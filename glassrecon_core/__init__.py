@@ -15,12 +15,15 @@ The names below are the public face; everything else lives in one module per con
   :mod:`.rays` (ray-plane depth), :mod:`.matching` (instances, hull matching),
   :mod:`.annotation`, :mod:`.groundtruth` (planes from clicks, GT), :mod:`.pointcloud`,
   :mod:`.conventions` (depth space, validity rules), :mod:`.errors`, :mod:`.tolerances`;
-- :mod:`.alignment`: the alignment methods (:func:`align`) and the one request every consumer makes;
+- :mod:`.alignment`: the alignment methods (:func:`align`), registered (:class:`MethodSpec`,
+  :func:`register_method`: a new method is one module and one registration), and the one
+  request every consumer makes;
 - :mod:`.evaluation`: metrics, error and colour maps, the paper's Table I;
 - :mod:`.io`: the dataset layout on disk (atomic writes), PLY, importers of recordings;
 - :mod:`.priors`: depth-prior presets, the ONNX runner (ONNX Runtime) and its cache;
 - :mod:`.masks`: glass masks drawn by hand, proposed by SAM, exchanged as COCO;
-- :mod:`.suggest`: suggested frame points and planes per pane, and the ``planes`` method;
+- :mod:`.suggest`: suggested frame points and planes per pane (the ``planes`` method that
+  uses them is :mod:`.alignment.planes`);
 - :mod:`.synthetic`: procedural RGB-D scenes with glass (ray casting, sensor, priors);
 - :mod:`.nav`: sequences with poses, depth correction, fused maps (Open3D), planning.
 
@@ -36,12 +39,18 @@ from .alignment import (
     AlignDiagnostics,
     Alignment,
     AlignRequest,
+    FitCall,
     LocalOptions,
     Method,
+    MethodSpec,
     RobustOptions,
+    affine_fit,
     align,
     align_request,
     apply_alignment,
+    get_method,
+    method_names,
+    register_method,
     valid_pixels,
 )
 from .annotation import Annotation, InstanceAnnotation, load_annotation
@@ -97,6 +106,7 @@ __all__ = [
     "DepthMetrics",
     "DepthPrior",
     "EvalSummary",
+    "FitCall",
     "GlassReconError",
     "GroundTruth",
     "InstanceAnnotation",
@@ -107,6 +117,7 @@ __all__ = [
     "MaskError",
     "MatchError",
     "Method",
+    "MethodSpec",
     "OnnxDepthPrior",
     "Plane",
     "PlaneFit",
@@ -120,6 +131,7 @@ __all__ = [
     "SegmentationError",
     "Space",
     "__version__",
+    "affine_fit",
     "align",
     "align_request",
     "apply_alignment",
@@ -131,15 +143,18 @@ __all__ = [
     "fit_instance",
     "fit_plane",
     "format_table",
+    "get_method",
     "list_priors",
     "list_stems",
     "load_annotation",
     "load_intrinsics",
     "load_sample",
+    "method_names",
     "pixel_rays",
     "ray_plane_depth",
     "read_prior",
     "read_prior_info",
+    "register_method",
     "relative_error",
     "summarize",
     "valid_pixels",

@@ -219,29 +219,81 @@ def fit_instance(
     has_glass = _has_glass if _has_glass is not None else (
         bool(boxes) if boxes is not None else bool(np.any(np.asarray(instances))))
     if boxes is not None and has_glass:
-        window = _fit_window(points_uv, boxes, np.shape(instances), mask_id=mask_id,
-                             margin=max(window_px, ring_px) + 2, max_fraction=max_window_fraction)
-        if window is not None:
-            x0, y0, x1, y1 = window
-            intr = intrinsics
-            sub = Intrinsics(fx=intr.fx, fy=intr.fy, cx=intr.cx - x0, cy=intr.cy - y0,
-                             width=x1 - x0, height=y1 - y0, depth_scale=intr.depth_scale)
-            offset = np.array([x0, y0], dtype=np.float64)
-            given = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
-            # Round to pixels in full-image coordinates: rounding after the shift would
-            # move a half-integer click by one pixel (round half to even) when x0 or y0 is odd.
-            cropped = fit_instance(
-                np.asarray(depth_m)[y0:y1, x0:x1], np.asarray(instances)[y0:y1, x0:x1], sub,
-                np.round(given) - offset,
-                mask_id=mask_id, window_px=window_px, ring_px=ring_px, _has_glass=True)
-            return dataclasses.replace(cropped, points_uv=given)
+        cropped = _fit_in_window(depth_m, instances, intrinsics, points_uv, boxes, mask_id=mask_id,
+                                 window_px=window_px, ring_px=ring_px, max_fraction=max_window_fraction)
+        if cropped is not None:
+            return cropped
     ids = np.asarray(instances)
-    h, w = ids.shape
     pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    inside_img, on_glass, depths, warnings = _click_checks(depth_m, ids, pts, window_px=window_px)
+    target, matched_id, hull_ratio = _match_target(pts, ids, inside_img, has_glass=has_glass,
+                                                   mask_id=mask_id, warnings=warnings)
+    use = inside_img & ~on_glass & (depths > 0)
+    plane, rms, border, residuals, limits = _fit_clicked_plane(
+        depth_m, ids, intrinsics, pts, depths, use, target, ring_px=ring_px, warnings=warnings)
+    return InstanceFit(
+        mask_id=target,
+        matched_id=matched_id,
+        hull_ratio=hull_ratio,
+        points_uv=pts,
+        point_depths_m=depths,
+        plane=plane,
+        residuals_m=residuals,
+        rms_m=rms,
+        border_jump_m=border,
+        warnings=tuple(warnings),
+        residual_limits_m=limits,
+    )
+
+
+def _fit_in_window(
+    depth_m: npt.NDArray[np.floating[Any]],
+    instances: npt.NDArray[np.integer[Any]],
+    intrinsics: Intrinsics,
+    points_uv: npt.ArrayLike,
+    boxes: Mapping[int, tuple[int, int, int, int]],
+    *,
+    mask_id: int | None,
+    window_px: int,
+    ring_px: int,
+    max_fraction: float,
+) -> InstanceFit | None:
+    """:func:`fit_instance` on the window that can matter (see there) with intrinsics
+    shifted to it, the points given back in full-image pixels; None when the window would
+    be over ``max_fraction`` of the image (the caller fits on the whole image)."""
+    window = _fit_window(points_uv, boxes, np.shape(instances), mask_id=mask_id,
+                         margin=max(window_px, ring_px) + 2, max_fraction=max_fraction)
+    if window is None:
+        return None
+    x0, y0, x1, y1 = window
+    intr = intrinsics
+    sub = Intrinsics(fx=intr.fx, fy=intr.fy, cx=intr.cx - x0, cy=intr.cy - y0,
+                     width=x1 - x0, height=y1 - y0, depth_scale=intr.depth_scale)
+    offset = np.array([x0, y0], dtype=np.float64)
+    given = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    # Round to pixels in full-image coordinates: rounding after the shift would
+    # move a half-integer click by one pixel (round half to even) when x0 or y0 is odd.
+    cropped = fit_instance(
+        np.asarray(depth_m)[y0:y1, x0:x1], np.asarray(instances)[y0:y1, x0:x1], sub,
+        np.round(given) - offset,
+        mask_id=mask_id, window_px=window_px, ring_px=ring_px, _has_glass=True)
+    return dataclasses.replace(cropped, points_uv=given)
+
+
+def _click_checks(
+    depth_m: npt.NDArray[np.floating[Any]],
+    ids: npt.NDArray[np.integer[Any]],
+    pts: npt.NDArray[np.float64],
+    *,
+    window_px: int,
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_], npt.NDArray[np.float64], list[FitWarning]]:
+    """Per click (``pts`` (N, 2) float64 pixels u, v): inside the image, on glass, its depth
+    (float64 meters, 0 = none: :func:`point_depths` leaving out glass), and the warnings
+    ``outside_image``, ``inside_glass``, ``no_depth`` of the clicks left out of the fit."""
+    h, w = ids.shape
     n = pts.shape[0]
     warnings: list[FitWarning] = []
     glass = ids != 0
-
     inside_img = (
         np.isfinite(pts).all(axis=1)
         & (np.round(pts[:, 0]) >= 0) & (np.round(pts[:, 0]) < w)
@@ -261,7 +313,23 @@ def fit_instance(
         elif depths[i] <= 0:
             warnings.append(FitWarning(
                 "no_depth", f"point {i + 1} has no valid sensor depth around it; left out", i))
+    return inside_img, on_glass, depths, warnings
 
+
+def _match_target(
+    pts: npt.NDArray[np.float64],
+    ids: npt.NDArray[np.integer[Any]],
+    inside_img: npt.NDArray[np.bool_],
+    *,
+    has_glass: bool,
+    mask_id: int | None,
+    warnings: list[FitWarning],
+) -> tuple[int | None, int | None, float | None]:
+    """The pane the clicks are for: ``mask_id`` when given (and in the mask), else the
+    instance their hull overlaps most. Returns (target, matched id, hull ratio of the
+    target) and appends ``no_instance``, ``low_hull_ratio``, ``mask_mismatch`` to
+    ``warnings``."""
+    n = pts.shape[0]
     matched_id: int | None = None
     hull_ratio: float | None = None
     ratios: dict[int, float] = {}
@@ -287,51 +355,53 @@ def fit_instance(
                 "mask_mismatch",
                 f"the clicks are labelled instance {mask_id} but their hull overlaps instance "
                 f"{matched_id} most ({ratios.get(matched_id, 0.0):.2f} vs {hull_ratio or 0.0:.2f})"))
+    return target, matched_id, hull_ratio
 
-    use = inside_img & ~on_glass & (depths > 0)
+
+def _fit_clicked_plane(
+    depth_m: npt.NDArray[np.floating[Any]],
+    ids: npt.NDArray[np.integer[Any]],
+    intrinsics: Intrinsics,
+    pts: npt.NDArray[np.float64],
+    depths: npt.NDArray[np.float64],
+    use: npt.NDArray[np.bool_],
+    target: int | None,
+    *,
+    ring_px: int,
+    warnings: list[FitWarning],
+) -> tuple[Plane | None, float | None, float | None, npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The plane of the usable clicks (``use``) and its verdict: returns (plane, RMS m,
+    border jump m, residuals (N,) float64 m, residual limits (N,) float64 m; NaN for the
+    clicks left out) and appends ``too_few_points``, ``collinear``, ``point_off_plane``,
+    ``not_planar``, ``border_jump``, ``plane_misses_pane``, ``plane_too_far`` to ``warnings``."""
+    n = pts.shape[0]
     residuals = np.full(n, np.nan, dtype=np.float64)
     limits = np.full(n, np.nan, dtype=np.float64)
-    plane: Plane | None = None
-    rms: float | None = None
-    border: float | None = None
     if int(use.sum()) < tol.MIN_PLANE_POINTS:
         warnings.append(FitWarning(
             "too_few_points",
             f"{int(use.sum())} usable point(s); a plane needs at least {tol.MIN_PLANE_POINTS} "
             "on the frame with valid depth"))
-    else:
-        idx = np.nonzero(use)[0]
-        p3 = backproject_pixels(intrinsics, np.round(pts[idx, 0]), np.round(pts[idx, 1]),
-                                depths[idx])
-        try:
-            pfit = fit_plane(p3)
-        except DegenerateGeometryError as exc:
-            warnings.append(FitWarning("collinear", str(exc).split(": ", 1)[-1]))
-        else:
-            plane, rms = pfit.plane, pfit.rms_m
-            residuals[idx] = pfit.residuals_m
-            limits[idx] = residual_limit_m(depths[idx])
-            ring_px_mask = None if target is None else _ring(depth_m, ids, target, ring_px)
-            ring = None if ring_px_mask is None else _ring_rays(depth_m, intrinsics, ring_px_mask)
-            warnings.extend(_points_off_plane(p3, idx, residuals[idx], limits[idx], rms, ring))
-            if ring_px_mask is not None and target is not None:
-                border = _border_jump(depth_m, intrinsics, pfit.plane, ring_px_mask)
-                warnings.extend(_ring_behind(depth_m, intrinsics, pfit.plane, target, ring_px_mask,
-                                             border))
-                warnings.extend(_plane_off_pane(ids == target, intrinsics, pfit.plane, target))
-    return InstanceFit(
-        mask_id=target,
-        matched_id=matched_id,
-        hull_ratio=hull_ratio,
-        points_uv=pts,
-        point_depths_m=depths,
-        plane=plane,
-        residuals_m=residuals,
-        rms_m=rms,
-        border_jump_m=border,
-        warnings=tuple(warnings),
-        residual_limits_m=limits,
-    )
+        return None, None, None, residuals, limits
+    idx = np.nonzero(use)[0]
+    p3 = backproject_pixels(intrinsics, np.round(pts[idx, 0]), np.round(pts[idx, 1]), depths[idx])
+    try:
+        pfit = fit_plane(p3)
+    except DegenerateGeometryError as exc:
+        warnings.append(FitWarning("collinear", str(exc).split(": ", 1)[-1]))
+        return None, None, None, residuals, limits
+    plane, rms = pfit.plane, pfit.rms_m
+    border: float | None = None
+    residuals[idx] = pfit.residuals_m
+    limits[idx] = residual_limit_m(depths[idx])
+    ring_px_mask = None if target is None else _ring(depth_m, ids, target, ring_px)
+    ring = None if ring_px_mask is None else _ring_rays(depth_m, intrinsics, ring_px_mask)
+    warnings.extend(_points_off_plane(p3, idx, residuals[idx], limits[idx], rms, ring))
+    if ring_px_mask is not None and target is not None:
+        border = _border_jump(depth_m, intrinsics, pfit.plane, ring_px_mask)
+        warnings.extend(_ring_behind(depth_m, intrinsics, pfit.plane, target, ring_px_mask, border))
+        warnings.extend(_plane_off_pane(ids == target, intrinsics, pfit.plane, target))
+    return plane, rms, border, residuals, limits
 
 
 def _check_shapes(

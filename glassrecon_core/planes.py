@@ -16,7 +16,7 @@ import numpy.typing as npt
 from . import tolerances as tol
 from .errors import DegenerateGeometryError
 
-__all__ = ["Plane", "PlaneFit", "fit_plane"]
+__all__ = ["Plane", "PlaneFit", "fit_plane", "planes_through"]
 
 
 @dataclass(frozen=True)
@@ -116,3 +116,22 @@ def fit_plane(
         spread=spread,
         flatness=flatness,
     )
+
+
+def planes_through(
+    a: npt.NDArray[np.float64], b: npt.NDArray[np.float64], c: npt.NDArray[np.float64],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """The plane through each triple of points a[i], b[i], c[i] ((T, 3) float64, meters), in
+    one vectorised step (the hypotheses of a RANSAC): (normals (T, 3) unit, offsets (T,)
+    meters, good (T,) bool), oriented as every :class:`Plane` (``offset >= 0``). A
+    degenerate triple (coincident or collinear points, |(b - a) x (c - a)| <= 1e-12) is not
+    ``good``; its normal and offset are then meaningless (finite)."""
+    nrm = np.cross(b - a, c - a)
+    ln = np.linalg.norm(nrm, axis=1)
+    good = ln > 1e-12
+    nrm = nrm / np.where(good, ln, 1.0)[:, None]
+    off = -np.einsum("ij,ij->i", nrm, a)
+    flip = off < 0  # the camera on the positive side, as Plane and fit_plane orient
+    nrm[flip] *= -1.0
+    off[flip] *= -1.0
+    return nrm, off, good

@@ -167,3 +167,90 @@ FIT_CONSENSUS_MAX_TRIPLES = 4096
 #: its FIT_POINT_SIGMAS limit (that plane is itself fitted from a few noisy points: a frame
 #: point of a 160x120 image can lie 1.25x its limit off the plane of the others).
 FIT_OFF_PLANE_MARGIN = 1.5
+
+# ---- uncertainty in the map (issue 24; nav/mapping.py, the consumer of uncertainty/<stem>.npy)
+__all__ += ["MAP_SIGMA_RADIUS_M", "MAP_SIGMA_SAFETY"]
+#: A depth sample is evidence for the map (fused into the TSDF, and able to make a grid cell
+#: occupied or free) only when its one-sigma uncertainty is at most
+#: max(grid resolution, MAP_SIGMA_RADIUS_M) / MAP_SIGMA_SAFETY meters (0.1 m at the defaults).
+#: Why: the planner inflates every obstacle by the robot radius, so a surface misplaced by less
+#: than the radius still keeps the robot off it; a sample whose 2-sigma (95 %) error fits in that
+#: margin is safe to map, one whose error does not could put the surface (or the free space in
+#: front of it) a robot's width away. Below one cell the grid cannot tell, so the cut never goes
+#: under resolution / MAP_SIGMA_SAFETY.
+MAP_SIGMA_SAFETY = 2.0
+#: The robot radius the cut assumes when the map is made, meters (plan's default --radius).
+MAP_SIGMA_RADIUS_M = 0.2
+
+# ---- temporal correction and per-pixel uncertainty (nav/temporal.py, nav/uncertainty.py)
+__all__ += ["TEMPORAL_WINDOW", "TEMPORAL_GRID_PX", "TEMPORAL_STRIDE_PX", "TEMPORAL_MIN_SOURCES",
+            "TEMPORAL_AGREE_REL", "TEMPORAL_SEE_THROUGH_REL", "TEMPORAL_EDGE_REL",
+            "TEMPORAL_MIN_REGION_CELLS",
+            "TEMPORAL_PLANE_RMS_REL", "TEMPORAL_PLANE_DRAWS", "TEMPORAL_MAX_PLANES",
+            "TEMPORAL_PLANE_SAME_M", "TEMPORAL_REFIT_FRACTION", "TEMPORAL_SCALE_REL",
+            "TEMPORAL_JUMP_FACTOR", "TEMPORAL_JUMP_MIN_M", "TEMPORAL_JUMP_MIN_DEG",
+            "TEMPORAL_JUMP_RESET", "TEMPORAL_MAX_DEPTH_M",
+            "UNC_INLIER_REL", "UNC_MIN_REL", "UNC_WINDOW_PX", "UNC_NO_SENSOR_REL", "UNC_GLASS_REL"]
+#: Frames kept in the fused store (the earlier frames a frame is checked against).
+TEMPORAL_WINDOW = 8
+#: The fused scene is reprojected into a frame on cells of this many pixels a side.
+TEMPORAL_GRID_PX = 4
+#: Every this-many-th pixel (each way) of a stored frame goes into the fused store.
+TEMPORAL_STRIDE_PX = 3
+#: A cell of the reprojected scene is confident when at least this many stored frames see
+#: it and agree (within TEMPORAL_AGREE_REL of their median).
+TEMPORAL_MIN_SOURCES = 2
+#: Relative depth difference under which two depths agree: twice the ~4 % a robust fit of a
+#: typical prior leaves on clean surfaces (docs/navigation.md), well above the sensor noise.
+TEMPORAL_AGREE_REL = 0.08
+#: A region grows into cells no stored frame saw only where the frame reads this much
+#: (relative) behind the region's plane: a prior that sees through a pane reads the room
+#: behind it, not a surface a few centimetres off the plane (an extrapolated plane tilts).
+TEMPORAL_SEE_THROUGH_REL = 0.25
+#: Stored frames drop pixels on depth discontinuities (an 8-neighbour this much nearer or
+#: farther, relative): a prior's blurred edges float in mid-air.
+TEMPORAL_EDGE_REL = 0.1
+#: A disagreeing region (see-through cells) smaller than this many cells is left alone.
+TEMPORAL_MIN_REGION_CELLS = 6
+#: A region's fused points are taken as one plane (ray-plane depth) when at least half of
+#: them lie within this times their median depth of it; else the fused depth itself is used.
+TEMPORAL_PLANE_RMS_REL = 0.02
+#: Triples drawn (fixed seed) to find the plane of a disagreeing region's fused points.
+TEMPORAL_PLANE_DRAWS = 64
+#: Planes found by the fusion are kept in world coordinates, at most this many; two are the
+#: same pane when their normals are within 5 degrees and their offsets within this (meters).
+TEMPORAL_MAX_PLANES = 32
+TEMPORAL_PLANE_SAME_M = 0.05
+#: A frame is re-fitted (its sensor depth restricted to the pixels that agree with the
+#: fused scene) when more than this share of its confident cells disagree (cells it sees
+#: TEMPORAL_SEE_THROUGH_REL behind the scene left out: those are replaced, not re-fitted):
+#: a quarter is a frame-wide fit problem; less is the prior's local error (edges, bumps),
+#: which a re-fit does not mend (on development walks, seeds 1 and 2, re-fits triggered at
+#: 10 % were kept in 2 of 11 frames).
+TEMPORAL_REFIT_FRACTION = 0.25
+#: ... or when the median ratio fused / corrected over agreeing-or-not confident cells is
+#: off 1 by more than this (its whole scale is wrong).
+TEMPORAL_SCALE_REL = 0.05
+#: A step between posed frames is a jump when its translation exceeds TEMPORAL_JUMP_FACTOR
+#: times the median step so far (and TEMPORAL_JUMP_MIN_M), or its rotation TEMPORAL_JUMP_FACTOR
+#: times the median turn so far (and TEMPORAL_JUMP_MIN_DEG): derived from the walk's own
+#: motion, per frame gap.
+TEMPORAL_JUMP_FACTOR = 5.0
+TEMPORAL_JUMP_MIN_M = 0.25
+TEMPORAL_JUMP_MIN_DEG = 15.0
+#: After this many frames in a row corrected alone for a jump, the store is restarted from
+#: the next frame (the trajectory was re-localised, not one bad pose).
+TEMPORAL_JUMP_RESET = 3
+#: Depth beyond this (meters) does not go into the fused store.
+TEMPORAL_MAX_DEPTH_M = 10.0
+#: Uncertainty: the alignment's residual sigma is taken over pixels whose relative residual
+#: is within this (the alignment's own inlier threshold).
+UNC_INLIER_REL = 0.05
+#: ... and never below this relative sigma (the prior's own error on clean surfaces).
+UNC_MIN_REL = 0.01
+#: Window (pixels a side) of the local disagreement between the aligned prior and the sensor.
+UNC_WINDOW_PX = 9
+#: Relative sigma of depth that no sensor reading in the window checks (the prior alone).
+UNC_NO_SENSOR_REL = 0.05
+#: Relative sigma added on pixels of a known glass mask.
+UNC_GLASS_REL = 0.03

@@ -91,6 +91,7 @@ def test_ci_run_stops_before_the_suite_under_ci(tmp_path: Path, scratch: Path) -
     assert "[pg.sh] error:" in runs["true"].stderr
 
 
+@pytest.mark.slow
 def test_postgresql_tests_fail_instead_of_skipping_under_ci(tmp_path: Path) -> None:
     test = "tests/app/test_storage.py::test_datetimes_come_back_timezone_aware_utc"
     env = {k: v for k, v in os.environ.items() if k != "GLASSRECON_TEST_PG_URL"}

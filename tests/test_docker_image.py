@@ -151,6 +151,7 @@ def _status(url: str, token: str | None = None) -> int:
         return int(exc.code)
 
 
+@pytest.mark.slow
 def test_start_command_serves_without_pip_or_registry(tmp_path: Path) -> None:
     """The CMD, with the dataset in a temp folder, a free port and loopback: on a PATH with
     only ``glassrecon`` (no pip, no apt) and pip's index off, it makes the dataset, prints the

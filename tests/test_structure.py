@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -148,3 +149,82 @@ def test_every_fit_warning_code_is_listed_and_has_a_sentence_on_the_page() -> No
     js = (ROOT / "static" / "js" / "fit_feedback.js").read_text()
     worded = set(re.findall(r'case "([a-z_]+)":', js))
     assert set(FIT_WARNING_CODES) <= worded, set(FIT_WARNING_CODES) - worded
+
+
+MAX_FUNCTION_LINES = 150
+
+
+def _long_functions(files: list[Path], limit: int) -> list[str]:
+    """``path:line name (N lines)`` of each top-level function or method over ``limit`` lines,
+    its nested functions and classes counted inside it (a closure is part of its parent)."""
+    long: list[str] = []
+
+    def visit(node: ast.AST, p: Path) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = (child.end_lineno or child.lineno) - child.lineno + 1
+                if n > limit:
+                    long.append(f"{_rel(p)}:{child.lineno} {child.name} ({n} lines)")
+            else:  # a class body, an if at module level: its functions are top-level ones
+                visit(child, p)
+
+    for p in files:
+        visit(_tree(p), p)
+    return long
+
+
+def test_no_function_is_over_150_lines() -> None:
+    """No function in glassrecon_core/ or app/ is over 150 lines (docstring and nested
+    functions included): a long one is split into named stages (docs/design.md)."""
+    files = [*_core_files(), *sorted((ROOT / "app").rglob("*.py"))]
+    long = _long_functions(files, MAX_FUNCTION_LINES)
+    print("\n".join(long))  # noqa: T201 - the offenders, for the one reading the failure
+    assert long == [], long
+
+
+#: A command-line flag in a message: ``--max-dt``, or ``--`` before a formatted name.
+_FLAG = re.compile(r"(?<![\w-])--([a-z]|$)")
+
+
+def _raised_texts(node: ast.Raise) -> list[str]:
+    """The string constants of a raise statement's exception (the parts of an f-string)."""
+    return [c.value for c in ast.walk(node.exc) if isinstance(c, ast.Constant)
+            and isinstance(c.value, str)] if node.exc is not None else []
+
+
+def _flag_raises(files: list[Path]) -> list[str]:
+    """``path:line text`` of each raise whose message names a command-line flag."""
+    bad = []
+    for p in files:
+        for node in ast.walk(_tree(p)):
+            if isinstance(node, ast.Raise):
+                bad += [f"{_rel(p)}:{node.lineno}: {t!r}" for t in _raised_texts(node) if _FLAG.search(t)]
+    return bad
+
+
+def _docstrings(tree: ast.Module) -> set[int]:
+    return {id(n.body[0].value) for n in ast.walk(tree)
+            if isinstance(n, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+            and n.body and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+
+
+def test_no_library_error_names_a_command_line_flag() -> None:
+    """The library's errors name its parameters (```max_dt_s```), never the CLI's flags
+    (``--max-dt``): the CLI says them as flags (``app.cli.common.library_flags``). Every
+    raise in glassrecon_core is checked, and every other string in it but docstrings (a
+    message built before its raise, a skipped frame's reason, a report's line)."""
+    bad = _flag_raises(_core_files())
+    for p in _core_files():
+        tree = _tree(p)
+        docs = _docstrings(tree)
+        bad += [f"{_rel(p)}:{c.lineno}: {c.value!r}" for c in ast.walk(tree)
+                if isinstance(c, ast.Constant) and isinstance(c.value, str) and id(c) not in docs
+                and _FLAG.search(c.value)]
+    print("\n".join(sorted(set(bad))))  # noqa: T201
+    assert sorted(set(bad)) == []
+
+
+def test_the_flag_check_sees_a_flag() -> None:
+    tree = ast.parse('raise E(f"--{name} must be finite")\nraise E("a larger --max-dt")\nraise E("a - b")')
+    texts = [t for n in tree.body if isinstance(n, ast.Raise) for t in _raised_texts(n)]
+    assert [bool(_FLAG.search(t)) for t in texts] == [True, False, True, False]

@@ -231,6 +231,7 @@ def test_import_or_skip_skips_on_a_missing_library(monkeypatch: pytest.MonkeyPat
         import_or_skip("open3d")
 
 
+@pytest.mark.slow
 def test_nav_tests_skip_when_open3d_cannot_load(tmp_path: Path) -> None:
     """The nav test modules, collected where ``import open3d`` fails as on a machine without
     libusb (a stand-in open3d package raising the loader's error), skip instead of erroring."""

@@ -2,7 +2,8 @@
 
 Each module in ``_COMMAND_MODULES`` defines ``register(subparsers)`` which adds its
 subcommands and sets ``func(args) -> int`` on them. Errors of the GlassRecon family,
-:class:`~app.cli.common.CliError` and an ``OSError`` (a file that could not be read or
+:class:`~app.cli.common.CliError`, the executor's
+:class:`~app.executor.ExecutorError` and an ``OSError`` (a file that could not be read or
 written: a full disk, a read-only folder) become a one-line message on stderr and exit
 code 2.
 
@@ -20,6 +21,7 @@ import math
 import sys
 from collections.abc import Sequence
 
+from app.executor import ExecutorError
 from glassrecon_core.errors import GlassReconError
 
 from .common import CliError
@@ -90,7 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         _check_depth_scale(args)
         return int(args.func(args) or 0)
-    except (GlassReconError, CliError) as exc:
+    except (GlassReconError, CliError, ExecutorError) as exc:
         print(f"glassrecon {args.command}: error: {exc}", file=sys.stderr)  # noqa: T201
         return 2
     except ModuleNotFoundError as exc:

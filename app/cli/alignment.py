@@ -1,12 +1,12 @@
 """Alignment commands: ``align`` (one prior to one sensor depth) and ``eval`` (every
 method on a dataset, the paper's Table I). Parsing and printing only: the work is in
-:mod:`glassrecon_core.alignment` and :mod:`glassrecon_core.evaluation.table`."""
+:mod:`glassrecon_core.alignment` and :mod:`glassrecon_core.evaluation.pipeline` (the one
+evaluation pipeline, which the server's benchmark jobs run too)."""
 
 from __future__ import annotations
 
 import argparse
 import csv
-import functools
 import io
 import sys
 from pathlib import Path
@@ -14,28 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from glassrecon_core.alignment import METHODS, Alignment, align
+from app.executor import TaskError, add_executor_arguments, executor_options, run_tasks
+from glassrecon_core.alignment import Alignment, align, default_methods, method_names
 from glassrecon_core.alignment.request import AlignRequest, mask_statement, parse_option, requests_for
 from glassrecon_core.camera import load_intrinsics
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.evaluation.table import (
-    CSV_FIELDS,
-    SampleResult,
-    SkippedSample,
-    csv_rows,
-    eligible_stems,
-    evaluate_sample_safe,
-    format_table,
-    parse_methods,
-    report_json,
-    resolve_space,
-    summarize,
-)
+from glassrecon_core.evaluation.pipeline import plan_eval
+from glassrecon_core.evaluation.table import CSV_FIELDS, SampleResult, SkippedSample, parse_methods
 from glassrecon_core.io import dataset as ds
 from glassrecon_core.io.special import own_descriptor
 
 from .common import CliError, add_depth_scale, existing_dir, list_samples, output_file
-from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register", "run_align", "run_eval"]
 
@@ -57,7 +46,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_depth_scale(a, per=None)
     a.add_argument("--space", choices=("depth", "disparity"), default="depth",
                    help="what the prior is (default depth)")
-    a.add_argument("--method", choices=METHODS, default="robust",
+    a.add_argument("--method", choices=method_names(), default="robust",  # the registry's
                    help="alignment method (default robust; planes: robust, then the pane planes "
                    "suggested around each glass instance, needs --mask and --intrinsics)")
     a.add_argument("--mask", help="optional glass mask PNG (0 = not glass): excluded from the fit "
@@ -80,7 +69,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.add_argument("dataset", help="dataset folder (design layout)")
     e.add_argument("--prior", required=True, metavar="NAME", help="prior name (priors/NAME)")
     e.add_argument("--methods", default=None,
-                   help="comma-separated methods (default global,local,robust; plus none for "
+                   help=f"comma-separated methods of {', '.join(method_names())} (default "
+                   f"{','.join(default_methods())}; plus none for "
                    "a metric prior; planes: robust, then the suggested pane planes, which uses the "
                    "glass mask, marked †)")
     e.add_argument("--space", choices=("auto", "depth", "disparity"), default="auto",
@@ -159,7 +149,7 @@ def _align_planes(args: argparse.Namespace, prior: np.ndarray, raw: np.ndarray,
                   instances: np.ndarray | None) -> Alignment:
     """``--method planes``: the robust fit (blind), then every confidently suggested pane's
     plane over its instance; prints which instances used a plane."""
-    from glassrecon_core.suggest.planes_method import align_planes
+    from glassrecon_core.alignment.planes import align_planes
 
     if instances is None or not args.intrinsics:
         raise CliError("--method planes needs --mask (the glass instance mask PNG) and "
@@ -204,14 +194,14 @@ def run_eval(args: argparse.Namespace) -> int:
     # before the work: a wrong path fails now, not after the last sample ('-': stdout)
     json_out = output_file(args.json_out, "--json") if args.json_out else None
     csv_out = output_file(args.csv_out, "--csv") if args.csv_out else None
-    space, metric = resolve_space(root, args.prior, args.space)
-    default = "global,local,robust" + (",none" if metric else "")
-    methods = parse_methods(args.methods or default, metric=metric)
+    plan = plan_eval(root, args.prior, space=args.space)  # the one pipeline: evaluation.pipeline
+    default = ",".join(default_methods(metric=plan.metric))
+    methods = parse_methods(args.methods or default, metric=plan.metric)
     list_samples(root, command="eval")  # says which images it leaves out
-    stems, lacking = eligible_stems(root, args.prior)
+    stems = list(plan.stems)
     if args.stems:
         wanted = set(args.stems)
-        unknown = sorted(wanted - set(stems) - set(lacking))
+        unknown = sorted(wanted - set(stems) - set(plan.lacking))
         if unknown:
             raise CliError(f"unknown sample(s): {', '.join(unknown)}")
         stems = [s for s in stems if s in wanted]
@@ -219,40 +209,29 @@ def run_eval(args: argparse.Namespace) -> int:
         raise CliError(f"{root}: no sample has both ground truth and prior '{args.prior}'")
     requests = eval_requests(methods, space=args.space, seed=args.seed, use_mask=args.use_mask,
                              option_args=args.option)
-    work = functools.partial(evaluate_sample_safe, root, args.prior, requests=requests,
-                             space=space, depth_scale=args.depth_scale)
-    results: list[SampleResult] = []
-    skipped: list[SkippedSample] = []
-
-    def collect(r: SampleResult | SkippedSample) -> None:
-        if isinstance(r, SkippedSample):
-            skipped.append(r)
-            print(f"skipped {r.stem}: {r.reason}", file=sys.stderr)  # noqa: T201
-        else:
-            results.append(r)
-
+    work = plan.task(requests, depth_scale=args.depth_scale)
+    outcomes: list[SampleResult | SkippedSample] = []
     for stem, r in run_tasks(work, stems, desc="eval", options=executor_options(args, shared=(root,))):
         # a worker that died (memory, signal) or a task that raised: report, go on
-        collect(SkippedSample(stem, f"worker failed: {r}") if isinstance(r, TaskError) else r)
-    results.sort(key=lambda r: r.stem)
-    skipped.sort(key=lambda s: s.stem)
-    summary = summarize(results, methods)
+        out = SkippedSample(stem, f"worker failed: {r}") if isinstance(r, TaskError) else r
+        if isinstance(out, SkippedSample):
+            print(f"skipped {out.stem}: {out.reason}", file=sys.stderr)  # noqa: T201
+        outcomes.append(out)
+    run = plan.finish(requests, outcomes)
+    results = run.results
     ignored = sum(not mr.diagnostics.mask_used for r in results for mr in r.methods.values()
                   if mr.method != "none")
     mask_note = mask_statement(args.use_mask) + (
         f"; ignored in {ignored} alignment(s) with too few valid pixels outside it"
         if args.use_mask and ignored else "")
-    title = (f"prior {args.prior} ({space}{', metric' if metric else ''}): {len(results)} samples "
-             f"(easy {summary.n_easy}, hard {summary.n_hard}), {len(skipped)} skipped"
-             + (f", {len(lacking)} without GT or prior" if lacking else "")
-             + f"; seed {args.seed}, {mask_note}")
+    title = run.title(suffix=f"; seed {args.seed}, {mask_note}")
     # a report on stdout ('-', /dev/stdout): the table goes to stderr, so stdout is the report alone
     on_stdout = any(own_descriptor(p) == 1 for p in (json_out, csv_out) if p is not None)
-    print(format_table(summary, title=title), file=sys.stderr if on_stdout else sys.stdout)  # noqa: T201
+    print(run.table(title), file=sys.stderr if on_stdout else sys.stdout)  # noqa: T201
     if json_out is not None:
-        ds.write_json(json_out, report_json(summary, results, skipped, requests=requests))
+        ds.write_json(json_out, run.report())
     if csv_out is not None:
-        _write_csv(csv_out, csv_rows(results))
+        _write_csv(csv_out, run.rows())
     if not results:
         raise CliError("every sample was skipped")
     return 0

@@ -1,18 +1,17 @@
-"""Shared pieces of the command-line interface: errors, progress bars, path checks, the
-``--depth-scale`` flag."""
+"""Shared pieces of the command-line interface: errors (and the library's parameter names said
+as flags), progress bars, path checks, the ``--depth-scale`` flag."""
 
 from __future__ import annotations
 
 import argparse
 import os
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import TypeVar
 
-from tqdm import tqdm
-
-from glassrecon_core.errors import DatasetError
+from app.executor.progress import progress  # the executor's tasks share the bar
+from glassrecon_core.errors import DatasetError, GlassReconError, reword
 from glassrecon_core.io.dataset import (
     DEFAULT_DEPTH_SCALE,
     IMAGES,
@@ -29,6 +28,8 @@ __all__ = [
     "add_public_url",
     "clean_temps",
     "existing_dir",
+    "flag_of",
+    "library_flags",
     "list_samples",
     "output_dir",
     "output_file",
@@ -37,25 +38,43 @@ __all__ = [
     "public_url",
 ]
 
-T = TypeVar("T")
-
-
 class CliError(Exception):
     """A user error the CLI reports as one line on stderr, exit code 2."""
 
 
-def progress(items: Iterable[T], *, desc: str, total: int | None = None) -> Iterator[T]:
-    """Wrap ``items`` in a progress bar on stderr: none when GLASSRECON_NO_PROGRESS is set
-    (non-empty), nor when stderr is not a terminal (a log file or ``docker logs`` would
-    get the redrawn bars squashed onto one line)."""
-    off = True if os.environ.get("GLASSRECON_NO_PROGRESS") else None  # None: tty only
-    yield from tqdm(items, desc=desc, total=total, unit="sample", file=sys.stderr, leave=False,
-                    dynamic_ncols=True, mininterval=0.5, disable=off)
+def flag_of(parser: argparse.ArgumentParser, dest: str) -> str | None:
+    """The long option string (``--max-dt``) of the argument whose argparse destination is
+    ``dest`` (``max_dt``) in ``parser``; None when it has none."""
+    for action in parser._actions:
+        if action.dest == dest:
+            return next((o for o in action.option_strings if o.startswith("--")), None)
+    return None
+
+
+@contextmanager
+def library_flags(args: argparse.Namespace, **dests: str) -> Iterator[None]:
+    """Say the library's errors of the block in the command's flags: a parameter the message
+    names (```max_dt_s```, see :func:`glassrecon_core.errors.reword`) becomes the flag of its
+    argparse destination, ``dests[param]`` (``max_dt_s="max_dt"``; a parameter spelled as a
+    destination, ``hz``, needs no entry), in the command's own parser. The message is then a
+    :class:`CliError` (one line, exit code 2), otherwise word for word the library's."""
+    try:
+        yield
+    except GlassReconError as exc:
+        if not exc.params:
+            raise
+        parser = getattr(args, "_parser", None)
+        words = {}
+        for param in exc.params:
+            flag = flag_of(parser, dests.get(param, param)) if parser is not None else None
+            words[param] = flag or "--" + dests.get(param, param).replace("_", "-")
+        raise CliError(reword(exc, words)) from None
 
 
 class ProgressCallback:
     """A progress bar advanced by the core's callbacks ``on_progress(done, total)`` (importers,
-    export-bag): made on the first call, when the total is known; :meth:`close` finishes it."""
+    export-bag): made on the first call, when the total is known; :meth:`close` (or the end of
+    a ``with`` block) finishes it."""
 
     def __init__(self, desc: str) -> None:
         self.desc = desc
@@ -72,6 +91,12 @@ class ProgressCallback:
     def close(self) -> None:
         for _ in self.bar or ():
             pass
+
+    def __enter__(self) -> ProgressCallback:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def add_depth_scale(parser: argparse.ArgumentParser, *, per: str | None = "sample",

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from app.executor import TaskError, add_executor_arguments, executor_options, run_tasks
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
 from glassrecon_core.io import dataset as ds
@@ -23,7 +24,6 @@ from .common import (
     output_file,
     output_folder,
 )
-from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["register"]
 

@@ -16,8 +16,8 @@ from typing import Any
 
 from app.cli.common import CliError, add_public_url, public_url
 
-__all__ = ["DEMO_ROLES", "IMAGE_UID", "LOBBY_EXTENT", "LOBBY_FRAMES", "check_writable", "not_writable",
-           "prepare_navigation", "register", "run_demo"]
+__all__ = ["DEMO_ROLES", "IMAGE_UID", "LOBBY_EXTENT", "LOBBY_FRAMES", "check_writable", "dataset_line",
+           "not_writable", "prepare_navigation", "register", "run_demo"]
 
 #: One demo user per role, named ``demo-<role>``.
 DEMO_ROLES = ("annotator", "reviewer", "admin")
@@ -92,6 +92,31 @@ def _paths_of(nav: Path) -> dict[str, dict[str, Any]]:
     return plans
 
 
+def _statuses(db: Any) -> dict[str, str]:
+    """stem -> workflow status of the samples the database knows (none at the first start)."""
+    import sqlalchemy as sa
+
+    from app.models import Sample
+
+    with db.read() as s:
+        return {str(stem): str(st) for stem, st in s.execute(sa.select(Sample.stem, Sample.status))}
+
+
+def dataset_line(data: Path, stems: list[str], statuses: dict[str, str], *, with_gt: int) -> str:
+    """The summary's dataset line: "12 samples: 7 annotated, 8 with ground truth, 1 in
+    progress, 5 left to annotate". A sample is annotated when its annotation file exists
+    and the database does not say it is still in progress (an autosaved, unsubmitted
+    sample is work left to do, and is counted in the samples left to annotate)."""
+    from glassrecon_core.io import dataset
+
+    in_progress = sum(statuses.get(s) == "in_progress" for s in stems)
+    annotated = sum(dataset.sample_paths(data, s).annotation.is_file() and statuses.get(s) != "in_progress"
+                    for s in stems)
+    busy = f"{in_progress} in progress, " if in_progress else ""
+    return (f"{_plural(len(stems), 'sample')}: {annotated} annotated, {with_gt} with ground truth, "
+            f"{busy}{len(stems) - annotated} left to annotate")
+
+
 def prepare_navigation(data: Path, *, frames: int = LOBBY_FRAMES) -> str:
     """Make the lobby sequence (``DATA/nav/lobby``), its raw and corrected maps
     (``DATA/nav/raw``, ``DATA/nav/corrected``, the folders /nav lists), their paths and
@@ -113,7 +138,11 @@ def prepare_navigation(data: Path, *, frames: int = LOBBY_FRAMES) -> str:
             return f"not generated ({first}; install the nav extra: pip install -e '.[nav]')"
         seq = nav / "lobby"
         if not (seq / "nav_scene.json").is_file():
-            _run(["synth-seq", str(seq), "--frames", str(frames), "--seed", "0", "--overwrite"])
+            # 320x240, as docs/navigation.md: at the generator's 160x120 the aligned prior's
+            # uncertainty is over the map's cut on most far pixels, and the corrected map's
+            # unknown cells close in on the goal
+            _run(["synth-seq", str(seq), "--frames", str(frames), "--seed", "0", "--width", "320",
+                  "--height", "240", "--overwrite"])
         _run(["correct", str(seq), "--prior", "synthetic-depth", "--method", "robust"])
         for depth in ("raw", "corrected"):
             _run(["map", str(seq), "--depth", depth, "--extent", *LOBBY_EXTENT,
@@ -201,7 +230,6 @@ def _demo(args: argparse.Namespace, data: Path, host: str, port: int, public: st
               "--unannotated", str(unannotated), "--unmasked", str(min(unannotated, 2))])
     _run(["groundtruth", str(data)])
     stems = dataset.list_stems(data)
-    annotated = sum(dataset.sample_paths(data, s).annotation.is_file() for s in stems)
     with_gt = sum(dataset.sample_paths(data, s).gt.is_file() for s in stems)
     nav_line = "skipped (--no-nav)" if args.no_nav else prepare_navigation(data)
 
@@ -209,6 +237,7 @@ def _demo(args: argparse.Namespace, data: Path, host: str, port: int, public: st
     db = open_database(db_url)
     try:
         tokens = demo_tokens(db, data, DEMO_ROLES)
+        statuses = _statuses(db)
     except AppError as exc:
         raise CliError(exc.detail) from None
     finally:
@@ -216,8 +245,7 @@ def _demo(args: argparse.Namespace, data: Path, host: str, port: int, public: st
     base = link_base(public, host, port)  # --public-url, else where it listens (0.0.0.0: localhost)
     _say("\n".join([
         f"GlassRecon demo ({'new' if made else 'existing'} dataset {data})",
-        f"  dataset:    {_plural(len(stems), 'sample')}: {annotated} annotated, {with_gt} with "
-        f"ground truth, {len(stems) - annotated} left to annotate",
+        f"  dataset:    {dataset_line(data, stems, statuses, with_gt=with_gt)}",
         f"  navigation: {nav_line}: {base}/nav",
         f"sign in with one of these links (one per role; they stay valid across restarts, "
         f"tokens in {tokens_path(data)}):",

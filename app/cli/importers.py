@@ -11,7 +11,7 @@ from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE
 from glassrecon_core.io.importers.layout import ImportReport
 from glassrecon_core.io.special import is_special_file
 
-from .common import CliError, ProgressCallback, add_depth_scale
+from .common import CliError, ProgressCallback, add_depth_scale, library_flags
 
 __all__ = ["register", "run_export_bag", "run_import_realsense", "run_import_rosbag", "run_import_tum"]
 
@@ -25,7 +25,7 @@ def _warn(command: str, text: str) -> None:
 
 
 def _add_distro(parser: argparse.ArgumentParser) -> None:
-    from glassrecon_core.io.importers.rosbag import DEFAULT_DISTRO, DISTROS
+    from glassrecon_core.io.importers.bagreader import DEFAULT_DISTRO, DISTROS
 
     parser.add_argument("--distro", choices=DISTROS, default=DEFAULT_DISTRO,
                         help="ROS distribution whose message layouts read a bag that stores no definitions "
@@ -183,8 +183,9 @@ def run_import_rosbag(args: argparse.Namespace) -> int:
     from glassrecon_core.io.importers.rosmsg import require_rosbags
 
     require_rosbags()
-    bar = ProgressCallback("import rosbag (messages)")
-    try:
+    with ProgressCallback("import rosbag (messages)") as bar, library_flags(
+            args, rgb_topic="rgb", depth_topic="depth", camera_info_topic="camera_info", max_dt_s="max_dt",
+            start_s="start", end_s="end", odom_topic="odom"):
         rep = import_rosbag(
             args.bag, args.out, rgb_topic=args.rgb, depth_topic=args.depth,
             camera_info_topic=args.camera_info,
@@ -192,8 +193,6 @@ def run_import_rosbag(args: argparse.Namespace) -> int:
             world_frame=args.world_frame, camera_frame=args.camera_frame, odom_topic=args.odom,
             assume_registered=args.assume_registered, intrinsics_from=args.intrinsics_from,
             depth_scale=args.depth_scale, distro=args.distro, workers=args.workers, on_progress=bar)
-    finally:
-        bar.close()
     _summary("bag", rep)
     return 0
 
@@ -201,12 +200,9 @@ def run_import_rosbag(args: argparse.Namespace) -> int:
 def run_import_tum(args: argparse.Namespace) -> int:
     from glassrecon_core.io.importers.tum import import_tum
 
-    bar = ProgressCallback("import tum")
-    try:
+    with ProgressCallback("import tum") as bar, library_flags(args, max_dt_s="max_dt"):
         rep = import_tum(args.folder, args.out, camera=args.camera, intrinsics=args.intrinsics,
                          depth_scale=args.depth_scale, max_dt_s=args.max_dt, on_progress=bar)
-    finally:
-        bar.close()
     _summary("tum", rep)
     return 0
 
@@ -216,12 +212,9 @@ def run_import_realsense(args: argparse.Namespace) -> int:
     from glassrecon_core.io.importers.rosmsg import require_rosbags
 
     require_rosbags()
-    bar = ProgressCallback("import realsense (messages)")
-    try:
+    with ProgressCallback("import realsense (messages)") as bar, library_flags(args, max_dt_s="max_dt"):
         rep = import_realsense(args.file, args.out, max_dt_s=args.max_dt, every=args.every,
                                depth_scale=args.depth_scale, distro=args.distro, on_progress=bar)
-    finally:
-        bar.close()
     _summary("realsense", rep)
     return 0
 
@@ -234,14 +227,11 @@ def run_export_bag(args: argparse.Namespace) -> int:
     if is_special_file(args.out):  # never unlink or rename onto /dev/null, a FIFO, /dev/stdout
         raise CliError(f"OUT {args.out} is a device, FIFO or descriptor, not a file: a bag is written "
                        "to a file (or folder) and renamed into place; give a new .bag path")
-    bar = ProgressCallback("export-bag")
-    try:
+    with ProgressCallback("export-bag") as bar, library_flags(args, fmt="format"):
         rep = export_depth_bag(args.sequence, args.out, topic=args.topic,
                                camera_info_topic=args.camera_info_topic,
                                fmt=args.format, storage=args.storage, corrected_dir=args.corrected_dir,
                                frame_id=args.frame_id, overwrite=args.overwrite, on_progress=bar)
-    finally:
-        bar.close()
     _out(f"wrote {len(rep.written)} frames of corrected depth to {rep.out} ({rep.format}"
          f"{'' if rep.format == 'ros1' else ', ' + rep.storage}): {rep.topic} (16UC1, mm) and "
          f"{rep.camera_info_topic}")

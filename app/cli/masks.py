@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+from glassrecon_core.errors import reword
 from glassrecon_core.io import dataset
 from glassrecon_core.io.special import is_special_file
 from glassrecon_core.masks.coco import DEFAULT_CATEGORY, export_coco, import_coco, read_coco
@@ -66,7 +67,8 @@ def _import(args: argparse.Namespace) -> int:
                          overwrite=args.overwrite, dry_run=args.dry_run)
     for entry in report.problems:
         where = f" ({entry.stem})" if entry.stem else ""
-        print(f"{entry.status} {entry.what} {entry.ref}{where}: {entry.message}",  # noqa: T201
+        message = reword(entry.message, {"overwrite": "--overwrite"})  # the library's word, as a flag
+        print(f"{entry.status} {entry.what} {entry.ref}{where}: {message}",  # noqa: T201
               file=sys.stderr)
     if report_path is not None:
         try:

@@ -7,16 +7,27 @@ only: the work is in :mod:`glassrecon_core.nav.sequence`, :mod:`~glassrecon_core
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import shlex
 import sys
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
+from app.executor import add_executor_arguments, executor_options, map_ordered
 from glassrecon_core.alignment import METHODS
 from glassrecon_core.alignment.request import AlignRequest, mask_statement, parse_option
 from glassrecon_core.io.dataset import write_json
 from glassrecon_core.io.special import is_special_file, own_descriptor
+from glassrecon_core.nav.mapping import (
+    UNCERTAIN_CELLS,
+    read_uncertain_cells,
+    write_uncertain_cells,
+)
 from glassrecon_core.nav.sequence import CORRECTED_DIR, NAV_DIR, correct_sequence, load_frame, load_sequence
+from glassrecon_core.nav.temporal import temporal_report_path
+from glassrecon_core.nav.uncertainty import UNCERTAINTY_DIR, uncertainty_dir
 from glassrecon_core.synthetic import DEPTH_PRIOR_NAME
 
 from .common import (
@@ -29,7 +40,6 @@ from .common import (
     output_folder,
     progress,
 )
-from .executor import add_executor_arguments, executor_options, map_ordered
 
 __all__ = ["register", "run_correct", "run_map", "run_plan", "run_synth_seq"]
 
@@ -69,6 +79,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     s.add_argument("--prior-quality", choices=("good", "typical", "poor"), default="typical",
                    help="how badly the synthetic priors err (default typical)")
     s.add_argument("--no-noise", action="store_true", help="no sensor noise, holes or dropouts")
+    s.add_argument("--prior-failures", type=int, default=0, metavar="K",
+                   help="K frames (those with the most glass in view) whose priors see through the "
+                   "glass, reading the surface behind the pane (default 0)")
     s.add_argument("--overwrite", action="store_true", help="write into a non-empty OUT")
     s.set_defaults(func=run_synth_seq)
 
@@ -94,6 +107,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "15%% (sharper maps; glass still gets the prior)")
     c.add_argument("--use-mask", action="store_true",
                    help="give the glass masks to the aligner (default: blind, as published)")
+    c.add_argument("--temporal", nargs="?", const="causal", choices=("causal", "both"), default=None,
+                   help="check and fix each frame against the earlier frames fused with the poses "
+                   "(causal, the default of a bare --temporal) or the earlier and later ones (both); "
+                   "writes temporal_report.json. Frames without a pose or whose pose jumps are "
+                   "corrected alone (said so)")
     c.add_argument("--seed", type=int, default=0, help="random seed of local / robust (default 0)")
     c.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                    help="an option of the alignment method, e.g. iterations=32 (repeatable)")
@@ -130,6 +148,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     m.add_argument("--extent", type=float, nargs=4, default=None, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
                    help="fix the grid's extent, map meters (default: what was observed)")
     m.add_argument("--device", default="CPU:0", help="Open3D device (default CPU:0; CUDA:0 on a GPU)")
+    m.add_argument("--uncertainty", metavar="DIR|none", default=None,
+                   help="per-pixel uncertainty of the corrected depth (<stem>.npy, meters, one sigma; "
+                   f"default: where correct wrote them, SEQUENCE/{UNCERTAINTY_DIR}, or beside "
+                   "--corrected-dir (its ../uncertainty under SEQUENCE, else DIR/uncertainty), "
+                   "when it exists; --depth corrected only): "
+                   "pixels over --max-sigma are not fused and leave their cells unknown, never free; "
+                   "'none' maps without it")
+    m.add_argument("--max-sigma", type=float, default=None, metavar="M",
+                   help="uncertainty cut, meters (default max(--resolution, 0.2 m robot radius) / 2)")
     add_depth_scale(m, per="frame")
     m.set_defaults(func=run_map)
 
@@ -167,9 +194,12 @@ def run_synth_seq(args: argparse.Namespace) -> int:
         raise CliError(f"--frames must be at least 1, got {args.frames}")
     if args.seed < 0:
         raise CliError(f"--seed must be non-negative, got {args.seed}")
+    if not 0 <= args.prior_failures <= args.frames:
+        raise CliError(f"--prior-failures must be in [0, --frames {args.frames}], got {args.prior_failures}")
     out = output_dir(args.out, overwrite=args.overwrite)
     config = SequenceConfig(width=args.width, height=args.height, failure=args.failure,
-                            noise=not args.no_noise, prior_quality=args.prior_quality)
+                            noise=not args.no_noise, prior_quality=args.prior_quality,
+                            prior_failures=args.prior_failures)
     bar = iter(progress(range(args.frames), desc="synth-seq", total=args.frames))
     seq = write_synthetic_sequence(out, frames=args.frames, seed=args.seed, config=config,
                                    on_progress=lambda done, total: _tick(bar))
@@ -184,11 +214,15 @@ def run_synth_seq(args: argparse.Namespace) -> int:
         return shlex.quote(str(p))
 
     nav = out / NAV_DIR
+    failing = [f.sample.stem for f in seq.frames if f.prior_failure]
     _out(f"wrote {len(seq.frames)} frames ({args.width}x{args.height}) with poses to {out}",
          f"glass: {', '.join(g.name for g in lay.glass)}; opening at x "
          f"{lay.openings[0].polygon_xy[:, 0].min():.2f}..{lay.openings[0].polygon_xy[:, 0].max():.2f} m; "
          f"start ({sx:.2f}, {sy:.2f}), goal ({gx:.2f}, {gy:.2f}) (world x east, y north, z up)",
-         f"next: glassrecon correct {q(out)} --prior {DEPTH_PRIOR_NAME}",
+         *([f"priors that see through the glass: {', '.join(failing)} (priors/*/prior.json: "
+            "prior_failures)"] if failing else []),
+         f"next: glassrecon correct {q(out)} --prior {DEPTH_PRIOR_NAME}"
+         + (" --temporal" if args.prior_failures else ""),
          f"      glassrecon map {q(out)} --depth raw {ext}; glassrecon map {q(out)} --depth corrected {ext}",
          f"      glassrecon plan {q(nav / 'raw' / 'map.yaml')} {q(nav / 'corrected' / 'map.yaml')} "
          f"--scene {q(out / 'nav_scene.json')} --compare {q(nav / 'compare.png')}")
@@ -219,11 +253,20 @@ def run_correct(args: argparse.Namespace) -> int:
     stems = list_samples(root, command="correct")
     if not stems:
         raise CliError(f"{root}: no frames in images/")
-    opts = executor_options(args, shared=(root,), writes=(Path(args.out or root / CORRECTED_DIR),))
+    out_arg = args.out and Path(args.out).absolute()
+    opts = executor_options(args, shared=(root,), writes=(Path(args.out or root / CORRECTED_DIR),
+                                                          uncertainty_dir(root, out_arg)))
+    bar: Any = None
+    on_progress = None
+    if args.temporal:  # one process, in walk order: the progress is counted here
+        bar = iter(progress(range(len(stems)), desc="correct --temporal", total=len(stems)))
+        on_progress = lambda done, total: _tick(bar)  # noqa: E731
     rep = correct_sequence(root, prior=args.prior, out_dir=args.out and Path(args.out).absolute(),
                            stems=stems, keep_raw=args.keep_raw, depth_scale=args.depth_scale,
-                           request=request,
+                           request=request, temporal=args.temporal, on_progress=on_progress,
                            map_frames=lambda fn, items: map_ordered(fn, items, desc="correct", options=opts))
+    if bar is not None:
+        next(bar, None)
     if not rep.written:
         raise CliError(f"no frame could be corrected: {rep.failed[0][0]}: {rep.failed[0][1]}")
     ms = sorted(rep.seconds)[len(rep.seconds) // 2] * 1e3
@@ -231,6 +274,15 @@ def run_correct(args: argparse.Namespace) -> int:
          f"({rep.method}, {rep.space}{', keep-raw' if args.keep_raw else ''}; median {ms:.1f} ms/frame) "
          f"into {rep.out_dir}; seed {request.seed}, "
          f"{mask_statement(request.use_mask, method=request.method)}")
+    _out(f"uncertainty (one sigma, meters) per frame in {uncertainty_dir(root, out_arg)}")
+    if args.temporal:
+        t = rep.temporal
+        _out(f"temporal ({args.temporal}): {sum(1 for f in t if f['refit'])} frames re-fitted, "
+             f"{sum(1 for f in t if f['pixels_replaced'])} with pixels replaced from the fused scene "
+             f"({sum(int(f['pixels_replaced']) for f in t)} pixels), {len(rep.alone)} corrected alone; "
+             f"report {temporal_report_path(root, out_arg)}")
+        for stem, why in rep.alone:
+            print(f"glassrecon correct: warning: {stem}: corrected alone ({why})", file=sys.stderr)  # noqa: T201
     for stem, err in rep.failed:
         print(f"glassrecon correct: warning: {stem}: {err}", file=sys.stderr)  # noqa: T201
     return 0
@@ -248,12 +300,27 @@ def _floor(value: str) -> float | Literal["auto"]:
         raise CliError(f"--floor must be a number or 'auto', got {value!r}") from None
 
 
+def map_uncertainty_dir(args: argparse.Namespace, root: Path) -> Path | None:
+    """The uncertainty folder ``map`` uses (None: map without): --uncertainty DIR, 'none', or
+    the default folder when it exists and the depth is the corrected one."""
+    if args.uncertainty == "none":
+        return None
+    if args.uncertainty is None:
+        d = uncertainty_dir(root, args.corrected_dir)  # correct's rule: where it wrote them
+        return d if args.depth == "corrected" and d.is_dir() else None
+    if args.depth != "corrected":
+        raise CliError("--uncertainty is the corrected depth's: use it with --depth corrected")
+    return existing_dir(args.uncertainty, "--uncertainty")
+
+
 def run_map(args: argparse.Namespace) -> int:
     import time
 
     from glassrecon_core.nav.mapping import (
         FusedMap,
+        max_sigma_for,
         occupancy_grid,
+        read_uncertainty,
         render_occupancy,
         require_open3d,
         write_occupancy_map,
@@ -263,16 +330,26 @@ def run_map(args: argparse.Namespace) -> int:
     require_open3d()  # first: a missing library (or the nav extra) is named before any work
     root = existing_dir(args.sequence, "sequence")
     floor = _floor(args.floor)
+    unc_dir = map_uncertainty_dir(args, root)
+    if args.max_sigma is not None and not args.max_sigma > 0:
+        raise CliError(f"--max-sigma must be a positive number of meters, got {args.max_sigma:g}")
+    cut = args.max_sigma if args.max_sigma is not None else max_sigma_for(args.resolution)
     seq = load_sequence(root)
+    if unc_dir is not None:  # every frame's map, before any work: one line naming the first missing
+        for stem in seq.stems:
+            if not (unc_dir / f"{stem}.npy").is_file():
+                raise CliError(f"{unc_dir / (stem + '.npy')}: no uncertainty for frame '{stem}' "
+                               "(re-run glassrecon correct, or map with --uncertainty none)")
     out = output_folder(args.out if args.out else root / NAV_DIR / args.depth, "--out")
     fused = FusedMap(voxel_m=args.voxel, trunc_m=args.trunc, max_depth_m=args.max_depth,
-                     device=args.device, min_weight=args.min_weight)
+                     device=args.device, min_weight=args.min_weight, max_sigma_m=cut)
     t0 = time.perf_counter()
     for stem, pose in progress(zip(seq.stems, seq.T_world_camera, strict=True), desc=f"map {args.depth}",
                                total=len(seq)):
         f = load_frame(root, stem, depth=args.depth, depth_scale=args.depth_scale,
                        corrected_dir=args.corrected_dir)
-        fused.integrate(f.depth_m, f.intrinsics, pose, rgb=f.rgb)
+        sigma = None if unc_dir is None else read_uncertainty(unc_dir / f"{stem}.npy", shape=f.depth_m.shape)
+        fused.integrate(f.depth_m, f.intrinsics, pose, rgb=f.rgb, sigma_m=sigma)
     t_fuse = time.perf_counter() - t0
     grid = occupancy_grid(fused, resolution_m=args.resolution, band_m=tuple(args.band), floor_z=floor,
                           up=args.up, extent_xy=tuple(args.extent) if args.extent else None)
@@ -285,13 +362,22 @@ def run_map(args: argparse.Namespace) -> int:
     fused.write_ply(out / "cloud.ply", kind="points")
     pgm, yml = write_occupancy_map(grid, out / "map.yaml")
     write_png(out / "map.png", render_occupancy(grid, scale=4))
+    uncertain = grid.uncertain if grid.uncertain is not None else np.zeros(grid.shape, dtype=bool)
+    if unc_dir is not None:  # the cells plan and the nav page draw darker (map.pgm has them unknown)
+        write_uncertain_cells(out / UNCERTAIN_CELLS, uncertain)
+    else:
+        (out / UNCERTAIN_CELLS).unlink(missing_ok=True)  # an earlier map's
     t_all = time.perf_counter() - t0
     info = {**grid.info, "sequence": str(root.resolve()), "depth": args.depth,
             "resolution_m": grid.resolution_m, "origin": list(grid.origin),
             "size": [grid.shape[1], grid.shape[0]],
             "unposed_frames": list(seq.unposed),
+            "corrected_dir": (str(Path(args.corrected_dir).resolve()) if args.corrected_dir
+                              and args.depth == "corrected" else None),
             "cells": {"occupied": int(grid.occupied.sum()), "free": int(grid.free.sum()),
-                      "unknown": int(grid.unknown.sum())},
+                      "unknown": int(grid.unknown.sum()), "unknown_uncertain": int(uncertain.sum())},
+            "uncertainty": {"dir": str(unc_dir.resolve()) if unc_dir else None, "max_sigma_m": cut,
+                            "pixels": fused.sigma_pixels[0], "pixels_over_cut": fused.sigma_pixels[1]},
             "seconds": {"fuse": round(t_fuse, 3), "total": round(t_all, 3)}}
     write_json(out / "map_info.json", info)
     h, w = grid.shape
@@ -301,8 +387,11 @@ def run_map(args: argparse.Namespace) -> int:
          f"occupancy grid {w}x{h} cells at {grid.resolution_m:g} m, "
          f"band {args.band[0]:g}..{args.band[1]:g} m "
          f"above floor {grid.info['floor_z']:.3f} m: {info['cells']['occupied']} occupied, "
-         f"{info['cells']['free']} free, {info['cells']['unknown']} unknown",
-         f"wrote {yml}, {pgm}, {out / 'map.png'}, {out / 'mesh.ply'}, {out / 'cloud.ply'}")
+         f"{info['cells']['free']} free, {info['cells']['unknown']} unknown"
+         + (f" ({int(uncertain.sum())} of them only seen by depth over the {cut:g} m uncertainty cut; "
+            f"{fused.sigma_pixels[1]} of {fused.sigma_pixels[0]} pixels not fused)" if unc_dir else ""),
+         f"wrote {yml}, {pgm}, {out / 'map.png'}, "
+         + (f"{out / UNCERTAIN_CELLS}, " if unc_dir else "") + f"{out / 'mesh.ply'}, {out / 'cloud.ply'}")
     return 0
 
 
@@ -350,6 +439,9 @@ def run_plan(args: argparse.Namespace) -> int:
         if not yp.is_file():
             raise CliError(f"map not found: {yp}")
         grid = load_occupancy_map(yp)
+        # map's unknown-because-uncertain cells (unknown in map.pgm, so --unknown decides): drawn darker
+        grid = dataclasses.replace(grid, uncertain=read_uncertain_cells(yp.parent / UNCERTAIN_CELLS,
+                                                                        shape=grid.shape))
         try:
             plan = plan_path(grid, (start[0], start[1]), (goal[0], goal[1]), radius_m=args.radius,
                              unknown=args.unknown, smooth=not args.no_smooth)

@@ -6,11 +6,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from typing import Any
 
 from glassrecon_core.io.importers.layout import ImportReport
 
-from .common import CliError, ProgressCallback
+from .common import CliError, ProgressCallback, library_flags
 
 __all__ = ["register_formats", "run_import_r3d", "run_import_scannetpp", "run_import_stray"]
 
@@ -107,16 +108,19 @@ def _summary(kind: str, rep: ImportReport) -> None:
         _warn(str(text))
 
 
-def _run(kind: str, call: Any, args: argparse.Namespace) -> int:
+def _run(kind: str, importer: Callable[..., ImportReport], args: argparse.Namespace, source: str,
+         **options: Any) -> int:
+    """``glassrecon import KIND``: the options every phone format shares (OUT, --resolution,
+    --every, --max-frames) checked and passed with ``options`` (the format's own) to
+    ``importer(source, out, ...)``, a progress bar, the library's errors in the flags' words,
+    the summary."""
     if args.every < 1:
         raise CliError(f"--every must be a whole number >= 1, got {args.every}")
     if args.max_frames is not None and args.max_frames < 1:
         raise CliError(f"--max-frames must be a whole number >= 1, got {args.max_frames}")
-    bar = ProgressCallback(f"import {kind}")
-    try:
-        rep = call(on_progress=bar)
-    finally:
-        bar.close()
+    with ProgressCallback(f"import {kind}") as bar, library_flags(args, pose_key="pose"):
+        rep = importer(source, args.out, resolution=args.resolution, every=args.every,
+                       max_frames=args.max_frames, on_progress=bar, **options)
     _summary(kind, rep)
     return 0
 
@@ -124,52 +128,16 @@ def _run(kind: str, call: Any, args: argparse.Namespace) -> int:
 def run_import_stray(args: argparse.Namespace) -> int:
     from glassrecon_core.io.importers.stray import import_stray
 
-    return _run(
-        "stray",
-        lambda **kw: import_stray(
-            args.folder,
-            args.out,
-            resolution=args.resolution,
-            min_confidence=args.min_confidence,
-            every=args.every,
-            max_frames=args.max_frames,
-            **kw,
-        ),
-        args,
-    )
+    return _run("stray", import_stray, args, args.folder, min_confidence=args.min_confidence)
 
 
 def run_import_scannetpp(args: argparse.Namespace) -> int:
     from glassrecon_core.io.importers.scannetpp import import_scannetpp
 
-    return _run(
-        "scannetpp",
-        lambda **kw: import_scannetpp(
-            args.folder,
-            args.out,
-            resolution=args.resolution,
-            pose_key=args.pose,
-            every=args.every,
-            max_frames=args.max_frames,
-            **kw,
-        ),
-        args,
-    )
+    return _run("scannetpp", import_scannetpp, args, args.folder, pose_key=args.pose)
 
 
 def run_import_r3d(args: argparse.Namespace) -> int:
     from glassrecon_core.io.importers.record3d import import_r3d
 
-    return _run(
-        "r3d",
-        lambda **kw: import_r3d(
-            args.file,
-            args.out,
-            resolution=args.resolution,
-            min_confidence=args.min_confidence,
-            every=args.every,
-            max_frames=args.max_frames,
-            **kw,
-        ),
-        args,
-    )
+    return _run("r3d", import_r3d, args, args.file, min_confidence=args.min_confidence)

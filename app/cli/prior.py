@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from app.executor import TaskError, add_executor_arguments, executor_options, run_tasks, worker_cached
 from glassrecon_core.errors import DatasetError, PriorError
 from glassrecon_core.io import dataset as ds
 from glassrecon_core.priors import PRESETS, OnnxDepthPrior, Preset
 
 from .common import CliError, clean_temps, existing_dir, list_samples
-from .executor import TaskError, add_executor_arguments, executor_options, run_tasks, worker_cached
 
 __all__ = ["register"]
 

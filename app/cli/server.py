@@ -181,7 +181,7 @@ def _serve(args: argparse.Namespace) -> int:
                          sam_encoder=args.sam_encoder, sam_decoder=args.sam_decoder,
                          dask_scheduler=args.scheduler, public_url=args.public_url)
     if settings.dask_scheduler:  # a wrong address is a one-line error now, not a failed job later
-        from app.cli.executor import check_scheduler
+        from app.executor import check_scheduler
 
         n = check_scheduler(settings.dask_scheduler)
         print(f"glassrecon serve: benchmark jobs on the Dask scheduler at "  # noqa: T201

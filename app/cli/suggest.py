@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import glassrecon_core
+from app.executor import TaskError, add_executor_arguments, executor_options, run_tasks
 from glassrecon_core import tolerances as tol
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.io import dataset as ds
@@ -24,7 +25,6 @@ from glassrecon_core.suggest import (
 )
 
 from .common import CliError, add_depth_scale, existing_dir, list_samples
-from .executor import TaskError, add_executor_arguments, executor_options, run_tasks
 
 __all__ = ["SuggestOutcome", "register", "run_suggest", "suggest_one"]
 

@@ -6,12 +6,12 @@ errors come from the services as :mod:`app.errors` exceptions.
 
 from __future__ import annotations
 
-import re
-from typing import Any
+import importlib
 
 from fastapi import FastAPI
+from starlette.routing import BaseRoute
 
-__all__ = ["ROUTERS", "allowed_methods", "include_routers"]
+__all__ = ["ROUTERS", "include_routers", "route_table"]
 
 ROUTERS = (
     "app.routes.session",
@@ -32,27 +32,18 @@ ROUTERS = (
 
 
 def include_routers(app: FastAPI) -> None:
-    import importlib
-
     for name in ROUTERS:
         app.include_router(importlib.import_module(name).router)
 
 
-def allowed_methods(app: Any, path: str) -> str | None:
-    """The ``Allow`` header of a 405 for ``path``: every method the OpenAPI schema gives
-    the paths that match it (Starlette names only the first matching route's methods, so
-    a path served by two routes, ``GET`` and ``PUT /api/samples/{stem}/annotation``, said
-    ``GET``); None when no documented path matches (the route's own header stands)."""
-    methods: set[str] = set()
-    for template, ops in app.openapi().get("paths", {}).items():
-        pattern = re.sub(r"\\\{[^/{}]+\\\}", "[^/]+", re.escape(template))
-        if re.fullmatch(pattern, path):
-            methods |= {m.upper() for m in ops if m.upper() in _ORDER}
-    if not methods:
-        return None
-    if "GET" in methods:
-        methods.add("HEAD")
-    return ", ".join(sorted(methods, key=_ORDER.index))
+def route_table() -> list[BaseRoute]:
+    """Every route an app has, the 3D view's included (even in an app without it, so the
+    compare answer's viewer links keep their form): the table :mod:`app.urls` builds the
+    answers' links from (:func:`app.main.create_app` gives it there)."""
+    from app.viewer.relay import router as viewer_router
 
-
-_ORDER = ["GET", "HEAD", "POST", "PUT", "PATCH", "DELETE"]
+    routes: list[BaseRoute] = []
+    for name in ROUTERS:
+        routes.extend(importlib.import_module(name).router.routes)
+    routes.extend(viewer_router.routes)
+    return routes

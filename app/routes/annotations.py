@@ -12,13 +12,15 @@ from app.routes.samples import StemPath
 from app.schemas import (
     AnnotationOut,
     AnnotationPut,
+    EditSessionsOut,
     ErrorOut,
     FitRequest,
     FitResponse,
+    NextSampleOut,
     ReviewRequest,
     ReviewResult,
 )
-from app.services import reviews
+from app.services import reviews, work_queue
 
 __all__ = ["router"]
 
@@ -53,6 +55,21 @@ def put_annotation(
     return services.annotations.save(
         stem, body.instances, version=body.version, submit=body.submit, user=user
     )
+
+
+@router.get("/{stem}/next", response_model=NextSampleOut, responses=_ERR)
+def next_sample(stem: StemPath, services: ServicesDep, user: CurrentUser) -> dict[str, Any]:
+    """The next sample after ``stem`` (stem order, wrapping round) that still needs the
+    signed-in user's work: unlabeled, or in progress or rejected with their last save.
+    ``stem`` need not exist; ``stem: null`` when none is left."""
+    services.index.maybe_refresh()
+    return work_queue.next_for(services.db, user.id, after=stem)
+
+
+@router.get("/{stem}/sessions", response_model=EditSessionsOut, responses=_ERR)
+def edit_sessions(stem: StemPath, services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
+    """The sample's saves (each one a version) grouped into editing sessions, newest first."""
+    return services.annotations.sessions(stem)
 
 
 @router.post("/{stem}/review", response_model=ReviewResult,

@@ -14,7 +14,8 @@ from app.services.images import DEPTH_KINDS
 from app.services.reviews import REJECT_REASONS
 from glassrecon_core import __version__
 from glassrecon_core import tolerances as tol
-from glassrecon_core.alignment.request import MAX_WORK
+from glassrecon_core.alignment import MASK_NOTE
+from glassrecon_core.alignment.request import MAX_WORK, OPTION_PREFIX, describe_methods, mask_statement
 from glassrecon_core.io import dataset
 
 __all__ = ["router"]
@@ -44,4 +45,10 @@ def meta(services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
                               "hull_ratio_min": tol.REVIEW_HULL_RATIO_MIN},
         "version": __version__,
         "segmentation": st.segmentation_enabled,  # POST /api/samples/{stem}/segment works
+        # the registered alignment methods: the pages' pickers, labels and mask statements
+        "methods": describe_methods(),
+        "mask_note": MASK_NOTE,
+        "mask_statements": {"blind": mask_statement(False), "used": mask_statement(True),
+                            "ignored": mask_statement(True, False)},
+        "option_prefix": OPTION_PREFIX,
     }

@@ -8,17 +8,21 @@ The maps are what ``glassrecon map`` and ``glassrecon plan`` wrote under
   grid facts, its plan (length, start, goal, radius) and file URLs.
 - ``GET /api/nav/{name}/{file}``: one of the files above.
 - ``GET /api/nav/compare.png``: the side-by-side PNG, when written.
+- ``GET /api/nav/frames/{stem}/{image}``: a frame's corrected depth (``depth.png``) or its
+  per-pixel uncertainty (``uncertainty.png``) as a colour map, for frames with an
+  uncertainty map (the ranges are in ``GET /api/nav``'s ``uncertainty``).
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Path
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, Response
 
 from app.auth import CurrentUser
 from app.deps import ServicesDep
+from app.routes.samples import StemPath  # one stem rule: the samples' pattern, parsed once
 from app.schemas import ErrorOut
 from app.services.nav import FILES, NavFile, NavOverview
 
@@ -29,6 +33,7 @@ router = APIRouter(prefix="/api/nav", tags=["navigation"])
 _404: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
 NamePath = Annotated[str, Path(max_length=64, description="map name (folder under nav/: raw, corrected ...)")]
 FilePath = Annotated[str, Path(max_length=32, description="file: " + ", ".join(FILES))]
+FrameImage = Literal["depth.png", "uncertainty.png"]
 
 
 def _file(f: NavFile) -> FileResponse:
@@ -54,3 +59,11 @@ def nav_compare(services: ServicesDep, _user: CurrentUser) -> FileResponse:
 def nav_file(name: NamePath, file: FilePath, services: ServicesDep, _user: CurrentUser) -> FileResponse:
     """One file of map ``name`` (see :data:`app.services.nav.FILES`)."""
     return _file(services.nav.file(name, file))
+
+
+@router.get("/frames/{stem}/{image}", response_class=Response, responses={
+    200: {"content": {"image/png": {}}, "description": "PNG image"}, **_404})
+def nav_frame(stem: StemPath, image: FrameImage, services: ServicesDep, _user: CurrentUser) -> Response:
+    """Frame ``stem``'s corrected depth or uncertainty as a TURBO colour map (black: no depth)."""
+    return Response(content=services.nav.frame_png(stem, image), media_type="image/png",
+                    headers={"Cache-Control": "no-cache"})

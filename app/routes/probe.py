@@ -1,7 +1,10 @@
-"""The compare page's values under the cursor: ``POST /api/samples/{stem}/values``."""
+"""The compare page's values under the cursor: ``POST /api/samples/{stem}/values``.
 
-from __future__ import annotations
+Its request model extends the compare page's align request, built from the method
+registry (:func:`app.routes.compare.request_models`), so ``router`` is rebuilt when a method
+is registered, as the compare routes are."""
 
+import functools
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends
@@ -9,15 +12,15 @@ from pydantic import Field
 
 from app.auth import CurrentUser
 from app.deps import ServicesDep
-from app.routes.compare import AlignIn, metric_state
+from app.routes.compare import metric_state, request_models
 from app.routes.samples import StemPath
 from app.schemas import ErrorOut
 from app.services.compare import make_requests
 from app.services.probe import PixelValues, ProbeService
+from glassrecon_core.alignment.registry import registry_version
 
-__all__ = ["router"]
+__all__ = ["build_router", "router"]  # noqa: F822
 
-router = APIRouter(prefix="/api", tags=["compare"])
 _ERR: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 422: {"model": ErrorOut},
                                          409: {"model": ErrorOut, "description": "method none "
                                                "of a relative prior"}}
@@ -30,19 +33,39 @@ def _probe(services: ServicesDep) -> ProbeService:
 ProbeDep = Annotated[ProbeService, Depends(_probe)]
 
 
-class ValuesIn(AlignIn):
-    """The align request of the compare page, and the pixel to read."""
+def build_router() -> APIRouter:
+    """The values route, its request model from the registry as it is now."""
+    align_in: Any = request_models().align_in
 
-    u: int = Field(ge=0, le=65535, description="column of the pixel (pixel centres at integers)")
-    v: int = Field(ge=0, le=65535, description="row of the pixel")
+    class ValuesIn(align_in):  # type: ignore[valid-type,misc]
+        """The align request of the compare page, and the pixel to read."""
+
+        u: int = Field(ge=0, le=65535, description="column of the pixel (pixel centres at integers)")
+        v: int = Field(ge=0, le=65535, description="row of the pixel")
+
+    router = APIRouter(prefix="/api", tags=["compare"])
+
+    @router.post("/samples/{stem}/values", response_model=PixelValues, responses=_ERR)
+    def sample_values(stem: StemPath, body: ValuesIn, probe: ProbeDep,
+                      _user: CurrentUser) -> PixelValues:
+        """Every compare map's value at pixel (u, v): sensor depth, ground truth and each
+        method's aligned depth (meters), its relative error |pred - GT| / GT, the prior (its
+        own units) and the glass instance there. Reads the alignments the align call cached."""
+        requests = make_requests(body.methods, space=body.space, seed=body.seed,
+                                 use_mask=body.use_mask, options=body.options.as_dict())
+        return metric_state(lambda: probe.pixel_values(stem, body.prior, requests, body.u, body.v))
+
+    return router
 
 
-@router.post("/samples/{stem}/values", response_model=PixelValues, responses=_ERR)
-def sample_values(stem: StemPath, body: ValuesIn, probe: ProbeDep,
-                  _user: CurrentUser) -> PixelValues:
-    """Every compare map's value at pixel (u, v): sensor depth, ground truth and each
-    method's aligned depth (meters), its relative error |pred - GT| / GT, the prior (its
-    own units) and the glass instance there. Reads the alignments the align call cached."""
-    requests = make_requests(body.methods, space=body.space, seed=body.seed,
-                             use_mask=body.use_mask, options=body.options.as_dict())
-    return metric_state(lambda: probe.pixel_values(stem, body.prior, requests, body.u, body.v))
+@functools.cache
+def _router(version: int) -> APIRouter:
+    del version  # the cache key: the registry's state
+    return build_router()
+
+
+def __getattr__(name: str) -> Any:
+    """``router``: of the registry as it is now."""
+    if name == "router":
+        return _router(registry_version())
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Query
+from fastapi import APIRouter, Depends, Path, Query
 
 from app.auth import CurrentUser
 from app.deps import ServicesDep
 from app.schemas import AuditPage, ErrorOut, ReviewOut, SampleDetail, SampleList, Status
 from app.services import catalog, reviews
+from glassrecon_core.io.dataset import Stem
 
-__all__ = ["STEM_PATTERN", "StemPath", "router"]
+__all__ = ["STEM_PATTERN", "StemPath", "router", "sample_stem"]
 
 router = APIRouter(prefix="/api/samples", tags=["samples"])
 
@@ -19,8 +20,19 @@ router = APIRouter(prefix="/api/samples", tags=["samples"])
 #: then letters, digits, ``._-``, never ``..``), written without look-arounds so that
 #: pydantic, JSON Schema and schemathesis read it alike.
 STEM_PATTERN = r"^[A-Za-z0-9](?:\.?[A-Za-z0-9_-])*\.?$"
-StemPath = Annotated[str, Path(min_length=1, max_length=200, pattern=STEM_PATTERN,
-                               description="sample name (file stem)", examples=["synth_0000"])]
+
+
+def sample_stem(stem: Annotated[str, Path(min_length=1, max_length=200, pattern=STEM_PATTERN,
+                                          description="sample name (file stem)",
+                                          examples=["synth_0000"])]) -> Stem:
+    """The path's sample name, parsed once into a :class:`~glassrecon_core.io.dataset.Stem`
+    that the services and the core take without checking it again. A bad name is refused by
+    the pattern first (422, FastAPI's validation answer, as always)."""
+    return Stem.parse(stem)
+
+
+#: A route's ``stem`` path parameter, as a :class:`~glassrecon_core.io.dataset.Stem`.
+StemPath = Annotated[Stem, Depends(sample_stem)]
 _404: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
 
 

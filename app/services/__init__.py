@@ -24,7 +24,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Generic, TypeVar, overload
+from typing import TYPE_CHECKING, Any, Generic, Protocol, TypeVar, overload
 
 if TYPE_CHECKING:
     from app.auth import Authenticator
@@ -39,11 +39,17 @@ if TYPE_CHECKING:
     from app.services.samples import SampleIndex, SampleStore
     from app.services.suggest import SuggestService
     from app.settings import Settings
-    from app.viewer.server import ViewerServer
 
-__all__ = ["Services", "lazy_service"]
+__all__ = ["BackgroundWork", "Services", "lazy_service"]
 
 S = TypeVar("S")
+
+
+class BackgroundWork(Protocol):
+    """Work of the app's that runs beside the requests and stops with it (the 3D view's
+    viser server, which :func:`app.main.create_app` builds where it mounts it)."""
+
+    def stop(self) -> None: ...
 
 
 class lazy_service(Generic[S]):  # noqa: N801 - a decorator, like functools.cached_property
@@ -91,8 +97,9 @@ class lazy_service(Generic[S]):  # noqa: N801 - a decorator, like functools.cach
 class Services:
     """Everything a request handler may need, one per app (``request.app.state.services``).
 
-    The fields are made by :func:`app.main.build_services`; the :class:`lazy_service`
-    properties below them on first use (see the module docstring to add one).
+    The fields are made by :func:`app.main.build_services` (``viewer`` by
+    :func:`app.main.create_app`); the :class:`lazy_service` properties below them on
+    first use (see the module docstring to add one).
     """
 
     settings: Settings
@@ -102,6 +109,10 @@ class Services:
     annotations: AnnotationService
     images: ImageService
     auth: Authenticator
+    #: The 3D view's viser server, when the app mounts one: built and set by
+    #: :func:`app.main.create_app` (the services never build the viewer), stopped by
+    #: :meth:`shutdown`; None without a 3D view.
+    viewer: BackgroundWork | None = None
     _lock: threading.RLock = field(default_factory=threading.RLock, init=False, repr=False,
                                    compare=False)
 
@@ -156,21 +167,11 @@ class Services:
 
         return ProbeService(self.compare)
 
-    @lazy_service
-    def viewer(self) -> ViewerServer:
-        """The 3D view's viser server over these services (started on first connection;
-        reached through ``/viser`` once :func:`app.viewer.mount_viewer` mounted it)."""
-        from app.viewer.backend import ServicesBackend
-        from app.viewer.server import ViewerServer
-
-        return ViewerServer(ServicesBackend(self), budget=self.settings.viewer_point_budget)
-
     def shutdown(self) -> None:
         """Stop the background work of the services made so far: running benchmark jobs
         (marked cancelled, waited for) and the 3D view's viser server."""
         jobs = Services.jobs.made(self)
         if jobs is not None:
             jobs.shutdown()
-        viewer = Services.viewer.made(self)
-        if viewer is not None:
-            viewer.stop()
+        if self.viewer is not None:
+            self.viewer.stop()

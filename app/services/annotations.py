@@ -47,7 +47,7 @@ from sqlalchemy.orm import Session
 
 from app.db import Database
 from app.errors import Conflict, InvalidInput
-from app.models import InstanceAnnotationRow, Sample, User, utcnow
+from app.models import AuditEntry, InstanceAnnotationRow, Sample, User, utcnow
 from app.services import audit
 from app.services.samples import LoadedSample, SampleStore, StemLocks, get_sample_row
 from app.services.storage import guard_database_write, write_error
@@ -62,7 +62,9 @@ from glassrecon_core.groundtruth import (
 from glassrecon_core.io.dataset import StagedFiles
 
 __all__ = [
+    "EDIT_SESSION_GAP_S",
     "AnnotationService",
+    "edit_sessions",
     "fit_in_window",
     "PointsLike",
     "fit_to_json",
@@ -305,6 +307,10 @@ class AnnotationService:
                         for k, v in vals.items():
                             setattr(row, k, v)
 
+    def sessions(self, stem: str) -> dict[str, Any]:
+        """The saves of ``stem`` grouped into editing sessions (:func:`edit_sessions`)."""
+        return edit_sessions(self.db, stem)
+
     # ------------------------------------------------------------ save
 
     def _verify_sources(self, stem: str, annotation: Annotation) -> Annotation:
@@ -521,3 +527,52 @@ def _audit_form(state: dict[str, Any]) -> dict[str, Any]:
         "status": state["status"],
         "instances": [{"mask_id": i["mask_id"], "points": i["points"]} for i in state["instances"]],
     }
+
+
+#: A pause between two saves longer than this starts a new editing session.
+EDIT_SESSION_GAP_S = 20 * 60
+_SAVES = ("annotation.save", "mask.save")
+
+
+def edit_sessions(db: Database, stem: str, *, gap_s: int = EDIT_SESSION_GAP_S) -> dict[str, Any]:
+    """The saves of sample ``stem`` (every autosave, save and mask save is a version) grouped
+    into editing sessions: consecutive saves of one user less than ``gap_s`` seconds apart;
+    a submit ends a session, and so do a review and another user's save. Newest first:
+    ``{"stem", "saves", "submits", "gap_s", "sessions": [{"user", "started_at", "ended_at",
+    "saves", "from_version", "to_version", "submitted"}]}`` (times ISO 8601, UTC)."""
+    with db.read() as s:
+        sample = get_sample_row(s, stem)
+        rows = list(s.scalars(
+            sa.select(AuditEntry)
+            .where(AuditEntry.sample_id == sample.id,
+                   sa.or_(AuditEntry.action.in_(_SAVES), AuditEntry.action.startswith("review.")))
+            .order_by(AuditEntry.id)))
+    sessions: list[dict[str, Any]] = []
+    current: dict[str, Any] | None = None
+    last_at = None
+    for e in rows:
+        if e.action.startswith("review."):
+            current = None
+            continue
+        before = e.before if isinstance(e.before, dict) else {}
+        after = e.after if isinstance(e.after, dict) else {}
+        version = int(after.get("version") or 0)
+        fresh = (current is None or current["user"] != e.user_name or last_at is None
+                 or (e.at - last_at).total_seconds() > gap_s)
+        if fresh:
+            current = {"user": e.user_name, "started_at": e.at.isoformat(), "saves": 0,
+                       "from_version": int(before.get("version") or max(version - 1, 0)),
+                       "submitted": False}
+            sessions.append(current)
+        assert current is not None
+        current["saves"] += 1
+        current["ended_at"] = e.at.isoformat()
+        current["to_version"] = version
+        last_at = e.at
+        if e.action == "annotation.save" and after.get("status") == "labeled" \
+                and before.get("status") != "labeled":
+            current["submitted"] = True
+            current = None  # a submit ends the session
+    return {"stem": stem, "saves": sum(x["saves"] for x in sessions),
+            "submits": sum(1 for x in sessions if x["submitted"]), "gap_s": gap_s,
+            "sessions": sessions[::-1]}

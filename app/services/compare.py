@@ -2,7 +2,7 @@
 
 :meth:`CompareService.align` aligns a sample's precomputed prior to its sensor depth as
 each :class:`~glassrecon_core.alignment.request.AlignRequest` says (one per method, through
-:func:`glassrecon_core.evaluation.table.evaluate_method`, the call ``glassrecon eval``, the
+:func:`glassrecon_core.evaluation.pipeline.evaluate_method`, the call ``glassrecon eval``, the
 benchmark jobs and the 3D view make, so the same request gives the same numbers there)
 and scores it against the ground truth (:func:`glassrecon_core.evaluation.metrics.depth_metrics`,
 over the image and over glass). Each method's answer states its request and whether the
@@ -44,14 +44,14 @@ from app import urls
 from app.errors import InvalidInput, NotFound
 from app.services.cache import CODE_VERSION, code_version, prune, read_json_entry
 from app.services.images import ImageResult, check_range, encode_png, etag_matches, etag_of, range_headers
-from app.services.samples import SampleStore, StemLocks, file_signature
-from glassrecon_core.alignment import Method
+from app.services.samples import SampleStore, StemLocks, check_stem, file_signature
+from glassrecon_core.alignment import Method, OptionValue, default_methods
 from glassrecon_core.alignment.request import AlignRequest, AlignRequestError, mask_statement, requests_for
 from glassrecon_core.conventions import finite_or_none
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.evaluation import colormap, errormap, metrics, provenance
 from glassrecon_core.evaluation import table as evaluate
-from glassrecon_core.evaluation.table import evaluate_method, sensor_facts
+from glassrecon_core.evaluation.pipeline import evaluate_method, resolve_space, sensor_facts
 from glassrecon_core.io import dataset
 
 __all__ = [
@@ -93,10 +93,6 @@ def _metrics_json(m: metrics.DepthMetrics) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------- answers
-
-#: A method option's value (as :class:`~glassrecon_core.alignment.request.AlignRequest` holds it).
-OptionValue = int | float | str | bool | None
-
 
 class RequestOut(BaseModel):
     """An alignment request (:meth:`~glassrecon_core.alignment.request.AlignRequest.to_dict`)."""
@@ -233,13 +229,35 @@ class MethodEntry:
     cached: bool
 
 
-@dataclass(frozen=True)
+@dataclass
 class _Inputs:
-    stem: str
-    prior: str
+    """One sample and prior as a request found them, checked once (:meth:`CompareService._inputs`):
+    the parsed names, the sample's paths, the prior's space, the files' signature (the cache
+    key), and the decoded sample, GT and prior, each read on first use and then shared by
+    every method of the request (:meth:`sample`, :meth:`prior_values`)."""
+
+    stem: dataset.Stem
+    prior: dataset.PriorName
     space: str
     metric: bool
     signature: tuple[Any, ...]
+    paths: dataset.SamplePaths
+    store: SampleStore
+    _sample: dataset.Sample | None = None
+    _prior: npt.NDArray[np.float32] | None = None
+
+    def sample(self) -> dataset.Sample:
+        """The decoded sample with its GT (``gt_depth_m``; None without), read once."""
+        if self._sample is None:
+            self._sample = self.store.load(self.stem).sample
+        return self._sample
+
+    def prior_values(self) -> npt.NDArray[np.float32]:
+        """The prior's values for the sample, (H, W) float32, read once."""
+        if self._prior is None:
+            self._prior = dataset.read_prior(self.store.root, self.prior, self.stem,
+                                             shape=self.sample().shape)
+        return self._prior
 
 
 class CompareService:
@@ -259,26 +277,25 @@ class CompareService:
 
     # ------------------------------------------------------------------ inputs
 
-    def _prior(self, name: str, stem: str) -> tuple[str, bool]:
-        """(space, metric) of prior ``name``; NotFound when it does not exist or has no
-        values for ``stem``."""
-        check_prior(self.root, name)
-        if not dataset.prior_path(self.root, name, stem).is_file():
-            raise NotFound(f"prior {name!r} has no values for sample {stem!r}")
-        space, metric = evaluate.resolve_space(self.root, name, "auto")
-        return space, metric
-
     def _inputs(self, stem: str, prior: str) -> _Inputs:
-        paths = self.store.paths(stem)  # validates the stem (422)
+        """The request's sample and prior, checked once: a
+        :class:`~glassrecon_core.io.dataset.Stem` (a route's is taken as it is; other text:
+        422) and a prior of this dataset (NotFound), with values for the sample."""
+        parsed = check_stem(stem)  # a Stem as is; other text checked (422)
+        paths = self.store.paths(parsed)
         if file_signature(paths.rgb)[2] < 0:
             raise NotFound(f"no sample named {stem!r}")
-        space, is_metric = self._prior(prior, stem)
-        pdir = self.root / dataset.PRIORS_DIR / prior
-        files = (paths.sensor_depth, paths.intrinsics, paths.mask, paths.gt,
-                 pdir / f"{stem}.npy", pdir / "prior.json")
+        name = check_prior(self.root, prior)
+        pdir = self.root / dataset.PRIORS_DIR / name
+        values = pdir / f"{parsed}.npy"
+        if not values.is_file():
+            raise NotFound(f"prior {name!r} has no values for sample {stem!r}")
+        space, is_metric = resolve_space(self.root, name, "auto")
+        files = (paths.sensor_depth, paths.intrinsics, paths.mask, paths.gt, values,
+                 pdir / "prior.json")
         sig = (tuple(file_signature(f) for f in files), self.store.depth_scale,
                self.store.default_depth_scale)
-        return _Inputs(stem, prior, space, is_metric, sig)
+        return _Inputs(parsed, name, space, is_metric, sig, paths, self.store)
 
     def _key(self, inp: _Inputs, request: AlignRequest) -> str:
         blob = json.dumps([inp.stem, inp.prior, request.with_space(inp.space).to_dict(),  # type: ignore[arg-type]
@@ -332,9 +349,9 @@ class CompareService:
 
     def _compute(self, inp: _Inputs, request: AlignRequest, key: str
                  ) -> tuple[dict[str, Any], npt.NDArray[np.float32]]:
-        sample = self.store.load(inp.stem).sample
-        prior = dataset.read_prior(self.root, inp.prior, inp.stem, shape=sample.shape)
-        gt = self._gt(inp.stem, sample.shape)
+        sample = inp.sample()  # read once per request, whatever the number of methods
+        prior = inp.prior_values()
+        gt = sample.gt_depth_m
         # the same call as `glassrecon eval` and the 3D view make for this request
         a, scored = evaluate_method(prior, sample.depth_m, gt, sample.mask, request,
                                     space=inp.space,  # type: ignore[arg-type]
@@ -355,16 +372,6 @@ class CompareService:
         }
         return meta, a.depth
 
-    def _gt(self, stem: str, shape: tuple[int, int]) -> npt.NDArray[np.float32] | None:
-        p = self.store.paths(stem).gt
-        if not p.is_file():
-            return None
-        gt = dataset.read_gt(p)
-        if gt.shape != shape:
-            raise DatasetError(f"{p}: ground truth is {gt.shape[1]}x{gt.shape[0]} but the sample "
-                               f"is {shape[1]}x{shape[0]}")
-        return gt
-
     def align(self, stem: str, prior: str, requests: Sequence[AlignRequest]) -> AlignResult:
         """Every request (one per method) on one sample (the body of
         ``POST /api/samples/{stem}/align``).
@@ -383,9 +390,9 @@ class CompareService:
             if r.method in by_method:
                 raise InvalidInput("methods", f"method {r.method!r} is requested twice")
             by_method[r.method] = r
-        sample = self.store.load(stem).sample
-        gt = self._gt(stem, sample.shape)
-        source = provenance.gt_source(self.root, stem) if gt is not None else "unknown"
+        sample = inp.sample()
+        gt = sample.gt_depth_m
+        source = provenance.gt_source(self.root, inp.stem) if gt is not None else "unknown"
         entries: dict[str, MethodEntry | str] = {}
         for m, req in by_method.items():
             try:
@@ -500,7 +507,7 @@ class CompareService:
         def make() -> tuple[bytes, dict[str, str]]:
             e = self.entry(stem, prior, request, inputs=inp)
             lo, hi = (vmin, vmax) if vmin is not None and vmax is not None else (
-                colormap.value_range(self.store.load(stem).sample.depth_m))
+                colormap.value_range(inp.sample().depth_m))
             img = colormap.colorize_depth(e.depth_m, vmin_m=lo, vmax_m=hi)
             return encode_png(img), range_headers(lo, hi, "m")
 
@@ -517,15 +524,15 @@ class CompareService:
             raise InvalidInput("max", "must be a positive number")
         inp = self._inputs(stem, prior)
         check_methods([request.method], metric=inp.metric)
-        if not self.store.paths(stem).gt.is_file():
+        if not inp.paths.gt.is_file():
             raise NotFound(f"sample {stem!r} has no ground truth: no error map")
         key = self._key(inp, request)
         etag = etag_of("error-map", key, top, outline)
 
         def make() -> tuple[bytes, dict[str, str]]:
             e = self.entry(stem, prior, request, inputs=inp)
-            sample = self.store.load(stem).sample
-            gt = self._gt(stem, sample.shape)
+            sample = inp.sample()
+            gt = sample.gt_depth_m
             if gt is None:  # removed meanwhile
                 raise NotFound(f"sample {stem!r} has no ground truth: no error map")
             err = errormap.relative_error(e.depth_m, gt)
@@ -535,24 +542,26 @@ class CompareService:
         return self._serve(etag, if_none_match, make)
 
 
-def check_prior(root: Path, name: str) -> None:
-    """NotFound unless ``name`` is a prior of dataset ``root`` (``priors/NAME/prior.json``)."""
+def check_prior(root: Path, name: str) -> dataset.PriorName:
+    """``name`` as a :class:`~glassrecon_core.io.dataset.PriorName` if it is a prior of dataset
+    ``root`` (``priors/NAME/prior.json``), else NotFound."""
     try:
-        dataset.validate_prior_name(name)
+        parsed = dataset.PriorName(name)
     except DatasetError:
         raise NotFound(f"no prior named {name!r}") from None
     names = dataset.list_priors(root)
     if name not in names:
         avail = ", ".join(names) if names else "none"
         raise NotFound(f"no prior named {name!r} in this dataset (available: {avail})")
+    return parsed
 
 
 def check_methods(methods: Sequence[str] | None, *, metric: bool) -> list[Method]:
     """Methods validated by :func:`glassrecon_core.evaluation.table.parse_methods` (duplicates
     removed; ``none`` only for a metric prior), else InvalidInput naming ``methods``.
-    None: the default, global, local, robust (plus none for a metric prior)."""
+    None: the registry's default methods (global, local, robust; plus none for a metric prior)."""
     if methods is None:
-        methods = ["global", "local", "robust", *(["none"] if metric else [])]
+        methods = list(default_methods(metric=metric))
     if not methods:
         raise InvalidInput("methods", "give at least one method")
     try:

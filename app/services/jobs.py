@@ -2,11 +2,11 @@
 
 A job evaluates every sample that has ground truth and the prior with one
 :class:`~glassrecon_core.alignment.request.AlignRequest` per method (the requests the compare page
-and the 3D view take; :func:`glassrecon_core.evaluation.table.evaluate_sample_safe`, in worker
-processes, as the CLI's ``--workers``), then aggregates them
-(:func:`~glassrecon_core.evaluation.table.summarize`,
-:func:`~glassrecon_core.evaluation.table.report_json`, :func:`~glassrecon_core.evaluation.table.csv_rows`):
-the same numbers as ``glassrecon eval DATASET --prior NAME``.
+and the 3D view take) through the one evaluation pipeline ``glassrecon eval`` runs,
+:mod:`glassrecon_core.evaluation.pipeline` (:func:`~glassrecon_core.evaluation.pipeline.plan_eval`,
+its per-sample task in worker processes as the CLI's ``--workers``, then its
+:class:`~glassrecon_core.evaluation.pipeline.EvalRun`): the same numbers as
+``glassrecon eval DATASET --prior NAME``.
 
 State lives on disk under ``DATASET/.glassrecon/benchmark/<prior>/``:
 
@@ -37,7 +37,6 @@ parse as one is ignored, logged), the answers :class:`BenchmarkStatus` (its ``jo
 from __future__ import annotations
 
 import csv
-import functools
 import io
 import json
 import logging
@@ -70,19 +69,8 @@ from glassrecon_core.alignment.common import MASK_NOTE, uses_glass_mask
 from glassrecon_core.alignment.request import AlignRequest, mask_statement
 from glassrecon_core.conventions import finite_or_none
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.evaluation.table import (
-    CSV_FIELDS,
-    GROUPS,
-    SampleResult,
-    SkippedSample,
-    csv_rows,
-    eligible_stems,
-    evaluate_sample_safe,
-    format_table,
-    report_json,
-    resolve_space,
-    summarize,
-)
+from glassrecon_core.evaluation.pipeline import EvalPlan, EvalRun, eligible_stems, plan_eval, resolve_space
+from glassrecon_core.evaluation.table import CSV_FIELDS, GROUPS, SampleResult, SkippedSample
 from glassrecon_core.io import dataset
 from glassrecon_core.io.dataset import DEFAULT_DEPTH_SCALE
 
@@ -541,10 +529,11 @@ class BenchmarkJobs:
         one runs; NotFound for an unknown prior; InvalidInput for a bad method or option,
         or when no such sample exists (the message says which statuses there are)."""
         self._check_prior(prior)
-        space, metric = resolve_space(self.root, prior, "auto")
+        plan = plan_eval(self.root, prior)  # the one pipeline, as glassrecon eval
+        space, metric, lacking = plan.space, plan.metric, plan.lacking
         chosen = check_methods(methods, metric=metric)
         requests = make_requests(chosen, seed=seed, use_mask=use_mask, options=options)
-        stems, lacking = eligible_stems(self.root, prior)
+        stems = list(plan.stems)
         if not stems:
             raise InvalidInput("prior", f"no sample has both ground truth and prior {prior!r}")
         stems, left_out = self._select(prior, stems, statuses)
@@ -569,7 +558,7 @@ class BenchmarkJobs:
             self._write_state(state)
             run = _Run(state.id)
             self._runs[prior] = run
-            run.thread = threading.Thread(target=self._run, args=(state, stems, run),
+            run.thread = threading.Thread(target=self._run, args=(state, plan, stems, run),
                                           name=f"glassrecon-benchmark-{prior}", daemon=True)
             run.thread.start()
         return self._status_of(prior, state)
@@ -645,7 +634,7 @@ class BenchmarkJobs:
         if self.executor == "thread":
             return ThreadPoolExecutor(max_workers=n, thread_name_prefix="glassrecon-eval")
         if self.executor == "dask":
-            from app.cli.executor import dask_pool
+            from app.executor import dask_pool
 
             assert self.scheduler is not None
             return dask_pool(self.scheduler, shared=(self.root,))
@@ -654,7 +643,7 @@ class BenchmarkJobs:
         return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
                                    initializer=_exit_with_parent, initargs=(os.getpid(),))
 
-    def _run(self, state: JobState, stems: list[str], run: _Run) -> None:
+    def _run(self, state: JobState, plan: EvalPlan, stems: list[str], run: _Run) -> None:
         prior = state.prior
         t0 = time.monotonic()
         results: list[SampleResult] = []
@@ -677,10 +666,8 @@ class BenchmarkJobs:
                 log.warning("cannot write benchmark state of %s: %s", prior, exc)
             last_write = now
 
-        work = functools.partial(evaluate_sample_safe, str(self.root), prior,
-                                 requests=_requests(state), space=state.space,
-                                 depth_scale=self.depth_scale,
-                                 default_depth_scale=self.default_depth_scale)
+        work = plan.task(_requests(state), depth_scale=self.depth_scale,
+                         default_depth_scale=self.default_depth_scale)
         try:
             state.status = "running"
             save(force=True)
@@ -691,7 +678,8 @@ class BenchmarkJobs:
                 state.message = (f"cancelled after {len(results) + len(skipped)} of "
                                  f"{_n(state.total, 'sample')}")
             else:
-                self._write_result(state, results, skipped, time.monotonic() - t0)
+                self._write_result(state, plan.finish(_requests(state), [*results, *skipped]),
+                                   time.monotonic() - t0)
                 state.status, state.finished_at = "done", _now_iso()
                 state.message = None if results else "every sample was skipped"
         except Exception as exc:  # the job must end with a status, never hang "running"
@@ -758,18 +746,12 @@ class BenchmarkJobs:
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def _write_result(self, state: JobState, results: list[SampleResult],
-                      skipped: list[SkippedSample], seconds: float) -> None:
-        results.sort(key=lambda r: r.stem)
-        skipped.sort(key=lambda s: s.stem)
-        summary = summarize(results, state.methods)
+    def _write_result(self, state: JobState, done: EvalRun, seconds: float) -> None:
+        results, skipped = done.results, done.skipped
         which = f"{', '.join(state.statuses)}: " if state.statuses else ""
-        title = (f"prior {state.prior} ({state.space}{', metric' if state.metric else ''}): "
-                 f"{which}{_n(len(results), 'sample')} (easy {summary.n_easy}, hard {summary.n_hard}), "
-                 f"{len(skipped)} skipped"
-                 + (f", {state.lacking} without GT or prior" if state.lacking else ""))
-        rows = csv_rows(results)
-        report = report_json(summary, results, skipped, requests=_requests(state))
+        title = done.title(which=which)
+        rows = done.rows()
+        report = done.report()
         job = ReportJob(
             **state.model_dump(include={"id", "prior", "methods", "space", "metric", "seed",
                                         "use_mask", "total", "lacking", "user", "started_at",
@@ -780,12 +762,13 @@ class BenchmarkJobs:
             "job": job.model_dump(),
             "title": title,
             "groups": list(GROUPS),
-            "counts": {"all": summary.n_samples, "easy": summary.n_easy, "hard": summary.n_hard,
-                       "glass": max((g["glass"].n for g in summary.methods.values()), default=0),
+            "counts": {"all": done.summary.n_samples, "easy": done.summary.n_easy,
+                       "hard": done.summary.n_hard,
+                       "glass": max((g["glass"].n for g in done.summary.methods.values()), default=0),
                        "skipped": len(skipped), "lacking": state.lacking},
             **report,
             "rows": [{k: _clean(v) for k, v in row.items()} for row in rows],
-            "table_markdown": format_table(summary, title=title),
+            "table_markdown": done.table(title),
         })
         d = self._dir(state.prior)
         dataset.write_json(d / "result.json", out.model_dump(mode="json"))

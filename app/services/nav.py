@@ -7,6 +7,14 @@ map_info.json) and ``glassrecon plan`` adds path.png / path.json / path.csv ther
 grid facts and plans (:class:`NavOverview`) and finds their files for the routes of
 :mod:`app.routes.nav`. A map_info.json or path.json that cannot be read (or holds values
 of the wrong kind) counts as absent: the map is listed without those facts.
+
+Issue 24's pictures: the frames that have a per-pixel uncertainty map (``uncertainty/<stem>.npy``
+of ``correct``; the folder the corrected map was made with, else the sequence's) are listed
+with the URLs of two colour maps each, the corrected depth and its uncertainty (TURBO, the
+ranges in :class:`NavUncertainty`), and ``temporal_report.json`` of ``correct --temporal`` is
+passed on as :class:`NavTemporal` for the page's per-frame plot. The sequence is the one the
+corrected map names in its map_info.json (the demo's lobby lives in ``DATASET/nav/lobby``),
+else the served folder.
 """
 
 from __future__ import annotations
@@ -21,9 +29,20 @@ from pydantic import BaseModel, Field, ValidationError
 
 from app import urls
 from app.errors import NotFound
-from glassrecon_core.nav.sequence import NAV_DIR
+from app.services.images import encode_png
+from glassrecon_core.errors import GlassReconError
+from glassrecon_core.evaluation.colormap import colorize, colorize_depth
+from glassrecon_core.io.dataset import validate_stem
+from glassrecon_core.nav.mapping import UNCERTAIN_CELLS, max_sigma_for, read_uncertainty
+from glassrecon_core.nav.sequence import NAV_DIR, load_frame
+from glassrecon_core.nav.temporal import TEMPORAL_REPORT_FILE
+from glassrecon_core.nav.uncertainty import uncertainty_dir
 
-__all__ = ["FILES", "NavFile", "NavMap", "NavOverview", "NavPlan", "NavService"]
+__all__ = ["FILES", "FRAME_IMAGES", "NavFile", "NavFrame", "NavMap", "NavOverview", "NavPlan", "NavService",
+           "NavTemporal", "NavTemporalFrame", "NavUncertainty"]
+
+#: The per-frame colour maps of the uncertainty pictures.
+FRAME_IMAGES = ("depth.png", "uncertainty.png")
 
 #: Files served from a map folder, with their media types.
 FILES: dict[str, str] = {
@@ -36,6 +55,7 @@ FILES: dict[str, str] = {
     "path.csv": "text/csv",
     "mesh.ply": "application/octet-stream",
     "cloud.ply": "application/octet-stream",
+    UNCERTAIN_CELLS: "image/png",
 }
 _NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")  # fullmatch
 _ORDER = {"raw": 0, "corrected": 1}
@@ -87,13 +107,58 @@ class NavMap(BaseModel):
     image: str | None = Field(description="URL of path.png, else map.png")
 
 
+class NavFrame(BaseModel):
+    """A frame with an uncertainty map: the URLs of its colour maps."""
+
+    stem: str
+    depth: str = Field(description="URL of the corrected depth's colour map (PNG)")
+    uncertainty: str = Field(description="URL of the uncertainty's colour map (PNG)")
+
+
+class NavUncertainty(BaseModel):
+    """The per-pixel uncertainty of the corrected depth (``uncertainty/<stem>.npy``): its frames
+    and the colour ranges of their pictures (TURBO: low blue, high red; black: no depth)."""
+
+    frames: list[NavFrame]
+    sigma_max_m: float = Field(description="the uncertainty colour map's top (red), meters; "
+                               "above it red too")
+    cut_m: float = Field(description="the map's uncertainty cut, meters: depth above it was not "
+                         "mapped (its cells unknown)")
+    depth_max_m: float = Field(description="the depth colour map's top (red), meters")
+
+
+class NavTemporalFrame(BaseModel):
+    """One frame of ``correct --temporal``'s report (fields it lacks are null)."""
+
+    stem: str
+    scale: float | None = None
+    shift: float | None = Field(default=None, description="meters (in the fitting space)")
+    consistency: float | None = Field(default=None, description="0..1, agreement with the fused scene")
+    refit: bool | None = Field(default=None, description="re-fitted against the fused scene")
+    pixels_replaced: int | None = Field(default=None, description="pixels taken from the fused scene")
+    alone: bool | None = Field(default=None, description="corrected alone (no pose, pose jump, first)")
+    reason: str | None = None
+
+
+class NavTemporal(BaseModel):
+    """``temporal_report.json`` of ``correct --temporal``: the mode, the method, the frames."""
+
+    mode: str | None = None
+    method: str | None = None
+    frames: list[NavTemporalFrame]
+    summary: dict[str, Any] | None = None
+
+
 class NavOverview(BaseModel):
     """``GET /api/nav``: the sequence's maps (raw first, then corrected, then others by
-    name) and the side-by-side PNG's URL (null when not written)."""
+    name), the side-by-side PNG's URL (null when not written), the uncertainty pictures and
+    the temporal report (null when the sequence has none)."""
 
     sequence: str
     maps: list[NavMap]
     compare: str | None
+    uncertainty: NavUncertainty | None = None
+    temporal: NavTemporal | None = None
 
 
 @dataclass(frozen=True)
@@ -102,6 +167,14 @@ class NavFile:
 
     path: Path
     media_type: str
+
+
+def _stem_ok(stem: str) -> bool:
+    try:
+        validate_stem(stem)
+    except GlassReconError:
+        return False
+    return True
 
 
 def _read_json(p: Path) -> dict[str, Any] | None:
@@ -136,7 +209,93 @@ class NavService:
         named = [m.sequence for m in maps if m.sequence]
         # the sequence the maps were fused from (the demo's lobby lives in DATASET/nav/lobby)
         return NavOverview(sequence=named[0] if named else self.root.name, maps=maps,
-                           compare=urls.nav_compare() if compare.is_file() else None)
+                           compare=urls.nav_compare() if compare.is_file() else None,
+                           uncertainty=self.uncertainty(), temporal=self.temporal())
+
+    # ------------------------------------------------------------ issue 24's pictures
+
+    def _corrected_info(self) -> dict[str, Any]:
+        return _read_json(self.nav_root / "corrected" / "map_info.json") or {}
+
+    def sequence_root(self) -> Path:
+        """The sequence folder the corrected map was fused from, else the served folder."""
+        named = self._corrected_info().get("sequence")
+        if isinstance(named, str) and Path(named).is_dir():
+            return Path(named)
+        return self.root
+
+    def _corrected_dir(self) -> Path | None:
+        """The corrected depth folder the corrected map read (``map --corrected-dir``), or None
+        for the sequence's default one."""
+        d = self._corrected_info().get("corrected_dir")
+        return Path(d) if isinstance(d, str) and Path(d).is_dir() else None
+
+    def _uncertainty_dir(self) -> Path:
+        """The folder the corrected map took its uncertainty from, else where ``correct``
+        writes it for that corrected depth folder (:func:`uncertainty_dir`, the one rule)."""
+        unc = self._corrected_info().get("uncertainty")
+        d = unc.get("dir") if isinstance(unc, dict) else None
+        if isinstance(d, str) and Path(d).is_dir():
+            return Path(d)
+        return uncertainty_dir(self.sequence_root(), self._corrected_dir())
+
+    def _ranges(self) -> tuple[float, float, float]:
+        """(cut, colour top of the uncertainty, colour top of the depth), meters."""
+        info = self._corrected_info()
+        unc = info.get("uncertainty")
+        cut = unc.get("max_sigma_m") if isinstance(unc, dict) else None
+        if not (isinstance(cut, int | float) and cut > 0):
+            res = info.get("resolution_m")
+            cut = max_sigma_for(res if isinstance(res, int | float) and res > 0 else 0.05)
+        depth = info.get("max_depth_m")
+        top = float(depth) if isinstance(depth, int | float) and depth > 0 else 5.0
+        return float(cut), 2.0 * float(cut), top
+
+    def uncertainty(self) -> NavUncertainty | None:
+        """The frames with an uncertainty map and the colour ranges; None when there are none."""
+        d = self._uncertainty_dir()
+        if not d.is_dir():
+            return None
+        stems = sorted(p.stem for p in d.glob("*.npy") if _stem_ok(p.stem))
+        if not stems:
+            return None
+        cut, top, depth = self._ranges()
+        return NavUncertainty(frames=[NavFrame(stem=s, depth=urls.nav_frame(s, "depth.png"),
+                                               uncertainty=urls.nav_frame(s, "uncertainty.png"))
+                                      for s in stems],
+                              sigma_max_m=top, cut_m=cut, depth_max_m=depth)
+
+    def temporal(self) -> NavTemporal | None:
+        """temporal_report.json of the sequence, or None when absent or not a report."""
+        # beside the uncertainty folder, as correct writes it (temporal_report_path)
+        data = _read_json(self._uncertainty_dir().parent / TEMPORAL_REPORT_FILE)
+        if data is None or not isinstance(data.get("frames"), list):
+            return None
+        frames = [f for f in (_parse(NavTemporalFrame, x if isinstance(x, dict) else None)
+                              for x in data["frames"]) if f is not None]
+        summary = data.get("summary")
+        return NavTemporal(mode=data.get("mode") if isinstance(data.get("mode"), str) else None,
+                           method=data.get("method") if isinstance(data.get("method"), str) else None,
+                           frames=frames, summary=summary if isinstance(summary, dict) else None)
+
+    def frame_png(self, stem: str, image: str) -> bytes:
+        """PNG of frame ``stem``'s corrected depth or uncertainty colour map (``image``: one of
+        :data:`FRAME_IMAGES`); NotFound when the frame has no uncertainty map or no corrected depth."""
+        if not _stem_ok(stem) or image not in FRAME_IMAGES:
+            raise NotFound(f"no image {image!r} for frame {stem!r}")
+        npy = self._uncertainty_dir() / f"{stem}.npy"
+        if not npy.is_file():
+            raise NotFound(f"frame {stem!r} has no uncertainty map")
+        root = self.sequence_root()
+        try:
+            f = load_frame(root, stem, depth="corrected", corrected_dir=self._corrected_dir())
+            sigma = read_uncertainty(npy, shape=f.depth_m.shape)
+        except GlassReconError as exc:
+            raise NotFound(f"frame {stem!r}: {exc}") from None
+        _, top, depth = self._ranges()
+        if image == "depth.png":
+            return encode_png(colorize_depth(f.depth_m, vmin_m=0.0, vmax_m=depth))
+        return encode_png(colorize(sigma, vmin=0.0, vmax=top, valid=f.depth_m > 0))
 
     def maps(self) -> list[NavMap]:
         """The map folders (those with a map.yaml), raw and corrected first."""

@@ -25,7 +25,7 @@ from app.services.compare import CompareService, check_prior
 from app.services.samples import file_signature
 from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.errors import GlassReconError
-from glassrecon_core.evaluation.table import resolve_space
+from glassrecon_core.evaluation.pipeline import resolve_space
 from glassrecon_core.io import dataset
 
 __all__ = ["MethodValue", "PixelValues", "PriorValue", "ProbeService"]

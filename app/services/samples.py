@@ -68,10 +68,12 @@ def file_signature(path: Path) -> FileSignature:
     return (path.name, st.st_mtime_ns, st.st_size, st.st_ino)
 
 
-def check_stem(stem: str) -> str:
-    """``stem`` if it is a safe sample name, else InvalidInput naming the ``stem`` field."""
+def check_stem(stem: str) -> dataset.Stem:
+    """``stem`` as a :class:`~glassrecon_core.io.dataset.Stem`, else InvalidInput naming the
+    ``stem`` field. A Stem (the routes parse the path's once, ``app.routes.samples.StemPath``)
+    is returned as it is: nothing is checked twice."""
     try:
-        return dataset.validate_stem(stem)
+        return dataset.Stem(stem)
     except DatasetError as exc:
         raise InvalidInput("stem", str(exc)) from None
 

@@ -2,8 +2,10 @@
 own port (see :mod:`app.viewer.relay` for the flow, :mod:`app.viewer.server` for the
 sessions and :mod:`app.viewer.scene` for what is drawn). docs/viewer.md explains it all.
 
-``mount_viewer(app)`` adds it to an app made by :func:`app.main.create_app`. Importing this
-package does not import viser; the viser server starts on the first connection.
+:func:`app.main.create_app` builds the :class:`ViewerServer` over the app's services
+(:class:`~app.viewer.backend.ServicesBackend`) and ``mount_viewer(app, viewer)`` adds it to
+the app; the services only stop it (``Services.viewer``). Importing this package does not
+import viser; the viser server starts on the first connection.
 """
 
 from __future__ import annotations

@@ -42,7 +42,6 @@ from fastapi.responses import RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from app.auth import token_of
-from app.services import Services
 from app.services.users import UserInfo
 from glassrecon_core.alignment.request import AlignRequest, AlignRequestError
 from glassrecon_core.errors import DatasetError
@@ -125,22 +124,19 @@ def _query_token(scope: Scope) -> str | None:
 
 
 def viewer_of(app: Any) -> ViewerServer:
-    """The app's :class:`ViewerServer` (made by :func:`mount_viewer`)."""
+    """The app's :class:`ViewerServer` (built by create_app, mounted by :func:`mount_viewer`)."""
     viewer = getattr(app.state, "viewer", None)
     if not isinstance(viewer, ViewerServer):
-        raise RuntimeError("the 3D view is not mounted: call app.viewer.mount_viewer(app)")
+        raise RuntimeError("the 3D view is not mounted: create_app mounts it when viewer_enabled")
     return viewer
 
 
-def mount_viewer(app: FastAPI) -> ViewerServer:
-    """Add the 3D view to an app made by ``app.main.create_app``: the ``/viser`` routes,
-    the ``?token=`` middleware and the services' :class:`ViewerServer`
-    (:attr:`Services.viewer <app.services.Services.viewer>`, also ``app.state.viewer``),
-    started on first use and stopped with the services when the app shuts down
-    (:meth:`~app.services.Services.shutdown`). Call before the app starts serving."""
-    services = app.state.services
-    assert isinstance(services, Services)
-    viewer = services.viewer
+def mount_viewer(app: FastAPI, viewer: ViewerServer) -> ViewerServer:
+    """Add the 3D view ``viewer`` to an app made by ``app.main.create_app`` (which builds
+    it over the app's services and calls this): the ``/viser`` routes, the ``?token=``
+    middleware, and ``app.state.viewer``. The viser server starts on first use; the app's
+    services stop it when the app shuts down (``Services.viewer``,
+    :meth:`~app.services.Services.shutdown`). Call before the app starts serving."""
     app.state.viewer = viewer
     # First in line: the app's pages router has a catch-all ``/{name}`` that would
     # answer ``/viser`` itself.

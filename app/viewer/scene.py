@@ -5,7 +5,7 @@ viser): the point clouds of the raw sensor depth, of the ground truth and of an 
 prior (one shared pixel-grid stride keeps each within the point budget), each fitted
 pane as a polygon on its plane, the clicked points in 3D, and what the camera frustum
 needs. The prior is aligned as an :class:`~glassrecon_core.alignment.request.AlignRequest` says,
-through :func:`glassrecon_core.evaluation.table.evaluate_method` (the call the compare page and
+through :func:`glassrecon_core.evaluation.pipeline.evaluate_method` (the call the compare page and
 ``glassrecon eval`` make), and scored against the same GT file, so the AbsRel the 3D view
 states (:class:`PriorScore`) is the compare page's for the same request.
 :class:`SceneView` puts a SampleScene into a viser ``SceneApi`` (a client's own
@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
@@ -46,10 +47,12 @@ from glassrecon_core.conventions import Space, sensor_valid
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.colormap import instance_colors
 from glassrecon_core.evaluation.metrics import DepthMetrics
+from glassrecon_core.evaluation.pipeline import evaluate_method
 from glassrecon_core.evaluation.provenance import AGREEMENT_NOTE
-from glassrecon_core.evaluation.table import evaluate_method, parse_methods
+from glassrecon_core.evaluation.table import parse_methods
 from glassrecon_core.groundtruth import build_ground_truth
 from glassrecon_core.io.dataset import Sample
+from glassrecon_core.nav.mapping import UNCERTAINTY_DIR, read_uncertainty
 from glassrecon_core.planes import Plane
 from glassrecon_core.pointcloud import (
     Cloud,
@@ -87,10 +90,11 @@ __all__ = [
     "label_node",
     "outline_node",
     "plane_node",
+    "read_frame_uncertainty",
 ]
 
 LayerName = Literal["raw", "gt", "prior"]
-ColorMode = Literal["rgb", "error"]
+ColorMode = Literal["rgb", "error", "uncertainty"]
 Layout = Literal["overlay", "side_by_side"]
 LAYERS: tuple[LayerName, ...] = get_args(LayerName)
 COLOR_MODES: tuple[str, ...] = get_args(ColorMode)
@@ -224,6 +228,9 @@ class SampleScene:
     extent_x_m: float
     notes: tuple[str, ...] = ()
     prior_score: PriorScore | None = None
+    #: (H, W) float32 meters, one sigma: the corrected depth's uncertainty of this frame
+    #: (``uncertainty/<stem>.npy`` of ``correct``; 0 = no corrected depth), or None
+    uncertainty_m: npt.NDArray[np.float32] | None = None
 
     def layer(self, name: str) -> CloudLayer | None:
         """The cloud layer ``name`` or None when the sample has none."""
@@ -261,6 +268,7 @@ def build_sample_scene(
     prior: PriorInput | None = None,
     request: AlignRequest | None = None,
     gt_provenance: str = "unknown",
+    uncertainty_m: npt.NDArray[np.float32] | None = None,
 ) -> SampleScene:
     """The 3D view of ``sample``.
 
@@ -271,7 +279,8 @@ def build_sample_scene(
     for a metric prior, shown as is) and scored (``prior_score``); a failed alignment
     becomes a note. gt_provenance: where the sample's GT file comes from
     (:func:`glassrecon_core.evaluation.provenance.gt_source`): ``planes`` against ``clicks``
-    GT is marked ‡ in the panel.
+    GT is marked ‡ in the panel. uncertainty_m: (H, W) float32 meters, the frame's
+    per-pixel uncertainty (:func:`read_frame_uncertainty`), for the ``uncertainty`` colours.
     """
     if request is not None:
         req = request
@@ -343,7 +352,25 @@ def build_sample_scene(
         panes=tuple(panes), thumbnail=np.ascontiguousarray(sample.rgb[::step, ::step]),
         median_depth_m=median_z if median_z > 0 else 1.0,
         extent_x_m=float(max(hi[0] - lo[0], 0.5)), notes=tuple(notes), prior_score=score,
+        uncertainty_m=uncertainty_m if uncertainty_m is not None and uncertainty_m.shape == raw.shape
+        else None,
     )
+
+
+def read_frame_uncertainty(root: Path | None, stem: str,
+                           shape: tuple[int, int]) -> npt.NDArray[np.float32] | None:
+    """Frame ``stem``'s uncertainty map under the dataset ``root`` (``uncertainty/<stem>.npy``),
+    or None when it has none or it does not fit the frame (its points are then grey in the
+    ``uncertainty`` colours)."""
+    if root is None:
+        return None
+    p = Path(root) / UNCERTAINTY_DIR / f"{stem}.npy"
+    if not p.is_file():
+        return None
+    try:
+        return read_uncertainty(p, shape=shape)
+    except GlassReconError:
+        return None
 
 
 # ------------------------------------------------------------------------------ viser
@@ -381,7 +408,13 @@ def default_point_size(scene: SampleScene) -> float:
     return 1.2 * scene.stride * scene.median_depth_m / scene.intrinsics.fx
 
 
-def _colours(layer: CloudLayer, opts: ViewOptions) -> npt.NDArray[np.uint8]:
+def _colours(layer: CloudLayer, opts: ViewOptions,
+             uncertainty_m: npt.NDArray[np.float32] | None = None) -> npt.NDArray[np.uint8]:
+    if opts.color_mode == "uncertainty":  # the sigma at each point's pixel; grey without one
+        px = layer.cloud.pixels
+        sigma = (uncertainty_m[px[:, 1], px[:, 0]] if uncertainty_m is not None
+                 else np.zeros(px.shape[0], dtype=np.float32))
+        return error_colors(sigma, vmax_m=opts.error_max_m, valid=sigma > 0)
     if opts.color_mode == "error":
         return error_colors(layer.cloud.error_m, vmax_m=opts.error_max_m)
     return layer.cloud.rgb
@@ -414,17 +447,6 @@ class SceneView:
         self.options = opts
         s = self.scene
         size = opts.point_size_m or default_point_size(sample_scene)
-        for layer in sample_scene.clouds:
-            group = s.add_frame(f"/{layer.name}", show_axes=False)
-            self._groups[layer.name] = group
-            self._nodes.append(group)
-            h = s.add_point_cloud(
-                cloud_node(layer.name), layer.cloud.points_m, _colours(layer, opts),
-                point_size=size, point_shape="square", precision="float32",
-                point_shading="flat", visible=bool(opts.layers.get(layer.name, True)),
-            )
-            self._clouds[layer.name] = h
-            self._nodes.append(h)
         for key in ("panes", "clicks"):
             self._groups[key] = s.add_frame(f"/{key}", show_axes=False)
             self._nodes.append(self._groups[key])
@@ -456,6 +478,19 @@ class SceneView:
                     position=p.astype(np.float64), cast_shadow=False,
                     receive_shadow=False, visible=opts.show_clicks,
                 ))
+        # the clouds after the panes (a few bytes arrive first); the camera is the last node
+        for layer in sample_scene.clouds:
+            group = s.add_frame(f"/{layer.name}", show_axes=False)
+            self._groups[layer.name] = group
+            self._nodes.append(group)
+            h = s.add_point_cloud(
+                cloud_node(layer.name), layer.cloud.points_m,
+                _colours(layer, opts, sample_scene.uncertainty_m),
+                point_size=size, point_shape="square", precision="float32",
+                point_shading="flat", visible=bool(opts.layers.get(layer.name, True)),
+            )
+            self._clouds[layer.name] = h
+            self._nodes.append(h)
         intr = sample_scene.intrinsics
         fov = 2.0 * math.atan(intr.height / (2.0 * intr.fy))
         self._nodes.append(s.add_camera_frustum(
@@ -478,9 +513,9 @@ class SceneView:
             if h.visible != visible:
                 h.visible = visible
             if (old.color_mode, old.error_max_m) != (options.color_mode, options.error_max_m) and (
-                options.color_mode == "error" or old.color_mode == "error"
+                options.color_mode != "rgb" or old.color_mode != "rgb"
             ):
-                h.colors = _colours(layer, options)
+                h.colors = _colours(layer, options, sc.uncertainty_m)
         size = options.point_size_m or default_point_size(sc)
         for h in self._clouds.values():
             if abs(h.point_size - size) > 1e-12:

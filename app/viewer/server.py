@@ -34,11 +34,13 @@ import logging
 import secrets
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, cast
 
+from app.models import STATUS_LABELS
 from app.services.users import UserInfo
-from glassrecon_core.alignment import Method
+from glassrecon_core.alignment import METHODS, Method
 from glassrecon_core.alignment.request import MAX_SEED, AlignRequest
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.provenance import gt_source
@@ -51,6 +53,7 @@ from .scene import (
     ViewOptions,
     build_sample_scene,
     default_point_size,
+    read_frame_uncertainty,
 )
 
 if TYPE_CHECKING:
@@ -67,10 +70,14 @@ TICKET_PATH = "/ticket/"
 _NO_PRIOR = "(none)"
 #: The reject-reason dropdown's first entry: no reason chosen yet.
 NO_REASON = "(choose a reason)"
-ALIGN_METHODS: tuple[Method, ...] = ("robust", "local", "global", "none", "planes")  # planes: glass mask
+#: The methods of the Alignment dropdown: the registry's (a live view; built when a
+#: client's GUI is built, so a method registered before that is offered).
+ALIGN_METHODS: Sequence[Method] = METHODS
 _LAYOUT_LABELS = {"overlay": "overlay", "side by side": "side_by_side"}
-_COLOR_LABELS = {"RGB": "rgb", "error vs GT": "error"}
+_COLOR_LABELS = {"RGB": "rgb", "error vs GT": "error", "uncertainty (corrected depth)": "uncertainty"}
 MAX_BUDGET = 2_000_000
+#: viser's accent in the 3D view: the app's (static/css/app.css --accent, #4ea1ff)
+BRAND_COLOR = (78, 161, 255)
 MIN_BUDGET = 10_000
 
 
@@ -143,8 +150,10 @@ class ViewerServer:
             with contextlib.redirect_stdout(io.StringIO()):
                 srv = viser.ViserServer(host="127.0.0.1", port=0, label=self.label, verbose=False)
             _disable_share(srv)
+            # the app's dark theme and its accent (static/css/app.css --accent)
             srv.gui.configure_theme(show_share_button=False, show_logo=False,
-                                    control_width="medium", dark_mode=False)
+                                    control_width="medium", dark_mode=True,
+                                    brand_color=BRAND_COLOR)
             srv.scene.set_up_direction("-y")
             # Points are flat-shaded: the default environment map only costs the browser
             # a slow start (its canvas stays faded until the map is processed).
@@ -386,7 +395,7 @@ class ClientSession:
             g["layout"] = gui.add_dropdown("Layout", list(_LAYOUT_LABELS), initial_value="overlay")
         with gui.add_folder("Points"):
             g["color"] = gui.add_dropdown("Colour by", list(_COLOR_LABELS), initial_value="RGB")
-            g["error_max"] = gui.add_slider("Error range (m)", min=0.005, max=1.0, step=0.005,
+            g["error_max"] = gui.add_slider("Error / uncertainty range (m)", min=0.005, max=1.0, step=0.005,
                                             initial_value=0.1)
             g["size"] = gui.add_slider("Point size (mm)", min=0.5, max=50.0, step=0.5,
                                        initial_value=5.0)
@@ -430,7 +439,7 @@ class ClientSession:
                     "prior": bool(g["prior_on"].value)},
             show_planes=bool(g["planes"].value), show_clicks=bool(g["clicks"].value),
             show_camera=bool(g["camera"].value),
-            color_mode=cast(Literal["rgb", "error"], _COLOR_LABELS[str(g["color"].value)]),
+            color_mode=cast(Literal["rgb", "error", "uncertainty"], _COLOR_LABELS[str(g["color"].value)]),
             error_max_m=float(g["error_max"].value),
             point_size_m=float(g["size"].value) / 1000.0,
             layout=cast(Literal["overlay", "side_by_side"], _LAYOUT_LABELS[str(g["layout"].value)]),
@@ -439,30 +448,54 @@ class ClientSession:
     # ----------------------------------------------------------------- actions
 
     def show(self, stem: str) -> None:
-        """Load ``stem`` and show it (keeps the view options)."""
+        """Load ``stem`` and show it (keeps the view options). While it loads the status
+        line and a notification say so; the status line with the point counts is sent
+        before the clouds, and the panes before the points (scene.SceneView.show)."""
         with self._lock:
             backend = self.server.backend
             info = backend.sample_info(stem)
             if info is None:
                 self._note(f"no sample named {stem!r}")
                 return
+            loading = self._loading(stem)
+            try:
+                self._show(stem, info)
+            finally:
+                with contextlib.suppress(Exception):  # the tab may be gone
+                    if loading is not None:
+                        loading.remove()
+
+    def _loading(self, stem: str) -> Any:
+        """Say that ``stem`` is loading (status line, a notification with a spinner);
+        returns the notification (None when the tab is gone)."""
+        self._gui["status"].content = f"Loading **{stem}** (depth, clouds and pane planes)…"
+        try:
+            return self.client.add_notification("Loading", f"Loading {stem}…", loading=True,
+                                                with_close_button=False)
+        except Exception:  # noqa: BLE001 - the tab may be gone
+            return None
+
+    def _show(self, stem: str, info: SampleInfo) -> None:
+        with self._lock:
+            backend = self.server.backend
             sample = backend.load(stem)
             prior_name = str(self._gui["prior"].value)
             prior = backend.load_prior(stem, prior_name) if prior_name != _NO_PRIOR else None
             root = getattr(backend, "root", None)  # the dataset's, for the GT's provenance
             scene = build_sample_scene(sample, budget=self.budget, prior=prior,
                                        request=self.request,
-                                       gt_provenance="unknown" if root is None else gt_source(root, stem))
+                                       gt_provenance="unknown" if root is None else gt_source(root, stem),
+                                       uncertainty_m=read_frame_uncertainty(root, stem, sample.shape))
             first = self.scene is None
             resize = first or (self.scene is not None and
                                (self.scene.stem, self.scene.stride) != (stem, scene.stride))
             self.stem, self.info, self.scene = stem, info, scene
             self._sync(sample_value=stem,
                        size_mm=default_point_size(scene) * 1000.0 if resize else None)
+            self._status()  # the counts before the clouds themselves
             self.view.show(scene, self.options())
             if first:
                 self._place_camera(scene)
-            self._status()
             self.events.append(f"show {stem}")
 
     def _rebuild(self) -> None:
@@ -549,7 +582,9 @@ class ClientSession:
             self.info = backend.sample_info(self.stem)
             self.events.append(f"{decision}ed {self.stem}")
             self._status()
-            self._note(f"{self.stem} is now {result.get('status')}", title="Review recorded",
+            now_status = str(result.get("status"))
+            self._note(f"{self.stem} is now {STATUS_LABELS.get(now_status, now_status).lower()}",
+                       title="Review recorded",
                        color="green")
             return True
 
@@ -572,7 +607,7 @@ class ClientSession:
         if sc is None or info is None:
             return
         counts = ", ".join(f"{c.name} {c.cloud.size:,}" for c in sc.clouds)
-        text = (f"**{sc.stem}**: {info.status} (version {info.version})  \n"
+        text = (f"**{sc.stem}**: {STATUS_LABELS.get(info.status, info.status)} (version {info.version})  \n"
                 f"points: {counts} (stride {sc.stride}); panes: {len(sc.panes)}")
         if sc.notes:
             text += "  \n" + "  \n".join(f"_{n}_" for n in sc.notes)

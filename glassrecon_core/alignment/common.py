@@ -1,7 +1,8 @@
-"""What every alignment method shares: the method names (:data:`Method`), the result
-(:class:`Alignment`, :class:`AlignDiagnostics`), the options of ``local``, ``robust`` and
-``planes``, which methods always use the glass mask (:func:`uses_glass_mask`), the
-fit's valid pixels, the prepared inputs, relative residuals and :func:`apply_alignment`.
+"""What every alignment method shares: the result (:class:`Alignment`,
+:class:`AlignDiagnostics`), the options of ``local`` and ``robust`` (``planes``' are in
+:mod:`.planes`), the fit's valid pixels, the prepared inputs, relative residuals and
+:func:`apply_alignment`. The method names, which methods always use the glass mask and
+how tables mark them are the registry's (:mod:`.registry`), re-exported here.
 
 Valid pixels: raw depth in the open interval (0.01, 100) m
 (:func:`~glassrecon_core.conventions.sensor_valid`), both raw and prior finite, and (when
@@ -19,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
-from typing import Any, Literal, get_args
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -27,6 +28,18 @@ import numpy.typing as npt
 from glassrecon_core import tolerances as tol
 from glassrecon_core.conventions import SPACES, Space, finite_or_none, sensor_valid
 from glassrecon_core.errors import AlignmentError
+
+from .cost import MAX_REFINE_LOOPS
+from .registry import (
+    MASK_MARK,
+    MASK_METHODS,
+    MASK_NOTE,
+    METHODS,
+    Method,
+    method_label,
+    option_field,
+    uses_glass_mask,
+)
 
 __all__ = [
     "MASK_MARK",
@@ -39,7 +52,6 @@ __all__ = [
     "FloatArray",
     "LocalOptions",
     "Method",
-    "PlanesOptions",
     "Prepared",
     "RobustOptions",
     "Space",
@@ -54,13 +66,6 @@ __all__ = [
     "uses_glass_mask",
     "valid_pixels",
 ]
-
-#: The alignment methods (``align(prior, raw, method)``; ``planes``, robust and then the
-#: suggested pane planes, needs the glass mask and the intrinsics: it runs through
-#: :func:`~glassrecon_core.alignment.request.align_request` /
-#: :func:`~glassrecon_core.suggest.planes_method.align_planes`, never through ``align``).
-Method = Literal["global", "local", "robust", "none", "planes"]
-METHODS: tuple[str, ...] = get_args(Method)
 
 FloatArray = npt.NDArray[np.floating[Any]]
 
@@ -132,12 +137,15 @@ class LocalOptions:
     this are skipped; min_patch_valid: patches with fewer valid pixels are skipped
     (None, or less than ``sample_size``: ``sample_size``)."""
 
-    rows: int = 4
-    cols: int = 4
-    iterations: int = 100
-    sample_size: int = 10
-    det_eps: float = tol.DET_EPS
-    min_patch_valid: int | None = None
+    rows: int = option_field(4, minimum=1, description="rows of the grid of patches")
+    cols: int = option_field(4, minimum=1, description="columns of the grid of patches")
+    iterations: int = option_field(100, minimum=1, description="draws per patch")
+    sample_size: int = option_field(10, minimum=2, description="pixels per draw (without "
+                                    "replacement)")
+    det_eps: float = option_field(tol.DET_EPS, minimum=0.0, description="draws whose 2x2 normal "
+                                  "matrix has |det| below this are skipped")
+    min_patch_valid: int | None = option_field(None, minimum=1, description="patches with fewer "
+                                               "valid pixels are skipped (none: sample_size)")
 
     def __post_init__(self) -> None:
         for name in ("rows", "cols", "iterations"):
@@ -189,29 +197,44 @@ class RobustOptions:
     the unguarded method, kept for comparison only: it can return a scale <= 0.
     """
 
-    rows: int = 8
-    cols: int = 8
-    iterations: int = 16
-    sample_size: int = 5
-    inlier_threshold: float = 0.05
-    front_weight: float = 1.0
-    front_cap: float = 10.0
-    screen_pixels: int = 512
-    top_k: int = 4
-    refine_pixels: int = 8192
-    refine_iterations: int = 1
-    polish: Literal["ls", "l1"] = "l1"
-    polish_iterations: int = 4
-    polish_band: float = 3.0
-    polish_sigma: float = 4.0
-    polish_keep: float = 0.9
-    polish_pixels: int = 16384
+    rows: int = option_field(8, minimum=1, description="rows of the grid of patches")
+    cols: int = option_field(8, minimum=1, description="columns of the grid of patches")
+    iterations: int = option_field(16, minimum=1, description="draws per patch")
+    sample_size: int = option_field(5, minimum=2, description="pixels per draw")
+    inlier_threshold: float = option_field(0.05, minimum=0.0, exclusive_minimum=True,
+                                           description="relative residual of an inlier (tau)")
+    front_weight: float = option_field(1.0, minimum=0.0, description="extra cost of raw depth in "
+                                       "front of the prediction")
+    front_cap: float = option_field(10.0, minimum=1.0, description="cap of that cost, in tau")
+    screen_pixels: int = option_field(512, minimum=1, description="pixels every candidate is "
+                                      "scored on")
+    top_k: int = option_field(4, minimum=1, maximum=MAX_REFINE_LOOPS, description="best screened "
+                              "candidates refitted")
+    refine_pixels: int = option_field(8192, minimum=1, description="pixels of each refit")
+    refine_iterations: int = option_field(1, minimum=0, maximum=MAX_REFINE_LOOPS,
+                                          description="least-squares refits of each candidate")
+    polish: Literal["ls", "l1"] = option_field("l1", enum=("ls", "l1"), description="polish of "
+                                               "the winner: relative L1 or inlier least squares")
+    polish_iterations: int = option_field(4, minimum=0, maximum=MAX_REFINE_LOOPS,
+                                          description="polish steps")
+    polish_band: float = option_field(3.0, minimum=1.0, description="widest polish band, in tau")
+    polish_sigma: float = option_field(4.0, minimum=1.0, description="polish band, in the fit's "
+                                       "own spread")
+    polish_keep: float = option_field(0.9, minimum=0.0, maximum=1.0, description="share of the "
+                                      "inliers a polish step must keep")
+    polish_pixels: int = option_field(16384, minimum=1, description="pixels of the polish")
     use_mask: bool = True
-    mask_min_valid: float = 0.05
-    det_eps: float = tol.DET_EPS
-    range_guard: bool = True
-    collapse_ratio: float = tol.ALIGN_RANGE_SUSPECT_RATIO
-    collapse_band: float = 2.0
+    mask_min_valid: float = option_field(0.05, minimum=0.0, maximum=1.0, description="share of "
+                                         "the valid pixels that must remain outside the mask")
+    det_eps: float = option_field(tol.DET_EPS, minimum=0.0, description="draws whose normal "
+                                  "matrix has |det| below this are skipped")
+    range_guard: bool = option_field(True, description="keep the scale positive and its range "
+                                     "ratio above 1e-4 (false: unguarded, for comparison)")
+    collapse_ratio: float = option_field(tol.ALIGN_RANGE_SUSPECT_RATIO, minimum=0.0,
+                                         description="range ratio below which the winner is "
+                                         "compared with least squares")
+    collapse_band: float = option_field(2.0, minimum=0.0, exclusive_minimum=True,
+                                        description="flat inner band of that comparison, in tau")
 
     def __post_init__(self) -> None:
         for name in ("rows", "cols", "iterations", "screen_pixels", "top_k", "refine_pixels",
@@ -246,43 +269,6 @@ class RobustOptions:
         v = self.collapse_band
         if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
             raise AlignmentError(f"align: collapse_band must be a positive number, got {v!r}")
-
-
-@dataclass(frozen=True)
-class PlanesOptions(RobustOptions):
-    """Options of ``planes`` (:mod:`glassrecon_core.suggest.planes_method`): every
-    :class:`RobustOptions` field (its robust fit, ``use_mask`` aside: the request's own
-    field), plus min_confidence [``tolerances.SUGGEST_CONFIDENT``]: a pane's suggested
-    plane replaces the prior only with at least this confidence (0..1)."""
-
-    min_confidence: float = tol.SUGGEST_CONFIDENT
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        v = self.min_confidence
-        if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
-                                       and 0.0 <= v <= 1.0):
-            raise AlignmentError(f"align: min_confidence must be a number in 0..1, got {v!r}")
-
-
-#: Methods that use the glass mask whatever the request says (the paper's methods do not):
-#: ``planes`` finds each pane's plane around its glass instance. Tables mark them †.
-MASK_METHODS: frozenset[str] = frozenset({"planes"})
-
-
-#: The mark tables put after such a method's name, and the note that explains it.
-MASK_MARK = "†"
-MASK_NOTE = f"{MASK_MARK} uses the glass mask (the paper's methods do not)"
-
-
-def uses_glass_mask(method: str) -> bool:
-    """True for methods that always use the glass mask (``planes``)."""
-    return method in MASK_METHODS
-
-
-def method_label(method: str) -> str:
-    """``method``, marked with :data:`MASK_MARK` when it uses the glass mask."""
-    return f"{method} {MASK_MARK}" if uses_glass_mask(method) else method
 
 
 def _check_int(name: str, value: Any, minimum: int) -> None:

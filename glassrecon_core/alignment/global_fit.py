@@ -12,7 +12,11 @@ import numpy.typing as npt
 from glassrecon_core import tolerances as tol
 from glassrecon_core.errors import AlignmentError
 
-__all__ = ["fit_global"]
+from .common import AlignDiagnostics, Alignment, Prepared
+from .fit import affine_fit
+from .registry import FitCall, MethodSpec, register_method
+
+__all__ = ["GLOBAL", "fit_global", "fit_global_method"]
 
 
 def _dot(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> float:
@@ -54,3 +58,20 @@ def fit_global(
         )
     s = spy / spp
     return float(s), float(ym - s * pm)
+
+
+def _solve(prep: Prepared, _call: FitCall, _unit: float) -> tuple[float, float, AlignDiagnostics]:
+    s, t = fit_global(prep.p, prep.y)
+    rms = float(np.sqrt(np.mean((s * prep.p + t - prep.y) ** 2)))
+    return s, t, AlignDiagnostics(n_valid=int(prep.p.size), score=rms)
+
+
+def fit_global_method(call: FitCall) -> Alignment:
+    """The ``global`` method (:class:`~.registry.MethodSpec` fit): least squares over every
+    valid pixel (without the glass pixels when a mask is given)."""
+    return affine_fit(call, _solve, method="global")
+
+
+GLOBAL = register_method(MethodSpec(
+    "global", fit_global_method, label="Global LS", default=True,
+    description="closed-form least squares over every valid pixel (MiDaS)"))

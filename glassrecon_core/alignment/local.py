@@ -23,11 +23,15 @@ import numpy.typing as npt
 from glassrecon_core import tolerances as tol
 from glassrecon_core.errors import AlignmentError
 
-from .common import AlignDiagnostics, FloatArray, LocalOptions, Prepared, Space, gather
+from .common import AlignDiagnostics, Alignment, FloatArray, LocalOptions, Prepared, Space, gather
+from .cost import local_limits, local_work
+from .fit import affine_fit
 from .global_fit import fit_global
 from .l1bound import select_l1
+from .registry import FitCall, MethodSpec, register_method
 
-__all__ = ["LocalDraws", "align_local", "draw_local_samples", "fit_draws", "fit_one", "local_candidates"]
+__all__ = ["LOCAL", "LocalDraws", "align_local", "draw_local_samples", "fit_draws", "fit_local",
+           "fit_one", "local_candidates"]
 
 
 @dataclass(frozen=True)
@@ -211,3 +215,21 @@ def align_local(prep: Prepared, opts: LocalOptions, space: Space, seed: int,
     return float(s[c]), float(t[c]), AlignDiagnostics(
         n_valid=int(prep.p.size), n_candidates=int(s.size), chosen_candidate=draw,
         chosen_patch=int(draws.patch[draw]), score=score, n_exact_scored=n_exact)
+
+
+def fit_local(call: FitCall) -> Alignment:
+    """The ``local`` method (:class:`~.registry.MethodSpec` fit): the published local
+    RANSAC with ``call.options`` (:class:`LocalOptions`) and ``call.draws`` when given."""
+    opts: LocalOptions = call.options
+
+    def solve(prep: Prepared, c: FitCall, _unit: float) -> tuple[float, float, AlignDiagnostics]:
+        return align_local(prep, opts, c.space, c.seed, c.draws)
+
+    return affine_fit(call, solve, method="local")
+
+
+LOCAL = register_method(MethodSpec(
+    "local", fit_local, options=LocalOptions, cost=local_work, limits=local_limits,
+    label="Local RANSAC", default=True, takes_draws=True,
+    description="the published local RANSAC: a grid of patches, random draws, the lowest L1 "
+                "over the whole image wins"))

@@ -20,18 +20,22 @@ Forms (all canonical, so equal requests give equal text and equal keys):
   safe in a path).
 
 Validation raises :class:`AlignRequestError` (a GlassReconError) naming the field
-(``method``, ``space``, ``seed``, ``use_mask``, ``options.NAME``). Options are the fields
-of :class:`~glassrecon_core.alignment.LocalOptions` (``local``),
-:class:`~glassrecon_core.alignment.RobustOptions` (``robust``) and
-:class:`~glassrecon_core.alignment.PlanesOptions` (``planes``: robust's plus
-``min_confidence``) except ``use_mask`` (the request's own field decides whether a mask is
-given); ``global`` and ``none`` take none.
+(``method``, ``space``, ``seed``, ``use_mask``, ``options.NAME``). The methods and their
+options are the registry's (:mod:`.registry`): a method's options are the fields of its
+:attr:`~.registry.MethodSpec.options` class (``local``:
+:class:`~glassrecon_core.alignment.LocalOptions`, ``robust``:
+:class:`~glassrecon_core.alignment.RobustOptions`, ``planes``:
+:class:`~glassrecon_core.alignment.PlanesOptions`, robust's plus ``min_confidence``)
+except ``use_mask`` (the request's own field decides whether a mask is given); ``global``
+and ``none`` take none. Each field's range is its :func:`~.registry.option_field`
+bounds, the bounds between options the spec's ``limits`` and the work the spec's
+``cost`` (at most :data:`MAX_WORK` per request).
 
-``planes`` ALWAYS uses the glass mask (and the camera intrinsics): it replaces the depth
-inside each confident pane by the pane's suggested plane
-(:func:`~glassrecon_core.suggest.planes_method.align_planes`). Its ``use_mask`` says only
-whether its robust fit leaves the glass pixels out, as for ``robust``;
-:func:`mask_statement` says both (``method="planes"``).
+A method that ALWAYS uses the glass mask (``planes``, ``needs_mask``: it replaces the
+depth inside each confident pane by the pane's suggested plane,
+:func:`~glassrecon_core.alignment.planes.align_planes`) gets the mask whatever
+``use_mask`` says; its ``use_mask`` says only whether its robust fit leaves the glass
+pixels out, as for ``robust``; :func:`mask_statement` says both (``method="planes"``).
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ import hashlib
 import json
 import math
 import re
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import MISSING, dataclass, field, fields, replace
 from types import MappingProxyType
 from typing import Any, Literal
@@ -49,19 +53,31 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core.camera import Intrinsics
-from glassrecon_core.errors import AlignmentError, GlassReconError
+from glassrecon_core.errors import AlignmentError
 
-from .common import (
-    METHODS,
-    Alignment,
-    LocalOptions,
-    Method,
-    PlanesOptions,
-    RobustOptions,
-    Space,
-    uses_glass_mask,
+from .common import Alignment, Space
+from .cost import (
+    MAX_DRAWN_PIXELS,
+    MAX_OPTION_INT,
+    MAX_PATCHES,
+    MAX_REFINE_LOOPS,
+    MAX_SCREENED,
+    MAX_WORK,
+    local_work,
+    robust_work,
 )
-from .dispatch import align
+from .dispatch import run_method
+from .registry import (
+    METHODS,
+    NO_FIT_STATEMENT,
+    AlignRequestError,
+    Method,
+    MethodSpec,
+    OptionValue,
+    get_method,
+    mask_statement,
+    option_bounds,
+)
 
 __all__ = [
     "MAX_DRAWN_PIXELS",
@@ -80,10 +96,12 @@ __all__ = [
     "OptionValue",
     "SpaceChoice",
     "align_request",
+    "describe_methods",
     "local_work",
     "mask_statement",
     "option_names",
     "option_schema",
+    "options_json_schema",
     "parse_option",
     "request_work",
     "requests_for",
@@ -93,39 +111,11 @@ __all__ = [
 
 SpaceChoice = Literal["auto", "depth", "disparity"]
 SPACE_CHOICES: tuple[str, ...] = ("auto", "depth", "disparity")
-OptionValue = int | float | str | bool | None
 #: Largest seed (seeds are 0 .. 2**31 - 1, what every consumer can store).
 MAX_SEED = 2**31 - 1
-#: Largest value of an integer option (iterations, pixel counts, rows, ...): the defaults
-#: are at most 16384; a larger value only asks for work nobody waits for (an aligner
-#: given ``rows=10**12`` loops for hours, ``iterations=10**20`` fails in numpy).
-MAX_OPTION_INT = 1_000_000
-#: Largest ``rows * cols`` grid of ``local`` / ``robust`` (defaults 16 and 64; one Python
-#: step per patch).
-MAX_PATCHES = 65_536
-#: Largest ``rows * cols * iterations * sample_size`` (the pixels drawn, int64 each:
-#: 2**25 is 256 MiB; the defaults draw 16000 and 5120).
-MAX_DRAWN_PIXELS = 2**25
-#: Largest refinement loops of ``robust`` / ``planes``: ``refine_iterations`` and
-#: ``polish_iterations`` (defaults 1 and 4; a least-squares pass over up to
-#: ``refine_pixels`` / ``polish_pixels`` each), ``top_k`` (default 4) and ``top_k *
-#: refine_iterations``.
-MAX_REFINE_LOOPS = 1000
-#: Largest ``rows * cols * iterations * screen_pixels`` of ``robust`` / ``planes`` (every
-#: candidate scored on every screened pixel; the defaults score 524288).
-MAX_SCREENED = 2**30
-#: Largest work of one request (every method of it together), in work units: about 1 ns
-#: of CPU each on the machine that calibrated the models (``benchmarks/bench_align_limits.py``
-#: measures them and the worst request within this bound), so about 0.5 s, as POST /fit is
-#: bounded. The defaults ask for 0.06 s (local) and 0.02 s (robust).
-MAX_WORK = 500_000_000
-#: The mask statement of ``none`` (the metric prior as is: no fit the mask could take part in).
-NO_FIT_STATEMENT = "no fit (the metric prior as is): the glass mask takes no part"
 #: Query-parameter prefix of an option: ``opt.iterations=200``.
 OPTION_PREFIX = "opt."
 _REQUEST_KEYS = ("method", "space", "seed", "use_mask", "options")
-_OPTION_CLASSES: dict[str, type[Any]] = {"local": LocalOptions, "robust": RobustOptions,
-                                          "planes": PlanesOptions}
 #: Option fields that belong to the request itself (RobustOptions.use_mask).
 _RESERVED = {"use_mask": "use_mask is a field of the request, not an option"}
 #: Text option values: words that need no escaping anywhere in a URL.
@@ -134,13 +124,17 @@ _TRUE = ("true", "1", "yes", "on")
 _FALSE = ("false", "0", "no", "off")
 
 
-class AlignRequestError(GlassReconError):
-    """An alignment request is invalid; ``field`` names the offending field."""
+def _spec(method: str) -> MethodSpec | None:
+    """The registered method ``method`` (None when it is not one)."""
+    try:
+        return get_method(method)
+    except AlignmentError:
+        return None
 
-    def __init__(self, field_name: str, message: str) -> None:
-        super().__init__(f"{field_name}: {message}")
-        self.field = field_name
-        self.message = message
+
+def _options_class(method: str) -> type[Any] | None:
+    spec = _spec(method)
+    return spec.options if spec is not None else None
 
 
 def _kind(cls: type[Any], name: str) -> str:
@@ -160,11 +154,10 @@ def _kind(cls: type[Any], name: str) -> str:
 
 
 def option_names(method: str) -> tuple[str, ...]:
-    """The options ``method`` takes (sorted; empty for ``global`` and ``none``)."""
-    cls = _OPTION_CLASSES.get(method)
-    if cls is None:
-        return ()
-    return tuple(sorted(f.name for f in fields(cls) if f.name not in _RESERVED))
+    """The options ``method`` takes (sorted; empty for ``global``, ``none`` and names that
+    are not registered)."""
+    spec = _spec(method)
+    return spec.option_names() if spec is not None else ()
 
 
 def _check_option(method: str, name: str, value: Any) -> OptionValue:
@@ -181,7 +174,7 @@ def _check_option(method: str, name: str, value: Any) -> OptionValue:
     if name not in names:
         raise AlignRequestError(where, f"unknown option of method {method!r}; "
                                        f"allowed: {', '.join(names)}")
-    kind = _kind(_OPTION_CLASSES[method], name)
+    kind = _kind(_options_class(method), name)  # type: ignore[arg-type]
     out: OptionValue
     if value is None and kind.endswith("?"):
         out = None
@@ -210,118 +203,75 @@ def _check_option(method: str, name: str, value: Any) -> OptionValue:
 
 
 def _check_values(method: str, opts: Mapping[str, OptionValue]) -> None:
-    """The aligner's own checks of the options together (ranges, and between options:
-    ``min_patch_valid >= sample_size``); the error names the option it is about."""
-    cls = _OPTION_CLASSES.get(method)
-    if cls is None or not opts:
+    """The aligner's own checks of the options together (its options class: ranges, and
+    between options such as ``min_patch_valid >= sample_size``), each given field's
+    :func:`~.registry.option_field` bounds and the spec's ``limits``; the error names the
+    option it is about."""
+    spec = _spec(method)
+    if spec is None or spec.options is None or not opts:
         return
     try:
-        full = cls(**opts)
+        full = spec.options(**opts)
     except AlignmentError as exc:
         text = str(exc).removeprefix("align: ")
         name = text.split(" ", 1)[0]
         raise AlignRequestError(f"options.{name}" if name in opts else "options", text) from None
-    # the work the options ask for, with the defaults of those not given
-    patches = full.rows * full.cols
-    if patches > MAX_PATCHES:
-        name = "rows" if "rows" in opts else "cols"
-        raise AlignRequestError(f"options.{name}", f"rows x cols must be at most {MAX_PATCHES}, "
-                                                   f"got {full.rows} x {full.cols}")
-    drawn = patches * full.iterations * full.sample_size
-    if drawn > MAX_DRAWN_PIXELS:
-        name = next((n for n in ("iterations", "sample_size", "rows", "cols") if n in opts), "options")
-        raise AlignRequestError(f"options.{name}",
-                                f"rows x cols x iterations x sample_size must be at most "
-                                f"{MAX_DRAWN_PIXELS}, got {full.rows} x {full.cols} x "
-                                f"{full.iterations} x {full.sample_size} = {drawn}")
-    if not hasattr(full, "screen_pixels"):  # local
+    for f in fields(spec.options):
+        if f.name in opts:
+            _check_bounds(f.name, getattr(full, f.name), option_bounds(f))
+    if spec.limits is not None:
+        spec.limits(full, tuple(opts))
+
+
+def _check_bounds(name: str, value: Any, b: Mapping[str, Any]) -> None:
+    """``value`` of option ``name`` within its bounds ``b`` (:func:`~.registry.option_bounds`)."""
+    where = f"options.{name}"
+    if value is None or isinstance(value, bool):
         return
-    for name in ("refine_iterations", "polish_iterations", "top_k"):
-        if getattr(full, name) > MAX_REFINE_LOOPS:
-            raise AlignRequestError(f"options.{name}", f"must be at most {MAX_REFINE_LOOPS}, "
-                                                       f"got {getattr(full, name)}")
-    if full.top_k * full.refine_iterations > MAX_REFINE_LOOPS:
-        name = "top_k" if "top_k" in opts else "refine_iterations"
-        raise AlignRequestError(f"options.{name}", f"top_k x refine_iterations must be at most "
-                                                   f"{MAX_REFINE_LOOPS}, got {full.top_k} x "
-                                                   f"{full.refine_iterations}")
-    screened = patches * full.iterations * full.screen_pixels
-    if screened > MAX_SCREENED:
-        name = next((n for n in ("screen_pixels", "iterations", "rows", "cols") if n in opts),
-                    "options")
-        raise AlignRequestError(f"options.{name}",
-                                f"rows x cols x iterations x screen_pixels must be at most "
-                                f"{MAX_SCREENED}, got {full.rows} x {full.cols} x "
-                                f"{full.iterations} x {full.screen_pixels} = {screened}")
+    if isinstance(value, str):
+        if b["enum"] is not None and value not in b["enum"]:
+            raise AlignRequestError(where, f"must be one of {', '.join(b['enum'])}, got {value!r}")
+        return
+    lo, hi = b["minimum"], b["maximum"]
+    if lo is not None and (value <= lo if b["exclusive_minimum"] else value < lo):
+        raise AlignRequestError(where, f"must be {'above' if b['exclusive_minimum'] else 'at least'} "
+                                       f"{lo}, got {value!r}")
+    if hi is not None and value > hi:
+        raise AlignRequestError(where, f"must be at most {hi}, got {value!r}")
 
 
 # ---------------------------------------------------------------------------- work model
-#
-# Work units (about 1 ns of CPU each, calibrated by benchmarks/bench_align_limits.py) of the
-# steps whose cost the options set. Counts the image caps (refine_pixels, a patch's pixels)
-# are taken at their worst over image sizes, so that a request is valid or not whatever the
-# sample (the same request is cached, linked and benchmarked across samples); the passes
-# over every valid pixel of the image (validity, global least squares, the final depth) are
-# not counted: every request of every method makes them.
-_UNITS_PATCH = 30_000  # Python step per grid patch (slice, valid pixels, draws)
-_UNITS_DRAWN = 60  # per drawn pixel: draw, sort for repeats, gather, 2x2 normal equations
-_UNITS_PERMUTED = 70  # per patch pixel permuted per draw when a patch has < 4 m^2 pixels
-_UNITS_L1_CANDIDATE = 17_000  # local: exact L1 selection per candidate (64 groups of bounds)
-_UNITS_ROBUST_CANDIDATE = 4_500  # robust: per candidate, besides its screened pixels
-_UNITS_SCREENED = 5  # robust: per candidate and screened pixel (float32 cost)
-_UNITS_REFINED = 20  # robust: per refit pass and pixel (top_k x (refine_iterations + 1))
-_UNITS_POLISHED = 40  # robust: per polish step and pixel (median of the band, weighted fit)
 
 
-def _draw_work(rows: int, cols: int, iterations: int, sample_size: int,
-               n_pixels: int | None) -> tuple[float, float]:
-    """(work of the draws, candidates drawn) of a ``rows x cols`` grid with ``iterations``
-    draws of ``sample_size`` pixels per patch (:func:`~.local.draw_local_samples`): a patch
-    with fewer than 4 m^2 valid pixels permutes them all per draw (at worst 4 m^2, when
-    ``n_pixels`` is None), a larger one draws m and rejects repeats."""
-    patches = rows * cols
-    cand = float(patches) * iterations
-    m = sample_size
-    per_patch = None if n_pixels is None else n_pixels // patches
-    permuted = 4 * m * m if per_patch is None else (per_patch if per_patch < 4 * m * m else 0)
-    return (patches * _UNITS_PATCH + cand * m * _UNITS_DRAWN + cand * permuted * _UNITS_PERMUTED,
-            cand)
+class _WorkModels(Mapping[str, Callable[[Any, int | None], float]]):
+    """The registered methods' work models (:attr:`~.registry.MethodSpec.cost`), read when used."""
+
+    def _models(self) -> dict[str, Callable[[Any, int | None], float]]:
+        from .registry import methods
+
+        return {s.name: s.cost for s in methods() if s.cost is not None}
+
+    def __getitem__(self, name: str) -> Callable[[Any, int | None], float]:
+        return self._models()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._models())
+
+    def __len__(self) -> int:
+        return len(self._models())
 
 
-def local_work(opts: LocalOptions, n_pixels: int | None = None) -> float:
-    """Work units of ``local`` with ``opts`` on an image of ``n_pixels`` valid pixels (None:
-    the worst over image sizes): the draws and every candidate's exact L1 selection."""
-    draws, cand = _draw_work(opts.rows, opts.cols, opts.iterations, opts.sample_size, n_pixels)
-    return draws + cand * _UNITS_L1_CANDIDATE
-
-
-def robust_work(opts: RobustOptions, n_pixels: int | None = None) -> float:
-    """Work units of ``robust`` (and ``planes``: its robust fit; the pane planes cost what
-    the sample's panes cost, whatever the options) with ``opts`` on ``n_pixels`` valid
-    pixels (None: the worst over image sizes): draws, screening every candidate on
-    ``screen_pixels``, ``top_k x (refine_iterations + 1)`` passes over ``refine_pixels`` and
-    ``polish_iterations + 1`` over ``polish_pixels``."""
-    draws, cand = _draw_work(opts.rows, opts.cols, opts.iterations, opts.sample_size, n_pixels)
-
-    def cap(k: int) -> int:
-        return k if n_pixels is None else min(k, n_pixels)
-
-    return (draws + (cand + 1) * (_UNITS_ROBUST_CANDIDATE + cap(opts.screen_pixels) * _UNITS_SCREENED)
-            + opts.top_k * (opts.refine_iterations + 1) * cap(opts.refine_pixels) * _UNITS_REFINED
-            + (opts.polish_iterations + 1) * cap(opts.polish_pixels) * _UNITS_POLISHED)
-
-
-#: The work model of each method that takes options (``global`` and ``none`` cost one pass
-#: over the pixels, whatever the request: 0 here): its options -> work units.
-WORK_MODELS: Mapping[str, Callable[[Any, int | None], float]] = MappingProxyType({
-    "local": local_work, "robust": robust_work, "planes": robust_work})
+#: The work model of each method that has one (``global`` and ``none`` cost one pass over
+#: the pixels, whatever the request: 0 here): its options -> work units. A live view of the
+#: registry (each spec's ``cost``).
+WORK_MODELS: Mapping[str, Callable[[Any, int | None], float]] = _WorkModels()
 
 
 def _work_of(method: str, opts: Mapping[str, OptionValue], n_pixels: int | None) -> float:
-    model = WORK_MODELS.get(method)
-    if model is None:
+    spec = _spec(method)
+    if spec is None or spec.cost is None or spec.options is None:
         return 0.0
-    return float(model(_OPTION_CLASSES[method](**opts), n_pixels))
+    return float(spec.cost(spec.options(**opts), n_pixels))
 
 
 def work_bound_text() -> str:
@@ -364,26 +314,12 @@ def request_work(request: AlignRequest, n_pixels: int | None = None) -> float:
     return _work_of(request.method, request.options, n_pixels)
 
 
-#: Smallest value of each integer option (the aligners' own checks).
-_INT_MIN = {"rows": 1, "cols": 1, "iterations": 1, "sample_size": 2, "min_patch_valid": 1,
-            "screen_pixels": 1, "top_k": 1, "refine_pixels": 1, "polish_pixels": 1,
-            "refine_iterations": 0, "polish_iterations": 0}
-#: Range of each number option: (minimum, exclusive minimum, maximum) (the aligners' checks).
-_FLOAT_RANGE: dict[str, tuple[float, bool, float | None]] = {
-    "inlier_threshold": (0.0, True, None), "front_weight": (0.0, False, None),
-    "front_cap": (1.0, False, None), "polish_band": (1.0, False, None),
-    "polish_sigma": (1.0, False, None), "polish_keep": (0.0, False, 1.0),
-    "mask_min_valid": (0.0, False, 1.0), "det_eps": (0.0, False, None),
-    "collapse_ratio": (0.0, False, None), "collapse_band": (0.0, True, None),
-    "min_confidence": (0.0, False, 1.0)}
-_WORDS = {"polish": ("ls", "l1")}
-
-
 def _largest(method: str, name: str, top: int) -> int:
     """The largest value of integer option ``name`` (<= ``top``) that any request may
     have: the bounds with every other integer option at its smallest."""
-    least = {n: _INT_MIN[n] for n in option_names(method) if n in _INT_MIN and n != name
-             and n != "min_patch_valid"}
+    bounds = _field_bounds(method)
+    least = {n: int(b["minimum"] or 0) for n, (kind, b) in bounds.items()
+             if kind == "int" and n != name}
 
     def ok(v: int) -> bool:
         try:
@@ -392,7 +328,7 @@ def _largest(method: str, name: str, top: int) -> int:
         except (AlignRequestError, AlignmentError):
             return False
 
-    lo, hi = _INT_MIN.get(name, 0), top
+    lo, hi = int(bounds[name][1]["minimum"] or 0), top
     if not ok(lo):
         return lo
     while lo < hi:
@@ -401,34 +337,81 @@ def _largest(method: str, name: str, top: int) -> int:
     return lo
 
 
+def _field_bounds(method: str) -> dict[str, tuple[str, dict[str, Any]]]:
+    """(kind, bounds) of each option of ``method``."""
+    cls = _options_class(method)
+    if cls is None:
+        return {}
+    names = set(option_names(method))
+    return {f.name: (_kind(cls, f.name), option_bounds(f)) for f in fields(cls) if f.name in names}
+
+
 def option_schema(method: str) -> dict[str, dict[str, Any]]:
     """The options of ``method`` as JSON-Schema-like facts (name -> ``{"type":
     "integer"|"number"|"boolean"|"string", "minimum", "maximum", "exclusiveMinimum",
-    "enum", "nullable", "default"}``): integer maxima are the largest value each may take
-    in any request (with the other options at their smallest: ``MAX_OPTION_INT``, the loop
-    bounds and :data:`MAX_WORK`); the options together are bounded by :data:`MAX_WORK`,
-    which no per-field maximum can say."""
-    cls = _OPTION_CLASSES.get(method)
+    "enum", "nullable", "default", "description"}``): integer maxima are the largest value
+    each may take in any request (with the other options at their smallest:
+    ``MAX_OPTION_INT``, the field's own maximum, the spec's limits and :data:`MAX_WORK`);
+    the options together are bounded by :data:`MAX_WORK`, which no per-field maximum can
+    say."""
+    cls = _options_class(method)
     if cls is None:
         return {}
     defaults = {f.name: f.default for f in fields(cls)}
     out: dict[str, dict[str, Any]] = {}
-    for name in option_names(method):
-        kind = _kind(cls, name)
-        entry: dict[str, Any] = {"default": defaults[name], "nullable": kind.endswith("?")}
+    for name, (kind, b) in sorted(_field_bounds(method).items()):
+        entry: dict[str, Any] = {"default": defaults[name], "nullable": kind.endswith("?"),
+                                 "description": b["description"]}
         if kind == "bool":
             entry["type"] = "boolean"
         elif kind in ("int", "int?"):
-            top = MAX_REFINE_LOOPS if name in ("refine_iterations", "polish_iterations",
-                                               "top_k") else MAX_OPTION_INT
-            entry.update(type="integer", minimum=_INT_MIN.get(name, 0),
+            top = min(MAX_OPTION_INT, int(b["maximum"])) if b["maximum"] is not None \
+                else MAX_OPTION_INT
+            entry.update(type="integer", minimum=int(b["minimum"] or 0),
                          maximum=_largest(method, name, top))
         elif kind in ("float", "float?"):
-            lo, excl, hi = _FLOAT_RANGE.get(name, (0.0, False, None))
-            entry.update(type="number", minimum=lo, exclusiveMinimum=excl, maximum=hi)
+            lo = b["minimum"] if b["minimum"] is not None else 0.0
+            entry.update(type="number", minimum=float(lo), exclusiveMinimum=b["exclusive_minimum"],
+                         maximum=b["maximum"])
         else:
-            entry.update(type="string", enum=list(_WORDS.get(name, ())))
+            entry.update(type="string", enum=list(b["enum"] or ()))
         out[name] = entry
+    return out
+
+
+def options_json_schema(method: str) -> dict[str, Any]:
+    """The options of ``method`` as a JSON Schema object (draft 2020-12): each property's
+    type (with ``null`` when it may be unset), default, description and bounds
+    (:func:`option_schema`); no other property is allowed."""
+    props: dict[str, Any] = {}
+    for name, f in option_schema(method).items():
+        p: dict[str, Any] = {"type": [f["type"], "null"] if f["nullable"] else f["type"],
+                             "default": f["default"], "description": f["description"]}
+        if f["type"] in ("integer", "number"):
+            p["exclusiveMinimum" if f.get("exclusiveMinimum") else "minimum"] = f["minimum"]
+            if f.get("maximum") is not None:
+                p["maximum"] = f["maximum"]
+        if f["type"] == "string" and f.get("enum"):
+            p["enum"] = f["enum"]
+        props[name] = p
+    return {"type": "object", "properties": props, "additionalProperties": False}
+
+
+def describe_methods() -> list[dict[str, Any]]:
+    """Every registered method for people and pages (``GET /api/meta``): name, label,
+    description, needs_mask, needs_intrinsics, default, metric_only, fits, its mask statements
+    (``blind``, ``used``, ``ignored``: :func:`mask_statement`'s words) and its options'
+    JSON Schema (:func:`options_json_schema`)."""
+    from .registry import methods
+
+    out = []
+    for spec in methods():
+        w = spec.wording()
+        out.append({"name": spec.name, "label": spec.title, "description": spec.description,
+                    "needs_mask": spec.needs_mask, "needs_intrinsics": spec.needs_intrinsics,
+                    "default": spec.default, "metric_only": spec.metric_only, "fits": spec.fits,
+                    "mask_statements": {"blind": w.blind, "used": w.used, "ignored": w.ignored},
+                    "options": options_json_schema(spec.name)})
     return out
 
 
@@ -438,7 +421,7 @@ def parse_option(method: str, name: str, text: str) -> OptionValue:
     names = option_names(method)
     if name not in names or name in _RESERVED:
         return _check_option(method, name, text)  # raises the right message
-    kind = _kind(_OPTION_CLASSES[method], name)
+    kind = _kind(_options_class(method), name)  # type: ignore[arg-type]
     t = text.strip()
     value: Any = t
     if kind.endswith("?") and t.lower() in ("none", "null", ""):
@@ -639,29 +622,6 @@ class AlignRequest:
                 + (f", options {opts}" if opts else ""))
 
 
-def mask_statement(use_mask: bool, used: bool | None = None, *, method: str | None = None) -> str:
-    """How the glass mask took part: requested (``use_mask``) and, when known, whether
-    the aligner used it (``used``: robust ignores a mask that leaves too few pixels).
-    ``method`` ``planes`` (a method that always uses the mask, marked †): the pane planes
-    use it, and ``use_mask`` / ``used`` describe its robust fit. ``method`` ``none`` fits
-    nothing, whatever ``use_mask`` says: :data:`NO_FIT_STATEMENT`."""
-    if method is not None and uses_glass_mask(method):
-        if not use_mask:
-            fit = "robust fit blind"
-        elif used is False:
-            fit = "robust fit: mask given but not used (too few valid pixels outside it)"
-        else:
-            fit = "robust fit leaves glass pixels out"
-        return f"† glass mask used by the pane planes ({fit})"
-    if method == "none":  # nothing is fitted: the mask cannot be "ignored (too few pixels)"
-        return NO_FIT_STATEMENT
-    if not use_mask:
-        return "glass mask not used (blind, as published)"
-    if used is False:
-        return "glass mask given but not used (too few valid pixels outside it)"
-    return "glass mask used (glass pixels left out of the fit)"
-
-
 def requests_for(methods: Sequence[str], *, space: str = "auto", seed: int = 0,
                  use_mask: bool = False,
                  options: Mapping[str, Mapping[str, Any]] | None = None) -> tuple[AlignRequest, ...]:
@@ -699,7 +659,7 @@ def align_request(
     glass_mask: (H, W) instance ids, 0 = not glass; given to the aligner only when
     ``request.use_mask`` (and never to ``none``); ``planes`` always needs it, and
     ``intrinsics`` (the sample's camera), for its pane planes
-    (:func:`~glassrecon_core.suggest.planes_method.align_planes`). Returns the
+    (:func:`~glassrecon_core.alignment.planes.align_planes`). Returns the
     :class:`~glassrecon_core.alignment.Alignment` (depth (H, W) float32 meters, 0 = invalid);
     AlignmentError when it cannot align (also ``planes`` without a mask or intrinsics),
     AlignRequestError for an auto space without ``prior_space`` or a mask asked for but
@@ -710,15 +670,13 @@ def align_request(
         space: Space = prior_space
     else:
         space = request.space  # type: ignore[assignment]
+    spec = get_method(request.method)
     mask = None
-    if request.use_mask and request.method != "none":
+    if request.use_mask and spec.fits:
         if glass_mask is None:
             raise AlignRequestError("use_mask", "the request uses the glass mask but none was given")
         mask = glass_mask
-    options: dict[str, Any] = dict(request.options)
-    if request.method == "planes":  # robust, then the pane planes: always the glass mask
-        from glassrecon_core.suggest.planes_method import align_planes  # lazy: suggest imports us
-
-        return align_planes(prior, raw_m, glass_mask, intrinsics, space=space, mask=mask,
-                            seed=request.seed, **options).alignment
-    return align(prior, raw_m, request.method, space=space, mask=mask, seed=request.seed, **options)
+    return run_method(spec, prior, raw_m, space=space, seed=request.seed,
+                      options=dict(request.options), mask=mask,
+                      glass_mask=glass_mask if spec.needs_mask else None,
+                      intrinsics=intrinsics if spec.needs_intrinsics else None)

@@ -24,12 +24,15 @@ import numpy.typing as npt
 from glassrecon_core import tolerances as tol
 from glassrecon_core.errors import AlignmentError
 
-from .common import AlignDiagnostics, Prepared, RobustOptions, Space, rel_residual
+from .common import AlignDiagnostics, Alignment, Prepared, RobustOptions, Space, rel_residual
+from .cost import robust_limits, robust_work
+from .fit import affine_fit
 from .global_fit import fit_global
 from .local import draw_local_samples, local_candidates
 from .range_guard import flat_cost
+from .registry import FitCall, MethodSpec, register_method
 
-__all__ = ["align_robust"]
+__all__ = ["ROBUST", "align_robust", "fit_robust"]
 
 
 def _robust_cost(e: npt.NDArray[Any], tau: float, front_weight: float,
@@ -202,3 +205,24 @@ def _refit_weighted(prep: Prepared, space: Space, sel: npt.NDArray[np.int64],
         return fit_global(p, 1.0 / r, weights=w * r * r)
     except AlignmentError:
         return None
+
+
+def fit_robust(call: FitCall, *, method: str = "robust") -> Alignment:
+    """The ``robust`` method (:class:`~.registry.MethodSpec` fit) with ``call.options``
+    (:class:`RobustOptions`; its ``use_mask`` and ``mask_min_valid`` decide whether
+    ``call.mask`` is used). ``method``: the name the result carries (``planes`` calls it
+    for its fit)."""
+    opts: RobustOptions = call.options if call.options is not None else RobustOptions()
+
+    def solve(prep: Prepared, c: FitCall, unit: float) -> tuple[float, float, AlignDiagnostics]:
+        return align_robust(prep, opts, c.space, c.seed, unit)
+
+    return affine_fit(call, solve, method=method, use_mask=opts.use_mask,
+                      mask_min_valid=opts.mask_min_valid, inlier_threshold=opts.inlier_threshold)
+
+
+ROBUST = register_method(MethodSpec(
+    "robust", fit_robust, options=RobustOptions, cost=robust_work, limits=robust_limits,
+    label="Robust (ours)", default=True,
+    description="ours: draws scored by a one-sided robust cost, refitted and polished towards "
+                "relative L1, with a range guard"))

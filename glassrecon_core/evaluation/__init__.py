@@ -1,6 +1,7 @@
 """How good a depth is: the published metrics (:mod:`.metrics`), relative error maps
 (:mod:`.errormap`), colour maps (:mod:`.colormap`) and the evaluation of alignment methods
-on a dataset, as in the paper's Table I (:mod:`.table`)."""
+on a dataset: the align-and-score entry and the one pipeline of ``glassrecon eval`` and the
+benchmark jobs (:mod:`.pipeline`), aggregated as in the paper's Table I (:mod:`.table`)."""
 
 from .colormap import colorbar, colorize, colorize_depth, instance_colors, instance_overlay, value_range
 from .errormap import (
@@ -15,6 +16,18 @@ from .errormap import (
     shared_error_max,
 )
 from .metrics import DepthMetrics, Split, depth_metrics, mean_metrics, sensor_absrel, split_of
+from .pipeline import (
+    EvalPlan,
+    EvalRun,
+    eligible_stems,
+    evaluate_arrays,
+    evaluate_method,
+    evaluate_sample,
+    evaluate_sample_safe,
+    plan_eval,
+    request_list,
+    resolve_space,
+)
 from .table import (
     GROUPS,
     EvalSummary,
@@ -22,16 +35,9 @@ from .table import (
     SampleResult,
     SkippedSample,
     csv_rows,
-    eligible_stems,
-    evaluate_arrays,
-    evaluate_method,
-    evaluate_sample,
-    evaluate_sample_safe,
     format_table,
     parse_methods,
     report_json,
-    request_list,
-    resolve_space,
     summarize,
 )
 
@@ -39,6 +45,8 @@ __all__ = [
     "DEFAULT_ERROR_MAX",
     "GROUPS",
     "DepthMetrics",
+    "EvalPlan",
+    "EvalRun",
     "EvalSummary",
     "MethodResult",
     "RelativeError",
@@ -65,6 +73,7 @@ __all__ = [
     "outline_mask",
     "outline_thickness",
     "parse_methods",
+    "plan_eval",
     "relative_error",
     "report_json",
     "request_list",

@@ -1,18 +1,13 @@
-"""Evaluation of alignment methods on a dataset, as in the paper's Tables I and II.
+"""The paper's Tables I and II: the per-sample results of an evaluation
+(:class:`SampleResult`, one :class:`MethodResult` per method) and their aggregation.
 
-Per sample (:func:`evaluate_arrays`, :func:`evaluate_sample`): align the prior to the
-sensor depth with each method, then AbsRel / delta1 against the ground truth over the
-whole image and over glass pixels (mask > 0); the sample is *easy* or *hard* by the
-sensor's own AbsRel (<= 0.03 easy, :func:`~glassrecon_core.evaluation.metrics.split_of`).
 Aggregation (:func:`summarize`): per-image metrics averaged over images, for All / Easy /
-Hard and Glass. :func:`report_json`, :func:`format_table` and :func:`csv_rows` render
-the result. Everything here is pure (paths in, dataclasses out); the CLI and the web app
-only orchestrate.
-
-Each method runs as an :class:`~glassrecon_core.alignment.request.AlignRequest` through
-:func:`~glassrecon_core.alignment.request.align_request`, the call the compare page, the 3D view
-and ``glassrecon correct`` make too; ``methods`` / ``seed`` / ``use_mask`` / ``options``
-are a shorthand for one request per method (:func:`~glassrecon_core.alignment.request.requests_for`).
+Hard (the sample is *easy* or *hard* by the sensor's own AbsRel, <= 0.03 easy,
+:func:`~glassrecon_core.evaluation.metrics.split_of`) and Glass. :func:`report_json`,
+:func:`format_table` and :func:`csv_rows` render it; :func:`parse_methods` reads a method
+list. Everything here is pure (dataclasses in and out). The align-and-score entry that
+makes the results, and the one pipeline the CLI's ``eval`` and the server's benchmark jobs
+run, are :mod:`glassrecon_core.evaluation.pipeline`.
 """
 
 from __future__ import annotations
@@ -20,39 +15,19 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import numpy.typing as npt
 
-from glassrecon_core.alignment import AlignDiagnostics, Alignment, Method, Space
+from glassrecon_core.alignment import AlignDiagnostics, Method
 from glassrecon_core.alignment.common import MASK_NOTE, METHODS, method_label, uses_glass_mask
-from glassrecon_core.alignment.request import AlignRequest, align_request, requests_for
-from glassrecon_core.camera import Intrinsics
+from glassrecon_core.alignment.registry import get_method
+from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.conventions import finite_or_none
-from glassrecon_core.errors import AlignmentError, DatasetError, GlassReconError
-from glassrecon_core.io.dataset import (
-    DEFAULT_DEPTH_SCALE,
-    list_stems,
-    load_sample,
-    prior_path,
-    read_prior,
-    read_prior_info,
-    sample_paths,
-)
+from glassrecon_core.errors import GlassReconError
 
-from .metrics import (
-    DepthMetrics,
-    Split,
-    depth_metrics,
-    mean_metrics,
-    sensor_absrel,
-    sensor_coverage,
-    sensor_pixels,
-    split_of,
-)
-from .provenance import AGREEMENT_MARK, AGREEMENT_NOTE, gt_source, shares_sensor_planes
+from .metrics import DepthMetrics, Split, mean_metrics
+from .provenance import AGREEMENT_MARK, AGREEMENT_NOTE
 
 __all__ = [
     "GROUPS",
@@ -61,17 +36,9 @@ __all__ = [
     "SampleResult",
     "SkippedSample",
     "csv_rows",
-    "eligible_stems",
-    "evaluate_arrays",
-    "evaluate_method",
-    "evaluate_sample",
-    "evaluate_sample_safe",
     "format_table",
     "parse_methods",
     "report_json",
-    "request_list",
-    "resolve_space",
-    "sensor_facts",
     "split_note",
     "summarize",
 ]
@@ -161,9 +128,9 @@ def parse_methods(text: str | Sequence[str], *, metric: bool = False) -> tuple[M
             continue
         if m not in METHODS:
             raise GlassReconError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")
-        if m == "none" and not metric:
+        if get_method(m).metric_only and not metric:
             raise GlassReconError(
-                "method 'none' evaluates the prior as metric depth: the prior must be marked "
+                f"method '{m}' evaluates the prior as metric depth: the prior must be marked "
                 '"metric": true in its prior.json'
             )
         if m not in out:
@@ -171,190 +138,6 @@ def parse_methods(text: str | Sequence[str], *, metric: bool = False) -> tuple[M
     if not out:
         raise GlassReconError("no method given")
     return tuple(out)
-
-
-def resolve_space(root: str | Path, prior_name: str, space: str = "auto") -> tuple[Space, bool]:
-    """(space, metric) of prior ``prior_name``: ``auto`` reads ``priors/NAME/prior.json``;
-    an explicit space wins, metric still comes from prior.json when it exists."""
-    if space not in ("auto", "depth", "disparity"):
-        raise GlassReconError(f"unknown space {space!r}; choose auto, depth or disparity")
-    info_file = Path(root) / "priors" / prior_name / "prior.json"
-    if space == "auto":
-        info = read_prior_info(root, prior_name)
-        return info.space, info.metric
-    metric = read_prior_info(root, prior_name).metric if info_file.exists() else False
-    return space, metric  # type: ignore[return-value]
-
-
-def eligible_stems(root: str | Path, prior_name: str) -> tuple[list[str], list[str]]:
-    """(stems with ground truth and prior ``prior_name``, stems lacking either), sorted."""
-    ok: list[str] = []
-    lacking: list[str] = []
-    for stem in list_stems(root):
-        has = sample_paths(root, stem).gt.exists() and prior_path(root, prior_name, stem).exists()
-        (ok if has else lacking).append(stem)
-    return ok, lacking
-
-
-# ----------------------------------------------------------------------------- per sample
-
-
-def request_list(
-    requests: Sequence[AlignRequest] | None,
-    methods: Sequence[Method] | None,
-    *,
-    seed: int = 0,
-    use_mask: bool = False,
-    options: Mapping[str, Mapping[str, Any]] | None = None,
-) -> tuple[AlignRequest, ...]:
-    """The requests to evaluate: ``requests`` as given, or one per method of ``methods``
-    (sharing seed, use_mask; ``options`` per method). Exactly one of the two; one
-    request per method (results are keyed by method)."""
-    if (requests is None) == (methods is None):
-        raise GlassReconError("give either requests or methods")
-    if requests is None:
-        assert methods is not None
-        reqs = requests_for(list(methods), seed=seed, use_mask=use_mask, options=options)
-    else:
-        reqs = tuple(requests)
-        if not all(isinstance(r, AlignRequest) for r in reqs):
-            raise GlassReconError("requests must be AlignRequest objects")
-    names = [r.method for r in reqs]
-    if not names:
-        raise GlassReconError("no method given")
-    dup = sorted({m for m in names if names.count(m) > 1})
-    if dup:
-        raise GlassReconError(f"method {dup[0]!r} is requested twice")
-    return reqs
-
-
-def evaluate_arrays(
-    prior: npt.NDArray[np.floating[Any]],
-    raw_m: npt.NDArray[np.floating[Any]],
-    gt_m: npt.NDArray[np.floating[Any]],
-    glass_mask: npt.NDArray[Any] | None,
-    *,
-    methods: Sequence[Method] | None = None,
-    space: Space,
-    stem: str = "",
-    seed: int = 0,
-    use_mask: bool = False,
-    options: Mapping[str, Mapping[str, Any]] | None = None,
-    requests: Sequence[AlignRequest] | None = None,
-    intrinsics: Intrinsics | None = None,
-    gt_source: str = "unknown",
-) -> SampleResult:
-    """Evaluate ``requests`` (or ``methods``, see :func:`request_list`) on one sample.
-
-    prior: (H, W) float prior; raw_m: (H, W) float32 sensor depth, meters, 0 = none;
-    gt_m: (H, W) float32 GT depth, meters, 0 = excluded; glass_mask: (H, W) ids, 0 = not
-    glass (glass metrics; given to the aligners only when a request's ``use_mask``;
-    ``planes`` always uses it, with ``intrinsics``, the sample's camera). space: the
-    prior's space, for requests that say ``auto``. options: per-method options
-    (:class:`~glassrecon_core.alignment.LocalOptions`, ``RobustOptions``,
-    :class:`~glassrecon_core.alignment.PlanesOptions`). Raises AlignmentError (naming the
-    method and stem) when a method cannot align. gt_source: where ``gt_m`` comes from
-    (:mod:`.provenance`; ``clicks`` marks ``planes`` as not independent).
-    """
-    reqs = request_list(requests, methods, seed=seed, use_mask=use_mask, options=options)
-    results: dict[str, MethodResult] = {
-        r.method: evaluate_method(prior, raw_m, gt_m, glass_mask, r, space=space, stem=stem,
-                                  intrinsics=intrinsics, gt_source=gt_source)[1]
-        for r in reqs
-    }
-    return SampleResult(stem=stem, split=split_of(raw_m, gt_m),
-                        sensor_absrel=sensor_absrel(raw_m, gt_m), methods=results,
-                        **sensor_facts(raw_m, gt_m, glass_mask), gt_source=gt_source)
-
-
-def sensor_facts(raw_m: npt.NDArray[np.floating[Any]], gt_m: npt.NDArray[np.floating[Any]],
-                 glass_mask: npt.NDArray[Any] | None) -> dict[str, Any]:
-    """``sensor_pixels``, ``sensor_coverage`` and ``sensor_glass_coverage`` of
-    :class:`SampleResult` (arrays as in :func:`evaluate_arrays`)."""
-    glass = None if glass_mask is None else np.asarray(glass_mask) > 0
-    return {"sensor_pixels": sensor_pixels(raw_m, gt_m),
-            "sensor_coverage": sensor_coverage(raw_m, gt_m),
-            "sensor_glass_coverage": (float("nan") if glass is None
-                                      else sensor_coverage(raw_m, gt_m, glass))}
-
-
-def evaluate_method(
-    prior: npt.NDArray[np.floating[Any]],
-    raw_m: npt.NDArray[np.floating[Any]],
-    gt_m: npt.NDArray[np.floating[Any]] | None,
-    glass_mask: npt.NDArray[Any] | None,
-    request: AlignRequest,
-    *,
-    space: Space,
-    stem: str = "",
-    intrinsics: Intrinsics | None = None,
-    gt_source: str = "unknown",
-) -> tuple[Alignment, MethodResult]:
-    """Align as ``request`` says (:func:`~glassrecon_core.alignment.request.align_request`) and
-    score it over the image and over glass.
-
-    Arrays as in :func:`evaluate_arrays`; ``gt_m`` None gives NaN metrics (n = 0). space:
-    the prior's space, used when the request says ``auto``. ``planes`` needs
-    ``glass_mask`` and ``intrinsics``. Returns the alignment (its ``depth`` for pictures)
-    and the scored :class:`MethodResult` (``independent`` False for ``planes`` against
-    ``gt_source`` "clicks"). Raises AlignmentError naming the method and stem."""
-    method = request.method
-    try:
-        a = align_request(prior, raw_m, request, glass_mask=glass_mask, prior_space=space,
-                          intrinsics=intrinsics)
-    except AlignmentError as exc:
-        raise AlignmentError(f"{stem}: {method}: {exc}") from None
-    none = DepthMetrics(float("nan"), float("nan"), 0)
-    glass = None if glass_mask is None else np.asarray(glass_mask) > 0
-    m_all = depth_metrics(a.depth, gt_m) if gt_m is not None else none
-    m_glass = (depth_metrics(a.depth, gt_m, region=glass)
-               if glass is not None and gt_m is not None else none)
-    return a, MethodResult(method=method, scale=a.scale, shift=a.shift,
-                           seconds=a.diagnostics.seconds, all_m=m_all, glass=m_glass,
-                           diagnostics=a.diagnostics, request=request.with_space(space),
-                           independent=not shares_sensor_planes(method, gt_source))
-
-
-def evaluate_sample(
-    root: str | Path,
-    prior_name: str,
-    stem: str,
-    *,
-    methods: Sequence[Method] | None = None,
-    space: Space,
-    seed: int = 0,
-    depth_scale: float | None = None,
-    default_depth_scale: float = DEFAULT_DEPTH_SCALE,
-    use_mask: bool = False,
-    options: Mapping[str, Mapping[str, Any]] | None = None,
-    requests: Sequence[AlignRequest] | None = None,
-) -> SampleResult:
-    """Load sample ``stem`` of dataset ``root`` and its prior, then :func:`evaluate_arrays`
-    (``requests``, or ``methods`` with seed / use_mask / options).
-    depth_scale / default_depth_scale: as :func:`~glassrecon_core.io.dataset.load_sample`.
-    Raises DatasetError when the sample has no GT or its files are unreadable."""
-    sample = load_sample(root, stem, depth_scale=depth_scale,
-                         default_depth_scale=default_depth_scale, require_mask=False)
-    if sample.gt_depth_m is None:
-        raise DatasetError(f"{sample_paths(root, stem).gt}: no ground truth for '{stem}'")
-    prior = read_prior(root, prior_name, stem, shape=sample.shape)
-    return evaluate_arrays(prior, sample.depth_m, sample.gt_depth_m, sample.mask,
-                           methods=methods, space=space, stem=stem, seed=seed,
-                           use_mask=use_mask, options=options, requests=requests,
-                           intrinsics=sample.intrinsics, gt_source=gt_source(root, stem))
-
-
-def evaluate_sample_safe(
-    root: str | Path, prior_name: str, stem: str, **kwargs: Any
-) -> SampleResult | SkippedSample:
-    """:func:`evaluate_sample` that never raises on a bad sample: returns a
-    :class:`SkippedSample` with a one-line reason instead (for worker processes)."""
-    try:
-        return evaluate_sample(root, prior_name, stem, **kwargs)
-    except GlassReconError as exc:
-        return SkippedSample(stem, str(exc))
-    except Exception as exc:  # a corrupt file can fail anywhere; never kill the run
-        return SkippedSample(stem, f"{type(exc).__name__}: {exc}".splitlines()[0])
 
 
 # ----------------------------------------------------------------------------- aggregate

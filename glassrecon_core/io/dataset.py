@@ -59,6 +59,8 @@ __all__ = [
     "atomic_write",
     "create_temp",
     "PriorInfo",
+    "PriorName",
+    "Stem",
     "list_priors",
     "list_stems",
     "prior_path",
@@ -100,12 +102,55 @@ PRIORS_DIR = "priors"
 _PRIOR_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 
 
+class Stem(str):
+    """A sample name, checked once where it enters (a route's path parameter):
+    a safe file stem (a letter or digit, then letters, digits, ``._-``, at most 200; no
+    ``..``, slashes or absolute paths). A ``str``; what takes a Stem (``sample_paths``,
+    ``prior_path``, the app's services) trusts it and checks nothing again. A parameter
+    type: what is stored (``SamplePaths.stem``, ``Sample.stem``) stays a plain str.
+
+    ``Stem(text)`` / ``Stem.parse(text)`` raise DatasetError ("invalid sample name ...")
+    for anything else; a Stem given again is returned as is."""
+
+    __slots__ = ()
+
+    def __new__(cls, text: str) -> Stem:
+        if type(text) is cls:
+            return text
+        if not isinstance(text, str) or not _STEM_RE.fullmatch(text) or ".." in text:
+            raise DatasetError(f"invalid sample name {text!r}: use letters, digits, '.', '_', '-'")
+        return super().__new__(cls, text)
+
+    @classmethod
+    def parse(cls, text: str) -> Stem:
+        """``text`` as a Stem, or DatasetError."""
+        return cls(text)
+
+
+class PriorName(str):
+    """A prior's folder name (``priors/<name>/``), checked once as :class:`Stem` is: a
+    letter or digit, then letters, digits, ``._-``, at most 64, no ``..``.
+    ``PriorName(text)`` / ``PriorName.parse(text)`` raise DatasetError otherwise."""
+
+    __slots__ = ()
+
+    def __new__(cls, text: str) -> PriorName:
+        if type(text) is cls:
+            return text
+        if not isinstance(text, str) or not _PRIOR_NAME_RE.fullmatch(text) or ".." in text:
+            raise DatasetError(f"invalid prior name {text!r}: use letters, digits, '.', '_', '-'")
+        return super().__new__(cls, text)
+
+    @classmethod
+    def parse(cls, text: str) -> PriorName:
+        """``text`` as a PriorName, or DatasetError."""
+        return cls(text)
+
+
 def validate_stem(stem: str) -> str:
-    """Return ``stem`` if it is a safe file stem (letters, digits, ``._-``; no ``..``,
-    slashes or absolute paths), else raise DatasetError."""
-    if not isinstance(stem, str) or not _STEM_RE.fullmatch(stem) or ".." in stem:
-        raise DatasetError(f"invalid sample name {stem!r}: use letters, digits, '.', '_', '-'")
-    return stem
+    """Return ``stem`` (a plain str) if it is a safe file stem (letters, digits, ``._-``; no
+    ``..``, slashes or absolute paths; the rule of :class:`Stem`), else raise DatasetError."""
+    return str(Stem(stem))
 
 
 @dataclass(frozen=True)
@@ -124,9 +169,12 @@ class SamplePaths:
 
 
 def sample_paths(root: str | Path, stem: str) -> SamplePaths:
-    """Paths of sample ``stem`` in dataset ``root``; the RGB may be .png, .jpg or .jpeg."""
+    """Paths of sample ``stem`` in dataset ``root``; the RGB may be .png, .jpg or .jpeg.
+    A :class:`Stem` is taken as it is; any other text is checked (DatasetError).
+    ``SamplePaths.stem`` is a plain str (data, as ``Sample.stem``: encoders that refuse str
+    subclasses, such as viser's, get what they always got)."""
     r = Path(root)
-    validate_stem(stem)
+    stem = str(Stem(stem))
     rgb = r / IMAGES / f"{stem}.png"
     for ext in _IMAGE_EXTS:
         cand = r / IMAGES / f"{stem}{ext}"
@@ -563,7 +611,7 @@ def load_sample(
         gt = read_gt(paths.gt)
         _check_shape(paths.gt, "ground truth", gt.shape, shape)
     return Sample(
-        stem=stem,
+        stem=paths.stem,  # a plain str (data), whatever the caller passed
         rgb=rgb,
         depth_m=depth,
         mask=mask,
@@ -632,15 +680,15 @@ class PriorInfo:
 
 
 def validate_prior_name(name: str) -> str:
-    """Return ``name`` if it is a safe prior folder name, else raise DatasetError."""
-    if not isinstance(name, str) or not _PRIOR_NAME_RE.fullmatch(name) or ".." in name:
-        raise DatasetError(f"invalid prior name {name!r}: use letters, digits, '.', '_', '-'")
-    return name
+    """Return ``name`` (a plain str) if it is a safe prior folder name (the rule of
+    :class:`PriorName`), else raise DatasetError."""
+    return str(PriorName(name))
 
 
 def prior_path(root: str | Path, name: str, stem: str) -> Path:
-    """``root/priors/<name>/<stem>.npy``."""
-    return Path(root) / PRIORS_DIR / validate_prior_name(name) / f"{validate_stem(stem)}.npy"
+    """``root/priors/<name>/<stem>.npy`` (a :class:`PriorName` and a :class:`Stem` are taken
+    as they are; other text is checked: DatasetError)."""
+    return Path(root) / PRIORS_DIR / PriorName(name) / f"{Stem(stem)}.npy"
 
 
 def list_priors(root: str | Path) -> list[str]:

@@ -365,105 +365,24 @@ def import_coco(
     """Write the masks of a COCO file ``data`` (see :func:`read_coco`) into dataset
     ``root``: for every image that matches a sample, the union of its ``category``
     annotations as an instance mask (later annotations over earlier ones). Returns the
-    per-entry report; with ``dry_run`` nothing is written."""
+    per-entry report; with ``dry_run`` nothing is written.
+
+    The stages: the category's ids, the annotations grouped by image, then per image its
+    sample found and checked, its annotations decoded, the instance mask composed and
+    written atomically."""
     r = Path(root)
-    cats = [c for c in data.get("categories", []) if isinstance(c, Mapping)]
-    named = [c.get("id") for c in cats if c.get("name") == category]
-    chosen = {ref for ref in map(_ref, named) if ref is not None}
-    if named and not chosen:
-        raise GlassReconError(f"the COCO category {category!r} needs an integer id, got "
-                              f"{', '.join(repr(x) for x in named)}")
-    if not chosen:
-        names = ", ".join(repr(c.get("name")) for c in cats) or "none"
-        raise GlassReconError(f"the COCO file has no category named {category!r} (categories: {names})")
+    chosen = _category_ids(data, category)
     stems = set(dataset.list_stems(r))
     entries: list[CocoEntry] = []
-    by_image: dict[Any, list[dict[str, Any]]] = {}
-    for a in data.get("annotations", []):
-        if not isinstance(a, Mapping):
-            entries.append(CocoEntry("annotation", "?", "error", "not a JSON object"))
-            continue
-        image_ref = _ref(a.get("image_id"))
-        if image_ref is None:
-            entries.append(CocoEntry("annotation", str(a.get("id")), "error",
-                                     f"image_id {a.get('image_id')!r} must be an integer or a string"))
-            continue
-        by_image.setdefault(image_ref, []).append(dict(a))
-    images = [img for img in data.get("images", []) if isinstance(img, Mapping)]
-    uses: dict[int | str, int] = {}
-    for img in images:
-        ref = _ref(img.get("id"))
-        if ref is not None:
-            uses[ref] = uses.get(ref, 0) + 1
+    by_image, uses = _group_annotations(data, entries)
     written = []
     seen_stems: dict[str, str] = {}
     for img in data.get("images", []):
-        if not isinstance(img, Mapping):
-            entries.append(CocoEntry("image", "?", "error", "not a JSON object"))
+        target = _coco_target(img, r, stems, by_image, uses, seen_stems, entries, overwrite=overwrite)
+        if target is None:
             continue
-        name = str(img.get("file_name", ""))
-        base = name.replace("\\", "/").rsplit("/", 1)[-1]
-        stem = Path(base).stem
-        image_ref = _ref(img.get("id"))
-        if image_ref is None:
-            entries.append(CocoEntry("image", name, "error",
-                                     f"id {img.get('id')!r} must be an integer or a string"))
-            continue
-        if uses[image_ref] > 1:  # whose annotations are whose cannot be told: none is written
-            n_anns = len(by_image.pop(image_ref, []))
-            entries.append(CocoEntry("image", name, "error",
-                                     f"image id {image_ref!r} is used by {uses[image_ref]} images "
-                                     f"({n_anns} annotation(s) ignored)"))
-            continue
-        anns = sorted(by_image.pop(image_ref, []), key=_order)
-        if img.get(UNMASKED_KEY) is True and not anns:  # exported from a sample without a mask
-            entries.append(CocoEntry("image", name, "skipped",
-                                     "not masked where it was exported (no glass marked yet): no "
-                                     "mask written", stem if stem in stems else None))
-            continue
-        if stem not in stems:
-            entries.append(CocoEntry("image", name, "skipped",
-                                     f"no sample named {stem!r} in {r} ({len(anns)} annotation(s) ignored)"))
-            continue
-        if stem in seen_stems:
-            entries.append(CocoEntry("image", name, "skipped",
-                                     f"sample {stem!r} was already matched by {seen_stems[stem]!r}", stem))
-            continue
-        seen_stems[stem] = name
-        paths = dataset.sample_paths(r, stem)
-        try:
-            h, w = dataset.read_rgb(paths.rgb).shape[:2]
-        except DatasetError as exc:
-            entries.append(CocoEntry("image", name, "error", str(exc), stem))
-            continue
-        if (img.get("width"), img.get("height")) != (w, h):
-            entries.append(CocoEntry("image", name, "error",
-                                     f"COCO size {img.get('width')}x{img.get('height')} but the "
-                                     f"sample's image is {w}x{h}", stem))
-            continue
-        if paths.mask.exists() and not overwrite:
-            entries.append(CocoEntry("image", name, "skipped",
-                                     f"{paths.mask} exists (use --overwrite to replace it)", stem))
-            continue
-        good: list[tuple[dict[str, Any], npt.NDArray[np.bool_]]] = []
-        refused = 0
-        for a in anns:
-            ref = str(a.get("id"))
-            if _ref(a.get("category_id")) not in chosen:
-                entries.append(CocoEntry("annotation", ref, "skipped",
-                                         f"category {a.get('category_id')!r} is not {category!r}", stem))
-                continue
-            try:
-                m = decode_segmentation(a.get("segmentation"), h, w)
-            except GlassReconError as exc:
-                entries.append(CocoEntry("annotation", ref, "error", f"malformed segmentation: {exc}",
-                                         stem))
-                refused += 1
-                continue
-            if not m.any():
-                entries.append(CocoEntry("annotation", ref, "skipped", "empty segmentation", stem))
-                continue
-            good.append((a, m))
+        name, stem, anns, paths, (h, w) = target
+        good, refused = _decode_annotations(anns, chosen, category, h, w, stem, entries)
         if len(good) > MAX_INSTANCE_ID:
             entries.append(CocoEntry("image", name, "error",
                                      f"{len(good)} instances; a uint8 mask holds at most {MAX_INSTANCE_ID}",
@@ -474,22 +393,7 @@ def import_coco(
                                      f"none of its {refused} {category!r} annotation(s) could be "
                                      f"read; {paths.mask} left as it is", stem))
             continue
-        ids = _assign_ids([a for a, _ in good])
-        out = np.zeros((h, w), np.uint8)
-        for mid, (_a, m) in zip(ids, good, strict=True):
-            out[m] = mid
-        left = np.bincount(out.ravel(), minlength=MAX_INSTANCE_ID + 1)
-        pixels = [int(left[mid]) for mid in ids]
-        if np.flatnonzero(left).tolist() == [0, MAX_INSTANCE_ID]:  # would read back as binary
-            out[out == MAX_INSTANCE_ID] = 1  # the only instance left (the others are covered)
-            ids = [1 if mid == MAX_INSTANCE_ID else mid for mid in ids]
-        for mid, px, (a, _m) in zip(ids, pixels, good, strict=True):
-            if px:
-                entries.append(CocoEntry("annotation", str(a.get("id")), "imported",
-                                         f"instance {mid}, {px} px", stem))
-            else:
-                entries.append(CocoEntry("annotation", str(a.get("id")), "skipped",
-                                         "covered entirely by later annotations", stem))
+        out, pixels = _compose_mask(good, h, w, stem, entries)
         stored = mask_for_storage(out, field=name)
         if not dry_run:
             with dataset.atomic_write(paths.mask) as f:
@@ -503,3 +407,151 @@ def import_coco(
             entries.append(CocoEntry("annotation", str(a.get("id")), "error",
                                      f"image_id {image_id!r} is not among the images"))
     return CocoReport(written=tuple(written), entries=tuple(entries))
+
+
+def _category_ids(data: Mapping[str, Any], category: str) -> set[int | str]:
+    """The ids of the COCO categories named ``category``; GlassReconError when there is
+    none, or none with an integer (or string) id."""
+    cats = [c for c in data.get("categories", []) if isinstance(c, Mapping)]
+    named = [c.get("id") for c in cats if c.get("name") == category]
+    chosen = {ref for ref in map(_ref, named) if ref is not None}
+    if named and not chosen:
+        raise GlassReconError(f"the COCO category {category!r} needs an integer id, got "
+                              f"{', '.join(repr(x) for x in named)}")
+    if not chosen:
+        names = ", ".join(repr(c.get("name")) for c in cats) or "none"
+        raise GlassReconError(f"the COCO file has no category named {category!r} (categories: {names})")
+    return chosen
+
+
+def _group_annotations(data: Mapping[str, Any], entries: list[CocoEntry],
+                       ) -> tuple[dict[Any, list[dict[str, Any]]], dict[int | str, int]]:
+    """The annotations by image id (a malformed one is an error entry) and how many images
+    use each id."""
+    by_image: dict[Any, list[dict[str, Any]]] = {}
+    for a in data.get("annotations", []):
+        if not isinstance(a, Mapping):
+            entries.append(CocoEntry("annotation", "?", "error", "not a JSON object"))
+            continue
+        image_ref = _ref(a.get("image_id"))
+        if image_ref is None:
+            entries.append(CocoEntry("annotation", str(a.get("id")), "error",
+                                     f"image_id {a.get('image_id')!r} must be an integer or a string"))
+            continue
+        by_image.setdefault(image_ref, []).append(dict(a))
+    uses: dict[int | str, int] = {}
+    for img in data.get("images", []):
+        if not isinstance(img, Mapping):
+            continue
+        ref = _ref(img.get("id"))
+        if ref is not None:
+            uses[ref] = uses.get(ref, 0) + 1
+    return by_image, uses
+
+
+def _coco_target(img: Any, r: Path, stems: set[str], by_image: dict[Any, list[dict[str, Any]]],
+                 uses: dict[int | str, int], seen_stems: dict[str, str], entries: list[CocoEntry], *,
+                 overwrite: bool) -> tuple[str, str, list[dict[str, Any]], dataset.SamplePaths,
+                                           tuple[int, int]] | None:
+    """The sample a COCO image is for: (file name, stem, its annotations in order, the
+    sample's paths, its (H, W)); None with an entry saying why when it is not written (no
+    such sample, an id used twice, a size that differs, a mask kept without ``overwrite``)."""
+    if not isinstance(img, Mapping):
+        entries.append(CocoEntry("image", "?", "error", "not a JSON object"))
+        return None
+    name = str(img.get("file_name", ""))
+    base = name.replace("\\", "/").rsplit("/", 1)[-1]
+    stem = Path(base).stem
+    image_ref = _ref(img.get("id"))
+    if image_ref is None:
+        entries.append(CocoEntry("image", name, "error",
+                                 f"id {img.get('id')!r} must be an integer or a string"))
+        return None
+    if uses[image_ref] > 1:  # whose annotations are whose cannot be told: none is written
+        n_anns = len(by_image.pop(image_ref, []))
+        entries.append(CocoEntry("image", name, "error",
+                                 f"image id {image_ref!r} is used by {uses[image_ref]} images "
+                                 f"({n_anns} annotation(s) ignored)"))
+        return None
+    anns = sorted(by_image.pop(image_ref, []), key=_order)
+    if img.get(UNMASKED_KEY) is True and not anns:  # exported from a sample without a mask
+        entries.append(CocoEntry("image", name, "skipped",
+                                 "not masked where it was exported (no glass marked yet): no "
+                                 "mask written", stem if stem in stems else None))
+        return None
+    if stem not in stems:
+        entries.append(CocoEntry("image", name, "skipped",
+                                 f"no sample named {stem!r} in {r} ({len(anns)} annotation(s) ignored)"))
+        return None
+    if stem in seen_stems:
+        entries.append(CocoEntry("image", name, "skipped",
+                                 f"sample {stem!r} was already matched by {seen_stems[stem]!r}", stem))
+        return None
+    seen_stems[stem] = name
+    paths = dataset.sample_paths(r, stem)
+    try:
+        h, w = dataset.read_rgb(paths.rgb).shape[:2]
+    except DatasetError as exc:
+        entries.append(CocoEntry("image", name, "error", str(exc), stem))
+        return None
+    if (img.get("width"), img.get("height")) != (w, h):
+        entries.append(CocoEntry("image", name, "error",
+                                 f"COCO size {img.get('width')}x{img.get('height')} but the "
+                                 f"sample's image is {w}x{h}", stem))
+        return None
+    if paths.mask.exists() and not overwrite:
+        entries.append(CocoEntry("image", name, "skipped",
+                                 f"{paths.mask} exists (use `overwrite` to replace it)", stem))
+        return None
+    return name, stem, anns, paths, (h, w)
+
+
+def _decode_annotations(anns: list[dict[str, Any]], chosen: set[int | str], category: str, h: int, w: int,
+                        stem: str, entries: list[CocoEntry],
+                        ) -> tuple[list[tuple[dict[str, Any], npt.NDArray[np.bool_]]], int]:
+    """The ``category`` annotations of one image with their (H, W) bool masks (another
+    category, an empty or malformed segmentation: an entry), and how many were malformed."""
+    good: list[tuple[dict[str, Any], npt.NDArray[np.bool_]]] = []
+    refused = 0
+    for a in anns:
+        ref = str(a.get("id"))
+        if _ref(a.get("category_id")) not in chosen:
+            entries.append(CocoEntry("annotation", ref, "skipped",
+                                     f"category {a.get('category_id')!r} is not {category!r}", stem))
+            continue
+        try:
+            m = decode_segmentation(a.get("segmentation"), h, w)
+        except GlassReconError as exc:
+            entries.append(CocoEntry("annotation", ref, "error", f"malformed segmentation: {exc}",
+                                     stem))
+            refused += 1
+            continue
+        if not m.any():
+            entries.append(CocoEntry("annotation", ref, "skipped", "empty segmentation", stem))
+            continue
+        good.append((a, m))
+    return good, refused
+
+
+def _compose_mask(good: list[tuple[dict[str, Any], npt.NDArray[np.bool_]]], h: int, w: int, stem: str,
+                  entries: list[CocoEntry]) -> tuple[npt.NDArray[np.uint8], list[int]]:
+    """The (H, W) uint8 instance mask of the decoded annotations (later over earlier; ids
+    from :func:`_assign_ids`, a lone 255 renumbered 1 so it does not read as binary) and the
+    pixels each kept; an entry per annotation (imported, or covered by later ones)."""
+    ids = _assign_ids([a for a, _ in good])
+    out = np.zeros((h, w), np.uint8)
+    for mid, (_a, m) in zip(ids, good, strict=True):
+        out[m] = mid
+    left = np.bincount(out.ravel(), minlength=MAX_INSTANCE_ID + 1)
+    pixels = [int(left[mid]) for mid in ids]
+    if np.flatnonzero(left).tolist() == [0, MAX_INSTANCE_ID]:  # would read back as binary
+        out[out == MAX_INSTANCE_ID] = 1  # the only instance left (the others are covered)
+        ids = [1 if mid == MAX_INSTANCE_ID else mid for mid in ids]
+    for mid, px, (a, _m) in zip(ids, pixels, good, strict=True):
+        if px:
+            entries.append(CocoEntry("annotation", str(a.get("id")), "imported",
+                                     f"instance {mid}, {px} px", stem))
+        else:
+            entries.append(CocoEntry("annotation", str(a.get("id")), "skipped",
+                                     "covered entirely by later annotations", stem))
+    return out, pixels

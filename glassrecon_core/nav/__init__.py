@@ -1,7 +1,10 @@
 """Navigation: RGB-D sequences with poses and their depth correction (:mod:`.sequence`),
 fused maps and occupancy grids (:mod:`.mapping`, Open3D on demand) and path planning
-(:mod:`.planning`)."""
+(:mod:`.planning`); ``correct --temporal`` (:mod:`.temporal`) and the per-pixel uncertainty
+maps (:mod:`.uncertainty`: :func:`uncertainty_dir` is the one rule for where ``correct``
+writes them and ``map`` finds them; :mod:`.evidence`: the map's cut)."""
 
+from .evidence import UNCERTAIN_CELLS, max_sigma_for
 from .mapping import (
     COLOURS,
     FREE,
@@ -63,6 +66,14 @@ from .sequence import (
     read_poses,
     write_poses,
 )
+from .temporal import TEMPORAL_REPORT_FILE, temporal_report_path
+from .uncertainty import (
+    UNCERTAINTY_DIR,
+    frame_uncertainty,
+    uncertainty_dir,
+    uncertainty_path,
+    write_uncertainty,
+)
 
 __all__ = [
     "COLOURS",
@@ -77,8 +88,11 @@ __all__ = [
     "PGM_OCCUPIED",
     "PGM_UNKNOWN",
     "POSES_DIR",
+    "TEMPORAL_REPORT_FILE",
     "TUM_GROUNDTRUTH",
     "TUM_RGB",
+    "UNCERTAINTY_DIR",
+    "UNCERTAIN_CELLS",
     "UNKNOWN",
     "CorrectedFrame",
     "CorrectionReport",
@@ -101,11 +115,13 @@ __all__ = [
     "drop_depth_edges",
     "estimate_floor",
     "format_tum_trajectory",
+    "frame_uncertainty",
     "inflate",
     "load_frame",
     "load_occupancy_map",
     "load_sequence",
     "matrix_to_quaternion",
+    "max_sigma_for",
     "missing_system_library",
     "occupancy_grid",
     "open3d_load_error",
@@ -115,9 +131,13 @@ __all__ = [
     "read_poses",
     "render_occupancy",
     "require_open3d",
+    "temporal_report_path",
+    "uncertainty_dir",
+    "uncertainty_path",
     "up_rotation",
     "write_occupancy_map",
     "write_plan",
     "write_png",
     "write_poses",
+    "write_uncertainty",
 ]

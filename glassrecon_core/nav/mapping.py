@@ -18,6 +18,14 @@ So glass whose depth reads *through* it (a sensor's see-through return) leaves i
 free, glass with no return leaves them unknown, and glass with a corrected depth on its
 plane makes them occupied.
 
+With a per-pixel uncertainty (``FusedMap.integrate(..., sigma_m=...)``: the one-sigma
+uncertainty of the corrected depth, ``uncertainty/<stem>.npy`` of ``correct``) only the
+samples at or under the map's cut (:func:`max_sigma_for`: max(resolution, robot radius) /
+2) are evidence: fused into the TSDF and carving free space. A sample over the cut is not
+fused and clears nothing; the cells its ray and return touch that end up neither
+occupied nor free are **unknown because uncertain** (``OccupancyGrid.uncertain``): unknown
+(-1) like any other unknown cell, never free.
+
 Map frame: the world frame turned so that ``up`` is +z (``up="+z"``: the world frame
 itself; x, y of the grid are world x, y). Grid ``data`` is (H, W) int8 with the values
 of ``nav_msgs/OccupancyGrid`` (-1 unknown, 0 free, 100 occupied) in *image* order: row 0
@@ -49,6 +57,22 @@ from glassrecon_core.camera import Intrinsics, pixel_rays
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.io.dataset import atomic_write, create_temp
 
+from .evidence import (
+    UNCERTAIN_CELLS,
+    max_sigma_for,
+    read_uncertain_cells,
+    read_uncertainty,
+    write_uncertain_cells,
+)
+from .open3d_env import (
+    OPEN3D_SYSTEM_LIBRARIES,
+    missing_system_library,
+    o3d_message,
+    open3d_load_error,
+    require_open3d,
+)
+from .uncertainty import UNCERTAINTY_DIR
+
 __all__ = [
     "COLOURS",
     "FREE",
@@ -58,6 +82,8 @@ __all__ = [
     "PGM_FREE",
     "PGM_OCCUPIED",
     "PGM_UNKNOWN",
+    "UNCERTAINTY_DIR",
+    "UNCERTAIN_CELLS",
     "UNKNOWN",
     "OPEN3D_SYSTEM_LIBRARIES",
     "FusedMap",
@@ -67,13 +93,17 @@ __all__ = [
     "drop_depth_edges",
     "estimate_floor",
     "load_occupancy_map",
+    "max_sigma_for",
     "missing_system_library",
     "occupancy_grid",
+    "read_uncertain_cells",
+    "read_uncertainty",
     "open3d_load_error",
     "render_occupancy",
     "require_open3d",
     "up_rotation",
     "write_occupancy_map",
+    "write_uncertain_cells",
 ]
 
 UpAxis = Literal["+z", "-z", "+y", "-y", "+x", "-x"]
@@ -95,62 +125,6 @@ _MAX_CELLS_SIDE = 8192
 
 class MapError(GlassReconError):
     """Mapping inputs are inconsistent (shapes, poses) or the map is empty."""
-
-
-#: Debian package of each shared library Open3D (open3d-cpu 0.20, ``readelf -d``) loads from the
-#: system; the same names as scripts/system-packages.txt's ``nav`` group (a test keeps them in step).
-OPEN3D_SYSTEM_LIBRARIES: dict[str, str] = {
-    "libusb-1.0.so.0": "libusb-1.0-0",
-    "libGL.so.1": "libgl1",
-    "libEGL.so.1": "libegl1",
-    "libX11.so.6": "libx11-6",
-    "libudev.so.1": "libudev1",
-    "libidn2.so.0": "libidn2-0",
-}
-
-_MISSING_SO = re.compile(r"(?P<lib>[^\s:/]+\.so(?:\.[0-9]+)*): cannot open shared object file")
-
-
-def missing_system_library(exc: BaseException) -> str | None:
-    """The shared library (``libusb-1.0.so.0``) that the dynamic loader could not find, as
-    named in an ImportError / OSError message, or None when the error is of another kind."""
-    m = _MISSING_SO.search(str(exc))
-    return m.group("lib") if m else None
-
-
-def open3d_load_error(exc: BaseException) -> str:
-    """One line saying why ``import open3d`` failed with ``exc`` and how to fix it: the missing
-    system library and its Debian package when the loader names one, the pip extra when Open3D
-    is not installed at all, the loader's own message otherwise."""
-    if isinstance(exc, ModuleNotFoundError) and (exc.name or "").split(".")[0] == "open3d":
-        return "Open3D is not installed: pip install 'glassrecon[nav]' (or pip install open3d-cpu)"
-    lib = missing_system_library(exc)
-    if lib is None:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        return f"Open3D is installed but cannot load: {first}"
-    pkg = OPEN3D_SYSTEM_LIBRARIES.get(lib)
-    fix = (f"apt-get install {pkg}" if pkg else
-           f"install the system package that provides {lib} (Debian: apt-file search {lib})")
-    return (f"Open3D is installed but cannot load: the system library {lib} is missing; "
-            f"install it with: {fix} (Debian/Ubuntu, as root)")
-
-
-def require_open3d() -> Any:
-    """Import Open3D, or raise GlassReconError saying what is missing (a system library and
-    its Debian package, or the ``nav`` extra) and how to install it."""
-    try:
-        import open3d as o3d  # noqa: PLC0415
-    except (ImportError, OSError) as exc:
-        raise GlassReconError(f"mapping needs Open3D. {open3d_load_error(exc)}") from exc
-    return o3d
-
-
-def _o3d_message(exc: BaseException) -> str:
-    """The message of an Open3D error on one line: without its colour codes and the C++
-    signature and source position in front of it."""
-    text = " ".join(re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).split())
-    m = re.search(r"\.(?:cpp|h|cu):\d+: (.*)$", text)
-    return (m.group(1) if m else text).strip() or type(exc).__name__
 
 
 def up_rotation(up: UpAxis) -> _F64:
@@ -177,6 +151,7 @@ class _Rays:
     origin: _F64  # (3,) world
     ends: _F32  # (M, 3) world ray ends (the return, or max depth along the ray)
     hit: npt.NDArray[np.bool_]  # (M,) True where the end is a return
+    certain: npt.NDArray[np.bool_]  # (M,) False where the sample's sigma is over the map's cut
 
 
 class FusedMap:
@@ -190,12 +165,16 @@ class FusedMap:
     its 8 neighbours by more than this fraction of its depth is dropped before fusion
     (flying pixels: a prior's blurred depth edges, a sensor's mixed returns); None keeps
     every pixel. ray_budget: about this many pixels per frame are kept for free-space
-    carving.
+    carving. max_sigma_m: the uncertainty cut, meters (default :func:`max_sigma_for` of a
+    0.05 m grid): a pixel whose ``sigma_m`` (see :meth:`integrate`) is above it is left out
+    of the TSDF and its ray clears nothing; it only marks the cells it saw as
+    unknown-because-uncertain (:attr:`OccupancyGrid.uncertain`). Open3D's TSDF takes no
+    per-pixel weights, so this cut is the weighting: 1 at or under the cut, 0 above it.
     """
 
     def __init__(self, *, voxel_m: float = 0.02, trunc_m: float | None = None, max_depth_m: float = 5.0,
                  device: str = "CPU:0", min_weight: float = 1.0, edge_jump_rel: float | None = 0.1,
-                 ray_budget: int = 4800) -> None:
+                 ray_budget: int = 4800, max_sigma_m: float | None = None) -> None:
         if not (isinstance(voxel_m, int | float) and math.isfinite(voxel_m) and 0.002 <= voxel_m <= 1.0):
             raise MapError(f"voxel size must be in [0.002, 1] m, got {voxel_m!r}")
         trunc = 4.0 * voxel_m if trunc_m is None else trunc_m
@@ -209,6 +188,13 @@ class FusedMap:
             raise MapError(f"edge_jump_rel must be positive or None, got {edge_jump_rel!r}")
         if isinstance(ray_budget, bool) or not isinstance(ray_budget, int) or ray_budget < 1:
             raise MapError(f"ray budget must be a positive integer, got {ray_budget!r}")
+        cut = max_sigma_for(0.05) if max_sigma_m is None else max_sigma_m
+        if not (isinstance(cut, int | float) and math.isfinite(cut) and cut > 0):
+            raise MapError(f"the uncertainty cut must be a positive number of meters, got {max_sigma_m!r}")
+        self.max_sigma_m = float(cut)
+        #: pixels with depth given to :meth:`integrate` with a sigma map, and those over the cut
+        self.sigma_pixels = [0, 0]
+        self._fused_any = False  # Open3D cannot extract from a grid that never took a pixel
         self.voxel_m = float(voxel_m)
         self.trunc_m = float(trunc)
         self.max_depth_m = float(max_depth_m)
@@ -224,7 +210,7 @@ class FusedMap:
         try:
             self._dev = o3c.Device(device)
         except RuntimeError as exc:
-            raise MapError(f"Open3D device {device!r} is not available ({_o3d_message(exc)})") from None
+            raise MapError(f"Open3D device {device!r} is not available ({o3d_message(exc)})") from None
         if self._dev.get_type() == o3c.Device.DeviceType.CUDA and not o3c.cuda.is_available():
             raise MapError(f"Open3D device {device!r} is not available: this Open3D has no CUDA "
                            "(an open3d-cpu build) or sees no GPU; use CPU:0")
@@ -235,7 +221,7 @@ class FusedMap:
                 attr_channels=((1), (1), (3)), voxel_size=self.voxel_m,
                 block_resolution=8, block_count=20000, device=self._dev)
         except RuntimeError as exc:  # e.g. "Unimplemented device"
-            raise MapError(f"Open3D device {device!r} cannot hold the map ({_o3d_message(exc)})") from None
+            raise MapError(f"Open3D device {device!r} cannot hold the map ({o3d_message(exc)})") from None
 
     @property
     def n_frames(self) -> int:
@@ -256,10 +242,13 @@ class FusedMap:
         T_world_camera: npt.ArrayLike,  # noqa: N803
         *,
         rgb: npt.NDArray[np.uint8] | None = None,
+        sigma_m: npt.NDArray[np.floating[Any]] | None = None,
     ) -> None:
         """Integrate one frame: depth_m (H, W) float meters (0 / non-finite = none),
         intrinsics of that size, T_world_camera (4, 4) camera -> world, rgb (H, W, 3)
-        uint8 or None (grey)."""
+        uint8 or None (grey), sigma_m (H, W) float meters, the depth's one-sigma
+        uncertainty, or None (every pixel certain): pixels above ``max_sigma_m`` are not
+        fused and clear nothing."""
         d = np.asarray(depth_m, dtype=np.float32)
         if d.shape != intrinsics.shape:
             raise MapError(f"depth is {d.shape[-1]}x{d.shape[0]} but intrinsics are "
@@ -270,6 +259,18 @@ class FusedMap:
         d = np.where(np.isfinite(d) & (d > 0), d, 0.0).astype(np.float32)
         if self.edge_jump_rel is not None:
             d = drop_depth_edges(d, self.edge_jump_rel)
+        certain = np.ones(d.shape, dtype=bool)
+        if sigma_m is not None:
+            s = np.asarray(sigma_m, dtype=np.float32)
+            if s.shape != d.shape:
+                raise MapError(f"uncertainty has shape {s.shape} but depth is {d.shape[1]}x{d.shape[0]}")
+            if not np.isfinite(s).all() or (s < 0).any():
+                raise MapError("uncertainty must be finite and >= 0 meters")
+            certain = s <= np.float32(self.max_sigma_m)
+            self.sigma_pixels[0] += int((d > 0).sum())
+            self.sigma_pixels[1] += int(((d > 0) & ~certain).sum())
+        rays = self._frame_rays(d, intrinsics, t, certain)
+        d = np.where(certain, d, np.float32(0.0)).astype(np.float32)
         if rgb is None:
             rgb = np.full((*d.shape, 3), 128, dtype=np.uint8)
         elif rgb.shape != (*d.shape, 3):
@@ -284,32 +285,37 @@ class FusedMap:
         ee = o3c.Tensor(t_cw, o3c.float64)
         mult = self.trunc_m / self.voxel_m
         if (d > 0).any():
+            self._fused_any = True
             coords = self._vol.compute_unique_block_coordinates(
                 dt, kk, ee, depth_scale=1.0, depth_max=self.max_depth_m, trunc_voxel_multiplier=mult)
             self._vol.integrate(coords, dt, ct, kk, kk, ee, depth_scale=1.0, depth_max=self.max_depth_m,
                                 trunc_voxel_multiplier=mult)
-        self._rays.append(self._frame_rays(d, intrinsics, t))
+        self._rays.append(rays)
         self._cloud = None
 
-    def _frame_rays(self, d: _F32, intr: Intrinsics, t: _F64) -> _Rays:
+    def _frame_rays(self, d: _F32, intr: Intrinsics, t: _F64, certain: npt.NDArray[np.bool_]) -> _Rays:
         h, w = d.shape
         stride = max(1, int(round(math.sqrt(h * w / self.ray_budget))))
         vv, uu = np.mgrid[stride // 2:h:stride, stride // 2:w:stride]
         z = d[vv, uu].ravel()
         ok = z > 0
+        sure = certain[vv, uu].ravel()[ok]
         rays = pixel_rays(intr, uu.ravel()[ok], vv.ravel()[ok])
         z = z[ok].astype(np.float64)
         hit = z <= self.max_depth_m
         zc = np.minimum(z, self.max_depth_m)
         pc = rays * zc[:, None]
         pw = pc @ t[:3, :3].T + t[:3, 3]
-        return _Rays(origin=t[:3, 3].copy(), ends=pw.astype(np.float32), hit=hit)
+        return _Rays(origin=t[:3, 3].copy(), ends=pw.astype(np.float32), hit=hit, certain=sure)
 
     def surface_points(self) -> tuple[_F64, _F64, _F32 | None]:
         """Fused surface points (N, 3) float64 meters (world), their normals (N, 3)
         float64 (zeros when Open3D gives none) and colours (N, 3) float32 in [0, 1] or
         None."""
         if self._cloud is not None:
+            return self._cloud
+        if not self._fused_any:  # every pixel was over the uncertainty cut (or no depth)
+            self._cloud = (np.zeros((0, 3)), np.zeros((0, 3)), None)
             return self._cloud
         pcd = self._vol.extract_point_cloud(weight_threshold=self.min_weight).to_legacy()
         pts = np.asarray(pcd.points, dtype=np.float64).reshape(-1, 3)
@@ -373,13 +379,16 @@ class OccupancyGrid:
     data: (H, W) int8, -1 unknown, 0 free, 100 occupied; row 0 = top (largest y).
     resolution_m: cell side, meters. origin: (x, y, yaw) of the lower-left corner of the
     lower-left cell, meters / radians (map frame). info: free-form provenance (written
-    to map_info.json by the CLI, not to map.yaml).
+    to map_info.json by the CLI, not to map.yaml). uncertain: (H, W) bool, the unknown
+    cells whose only evidence was depth over the uncertainty cut (None: not known, e.g. a
+    map read from its files alone); they are unknown in ``data`` like any other.
     """
 
     data: npt.NDArray[np.int8]
     resolution_m: float
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     info: dict[str, Any] = field(default_factory=dict, compare=False)
+    uncertain: npt.NDArray[np.bool_] | None = field(default=None, compare=False)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -526,6 +535,7 @@ def occupancy_grid(
 
     occ_count = np.bincount(flat_index(sp[:, :2]), minlength=n_cells)
     free_img = np.zeros((hc, wc), dtype=np.uint8)
+    unsure_img = np.zeros((hc, wc), dtype=np.uint8)  # seen by samples over the uncertainty cut only
     sub = 16  # OpenCV fixed-point: 4 fractional bits
     for ray, e in zip(fused._rays, ends, strict=True):
         if e.shape[0] == 0:
@@ -534,7 +544,11 @@ def occupancy_grid(
         vec = e - o
         length = np.linalg.norm(vec, axis=1)
         u = vec / np.maximum(length, 1e-9)[:, None]
-        stop = np.where(ray.hit, length - res, length)  # stop short of the return
+        # a certain ray stops short of its return; an uncertain one marks up to it, and its return
+        stop = np.where(ray.hit & ray.certain, length - res, length)
+        back = ray.hit & ~ray.certain & (e[:, 2] >= zlo) & (e[:, 2] <= zhi)
+        if back.any():
+            unsure_img.ravel()[flat_index(e[back, :2])] = 1
         # the part of each ray inside the height band: t in [t0, t1] (meters along it)
         dz = u[:, 2]
         flat = np.abs(dz) < 1e-9
@@ -554,15 +568,20 @@ def occupancy_grid(
         py = hc - (seg[..., 1] - oy) / res - 0.5
         fixed_f = np.clip(np.round(np.stack([px, py], axis=-1) * sub), -(2**20), 2**20)
         fixed = fixed_f.astype(np.int32).reshape(-1, 2, 1, 2)
-        cv2.polylines(free_img, list(fixed), False, 1, thickness=1, lineType=cv2.LINE_8, shift=4)
+        sure = ray.certain[ok]
+        for img, pick in ((free_img, sure), (unsure_img, ~sure)):
+            if pick.any():
+                cv2.polylines(img, list(fixed[pick]), False, 1, thickness=1, lineType=cv2.LINE_8, shift=4)
     free_seen = free_img.ravel() > 0
     data = np.full(n_cells, UNKNOWN, dtype=np.int8)
     data[free_seen] = FREE
     data[occ_count >= min_points] = OCCUPIED
+    uncertain = (data == UNKNOWN) & (unsure_img.ravel() > 0)
     info = {"floor_z": fz, "band_m": [lo, hi], "up": up, "min_points": min_points,
             "frames": fused.n_frames, "voxel_m": fused.voxel_m, "max_depth_m": fused.max_depth_m,
-            "min_weight": fused.min_weight}
-    return OccupancyGrid(data=data.reshape(hc, wc), resolution_m=res, origin=(ox, oy, 0.0), info=info)
+            "min_weight": fused.min_weight, "max_sigma_m": fused.max_sigma_m}
+    return OccupancyGrid(data=data.reshape(hc, wc), resolution_m=res, origin=(ox, oy, 0.0), info=info,
+                         uncertain=uncertain.reshape(hc, wc))
 
 
 # ---------------------------------------------------------------- map_server files
@@ -718,7 +737,7 @@ def load_occupancy_map(yaml_path: str | Path) -> OccupancyGrid:
 
 #: RGB colours of the map drawings.
 COLOURS: dict[str, tuple[int, int, int]] = {
-    "free": (255, 255, 255), "unknown": (205, 205, 205), "occupied": (0, 0, 0),
+    "free": (255, 255, 255), "unknown": (205, 205, 205), "uncertain": (150, 150, 150), "occupied": (0, 0, 0),
     "inflated": (250, 214, 214), "path": (220, 20, 20), "start": (20, 160, 40), "goal": (30, 80, 220),
     "glass": (0, 170, 200), "opening": (240, 150, 0),
 }
@@ -727,12 +746,15 @@ COLOURS: dict[str, tuple[int, int, int]] = {
 def render_occupancy(grid: OccupancyGrid, *, scale: int = 4,
                      inflated: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.uint8]:
     """RGB image (H * scale, W * scale, 3) uint8 of the grid: free white, unknown grey,
-    occupied black; ``inflated`` (H, W) bool: free cells in it light red (too close to an
-    obstacle for the robot)."""
+    unknown-because-uncertain (``grid.uncertain``) darker grey, occupied black;
+    ``inflated`` (H, W) bool: free cells in it light red (too close to an obstacle for the
+    robot)."""
     if isinstance(scale, bool) or not isinstance(scale, int) or not 1 <= scale <= 32:
         raise MapError(f"scale must be an integer in [1, 32], got {scale!r}")
     img = np.empty((*grid.shape, 3), dtype=np.uint8)
     img[...] = COLOURS["unknown"]
+    if grid.uncertain is not None and grid.uncertain.shape == grid.shape:
+        img[grid.uncertain & grid.unknown] = COLOURS["uncertain"]
     img[grid.free] = COLOURS["free"]
     if inflated is not None:
         img[inflated & grid.free] = COLOURS["inflated"]

@@ -29,7 +29,7 @@ import json
 import math
 import re
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -44,6 +44,7 @@ from glassrecon_core.camera import Intrinsics
 from glassrecon_core.conventions import finite_or_none, sensor_valid
 from glassrecon_core.errors import DatasetError, GlassReconError
 from glassrecon_core.io.dataset import (
+    Sample,
     atomic_write,
     list_stems,
     load_sample,
@@ -55,6 +56,15 @@ from glassrecon_core.io.dataset import (
     write_depth_png,
     write_json,
 )
+from glassrecon_core.nav.temporal import (
+    TEMPORAL_MODES,
+    PoseCheck,
+    TemporalCorrector,
+    TemporalMode,
+    TemporalResult,
+    temporal_report_path,
+)
+from glassrecon_core.nav.uncertainty import frame_uncertainty, write_uncertainty
 
 __all__ = [
     "CORRECTED_DIR",
@@ -488,7 +498,9 @@ def correct_frame(
 class CorrectionReport:
     """What :func:`correct_sequence` did: out_dir; written: stems written; failed:
     (stem, reason) of frames that could not be aligned; per-frame fits (stem -> scale,
-    shift, inlier fraction); prior, method, space; seconds per frame (align + write)."""
+    shift, inlier fraction); prior, method, space; seconds per frame (align + write);
+    temporal: the temporal_report.json frames (``correct --temporal``), alone: (stem,
+    reason) of the frames it corrected alone (no pose, pose jump)."""
 
     out_dir: Path
     written: tuple[str, ...]
@@ -498,6 +510,8 @@ class CorrectionReport:
     method: str
     space: str
     seconds: tuple[float, ...]
+    temporal: tuple[dict[str, Any], ...] = ()
+    alone: tuple[tuple[str, str | None], ...] = ()
 
 
 _FrameOutcome = tuple[str, dict[str, float | None] | None, str | None, float]
@@ -505,27 +519,48 @@ _FrameOutcome = tuple[str, dict[str, float | None] | None, str | None, float]
 MapFrames = Callable[[Callable[[str], _FrameOutcome], Sequence[str]], Iterable[_FrameOutcome]]
 
 
+def _load_and_correct(r: Path, stem: str, *, prior: str, space: Space, keep_raw: bool,
+                      depth_scale: float | None,
+                      request: AlignRequest) -> tuple[Sample, _F32, CorrectedFrame]:
+    """Read frame ``stem`` and its prior, correct it alone: (sample, prior, corrected)."""
+    s = load_sample(r, stem, depth_scale=depth_scale,
+                    require_mask=request.use_mask or uses_glass_mask(request.method))
+    p = read_prior(r, prior, stem, shape=s.shape)
+    c = correct_frame(p, s.depth_m, space=space, mask=s.mask, keep_raw=keep_raw,
+                      request=request, intrinsics=s.intrinsics)
+    return s, p, c
+
+
+def _fit_record(c: CorrectedFrame) -> dict[str, float | None]:
+    d = c.alignment.diagnostics
+    return {"scale": c.alignment.scale, "shift": c.alignment.shift,
+            "inlier_fraction": finite_or_none(d.inlier_fraction),
+            "kept_raw_fraction": float(c.kept_raw.mean()),
+            "mask_used": float(d.mask_used)}
+
+
 def _correct_one(r: Path, stem: str, *, prior: str, space: Space, out: Path, keep_raw: bool,
                  depth_scale: float | None, request: AlignRequest) -> _FrameOutcome:
-    """Correct and write one frame: (stem, fit or None, error or None, seconds)."""
+    """Correct and write one frame (depth and uncertainty): (stem, fit or None, error or
+    None, seconds)."""
     import time
 
     t0 = time.perf_counter()
     try:  # a bad frame (unreadable depth, missing prior) is reported, never ends the run
-        s = load_sample(r, stem, depth_scale=depth_scale,
-                        require_mask=request.use_mask or uses_glass_mask(request.method))
-        p = read_prior(r, prior, stem, shape=s.shape)
-        c = correct_frame(p, s.depth_m, space=space, mask=s.mask, keep_raw=keep_raw,
-                          request=request, intrinsics=s.intrinsics)
+        s, _, c = _load_and_correct(r, stem, prior=prior, space=space, keep_raw=keep_raw,
+                                    depth_scale=depth_scale, request=request)
     except GlassReconError as exc:
         return stem, None, str(exc), time.perf_counter() - t0
     write_depth_png(corrected_depth_path(r, stem, out_dir=out), c.depth_m, s.depth_scale)
-    d = c.alignment.diagnostics
-    fit = {"scale": c.alignment.scale, "shift": c.alignment.shift,
-           "inlier_fraction": finite_or_none(d.inlier_fraction),
-           "kept_raw_fraction": float(c.kept_raw.mean()),
-           "mask_used": float(d.mask_used)}
-    return stem, fit, None, time.perf_counter() - t0
+    write_uncertainty(r, stem, _stored_uncertainty(c.depth_m, s), out_dir=out)
+    return stem, _fit_record(c), None, time.perf_counter() - t0
+
+
+def _stored_uncertainty(depth_m: _F32, s: Sample, temporal_m: _F32 | None = None) -> _F32:
+    """The uncertainty of the depth as written (uint16 PNG: 0 exactly where it reads 0)."""
+    q = np.round(np.asarray(depth_m, dtype=np.float64) * s.depth_scale)
+    written = np.where((q >= 1) & (q <= 65535), depth_m, np.float32(0.0)).astype(np.float32)
+    return frame_uncertainty(written, s.depth_m, glass_mask=s.mask, temporal_m=temporal_m)
 
 
 def correct_sequence(
@@ -543,6 +578,7 @@ def correct_sequence(
     on_progress: Callable[[int, int], None] | None = None,
     request: AlignRequest | None = None,
     map_frames: MapFrames | None = None,
+    temporal: TemporalMode | None = None,
 ) -> CorrectionReport:
     """Correct every frame of ``root`` (or ``stems``) with precomputed prior ``prior``
     (``priors/<prior>/<stem>.npy``); write ``out_dir/<stem>.png`` (default
@@ -554,7 +590,14 @@ def correct_sequence(
     blind, as published). Frames whose alignment fails are listed in ``failed`` and
     written nowhere. map_frames: runs the per-frame function (picklable) over the stems
     and returns its results in order (default: the builtin ``map``, here; the CLI passes
-    one that runs them in worker processes or on a cluster)."""
+    one that runs them in worker processes or on a cluster). Every written frame also gets
+    its uncertainty map (:mod:`glassrecon_core.nav.uncertainty`).
+
+    temporal: ``causal`` or ``both`` checks and fixes each frame against the earlier (and,
+    with ``both``, later) frames fused with the poses (:mod:`glassrecon_core.nav.temporal`),
+    in walk order in this process (map_frames is not used), and writes
+    ``temporal_report.json`` (:func:`~glassrecon_core.nav.temporal.temporal_report_path`);
+    the report's ``temporal`` holds its frames, ``alone`` the frames corrected alone."""
     r = Path(root)
     if request is None:
         if space not in ("auto", "depth", "disparity"):
@@ -571,7 +614,16 @@ def correct_sequence(
     secs: list[float] = []
     work = functools.partial(_correct_one, r, prior=prior, space=sp, out=out, keep_raw=keep_raw,
                              depth_scale=depth_scale, request=request)
-    for i, (stem, fit, err, seconds) in enumerate((map_frames or map)(work, names)):
+    tframes: list[dict[str, Any]] = []
+    if temporal is not None:
+        if temporal not in TEMPORAL_MODES:
+            raise GlassReconError(f"correct: temporal must be causal or both, got {temporal!r}")
+        outcomes: Iterable[_FrameOutcome] = _correct_temporal(
+            r, names, prior=prior, space=sp, out=out, keep_raw=keep_raw, depth_scale=depth_scale,
+            request=request, mode=temporal, frames=tframes)
+    else:
+        outcomes = (map_frames or map)(work, names)
+    for i, (stem, fit, err, seconds) in enumerate(outcomes):
         if fit is None:
             failed.append((stem, str(err)))
         else:
@@ -585,6 +637,113 @@ def correct_sequence(
         "prior": prior, "method": method, "space": sp, "use_mask": use_mask, "keep_raw": keep_raw,
         "seed": request.seed, "request": request.with_space(sp).to_dict(), "frames": fits,
         "failed": [{"stem": s, "error": e} for s, e in failed],
+        **({"temporal": temporal} if temporal is not None else {}),
     })
+    if temporal is not None:
+        write_json(temporal_report_path(r, out_dir), _temporal_summary(tframes, mode=temporal, method=method))
     return CorrectionReport(out_dir=out, written=tuple(written), failed=tuple(failed), fits=fits,
-                            prior=prior, method=method, space=sp, seconds=tuple(secs))
+                            prior=prior, method=method, space=sp, seconds=tuple(secs),
+                            temporal=tuple(tframes),
+                            alone=tuple((f["stem"], f["reason"]) for f in tframes if f["alone"]))
+
+
+def _temporal_summary(frames: list[dict[str, Any]], *, mode: str, method: str) -> dict[str, Any]:
+    """The temporal_report.json document."""
+    cons = [f["consistency"] for f in frames if f["consistency"] is not None]
+    return {"mode": mode, "method": method, "frames": frames, "summary": {
+        "frames": len(frames),
+        "refit": sum(1 for f in frames if f["refit"]),
+        "frames_with_replaced_pixels": sum(1 for f in frames if f["pixels_replaced"] > 0),
+        "pixels_replaced": sum(int(f["pixels_replaced"]) for f in frames),
+        "alone": sum(1 for f in frames if f["alone"]),
+        "mean_consistency": float(np.mean(cons)) if cons else None,
+        "min_consistency": float(np.min(cons)) if cons else None,
+    }}
+
+
+_Loaded = tuple[Sample, _F32, CorrectedFrame]
+
+
+def _temporal_step(tc: TemporalCorrector, i: int, got: _Loaded, pose: _F64 | None, *, space: Space,
+                   keep_raw: bool, request: AlignRequest) -> tuple[TemporalResult | None, PoseCheck]:
+    """Frame i through the corrector (checked, stepped, stored); None when corrected alone."""
+    s, p, c = got
+    pc = tc.check_pose(i, pose)
+    if pc.alone or pose is None:
+        return None, pc
+
+    def refit(raw_m: _F32) -> _F32:
+        return correct_frame(p, raw_m, space=space, mask=s.mask, keep_raw=keep_raw, request=request,
+                             intrinsics=s.intrinsics).depth_m
+
+    res = tc.step(i, c.depth_m, s.depth_m, s.intrinsics, pose, refit=refit)
+    tc.add(i, res.evidence_m(), s.intrinsics, pose)  # not its replaced pixels: they came from the store
+    return res, pc
+
+
+def _merge_both(fwd: TemporalResult, bwd: TemporalResult | None) -> TemporalResult:
+    """``both``: the forward (causal) result, plus the pixels only the backward pass replaced."""
+    if bwd is None or not bwd.pixels_replaced:
+        return fwd
+    add = (bwd.depth_m != fwd.depth_m) & (bwd.disagreement_m > 0) & (fwd.disagreement_m <= 0)
+    if not add.any():
+        return fwd
+    d = np.where(add, bwd.depth_m, fwd.depth_m).astype(np.float32)
+    g = np.where(add, bwd.disagreement_m, fwd.disagreement_m).astype(np.float32)
+    return replace(fwd, depth_m=d, disagreement_m=g, pixels_replaced=fwd.pixels_replaced + int(add.sum()))
+
+
+def _correct_temporal(r: Path, names: Sequence[str], *, prior: str, space: Space, out: Path,
+                      keep_raw: bool, depth_scale: float | None, request: AlignRequest,
+                      mode: TemporalMode, frames: list[dict[str, Any]]) -> Iterable[_FrameOutcome]:
+    """Correct ``names`` in walk order with the temporal step; yields each frame's outcome
+    after writing it, appends its report entry to ``frames``. ``causal`` reads frame i's
+    files only when it corrects frame i, after the earlier ones; ``both`` corrects every
+    frame alone first, runs the temporal step backwards (later frames first), then forwards,
+    and adds to the forward result the pixels only the backward pass replaced."""
+    import time
+
+    poses = read_poses(r, names)
+
+    def load(stem: str) -> _Loaded | str:
+        try:
+            return _load_and_correct(r, stem, prior=prior, space=space, keep_raw=keep_raw,
+                                     depth_scale=depth_scale, request=request)
+        except GlassReconError as exc:
+            return str(exc)
+
+    kw: dict[str, Any] = {"space": space, "keep_raw": keep_raw, "request": request}
+    loaded: dict[int, _Loaded | str] = {}
+    backward: dict[int, TemporalResult | None] = {}
+    if mode == "both":
+        loaded = {i: load(stem) for i, stem in enumerate(names)}
+        tb = TemporalCorrector()
+        n = len(names)
+        for i in reversed(range(n)):
+            got = loaded[i]
+            if not isinstance(got, str):  # indices mirrored: the pose check sees a forward walk
+                backward[i] = _temporal_step(tb, n - 1 - i, got, poses.get(names[i]), **kw)[0]
+    tc = TemporalCorrector()
+    for i, stem in enumerate(names):
+        t0 = time.perf_counter()
+        got = loaded.pop(i) if i in loaded else load(stem)
+        if isinstance(got, str):
+            yield stem, None, got, time.perf_counter() - t0
+            continue
+        s, _, c = got
+        res, pc = _temporal_step(tc, i, got, poses.get(stem), **kw)
+        if res is not None and mode == "both":
+            res = _merge_both(res, backward.pop(i, None))
+        d = c.depth_m if res is None else res.depth_m
+        write_depth_png(corrected_depth_path(r, stem, out_dir=out), d, s.depth_scale)
+        write_uncertainty(r, stem, _stored_uncertainty(d, s, None if res is None else res.disagreement_m),
+                          out_dir=out)
+        frames.append({
+            "stem": stem, "scale": c.alignment.scale, "shift": c.alignment.shift,
+            "consistency": None if res is None else finite_or_none(res.consistency),
+            "scale_vs_fused": None if res is None else finite_or_none(res.scale_vs_fused),
+            "refit": bool(res is not None and res.refit),
+            "pixels_replaced": 0 if res is None else res.pixels_replaced,
+            "alone": pc.alone, "reason": pc.reason,
+        })
+        yield stem, _fit_record(c), None, time.perf_counter() - t0

@@ -1,6 +1,7 @@
 """The ring plane of a suggestion: depth residuals along the rays, weighted MSAC with
-local optimisation, and least-squares refits (:func:`~glassrecon_core.planes.fit_plane`);
-the mask's hull polygon and points along its sides. Used by :mod:`.frames`."""
+local optimisation, its three-point hypotheses (:func:`~glassrecon_core.planes.planes_through`)
+and least-squares refits (:func:`~glassrecon_core.planes.fit_plane`), so every plane is made
+in planes.py; the mask's hull polygon and points along its sides. Used by :mod:`.frames`."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
 from glassrecon_core.errors import DegenerateGeometryError
-from glassrecon_core.planes import Plane, fit_plane
+from glassrecon_core.planes import Plane, fit_plane, planes_through
 
 __all__ = ["depth_residual", "hull_polygon", "msac_plane", "refit_plane", "side_samples"]
 
@@ -66,15 +67,7 @@ def msac_plane(pts: _F64, rays: _F64, tau: _F64, w: _F64, near: npt.NDArray[np.b
     prob = w / w.sum()
     idx = np.concatenate([rng.integers(0, n, size=(half, 3)),
                           rng.choice(n, size=(iterations - half, 3), p=prob)])
-    a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
-    nrm = np.cross(b - a, c - a)
-    ln = np.linalg.norm(nrm, axis=1)
-    good = ln > 1e-12
-    nrm = nrm / np.where(good, ln, 1.0)[:, None]
-    off = -np.einsum("ij,ij->i", nrm, a)
-    flip = off < 0  # orient every hypothesis as Plane does: the camera on the positive side
-    nrm[flip] *= -1.0
-    off[flip] *= -1.0
+    nrm, off, good = planes_through(pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]])
     wn = w * near
     t2 = tau[:, None]
 

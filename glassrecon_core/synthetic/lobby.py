@@ -69,6 +69,7 @@ __all__ = [
     "SequenceConfig",
     "SyntheticFrame",
     "SyntheticSequence",
+    "failing_frames",
     "generate_sequence",
     "load_layout",
     "write_synthetic_sequence",
@@ -94,7 +95,10 @@ class SequenceConfig:
     what is behind; ``no_return``: 0; ``mixed``: blobs of both). noise: sensor noise,
     holes and edge dropouts. prior_quality: how badly the synthetic priors err.
     depth_scale: uint16 units per meter of the depth PNGs. camera_height_m: camera height
-    above the floor, meters. fps: frame rate (timestamps), Hz.
+    above the floor, meters. fps: frame rate (timestamps), Hz. prior_failures: how many
+    frames get a prior that sees *through* the glass (reads the surface behind every pane
+    in view, as real networks do now and then): the ones with the most glass in view
+    (ties: the earlier frame), so the choice is fixed by the seed and the walk.
     """
 
     width: int = 160
@@ -106,6 +110,7 @@ class SequenceConfig:
     depth_scale: float = DEFAULT_DEPTH_SCALE
     camera_height_m: float = 1.2
     fps: float = 10.0
+    prior_failures: int = 0
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
@@ -130,6 +135,9 @@ class SequenceConfig:
                 f"SequenceConfig.camera_height_m must be in [0.3, 2.0], got {self.camera_height_m!r}")
         if not (isinstance(self.fps, int | float) and math.isfinite(self.fps) and self.fps > 0):
             raise GlassReconError(f"SequenceConfig.fps must be positive, got {self.fps!r}")
+        k = self.prior_failures
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            raise GlassReconError(f"SequenceConfig.prior_failures must be a non-negative integer, got {k!r}")
 
 
 @dataclass(frozen=True)
@@ -221,7 +229,8 @@ class SyntheticFrame:
     """One frame: the dataset sample (rgb, sensor depth_m, mask, intrinsics, depth_scale,
     gt_depth_m (H, W) float32 meters), true_depth_m (H, W) float32 meters (first surface,
     glass included), the two relative priors (H, W) float32, the pose ``T_world_camera``
-    (4, 4) float64 and the timestamp, seconds."""
+    (4, 4) float64 and the timestamp, seconds. prior_failure: the priors of this frame see
+    through the glass (:attr:`SequenceConfig.prior_failures`)."""
 
     sample: Sample
     true_depth_m: _F32
@@ -229,6 +238,7 @@ class SyntheticFrame:
     prior_disparity: _F32
     T_world_camera: _F64  # noqa: N815 - the standard name
     timestamp_s: float
+    prior_failure: bool = False
 
 
 @dataclass(frozen=True)
@@ -372,6 +382,27 @@ def _pose(x: float, y: float, yaw: float, height: float, pitch_deg: float) -> tu
     return cam, r_wc, t
 
 
+def _glass_counts(scene: Scene, poses: list[tuple[_F64, _F64]]) -> npt.NDArray[np.int64]:
+    """Glass pixels in view per frame, counted on a quarter-size image (cheap, and the same
+    count for the same seed and walk)."""
+    intr = scene.intr
+    w, h = max(12, intr.width // 4), max(12, intr.height // 4)
+    sx, sy = w / intr.width, h / intr.height
+    small = Intrinsics(fx=intr.fx * sx, fy=intr.fy * sy, cx=(intr.cx + 0.5) * sx - 0.5,
+                       cy=(intr.cy + 0.5) * sy - 0.5, width=w, height=h)
+    return np.array([int((render_geometry(replace(scene, cam_pos=c, r_wc=r), small).glass >= 0).sum())
+                     for c, r in poses], dtype=np.int64)
+
+
+def failing_frames(counts: npt.ArrayLike, k: int) -> npt.NDArray[np.int64]:
+    """Indices (sorted) of the ``k`` frames with the most glass pixels ``counts`` (N,), ties
+    to the earlier frame; frames without glass are never chosen (a prior cannot see through
+    glass that is not there)."""
+    c = np.asarray(counts, dtype=np.int64).reshape(-1)
+    order = np.argsort(-c, kind="stable")[:max(0, int(k))]
+    return np.sort(order[c[order] > 0])
+
+
 def generate_sequence(seed: int, *, frames: int, config: SequenceConfig = SequenceConfig(),
                       stem_prefix: str = "frame_") -> SyntheticSequence:
     """Render a walk of ``frames`` frames through a glass lobby, deterministic in ``seed``
@@ -389,11 +420,16 @@ def generate_sequence(seed: int, *, frames: int, config: SequenceConfig = Sequen
     pitches = -8.0 + path_rng.uniform(-2.0, 2.0, frames)
     n_panes = len(scene.panes)
     width = max(4, len(str(frames - 1)))
+    views = [_pose(float(poses[i, 0]), float(poses[i, 1]), float(poses[i, 2]), float(heights[i]),
+                   float(pitches[i])) for i in range(frames)]
+    fail: set[int] = set()
+    if config.prior_failures:
+        fail = set(failing_frames(_glass_counts(scene, [(c, r) for c, r, _ in views]),
+                                  config.prior_failures).tolist())
     out = []
     for i, child in enumerate(s_frames.spawn(frames)):
         rng = np.random.default_rng(child)
-        cam, r_wc, t_wc = _pose(float(poses[i, 0]), float(poses[i, 1]), float(poses[i, 2]),
-                                float(heights[i]), float(pitches[i]))
+        cam, r_wc, t_wc = views[i]
         view = replace(scene, cam_pos=cam, r_wc=r_wc)
         geo = render_geometry(view, scene.intr)
         sensor = sensor_depth(geo, view, rng, config.noise, config.depth_scale)
@@ -403,12 +439,13 @@ def generate_sequence(seed: int, *, frames: int, config: SequenceConfig = Sequen
         gt = glass_ground_truth(sensor, mask, scene.intr,
                                 {ids[k]: Plane(*camera_plane(p, view)) for k, p in enumerate(view.panes)})
         p_depth, _, _ = make_prior(geo.t, geo.behind_t, geo.glass, n_panes, config.prior_quality, "depth",
-                                    rng)
+                                    rng, fail_glass=i in fail)
         p_disp, _, _ = make_prior(geo.t, geo.behind_t, geo.glass, n_panes, config.prior_quality,
-                                   "disparity", rng)
+                                   "disparity", rng, fail_glass=i in fail)
         sample = Sample(stem=f"{stem_prefix}{i:0{width}d}", rgb=rgb, depth_m=sensor, mask=mask,
                         intrinsics=scene.intr, depth_scale=float(config.depth_scale), gt_depth_m=gt)
-        out.append(SyntheticFrame(sample, true, p_depth, p_disp, t_wc, i / float(config.fps)))
+        out.append(SyntheticFrame(sample, true, p_depth, p_disp, t_wc, i / float(config.fps),
+                                  prior_failure=i in fail))
     return SyntheticSequence(frames=tuple(out), layout=layout)
 
 
@@ -431,8 +468,10 @@ def write_synthetic_sequence(
     seq = generate_sequence(seed, frames=frames, config=config)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
-    extra = {"generator": "glassrecon_core.synthetic.lobby", "seed": int(seed),
-             "prior_quality": config.prior_quality}
+    extra: dict[str, Any] = {"generator": "glassrecon_core.synthetic.lobby", "seed": int(seed),
+                             "prior_quality": config.prior_quality}
+    if config.prior_failures:  # which frames' priors see through the glass (for benchmarks)
+        extra["prior_failures"] = [f.sample.stem for f in seq.frames if f.prior_failure]
     write_prior_info(root, PriorInfo(name=DEPTH_PRIOR_NAME, space="depth", model="synthetic", extra=extra))
     write_prior_info(root, PriorInfo(name=DISPARITY_PRIOR_NAME, space="disparity", model="synthetic",
                                      extra=extra))

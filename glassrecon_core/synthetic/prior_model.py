@@ -42,11 +42,16 @@ def _prior_params(quality: PriorQuality) -> dict[str, float]:
 
 def make_prior(true: _F64, behind: _F64, glass: npt.NDArray[np.int64], n_panes: int,
                quality: PriorQuality, space: Space,
-               rng: np.random.Generator, see_through: bool = False) -> tuple[_F32, float, float]:
+               rng: np.random.Generator, see_through: bool = False,
+               fail_glass: bool = False) -> tuple[_F32, float, float]:
     """A relative prior (H, W) float32 in ``space`` and the (scale, shift) of its final
     affine map. true, behind: (H, W) float64 z-depth of the first surface and of what lies
     behind the glass, meters; glass: (H, W) pane number 0..n_panes-1 on glass, -1 elsewhere.
-    see_through: always see through one pane, strongly (SceneConfig.prior_see_through)."""
+    see_through: always see through one pane, strongly (SceneConfig.prior_see_through).
+    fail_glass: the prior reads the surface *behind* every pane in view (``behind`` on all
+    glass pixels), as a network that sees through the glass does now and then (synth-seq
+    ``--prior-failures``); it draws nothing more from ``rng``, so the rest of the prior's
+    distortion is the one the same frame gets without it."""
     prm = _prior_params(quality)
     h, w = true.shape
     z = np.minimum(true, 80.0).astype(np.float64)
@@ -62,6 +67,8 @@ def make_prior(true: _F64, behind: _F64, glass: npt.NDArray[np.int64], n_panes: 
             # blended in disparity: a far background pulls the depth less than linearly
             mix = 1.0 / ((1 - wmap) / np.maximum(z, 1e-3) + wmap / np.maximum(np.minimum(behind, 80.0), 1e-3))
             z = np.where(g, mix, z)
+    if fail_glass:
+        z = np.where(glass >= 0, np.minimum(behind, 80.0), z)
     x = z if space == "depth" else 1.0 / np.maximum(z, 1e-3)
     # edges: the prior blurs across depth discontinuities
     sigma = prm["blur"] * rng.uniform(0.6, 1.2) * w / 640.0

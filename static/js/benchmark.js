@@ -7,7 +7,7 @@
 
 import { ApiError, api, formatTime, initHeader, meta, pageUrl, showError, STATUS_LABELS, toast } from "./api.js";
 import { AGREEMENT_NOTE, bestValues, fmt, METHOD_LABELS, methodBoxes, methodTitle } from "./compare.js";
-import { MASK_NOTE, maskStatement, methodOptionParams, usesGlassMask } from "./request.js";
+import { DEFAULT_METHODS, MASK_NOTE, maskStatement, methodOptionParams, usesGlassMask } from "./request.js";
 import { plural } from "./text.js";
 
 const $ = (id) => document.getElementById(id);
@@ -370,7 +370,7 @@ export function compareUrl(res, stem) {
     .map((r) => [r.method, r.options]));
   return pageUrl("compare", stem, {
     prior: res.job.prior, methods: res.job.methods.join(","), seed: String(res.job.seed ?? 0),
-    use_mask: res.job.use_mask ? "true" : "false", ...methodOptionParams(options),
+    use_mask: res.job.use_mask ? "true" : "false", ...methodOptionParams(options), from: "benchmark",
   });
 }
 
@@ -438,22 +438,68 @@ function renderStatusBoxes() {
   showFilterNote();
 }
 
-/** Say, before a run, when the chosen statuses have no sample to evaluate (or `text`). */
+/** Fewer samples than this under the chosen statuses: the note offers the other statuses. */
+export const FEW_SAMPLES = 5;
+
+const statusWord = (k) => (STATUS_LABELS[k] || k).toLowerCase();
+
+/** "accepted (1) · labeled (9) · all (12)": how many samples each choice would take
+ * (statuses with samples, and the chosen ones), from `eligible` ({status: count}). */
+export function filterCounts(eligible, chosen = []) {
+  const all = STATUS_CHOICES.reduce((a, k) => a + (eligible[k] || 0), 0);
+  const parts = STATUS_CHOICES.filter((k) => eligible[k] || chosen.includes(k))
+    .map((k) => `${statusWord(k)} (${eligible[k] || 0})`);
+  return [...parts, `all (${all})`].join(" · ");
+}
+
+function tick(statuses) {
+  for (const input of $("statuses").querySelectorAll("input")) {
+    if (statuses.includes(input.value)) input.checked = true;
+  }
+  showFilterNote();
+}
+
+/** Say, before a run, when the chosen statuses have no sample to evaluate (the warning
+ * note, or `text`), and under the boxes how many each status would take; when the chosen
+ * ones take few (< FEW_SAMPLES), offer the others there (one click ticks them). */
 function showFilterNote(text = null) {
   const note = $("filter-note");
   if (!text && state.eligible) {
     const chosen = chosenStatuses();
+    renderFilterCounts(chosen);
     const have = chosen.reduce((a, k) => a + (state.eligible[k] || 0), 0);
     if (chosen.length && !have) {
-      const other = STATUS_CHOICES.filter((k) => !chosen.includes(k) && state.eligible[k])
-        .map((k) => `${state.eligible[k]} ${(STATUS_LABELS[k] || k).toLowerCase()}`);
-      text = `No ${chosen.map((k) => (STATUS_LABELS[k] || k).toLowerCase()).join(" or ")} sample has ground truth and this prior yet`
-        + (other.length ? ` (there are ${other.join(", ")})` : "")
+      const other = STATUS_CHOICES.filter((k) => !chosen.includes(k) && state.eligible[k]);
+      text = `No ${chosen.map(statusWord).join(" or ")} sample has ground truth and this prior yet`
+        + (other.length ? ` (there are ${other.map((k) => `${state.eligible[k]} ${statusWord(k)}`).join(", ")})` : "")
         + ": accept samples on the review page, or tick other statuses.";
     }
   }
   note.hidden = !text;
   note.textContent = text || "";
+}
+
+function renderFilterCounts(chosen) {
+  const box = $("filter-counts");
+  box.replaceChildren(`Samples with ground truth and this prior: ${filterCounts(state.eligible, chosen)}.`);
+  const have = chosen.reduce((a, k) => a + (state.eligible[k] || 0), 0);
+  const other = STATUS_CHOICES.filter((k) => !chosen.includes(k) && state.eligible[k]);
+  if (!chosen.length || have >= FEW_SAMPLES || !other.length) return;
+  const offers = other.map((k) => [`+ ${statusWord(k)} (${state.eligible[k]})`, [k]]);
+  if (other.length > 1) {
+    const total = STATUS_CHOICES.reduce((a, k) => a + (state.eligible[k] || 0), 0);
+    offers.push([`all (${total})`, other]);
+  }
+  box.append(` Only ${plural(have, "sample")} chosen; also evaluate: `);
+  for (const [label, statuses] of offers) {
+    const b = document.createElement("button");
+    b.type = "button";
+    b.className = "filter-offer";
+    b.textContent = label;
+    b.title = `Tick ${statuses.map(statusWord).join(", ")} too (their ground truth was not accepted by a reviewer)`;
+    b.addEventListener("click", () => tick(statuses));
+    box.append(b, " ");
+  }
 }
 
 async function selectPrior(name) {
@@ -464,7 +510,7 @@ async function selectPrior(name) {
   renderResult(null);
   const st = await refresh();
   const last = st.job?.methods || st.result?.methods;
-  methodBoxes($("methods"), last?.length ? last : ["global", "local", "robust"], !!st.metric);
+  methodBoxes($("methods"), last?.length ? last : DEFAULT_METHODS, !!st.metric);
   renderStatusBoxes();
 }
 

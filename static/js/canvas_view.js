@@ -7,11 +7,15 @@
 // Interaction: wheel zooms about the cursor; dragging empty space (or anything with
 // Space held, or with the middle button) pans; the delegate decides what a press on
 // its content does (e.g. start moving a point) and receives clicks, hover and
-// right-clicks in image coordinates. Drawing is batched per animation frame.
+// right-clicks in image coordinates (a pointer up to EDGE_SLOP_PX outside the image is
+// clamped onto its border first). Drawing is batched per animation frame.
 
 const MIN_ZOOM_FACTOR = 0.25; // of the fit-to-view scale
 const MAX_SCALE = 40;
 const CLICK_SLOP_PX = 4;
+/** A press or click this many screen pixels outside the image lands on its border (as in
+ * CVAT): a vertex on the image's edge, a point on its first or last pixel. */
+export const EDGE_SLOP_PX = 8;
 
 export class CanvasView {
   /**
@@ -19,8 +23,10 @@ export class CanvasView {
    * drawImage(ctx, view) in image space, hit(u, v, x, y) -> handle|null,
    * click(u, v, ev), dragStart(handle, ev), drag(handle, u, v, ev), dragEnd(handle, u, v, ev),
    * contextMenu(u, v, handle, ev), hover(u, v, x, y) / hover(null), viewChanged(view)}.
+   * keys: false when the page's own keyboard handler calls keyDown / keyUp.
    */
-  constructor(canvas, delegate) {
+  constructor(canvas, delegate, { keys = true } = {}) {
+    this.ownKeys = keys;
     this.canvas = canvas;
     this.delegate = delegate;
     this.ctx = canvas.getContext("2d");
@@ -74,9 +80,23 @@ export class CanvasView {
     return { u: (x - this.ox) / this.scale - 0.5, v: (y - this.oy) / this.scale - 0.5 };
   }
 
-  /** The pixel under a screen position, or null outside the image. */
-  pixelAt(x, y) {
+  /** Image coordinates of a screen position; within EDGE_SLOP_PX outside the image they are
+   * clamped onto its outer edge (-0.5 .. width - 0.5), farther out they are left as they are. */
+  toImageNear(x, y) {
     const p = this.toImage(x, y);
+    const slop = EDGE_SLOP_PX / this.scale;
+    const lo = -0.5, hu = this.imageWidth - 0.5, hv = this.imageHeight - 0.5;
+    if (p.u < lo - slop || p.v < lo - slop || p.u > hu + slop || p.v > hv + slop) return p;
+    return { u: Math.min(hu, Math.max(lo, p.u)), v: Math.min(hv, Math.max(lo, p.v)) };
+  }
+
+  /** The pixel under a screen position (the border's within EDGE_SLOP_PX), or null outside the image. */
+  pixelAt(x, y) {
+    const p = this.toImage(x, y), q = this.toImageNear(x, y);
+    if (p.u !== q.u || p.v !== q.v) { // within the slop: the border pixel
+      return { u: Math.min(this.imageWidth - 1, Math.max(0, Math.round(q.u))),
+               v: Math.min(this.imageHeight - 1, Math.max(0, Math.round(q.v))) };
+    }
     const u = Math.round(p.u), v = Math.round(p.v);
     if (u < 0 || v < 0 || u >= this.imageWidth || v >= this.imageHeight) return null;
     return { u, v };
@@ -199,7 +219,7 @@ export class CanvasView {
       if (ev.button === 2) return; // context menu handles right button
       c.focus({ preventScroll: true });
       const { x, y } = this._local(ev);
-      const p = this.toImage(x, y);
+      const p = this.toImageNear(x, y);
       const pan = ev.button === 1 || this.spaceDown;
       const handle = pan ? null : this.delegate.hit?.(p.u, p.v, x, y) ?? null;
       this.gesture = { x0: x, y0: y, x, y, moved: false, pan, handle, id: ev.pointerId,
@@ -217,7 +237,7 @@ export class CanvasView {
         if (!g.moved && Math.hypot(x - g.x0, y - g.y0) > CLICK_SLOP_PX) g.moved = true;
         if (g.moved) {
           if (g.handle) {
-            const p = this.toImage(x, y);
+            const p = this.toImageNear(x, y);
             this.delegate.drag?.(g.handle, p.u, p.v, ev);
           } else {
             this.panBy(x - g.x, y - g.y);
@@ -237,7 +257,7 @@ export class CanvasView {
       this.gesture = null;
       c.classList.remove("panning");
       const { x, y } = this._local(ev);
-      const p = this.toImage(x, y);
+      const p = this.toImageNear(x, y);
       if (g.handle) {
         this.delegate.dragEnd?.(g.handle, p.u, p.v, ev, { moved: g.moved, cancelled });
       } else if (!g.moved && !g.pan && !cancelled && g.button === 0) {
@@ -258,20 +278,31 @@ export class CanvasView {
     c.addEventListener("contextmenu", (ev) => {
       ev.preventDefault();
       const { x, y } = this._local(ev);
-      const p = this.toImage(x, y);
+      const p = this.toImageNear(x, y);
       this.delegate.contextMenu?.(p.u, p.v, this.delegate.hit?.(p.u, p.v, x, y) ?? null, ev);
     });
 
-    window.addEventListener("keydown", (ev) => {
-      if (ev.code === "Space" && !isField(ev.target)) {
-        if (!this.spaceDown) { this.spaceDown = true; c.classList.add("space-pan"); }
-        if (this.cursor || document.activeElement === c) ev.preventDefault();
-      }
-    });
-    window.addEventListener("keyup", (ev) => {
-      if (ev.code === "Space") { this.spaceDown = false; c.classList.remove("space-pan"); }
-    });
+    if (this.ownKeys) {
+      window.addEventListener("keydown", (ev) => this.keyDown(ev));
+      window.addEventListener("keyup", (ev) => this.keyUp(ev));
+    }
     window.addEventListener("blur", () => { this.spaceDown = false; c.classList.remove("space-pan"); });
+  }
+
+  /** The view's keys (Space held: pan). A page with one keyboard handler passes
+   * {keys: false} and calls these from it; true when the key was the view's. */
+  keyDown(ev) {
+    if (ev.code !== "Space" || isField(ev.target)) return false;
+    if (!this.spaceDown) { this.spaceDown = true; this.canvas.classList.add("space-pan"); }
+    if (this.cursor || document.activeElement === this.canvas) ev.preventDefault();
+    return true;
+  }
+
+  keyUp(ev) {
+    if (ev.code !== "Space") return false;
+    this.spaceDown = false;
+    this.canvas.classList.remove("space-pan");
+    return true;
   }
 }
 

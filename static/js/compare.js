@@ -14,17 +14,15 @@ import {
 import { drawColorbar, rangeFromHeaders } from "./colorbar.js";
 import { attachProbe } from "./compare_probe.js";
 import {
-  MASK_METHODS, MASK_NOTE, maskStatement, METHOD_NAMES, methodOptionParams, methodOptions, usesGlassMask,
+  DEFAULT_METHODS, MASK_METHODS, MASK_NOTE, maskStatement, METHOD_LABELS, METHOD_NAMES, methodInfo,
+  methodOptionParams, methodOptions, usesGlassMask,
 } from "./request.js";
 
-export { MASK_METHODS, MASK_NOTE };
+// The methods, their labels and the default set are the server's registry (GET /api/meta,
+// read by request.js): a method registered on the server shows up here.
+export { MASK_METHODS, MASK_NOTE, METHOD_LABELS };
 const $ = (id) => document.getElementById(id);
 export const METHODS = METHOD_NAMES;
-const DEFAULT_METHODS = ["global", "local", "robust"];
-export const METHOD_LABELS = {
-  global: "Global LS", local: "Local RANSAC", robust: "Robust (ours)", none: "None (metric prior)",
-  planes: "Planes † (robust + suggested pane planes)",
-};
 /** Tooltip of a method's name in a table. */
 export function methodTitle(m) {
   return MASK_METHODS.includes(m) ? `${m}: ${MASK_NOTE.slice(2)}` : m;
@@ -355,7 +353,8 @@ async function renderImages(res) {
 
 /**
  * One checkbox per method inside `box` (a fieldset; its legend is kept), `chosen` ticked.
- * metric: false disables "none" (it needs a metric prior); null/true leaves it enabled.
+ * metric: false disables the metric-only methods (none: it needs a metric prior); null/true
+ * leaves them enabled.
  */
 export function methodBoxes(box, chosen, metric) {
   for (const el of [...box.querySelectorAll("label")]) el.remove();
@@ -366,7 +365,7 @@ export function methodBoxes(box, chosen, metric) {
     input.value = m;
     input.name = "method";
     input.checked = chosen.includes(m);
-    if (m === "none" && metric === false) {
+    if (methodInfo(m)?.metric_only && metric === false) {
       input.disabled = true;
       input.checked = false;
       label.title = "only for a metric prior (prior.json \"metric\": true)";
@@ -387,10 +386,15 @@ function chosenMethods() {
 }
 
 /** The page's request parameters (prior, methods, seed, use_mask, per-method options). */
+/** Where this page was opened from, for the breadcrumb: "benchmark" (a dot of its plot:
+ * Benchmark › Compare) or "" (the top bar, a link: just Compare). Kept by Prev / Next. */
+const CAME_FROM = params.get("from") === "benchmark" ? "benchmark" : "";
+
 function pageParams() {
   return {
     prior: state.prior, methods: state.methods.join(","), seed: String(state.seed),
     use_mask: state.useMask ? "true" : "false", ...methodOptionParams(chosenOptions()),
+    from: CAME_FROM,
   };
 }
 
@@ -447,7 +451,7 @@ async function run() {
     $("run-info").textContent = `${res.width}×${res.height} px · ${res.glass_pixels} glass pixels · `
       + `${cached} of ${res.methods.length} from the cache · ${Math.round(performance.now() - t0)} ms`;
     const ignored = res.methods.filter((m) => m.use_mask && m.mask_used === false
-      && m.method !== "none").map((m) => m.method);
+      && methodInfo(m.method)?.fits !== false).map((m) => m.method);
     const info = $("request-info");
     info.textContent = `Seed ${res.seed} · ${maskStatement(res.use_mask)}`
       + (ignored.length ? ` · ignored by ${ignored.join(", ")} (too few valid pixels outside it)` : "")
@@ -483,6 +487,7 @@ async function main() {
     return;
   }
   $("sample-stem").textContent = state.stem;
+  $("crumb-from").hidden = CAME_FROM !== "benchmark";
   document.title = `GlassRecon · compare ${state.stem}`;
   $("annotate-link").href = pageUrl("annotate", state.stem, {});
   const [, detail] = await Promise.all([initHeader(), api(sampleUrl(state.stem))]);

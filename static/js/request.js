@@ -6,17 +6,42 @@
 //
 // Pages that compare several methods keep per-method options as opt.METHOD.NAME.
 
-export const METHOD_NAMES = ["global", "local", "robust", "none", "planes"];
+// The alignment methods are the server's registry (GET /api/meta `methods`: name, label,
+// needs_mask, default, metric_only, mask statements, options' JSON Schema), read once when
+// this module loads: no method list is kept here. Signed out (no meta), the lists are empty.
+
+/** GET /api/meta, or null when it cannot be read (signed out, server away). */
+async function readMeta() {
+  try {
+    const resp = await fetch("/api/meta", { credentials: "same-origin",
+                                            headers: { Accept: "application/json" } });
+    return resp.ok ? await resp.json() : null;
+  } catch {
+    return null;
+  }
+}
+
+// One read per page: api.js's meta() takes this same answer (globalThis.glassreconMeta).
+const META = await (globalThis.glassreconMeta ??= readMeta());
+/** The registered methods, in the server's order (GET /api/meta `methods`). */
+export const METHOD_INFO = Object.freeze((META && META.methods) || []);
+const BY_NAME = new Map(METHOD_INFO.map((m) => [m.name, m]));
+export const METHOD_NAMES = METHOD_INFO.map((m) => m.name);
+/** The default method set of the compare page and the benchmark. */
+export const DEFAULT_METHODS = METHOD_INFO.filter((m) => m.default).map((m) => m.name);
+/** Each method's name for people (its label). */
+export const METHOD_LABELS = Object.fromEntries(METHOD_INFO.map((m) => [m.name, m.label || m.name]));
 /**
  * Methods that always use the glass mask (the paper's methods do not), marked † in every
- * table: planes replaces the depth inside each confident pane by its suggested plane; its
- * use_mask says only whether its robust fit leaves the glass pixels out.
+ * table (planes: its use_mask says only whether its robust fit leaves the glass pixels out).
  */
-export const MASK_METHODS = ["planes"];
-export const MASK_NOTE = "† uses the glass mask (the paper's methods do not)";
+export const MASK_METHODS = METHOD_INFO.filter((m) => m.needs_mask).map((m) => m.name);
+export const MASK_NOTE = (META && META.mask_note) || "† uses the glass mask";
 /** True for a method that always uses the glass mask. */
 export function usesGlassMask(method) { return MASK_METHODS.includes(method); }
-export const OPTION_PREFIX = "opt.";
+/** The method's entry of GET /api/meta (undefined when it is not registered). */
+export function methodInfo(method) { return BY_NAME.get(method); }
+export const OPTION_PREFIX = (META && META.option_prefix) || "opt.";
 const TRUE = ["true", "1", "yes", "on"];
 
 /** An option value from its text: integers, numbers, true/false, none, else the word. */
@@ -128,19 +153,13 @@ export function methodOptionParams(options) {
 }
 
 /**
- * How the glass mask took part (the core's mask_statement wording). `method` planes (a
- * method that always uses the mask): the pane planes use it, useMask / used describe its
- * robust fit.
+ * How the glass mask took part, in the words of `method` (GET /api/meta: each method's
+ * mask_statements, and the plain ones for no method): `useMask` requested, `used` whether
+ * the aligner used it (false: it ignored a mask that left too few pixels).
  */
 export function maskStatement(useMask, used = null, method = null) {
-  if (method && usesGlassMask(method)) {
-    const fit = !useMask ? "robust fit blind"
-      : used === false ? "robust fit: mask given but not used (too few valid pixels outside it)"
-        : "robust fit leaves glass pixels out";
-    return `† glass mask used by the pane planes (${fit})`;
-  }
-  if (method === "none") return "no fit (the metric prior as is): the glass mask takes no part";
-  if (!useMask) return "glass mask not used (blind, as published)";
-  if (used === false) return "glass mask given but not used (too few valid pixels outside it)";
-  return "glass mask used (glass pixels left out of the fit)";
+  const info = method ? BY_NAME.get(method) : null;
+  const w = (info && info.mask_statements) || (META && META.mask_statements) || {};
+  if (!useMask) return w.blind;
+  return used === false ? w.ignored : w.used;
 }

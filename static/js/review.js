@@ -18,6 +18,12 @@ export const DEFAULT_THRESHOLDS = { rms_mm: 10, border_jump_mm: 30, hull_ratio_m
 /** The fixed depth colour range (meters) for comparing samples; the default is per sample. */
 export const FIXED_RANGE_M = [0, 10];
 const FIXED_KEY = "glassrecon.review.fixedRange";
+/** After a decision, go on to the next sample waiting for review (remembered; on by default). */
+const AUTO_NEXT_KEY = "glassrecon.review.autoNext";
+/** How long the page shows the decision before it opens the next sample (ms). */
+export const AUTO_NEXT_MS = 2500;
+/** A message the next page shows (the decision made on the page left behind). */
+const CARRY_KEY = "glassrecon.review.carried";
 
 const $ = (id) => document.getElementById(id);
 
@@ -29,7 +35,16 @@ const state = {
   statusFilter: new URLSearchParams(location.search).get("status") || "",
   fixedRange: localStorage.getItem(FIXED_KEY) === "true",
   reviews: [],
+  autoNext: localStorage.getItem(AUTO_NEXT_KEY) !== "false",
 };
+
+let reasonHint = null; // the "choose a reason" toast, gone once it is answered
+let autoTimer = null;
+
+function dropReasonHint() {
+  reasonHint?.remove();
+  reasonHint = null;
+}
 
 let rgbView = null, depthView = null;
 
@@ -324,7 +339,8 @@ async function decide(decision) {
   const reason = $("reason").value;
   const comment = $("comment").value.trim();
   if (decision === "reject" && !reason) {
-    toast("Choose a reason to reject.", "info", 4000);
+    dropReasonHint();
+    reasonHint = toast("Choose a reason to reject.", "info", 4000);
     $("reason").focus();
     return;
   }
@@ -335,12 +351,14 @@ async function decide(decision) {
       body: { decision, reason: decision === "reject" ? reason : null, comment: comment || null,
               version: state.annotation.version },
     });
+    dropReasonHint();
     state.annotation.status = res.status;
-    toast(`${state.stem} ${res.status}.`, "ok", 3000);
     renderFacts();
     renderDecision();
     await renderReviews(); // then the note names the decision just made
     $("view-rgb").focus({ preventScroll: true }); // the keys (N, P) go to the page again
+    if (state.autoNext) await goOnAfter(res.status);
+    else toast(`${state.stem} ${res.status}.`, "ok", 3000);
   } catch (err) {
     showError(err);
   } finally {
@@ -359,6 +377,48 @@ async function go(direction) {
     }
     location.assign(pageUrl("review", stem, { status }));
   } catch (err) { showError(err); }
+}
+
+/** The sample a reviewer goes on to: the next labeled one after this (in stem order),
+ * else the first labeled one; null when nothing else waits for review. */
+async function nextWaiting() {
+  const after = await neighbour(state.stem, +1, { status: "labeled" });
+  if (after) return after;
+  const list = await api("/api/samples?status=labeled&limit=2");
+  return list.items.map((s) => s.stem).find((s) => s !== state.stem) || null;
+}
+
+/** After a decision (auto-advance on): say it, then open the next sample waiting for
+ * review after AUTO_NEXT_MS ("Stay" or switching the setting off keeps this page). */
+async function goOnAfter(status) {
+  const note = $("auto-next-note");
+  const next = await nextWaiting();
+  note.replaceChildren();
+  note.hidden = false;
+  if (!next) {
+    note.textContent = `${state.stem} ${status}. No other sample waits for review.`;
+    return;
+  }
+  const msg = `${state.stem} ${status}.`;
+  note.append(`${msg} Next: ${next} in ${AUTO_NEXT_MS / 1000} s `);
+  const stay = document.createElement("button");
+  stay.type = "button";
+  stay.id = "auto-next-stay";
+  stay.textContent = "Stay here";
+  stay.title = "Stay on this sample (switch the setting below off to always stay)";
+  stay.addEventListener("click", cancelAutoNext);
+  note.append(stay);
+  clearTimeout(autoTimer);
+  autoTimer = setTimeout(() => {
+    sessionStorage.setItem(CARRY_KEY, `${msg} This is the next sample waiting for review.`);
+    location.assign(pageUrl("review", next, { status: "labeled" }));
+  }, AUTO_NEXT_MS);
+}
+
+function cancelAutoNext() {
+  clearTimeout(autoTimer);
+  autoTimer = null;
+  $("auto-next-note").hidden = true;
 }
 
 function canDecide() {
@@ -446,6 +506,16 @@ async function main() {
   $("depth-kind").addEventListener("change", (e) => showDepth(e.target.value).catch(showError));
   $("accept").addEventListener("click", () => decide("accept"));
   $("reject").addEventListener("click", () => decide("reject"));
+  $("reason").addEventListener("change", dropReasonHint);
+  const auto = $("auto-next");
+  auto.checked = state.autoNext;
+  auto.addEventListener("change", () => {
+    state.autoNext = auto.checked;
+    localStorage.setItem(AUTO_NEXT_KEY, String(auto.checked));
+    if (!auto.checked) cancelAutoNext();
+  });
+  const carried = sessionStorage.getItem(CARRY_KEY);
+  if (carried) { sessionStorage.removeItem(CARRY_KEY); toast(carried, "ok", 5000); }
   $("next-review").addEventListener("click", nextInQueue);
   window.addEventListener("keydown", onKey);
   $("prev-review").addEventListener("click", () => go(-1));

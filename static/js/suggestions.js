@@ -12,11 +12,15 @@
 
 import { api, sampleUrl, toast } from "./api.js";
 import { cssColor } from "./colors.js";
+import { plural } from "./text.js";
 
 /** Keys (KeyboardEvent.key): accept the selected pane's suggestion / every pane's. */
 export const ACCEPT_KEY = "a";
 export const ACCEPT_ALL_KEY = "A";
 const GHOST_RADIUS_PX = 6;
+/** A label keeps this many screen pixels clear of every point (ghost or real). */
+const LABEL_CLEARANCE_PX = 4;
+const POINT_RADIUS_PX = 6; // real points as annotate.js draws them (5 px, 6 selected)
 
 const keyOf = (points) => JSON.stringify(points.map((p) => [Math.round(p[0]), Math.round(p[1])]));
 
@@ -37,8 +41,12 @@ export class Suggestions {
   /**
    * stem: the sample. model: the AnnotationModel. selectedId(): the selected pane.
    * editable(): whether edits are allowed. onChange(): redraw the list and canvas.
+   * hidden(id), locked(id): the instance's hide and lock (visibility.js): hidden panes show
+   * no ghosts, locked ones take no suggestion.
    */
-  constructor({ stem, model, selectedId, editable, onChange }) {
+  constructor({ stem, model, selectedId, editable, onChange, hidden = () => false, locked = () => false }) {
+    this.hidden = hidden;
+    this.locked = locked;
     this.stem = stem;
     this.model = model;
     this.selectedId = selectedId;
@@ -96,17 +104,19 @@ export class Suggestions {
     const s = this.byId.get(id);
     if (!this.editable()) return false;
     if (!s) { toast(`No suggestion for instance ${id}.`, "info", 3000); return false; }
+    if (this.locked(id)) { toast(`Instance ${id} is locked: unlock it (the lock in the instance list) to accept its suggestion.`, "info", 4000); return false; }
     const before = this.model.get(id);
     this._remember(id, before, s.points);
     this.model.edit((pts) => { pts.set(id, s.points.map((p) => [p[0], p[1]])); });
-    if (before.length) toast(`Instance ${id}: replaced ${before.length} point(s) by the suggestion (Ctrl+Z undoes).`, "info", 4000);
+    if (before.length) toast(`Instance ${id}: replaced ${plural(before.length, "point")} by the suggestion (Ctrl+Z undoes).`, "info", 4000);
     return true;
   }
 
   /** Accept every suggestion of a pane without points (one undoable edit). */
   acceptAll() {
     if (!this.editable()) return 0;
-    const ids = [...this.byId.keys()].filter((id) => this.model.count(id) === 0 && this.model.points.has(id));
+    const ids = [...this.byId.keys()].filter((id) => this.model.count(id) === 0 && this.model.points.has(id)
+      && !this.locked(id));
     if (!ids.length) { toast("No pane without points has a suggestion.", "info", 3000); return 0; }
     for (const id of ids) this._remember(id, [], this.byId.get(id).points);
     this.model.edit((pts) => { for (const id of ids) pts.set(id, this.byId.get(id).points.map((p) => [p[0], p[1]])); });
@@ -143,12 +153,16 @@ export class Suggestions {
     return false;
   }
 
-  /** Ghost points and the live fit of the selected pane's suggestion. */
+  /** Ghost points and the live fit of the selected pane's suggestion; its label is put
+   * where it covers no point (labelPlace). `this.drawnLabel` keeps the label's box (CSS px,
+   * canvas-relative) for tests. */
   draw(ctx, view) {
     const sel = this.selectedId();
+    this.drawnLabel = null;
+    let pending = null;
     for (const id of this.model.ids) {
       const s = this.ghost(id);
-      if (!s) continue;
+      if (!s || this.hidden(id)) continue;
       const selected = id === sel;
       ctx.save();
       ctx.globalAlpha = selected ? 0.95 : 0.6;
@@ -166,10 +180,27 @@ export class Suggestions {
       ctx.restore();
       if (selected) {
         const n = s.points.length;
-        ghostLabel(ctx, `suggested · ${fitText(s)} · press A to accept`, cx / n, cy / n,
-          s.confidence >= this.threshold ? "#9dffb0" : "#ffd36b");
+        const low = s.confidence < this.threshold;
+        pending = { text: `suggested · ${fitText(s)}${low ? " (low: see the list)" : ""} · press A to accept`,
+                    x: cx / n, y: cy / n, color: low ? "#ffd36b" : "#9dffb0" };
       }
     }
+    if (pending) { // after every ghost: the label is drawn over none of them
+      this.drawnLabel = ghostLabel(ctx, pending.text, pending.x, pending.y, pending.color,
+                                   this._pointsOnScreen(view));
+    }
+  }
+
+  /** Screen positions and radii of every point drawn: ghosts and real points. */
+  _pointsOnScreen(view) {
+    const out = [];
+    for (const id of this.model.ids) {
+      if (this.hidden(id)) continue;
+      const s = this.ghost(id);
+      if (s) for (const p of s.points) out.push({ ...view.toScreen(p[0], p[1]), r: GHOST_RADIUS_PX + 2 });
+      for (const p of this.model.get(id)) out.push({ ...view.toScreen(p[0], p[1]), r: POINT_RADIUS_PX + 2 });
+    }
+    return out;
   }
 
   /** Add each pane's suggestion (or why it has none) to the instance list. */
@@ -204,7 +235,7 @@ export class Suggestions {
       btn.addEventListener("click", (ev) => { ev.stopPropagation(); this.accept(id); });
       const explain = document.createElement("p");
       explain.className = "confidence-explained";
-      explain.textContent = CONFIDENCE_TEXT + (low ? ` Below ${this.threshold}: check the points.` : "");
+      explain.textContent = CONFIDENCE_TEXT + " " + confidenceAdvice(s, this.threshold);
       explain.title = CONFIDENCE_TIP;
       box.append(p, btn, explain);
       if (s.warnings.length) {
@@ -232,21 +263,73 @@ const CONFIDENCE_TIP = "From the ring plane's residuals, the share of the pane's
   + "0.8 or more: confident (in the benchmark 98 % or more of these are within 1 % of the exact depth); "
   + "below 0.8 the warnings say what is missing: check the points before accepting";
 
+/** What this suggestion's confidence says, beside its RMS, and what to do about it: a small
+ * RMS with a low confidence is the case that puzzles (the points fit one plane, but the
+ * plane is not known to be the pane's). */
+export function confidenceAdvice(s, threshold) {
+  const c = s.confidence.toFixed(2);
+  const rms = s.fit && s.fit.rms_mm != null ? `RMS ${s.fit.rms_mm.toFixed(1)} mm` : null;
+  if (s.confidence >= threshold) {
+    return `Confidence ${c} (${threshold} or more: confident): press A to accept, then look the points over.`;
+  }
+  return `Confidence ${c} is below ${threshold}`
+    + (rms ? `, although ${rms} is small: the RMS only says these points lie on one plane, ` : ": ")
+    + "not that the plane is the pane's (its frame may be out of view or not flat). "
+    + "Check the points before accepting: each on the frame, none on a wall behind or on furniture; "
+    + "or click the frame yourself.";
+}
+
 function fitText(s) {
   const rms = s.fit && s.fit.rms_mm != null ? `RMS ${s.fit.rms_mm.toFixed(1)} mm` : "RMS —";
   return `${rms}, confidence ${s.confidence.toFixed(2)}`;
 }
 
-function ghostLabel(ctx, text, x, y, color) {
+function circleHitsBox(c, b, pad) {
+  const dx = Math.max(b.x - c.x, 0, c.x - (b.x + b.w));
+  const dy = Math.max(b.y - c.y, 0, c.y - (b.y + b.h));
+  return dx * dx + dy * dy < (c.r + pad) * (c.r + pad);
+}
+
+/**
+ * Where a w x h label near (x, y) covers none of `points` ({x, y, r}) inside a view of
+ * width x height: the first clear box of centred, above, below, beside, then rings further
+ * out; when none is clear, the one covering the fewest. Returns {x, y, w, h} (top left).
+ */
+export function labelPlace(x, y, w, h, points, width, height, pad = LABEL_CLEARANCE_PX) {
+  const clampBox = (bx, by) => ({
+    x: Math.max(2, Math.min(bx, width - w - 2)), y: Math.max(2, Math.min(by, height - h - 2)), w, h,
+  });
+  const hits = (b) => points.reduce((n, c) => n + (circleHitsBox(c, b, pad) ? 1 : 0), 0);
+  let best = null, bestHits = Infinity;
+  const tryAt = (bx, by) => {
+    const b = clampBox(bx, by);
+    const n = hits(b);
+    if (n < bestHits) { best = b; bestHits = n; }
+    return n === 0;
+  };
+  if (tryAt(x - w / 2, y - h / 2)) return best;
+  for (let ring = 1; ring <= 24; ring++) {
+    const d = ring * (h * 0.75);
+    for (const [dx, dy] of [[0, -1], [0, 1], [-1, 0], [1, 0], [-1, -1], [1, -1], [-1, 1], [1, 1]]) {
+      const bx = x - w / 2 + dx * (d + w / 2 * Math.abs(dx));
+      const by = y - h / 2 + dy * d;
+      if (tryAt(bx, by)) return best;
+    }
+  }
+  return best;
+}
+
+function ghostLabel(ctx, text, x, y, color, points) {
   ctx.save();
   ctx.font = "600 12px system-ui, sans-serif";
   ctx.textBaseline = "middle";
-  const w = ctx.measureText(text).width;
-  const right = (ctx.canvas.clientWidth || ctx.canvas.width) - w - 6;
-  const left = Math.max(6, Math.min(x - w / 2, right)); // keep it inside the view
+  const w = ctx.measureText(text).width + 8, h = 20;
+  const box = labelPlace(x, y, w, h, points, ctx.canvas.clientWidth || ctx.canvas.width,
+                         ctx.canvas.clientHeight || ctx.canvas.height);
   ctx.fillStyle = "rgba(0,0,0,0.75)";
-  ctx.fillRect(left - 4, y - 10, w + 8, 20);
+  ctx.fillRect(box.x, box.y, box.w, box.h);
   ctx.fillStyle = color;
-  ctx.fillText(text, left, y);
+  ctx.fillText(text, box.x + 4, box.y + h / 2);
   ctx.restore();
+  return box;
 }

@@ -111,8 +111,8 @@ def test_a_prior_that_is_not_a_npy_file_is_named_so(tmp_path: Path,
 def test_align_planes_from_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """``--method planes`` with ``--mask`` and ``--intrinsics`` writes what the core's
     align_planes gives, and beats the blind robust fit on the glass of a synthetic sample."""
+    from glassrecon_core.alignment.planes import align_planes
     from glassrecon_core.camera import load_intrinsics
-    from glassrecon_core.suggest.planes_method import align_planes
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
     root = tmp_path / "ds"

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from glassrecon_core.evaluation.table import CSV_FIELDS, evaluate_sample, summarize
+from glassrecon_core.evaluation.pipeline import evaluate_sample
+from glassrecon_core.evaluation.table import CSV_FIELDS, summarize
 from glassrecon_core.io import dataset as ds
 
 STEMS = ["synth_0000", "synth_0001", "synth_0002"]  # tests/app/conftest.py

@@ -1,4 +1,4 @@
-"""The executor layer (app/cli/executor.py): flags, ordering, errors, retries, the
+"""The executor layer (app/executor/): flags, ordering, errors, retries, the
 shared-storage probe, and the commands on a real LocalCluster of 2 worker processes:
 identical outputs to the local run, a worker killed mid-run, Ctrl-C.
 
@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 import pytest
 
-from app.cli import executor as ex
+from app import executor as ex
 from app.cli import main
 from tests import onnx_models as om
 
@@ -82,8 +82,17 @@ def cli_env(**extra: str) -> dict[str, str]:
 
 
 def start_cli(args: list[str], **env: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "app", *args], env=cli_env(**env), text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    """The CLI in a child process, with Ctrl-C (SIGINT) at its default whatever this process
+    inherited: a suite started as a background job of a non-interactive shell (``cmd &``) runs
+    with SIGINT ignored, and an ignored signal stays ignored across exec, so the child would
+    never see the test's Ctrl-C. A handler (unlike SIG_IGN) is reset to the default on exec."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen([sys.executable, "-m", "app", *args], env=cli_env(**env), text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 def wait_for(check: Callable[[], Any], timeout: float, what: str) -> Any:
@@ -201,10 +210,10 @@ def test_options_from_flags_and_env(monkeypatch: pytest.MonkeyPatch, tmp_path: P
     assert (o.kind, o.scheduler) == ("local", None)
     for argv, match in ((["--executor", "local", "--scheduler", "tcp://h:1"], "--executor dask"),
                         (["--workers", "0"], "--workers must be at least 1")):
-        with pytest.raises(ex.CliError, match=match):
+        with pytest.raises(ex.ExecutorError, match=match):
             ex.executor_options(parser.parse_args(argv))
     monkeypatch.setenv(ex.ENV_TIMEOUT, "soon")
-    with pytest.raises(ex.CliError, match=ex.ENV_TIMEOUT):
+    with pytest.raises(ex.ExecutorError, match=ex.ENV_TIMEOUT):
         ex.executor_options(parser.parse_args([]))
 
 
@@ -258,6 +267,7 @@ def test_local_processes_get_blas_threads_and_malloc_settings(monkeypatch: pytes
     assert ex.ExecutorOptions(kind="dask", scheduler="tcp://h:1").threads_per_worker() is None
 
 
+@pytest.mark.slow
 def test_local_cluster_retries_orders_and_shows_the_dashboard(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
 ) -> None:
@@ -294,13 +304,13 @@ def test_probe_names_the_worker_that_cannot_see_the_dataset(tmp_path: Path) -> N
     data, empty = tmp_path / "data", tmp_path / "empty"
     data.mkdir()
     empty.mkdir()
-    with pytest.raises(ex.CliError) as e, ex._shared_storage(_FakeClient(empty), [data], []):
+    with pytest.raises(ex.ExecutorError) as e, ex._shared_storage(_FakeClient(empty), [data], []):
         pass
     msg = str(e.value)
     assert msg.startswith("worker tcp://10.0.0.2:1: cannot read ")
     assert "(and 1 more)" in msg and "storage every worker sees" in msg and "\n" not in msg
     assert not list(data.iterdir())  # the probe file is gone
-    with pytest.raises(ex.CliError, match="cannot run glassrecon's code"), \
+    with pytest.raises(ex.ExecutorError, match="cannot run glassrecon's code"), \
             ex._shared_storage(_FakeClient(data), [data], []):
         pass
 
@@ -308,6 +318,7 @@ def test_probe_names_the_worker_that_cannot_see_the_dataset(tmp_path: Path) -> N
 # ----------------------------------------------------------------------------- the commands
 
 
+@pytest.mark.slow
 def test_commands_on_a_local_cluster_match_the_local_run(
     dataset_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
 ) -> None:
@@ -371,6 +382,7 @@ def prior_survives_a_killed_worker(heavy_reference: tuple[Path, dict[str, bytes]
     assert assert_only_complete_priors(out, heavy_reference[1]) == N_HEAVY
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_run_on_a_local_cluster(
     heavy_reference: tuple[Path, dict[str, bytes]], heavy_model: Path, tmp_path: Path,
 ) -> None:
@@ -383,6 +395,7 @@ def test_a_worker_killed_mid_run_on_a_local_cluster(
                                    ["--executor", "dask", "--workers", "2"], first_worker)
 
 
+@pytest.mark.slow
 def test_ctrl_c_cancels_and_leaves_only_complete_files(
     heavy_reference: tuple[Path, dict[str, bytes]], heavy_model: Path, tmp_path: Path,
 ) -> None:

@@ -20,7 +20,7 @@ from typing import Any
 
 import pytest
 
-from app.cli import executor as ex
+from app import executor as ex
 from app.cli import main
 from tests import onnx_models as om
 from tests.app.test_executor import (
@@ -141,6 +141,7 @@ def _start_blind_worker(address: str, folder: Path, hidden: Path, unshare: str
     return proc, log
 
 
+@pytest.mark.slow
 def test_a_worker_that_joins_later_without_the_dataset_takes_no_task(tmp_path: Path) -> None:
     """The probe is kept for the run: a worker that joins mid-run and cannot see the dataset
     gets none of its tasks (they stay on the worker that sees it), and says so in its log."""
@@ -185,6 +186,7 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@pytest.mark.slow
 def test_eval_prior_groundtruth_correct_match_the_local_run(
     cluster: Cluster, dataset_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
@@ -224,6 +226,7 @@ def test_eval_prior_groundtruth_correct_match_the_local_run(
         assert outs[0] == outs[1] and len(outs[0]) >= 3, cmd
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_run_is_replaced_and_the_run_completes(
     cluster: Cluster, heavy_reference: tuple[Path, dict[str, bytes]], heavy_model: Path,  # noqa: F811
     tmp_path: Path,
@@ -238,10 +241,13 @@ def test_a_worker_killed_mid_run_is_replaced_and_the_run_completes(
 
 
 def test_benchmark_jobs_run_on_the_scheduler(cluster: Cluster, dataset_dir: Path) -> None:
+    from app import urls
     from app.main import build_services
+    from app.routes import route_table
     from app.services.jobs import BenchmarkJobs
     from app.settings import Settings
 
+    urls.use_routes(route_table())  # the result's links, without an app (create_app gives them)
     results = []
     for kind, scheduler in (("thread", None), ("dask", cluster.address)):
         jobs = BenchmarkJobs(dataset_dir, dataset_dir / ".glassrecon" / kind, workers=1,
@@ -261,6 +267,7 @@ def test_benchmark_jobs_run_on_the_scheduler(cluster: Cluster, dataset_dir: Path
             services.db.dispose()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["eval", "serve"])
 def test_an_unreachable_scheduler_is_one_line_within_the_timeout(
     command: str, dataset_dir: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
@@ -278,6 +285,7 @@ def test_an_unreachable_scheduler_is_one_line_within_the_timeout(
                           f"{address} within 2 s")
 
 
+@pytest.mark.slow
 def test_a_scheduler_without_workers_and_a_worker_without_the_dataset(
     dataset_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import executor as ex
+from app import executor as ex
 from tests import onnx_models as om
 from tests.app.test_executor import (
     HEAVY,
@@ -128,7 +128,7 @@ def test_a_worker_address_is_not_a_scheduler(tmp_path: Path) -> None:
     with LocalCluster(n_workers=1, processes=False, protocol="tcp", host="127.0.0.1",
                       dashboard_address=":0") as lc:
         worker = next(iter(lc.scheduler.workers))
-        with pytest.raises(ex.CliError, match=r"is a Dask Worker, not a Dask scheduler"):
+        with pytest.raises(ex.ExecutorError, match=r"is a Dask Worker, not a Dask scheduler"):
             ex.check_scheduler(worker, timeout_s=TIMEOUT_S)
         assert ex.check_scheduler(lc.scheduler_address, timeout_s=10) == 1
 

@@ -14,9 +14,10 @@ from typing import Any
 
 import pytest
 
-from app.services import jobs as jobs_mod
 from app.services.jobs import BenchmarkJobs, sample_statuses
-from glassrecon_core.evaluation.table import evaluate_sample, summarize
+from glassrecon_core.evaluation import pipeline as jobs_mod  # the jobs' per-sample task
+from glassrecon_core.evaluation.pipeline import evaluate_sample
+from glassrecon_core.evaluation.table import summarize
 from tests.app.conftest import STEMS, Env
 
 PRIOR = "synthetic-depth"

@@ -14,13 +14,13 @@ import pytest
 from app.cli import main
 from app.viewer.scene import PriorInput, SceneView, build_sample_scene, label_node
 from app.viewer.server import ALIGN_METHODS
+from glassrecon_core.alignment import MASK_NOTE
 from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.annotation import Annotation
 from glassrecon_core.errors import AlignmentError
-from glassrecon_core.evaluation.table import evaluate_sample
+from glassrecon_core.evaluation.pipeline import evaluate_sample
 from glassrecon_core.io import dataset
 from glassrecon_core.nav.sequence import correct_frame
-from glassrecon_core.suggest.planes_method import MASK_NOTE
 from tests.app.conftest import STEMS, Env
 
 STEM = STEMS[1]

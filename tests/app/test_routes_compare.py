@@ -15,7 +15,7 @@ import pytest
 from app.services import compare as compare_mod
 from glassrecon_core.alignment import Method
 from glassrecon_core.evaluation import errormap
-from glassrecon_core.evaluation.table import evaluate_sample
+from glassrecon_core.evaluation.pipeline import evaluate_sample
 from glassrecon_core.io import dataset
 from tests.app.conftest import STEMS, Env, H, W
 

@@ -309,6 +309,7 @@ def test_a_real_read_only_annotations_folder(env: Env, in_mount_namespace: Any) 
     _assert_retry_succeeds(env, body, before)
 
 
+@pytest.mark.slow
 def test_a_really_full_disk(env: Env, in_mount_namespace: Any, tmp_path: Path) -> None:
     """The GT folder on a tmpfs that holds its current files and not one byte more."""
     body = _edited(env)

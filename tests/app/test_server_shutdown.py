@@ -113,6 +113,7 @@ def _none_left(seen: dict[int, Any], since: float, within_s: float = 5) -> None:
     assert not left, f"alive {time.monotonic() - since:.1f} s after the server ended:\n" + "\n".join(left)
 
 
+@pytest.mark.slow
 def test_sigterm_after_a_cancelled_benchmark_leaves_no_process(tmp_path: Path) -> None:
     server, base, token, seen, log = _serve_with_a_job(tmp_path)
     try:
@@ -132,6 +133,7 @@ def test_sigterm_after_a_cancelled_benchmark_leaves_no_process(tmp_path: Path) -
         _cleanup(server, seen)
 
 
+@pytest.mark.slow
 def test_a_killed_server_leaves_no_worker(tmp_path: Path) -> None:
     """SIGKILL (the OOM killer, ``docker kill``): the server cannot clean up, so its worker
     processes notice by themselves that it is gone, and the resource tracker follows."""

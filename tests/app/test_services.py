@@ -22,7 +22,7 @@ from app.viewer.server import ViewerServer
 from .conftest import STEMS, Env
 
 LAZY = {"compare": CompareService, "jobs": BenchmarkJobs, "masks": MaskService, "nav": NavService,
-        "probe": ProbeService, "suggest": SuggestService, "viewer": ViewerServer}
+        "probe": ProbeService, "suggest": SuggestService}
 
 
 def test_every_service_is_a_typed_attribute(env: Env) -> None:
@@ -35,6 +35,8 @@ def test_every_service_is_a_typed_attribute(env: Env) -> None:
         svc = getattr(services, name)
         assert isinstance(svc, cls), name
         assert getattr(services, name) is svc, f"{name} is made once"
+    # the 3D view is built where it is mounted (create_app), not by the services (issue 25)
+    assert isinstance(services.viewer, ViewerServer)
 
 
 def test_lazy_services_are_made_on_first_use_only(dataset_dir: Any) -> None:

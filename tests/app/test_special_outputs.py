@@ -149,6 +149,7 @@ def _unshare() -> list[str]:
     return cmd
 
 
+@pytest.mark.slow
 def test_every_output_flag_writes_a_device_in_place_in_a_private_namespace(
         dataset_dir: Path, tmp_path: Path) -> None:
     cmd = _unshare()

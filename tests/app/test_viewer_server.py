@@ -283,3 +283,19 @@ def test_the_review_panel_preselects_no_reject_reason(viewer: ViewerServer, back
         rev.press("Reject")  # no reason chosen: nothing is recorded, the panel asks for one
         assert rev.pump(lambda q: any(n["title"] == "Choose a reason" for n in q.notifications))
         assert backend.reviews == [] and backend.status["synth_0000"] == "labeled"
+
+
+def test_the_status_words_are_the_pages_words() -> None:
+    """One mapping of status to words: app.models.STATUS_LABELS (the 3D view, the demo)
+    says what static/js/api.js STATUS_LABELS says (the pages)."""
+    import re
+    from pathlib import Path
+
+    from app.models import STATUS_LABELS, STATUSES
+
+    js = (Path(__file__).resolve().parents[2] / "static" / "js" / "api.js").read_text(encoding="utf-8")
+    block = js[js.index("export const STATUS_LABELS"):]
+    block = block[:block.index("};")]
+    pages = dict(re.findall(r'(\w+): "([^"]+)"', block))
+    assert pages == STATUS_LABELS
+    assert set(STATUS_LABELS) == set(STATUSES)

@@ -75,6 +75,7 @@ CASES = [AlignRequest(m, seed=s, use_mask=u) for m in ("global", "local", "robus
          for u in (False, True) for s in (0, 7)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("req", CASES, ids=lambda r: r.query_string())
 def test_3d_view_and_compare_report_the_same_absrel(env: Env, req: AlignRequest) -> None:
     m = _compare(env, req)
@@ -142,6 +143,7 @@ PLANES_CASES = [AlignRequest("planes", use_mask=u, seed=s) for u in (False, True
     AlignRequest("planes", options={"min_confidence": 0.5, "iterations": 8})]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("req", PLANES_CASES, ids=lambda r: r.query_string())
 def test_planes_agrees_between_compare_and_3d_view_and_states_its_mask_use(
         env: Env, req: AlignRequest) -> None:

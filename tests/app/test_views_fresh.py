@@ -23,7 +23,7 @@ from app.viewer.server import ViewerServer
 from app.viewer.testing import ViserProbe
 from glassrecon_core.alignment.request import AlignRequest
 from glassrecon_core.annotation import annotation_to_json, load_annotation
-from glassrecon_core.evaluation.table import evaluate_sample
+from glassrecon_core.evaluation.pipeline import evaluate_sample
 from glassrecon_core.groundtruth import build_ground_truth
 from glassrecon_core.io import dataset
 from tests.app.conftest import STEMS, Env, make_env

@@ -334,6 +334,7 @@ def test_a_plane_through_two_floor_points_and_three_frame_points_is_not_ok() -> 
     assert all(w.value_m > w.limit_m for w in near.warnings if w.code == "point_off_plane")
 
 
+@pytest.mark.slow
 def test_generator_clicks_stay_ok_and_its_two_wrong_planes_do_not() -> None:
     # The demo's correct clicks stay ok; a pane of synthetic sample 11 whose generator clicks
     # give a plane 12 % off the true depth (RMS 46 mm at 4.5 m) is not ok.

@@ -147,9 +147,9 @@ def test_every_hz_start_end(tmp_path: Path) -> None:
     assert list_stems(tmp_path / "hz") == [stamp[i] for i in (0, 3, 6, 9)]
     run(rec.path, tmp_path / "cut", start_s=0.05, end_s=0.2)
     assert list_stems(tmp_path / "cut") == [stamp[i] for i in (2, 3, 4, 5, 6)]  # bag time in [0.05, 0.2] s
-    with pytest.raises(RecordingError, match="no messages between --start and --end"):
+    with pytest.raises(RecordingError, match="no messages between `start_s` and `end_s`"):
         run(rec.path, tmp_path / "late", start_s=100.0)
-    with pytest.raises(RecordingError, match="--end"):
+    with pytest.raises(RecordingError, match="`end_s`"):
         run(rec.path, tmp_path / "bad", start_s=1.0, end_s=0.5)
 
 
@@ -313,7 +313,7 @@ ERRORS = [
     ("unregistered size", dict(depth_size=(32, 24)), dict(),
      r"depth '.*' is 32x24 but colour '.*' is 64x48: depth must be registered.*aligned_depth_to_color"),
     ("unregistered frame", dict(depth_frame="camera_depth_optical_frame"), dict(),
-     r"in frame 'camera_depth_optical_frame'.*--assume-registered.*depth_registered"),
+     r"in frame 'camera_depth_optical_frame'.*`assume_registered`.*depth_registered"),
     ("camera info size", dict(info_size=(640, 480)), dict(), r"camera info '.*' is for 640x480 but colour"),
     ("uncalibrated", dict(info_zero=True), dict(), r"uncalibrated \(K is all zeros\)"),
     ("colour encoding", dict(rgb_encoding="yuv422"), dict(),
@@ -322,7 +322,7 @@ ERRORS = [
      r"/camera/aligned_depth_to_color/image_raw: unsupported depth encoding 'mono16'"),
     ("tf frame", dict(tf=True), dict(world_frame="world"),
      r"tf has no frame 'world' \(frames in /tf and /tf_static: base_link, camera_color_optical_frame"),
-    ("no tf", dict(), dict(world_frame="map"), r"--world-frame needs /tf or /tf_static"),
+    ("no tf", dict(), dict(world_frame="map"), r"`world_frame` needs /tf or /tf_static"),
     ("same topics", dict(), dict(depth=RGB), r"three different topics"),
 ]
 

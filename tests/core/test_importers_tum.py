@@ -114,7 +114,7 @@ def test_import_tum_folder(tmp_path: Path) -> None:
 def test_tum_cameras_intrinsics_file_and_max_dt(tmp_path: Path) -> None:
     src = tmp_path / "plain"
     make_tum(src, frames=3, gt=False, offset=0.012)
-    with pytest.raises(RecordingError, match="which camera\\? pass --camera fr1\\|fr2\\|fr3"):
+    with pytest.raises(RecordingError, match="which camera\\? pass `camera` fr1\\|fr2\\|fr3"):
         import_tum(src, tmp_path / "a")
     with pytest.raises(RecordingError, match="no colour image has a depth image within 5 ms"):
         import_tum(src, tmp_path / "a", camera="fr3", max_dt_s=0.005)

@@ -122,6 +122,7 @@ def _fuse(root: Path, depth: str, **kw: object) -> object:
     return fm
 
 
+@pytest.mark.slow
 def test_glass_door_open_in_raw_map_closed_in_corrected(lobby: Path, tmp_path: Path) -> None:
     from glassrecon_core.nav.mapping import occupancy_grid
 

@@ -1,4 +1,4 @@
-"""The ``planes`` method (glassrecon_core.suggest.planes_method) and its wiring: evaluate's
+"""The ``planes`` method (glassrecon_core.alignment.planes) and its wiring: evaluate's
 dispatch, the glass-mask mark in tables, and SceneConfig.prior_see_through."""
 
 from __future__ import annotations
@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from glassrecon_core.alignment import METHODS, align
+from glassrecon_core.alignment import MASK_NOTE, METHODS, align, method_label, uses_glass_mask
+from glassrecon_core.alignment.planes import align_planes, apply_planes
 from glassrecon_core.alignment.request import (
     AlignRequest,
     AlignRequestError,
@@ -16,15 +17,9 @@ from glassrecon_core.alignment.request import (
 )
 from glassrecon_core.errors import AlignmentError, GlassReconError
 from glassrecon_core.evaluation.metrics import depth_metrics
-from glassrecon_core.evaluation.table import evaluate_arrays, format_table, parse_methods, summarize
+from glassrecon_core.evaluation.pipeline import evaluate_arrays
+from glassrecon_core.evaluation.table import format_table, parse_methods, summarize
 from glassrecon_core.suggest import suggest_sample
-from glassrecon_core.suggest.planes_method import (
-    MASK_NOTE,
-    align_planes,
-    apply_planes,
-    method_label,
-    uses_glass_mask,
-)
 from glassrecon_core.synthetic import SceneConfig, generate_sample
 
 

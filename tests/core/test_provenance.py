@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 
 from glassrecon_core.evaluation.metrics import sensor_coverage, sensor_pixels
+from glassrecon_core.evaluation.pipeline import evaluate_sample
 from glassrecon_core.evaluation.provenance import (
     AGREEMENT_NOTE,
     gt_source,
     provenance_path,
     write_gt_provenance,
 )
-from glassrecon_core.evaluation.table import evaluate_sample, format_table, report_json, summarize
+from glassrecon_core.evaluation.table import format_table, report_json, summarize
 from glassrecon_core.groundtruth import build_ground_truth, write_ground_truth
 from glassrecon_core.io.dataset import load_sample
 from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset

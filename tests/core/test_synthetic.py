@@ -294,6 +294,7 @@ def test_tiny_image_works() -> None:
     assert len(s.panes) == 3 and s.sample.rgb.shape == (48, 48, 3)
 
 
+@pytest.mark.slow
 def test_large_image_works() -> None:
     s = generate_sample(2, config=SceneConfig(width=1280, height=1024, n_panes=1))
     assert s.sample.rgb.shape == (1024, 1280, 3)

@@ -35,10 +35,20 @@ VIEWPORT = {"width": 1280, "height": 800}
 FRESH = "synth_0000"
 
 
+#: The pytest-xdist group of the tests on the shared :func:`live_server`: they change its
+#: dataset and database as they go (a sample annotated by one file is reviewed by a later one), so
+#: under ``--dist loadgroup`` they run on one worker, in file order, as they do serially.
+LIVE_SERVER_GROUP = "e2e-live-server"
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if "tests/e2e/" in str(item.fspath).replace(os.sep, "/"):
             item.add_marker(pytest.mark.e2e)
+            if "live_server" in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(LIVE_SERVER_GROUP))
+            else:  # a file's own server and browser start once, on one worker
+                item.add_marker(pytest.mark.xdist_group(f"e2e:{item.path.name}"))
 
 
 @dataclass

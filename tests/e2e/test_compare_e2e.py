@@ -161,7 +161,7 @@ def test_compare_carries_the_whole_request_and_states_the_mask(page: Any, server
 
 
 def test_compare_offers_planes_and_marks_its_mask_use(page: Any, server: Server) -> None:
-    from glassrecon_core.suggest.planes_method import MASK_NOTE
+    from glassrecon_core.alignment import MASK_NOTE
 
     page.goto(f"/compare?stem={STEM}&prior={PRIOR}&methods=robust,planes&opt.planes.min_confidence=0.5")
     page.wait_for_selector("body[data-ready='true']")

@@ -257,7 +257,13 @@ def test_annotate_a_fresh_sample_end_to_end(session: Any, live_server: LiveServe
     assert page.inner_text("#colorbar-unit") == "Ground-truth depth, m"
     page.screenshot(path=str(screenshot_dir / "annotate-gt.png"))
 
-    # submit for review: the next sample opens
+    # submit for review: the next sample that still needs ann's work opens (issue 26: not a
+    # labeled one); synth_0001 is ann's work in progress (saved, not submitted)
+    status, other = live_server.api("GET", "/api/samples/synth_0001/annotation", user="ann")
+    status, res = live_server.api("PUT", "/api/samples/synth_0001/annotation", user="ann", body={
+        "version": other["version"], "submit": False,
+        "instances": [{"mask_id": i["mask_id"], "points": i["points"]} for i in other["instances"]]})
+    assert status == 200 and res["status"] == "in_progress", res
     page.click("#submit")
     page.wait_for_url(re.compile(r"stem=synth_0001"))
     wait_ready(page)

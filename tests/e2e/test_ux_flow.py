@@ -122,9 +122,11 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         (root / "evaluation_depths" / "depths_npy" / f"{stem}.npy").unlink(missing_ok=True)
     app = create_app(Settings(dataset=root, static_dir=REPO / "static", index_masks_at_startup=False))
     services = app.state.services
-    gate = Gate(jobs_mod.evaluate_sample_safe)
+    from glassrecon_core.evaluation import pipeline
+
+    gate = Gate(pipeline.evaluate_sample_safe)
     mp = pytest.MonkeyPatch()
-    mp.setattr(jobs_mod, "evaluate_sample_safe", gate)
+    mp.setattr(pipeline, "evaluate_sample_safe", gate)  # the jobs' per-sample task
     db = services.db
     statuses = getattr(jobs_mod, "sample_statuses", None)  # None on code before issue 18: the
     extra = {"statuses_of": lambda: statuses(db)} if statuses else {}  # tests fail, not error

@@ -9,6 +9,7 @@ to ``artifacts/screenshots/viewer-*.png`` (git-ignored).
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -126,9 +127,22 @@ def view_pixels(page: Any, path: Path) -> np.ndarray:
     return np.asarray(img[:, :900, ::-1])
 
 
+def background_colour(img: np.ndarray) -> np.ndarray:
+    """The most common colour of ``img`` (H, W, 3) uint8: the 3D view's background."""
+    colours, counts = np.unique(img.reshape(-1, 3), axis=0, return_counts=True)
+    return np.asarray(colours[int(np.argmax(counts))])
+
+
 def drawn_fraction(img: np.ndarray) -> float:
-    """Fraction of the 3D area that is not the (near-white) background."""
-    return float((img.astype(np.int16).min(axis=2) < 200).mean())
+    """Fraction of the 3D area that is not the background (its most common colour: dark
+    in the app's theme, near-white before)."""
+    diff = np.abs(img.astype(np.int16) - background_colour(img).astype(np.int16)).max(axis=2)
+    return float((diff > 20).mean())
+
+
+def luminance(rgb: np.ndarray) -> float:
+    r, g, b = (float(x) for x in rgb[:3])
+    return 0.2126 * r + 0.7152 * g + 0.0722 * b
 
 
 def test_view_loads_through_viser_with_a_token_and_renders(context: Any, site: Site) -> None:
@@ -252,3 +266,61 @@ def test_a_compare_link_opens_the_same_request_with_the_compare_absrel(context: 
     time.sleep(1.0)
     page.screenshot(path=str(SCREENSHOTS / "viewer-request.png"))
     page.close()
+
+
+def test_the_3d_view_wears_the_apps_dark_theme_and_words(context: Any, site: Site) -> None:
+    """Issue 26 items 9 and 10: dark like the app (not viser's light default), the app's
+    accent, and the statuses in the words of the other pages ("In progress")."""
+    import sqlalchemy as sa
+
+    from app.models import Sample
+
+    stem = "synth_0001"
+    with site.app.state.services.db.write() as s:
+        s.execute(sa.update(Sample).where(Sample.stem == stem).values(status="in_progress"))
+    try:
+        page = open_view(context, site, "rev", stem)
+        page.get_by_text(f"{stem}: In progress").first.wait_for()
+        assert page.get_by_text("in_progress").count() == 0
+        hide_notifications(page)
+        time.sleep(1.0)
+        page.screenshot(path=str(SCREENSHOTS / "viewer-dark.png"))
+        import cv2
+
+        img = cv2.imread(str(SCREENSHOTS / "viewer-dark.png"), cv2.IMREAD_COLOR)[:, :, ::-1]
+        assert luminance(background_colour(img[:, :900])) < 60, "the 3D view's background is not dark"
+        panel = page.evaluate("""() => { const el = document.elementFromPoint(innerWidth - 60, 60);
+            const clear = (c) => /rgba\\(0, 0, 0, 0\\)|transparent/.test(c);
+            let e = el;
+            while (e && clear(getComputedStyle(e).backgroundColor)) e = e.parentElement;
+            return e ? getComputedStyle(e).backgroundColor : null; }""")
+        nums = [int(x) for x in panel[panel.index("(") + 1:panel.index(")")].split(",")[:3]]
+        assert luminance(np.asarray(nums)) < 80, f"the GUI panel is light: {panel}"
+    finally:
+        with site.app.state.services.db.write() as s:
+            s.execute(sa.update(Sample).where(Sample.stem == stem).values(status="labeled"))
+
+
+def test_while_it_loads_the_view_says_so_then_shows_the_counts(context: Any, site: Site) -> None:
+    """Issue 26 item 10: a slow load shows "Loading ..." (status line and a notification),
+    then the point counts; never a blank panel."""
+    backend = site.app.state.services.viewer.backend
+    real = backend.load
+
+    def slow(stem: str) -> Any:
+        time.sleep(8.0)  # long enough for a loaded machine to draw the panel first
+        return real(stem)
+
+    backend.load = slow
+    try:
+        page = context.new_page()
+        page.goto(f"{site.url}/viser/sample/synth_0000/?token={site.tokens['rev']}")
+        page.get_by_text("Signed in as").wait_for()
+        page.get_by_text("Loading synth_0000").first.wait_for(timeout=7000)
+        assert page.get_by_text("(stride").count() == 0  # not loaded yet: it said so
+        page.screenshot(path=str(SCREENSHOTS / "viewer-loading.png"))
+        page.get_by_text("(stride 2)").first.wait_for(timeout=30_000)
+        assert page.get_by_text(re.compile(r"raw [\d,]+")).count() >= 1  # the point counts
+        page.get_by_text("Loading synth_0000").first.wait_for(state="hidden", timeout=10_000)
+    finally:
+        backend.load = real

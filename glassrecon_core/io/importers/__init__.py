@@ -6,6 +6,7 @@ only where ScanNet++ LZ4 or Record3D LZFSE depth is read."""
 
 __all__ = [
     "bagexport",
+    "bagreader",
     "layout",
     "lidar",
     "pairing",

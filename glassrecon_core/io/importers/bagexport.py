@@ -147,12 +147,12 @@ def export_depth_bag(
     millimeters; beyond 65.535 m it is 0. frame_id: overrides import.json's. Frames without
     a corrected depth are left out and listed; none at all is an error."""
     if fmt not in ("ros1", "ros2"):
-        raise RecordingError(f"--format must be ros1 or ros2, got {fmt!r}")
+        raise RecordingError(f"`fmt` must be ros1 or ros2, got {fmt!r}")
     if storage not in ("sqlite3", "mcap"):
-        raise RecordingError(f"--storage must be sqlite3 or mcap, got {storage!r}")
-    for name, t in (("--topic", topic), ("--camera-info-topic", camera_info_topic)):
+        raise RecordingError(f"`storage` must be sqlite3 or mcap, got {storage!r}")
+    for name, t in (("topic", topic), ("camera_info_topic", camera_info_topic)):
         if t is not None and (not t.startswith("/") or " " in t or t.endswith("/") or "//" in t):
-            raise RecordingError(f"{name} must be an absolute ROS topic name such as /camera/depth, "
+            raise RecordingError(f"`{name}` must be an absolute ROS topic name such as /camera/depth, "
                                  f"got {t!r}")
     if camera_info_topic is None:
         base = topic
@@ -170,7 +170,7 @@ def export_depth_bag(
     if fmt == "ros1" and dest.suffix != ".bag":
         raise RecordingError(f"{dest}: a ROS 1 bag is a .bag file (name it {dest.name}.bag)")
     if dest.exists() and not overwrite:
-        raise RecordingError(f"{dest} exists (use --overwrite to replace it)")
+        raise RecordingError(f"{dest} exists (use `overwrite` to replace it)")
     _check_replaceable(dest, fmt, root, corrected_dir)
     stamps, rec_frame = frame_stamps(root)
     fid = rec_frame if frame_id is None else frame_id

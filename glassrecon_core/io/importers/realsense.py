@@ -34,6 +34,7 @@ from glassrecon_core.camera import CameraFile, Intrinsics
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.io.dataset import list_stems
 
+from .bagreader import DEFAULT_DISTRO, BagInfo, bag_info, deserializer, open_bag, resolve_bag_path
 from .layout import (
     ImportReport,
     RecordingError,
@@ -46,7 +47,6 @@ from .layout import (
 )
 from .pairing import associate, thin
 from .register import DepthToColour, depth_rays, register_depth
-from .rosbag import DEFAULT_DISTRO, BagInfo, bag_info, deserializer, open_bag, resolve_bag_path
 from .rosmsg import CAMERA_INFO, COMPRESSED, IMAGE, decode_colour, decode_depth, header_stamp_ns
 from .transforms import pose_matrix
 from .undistort import Undistorter, undistorter

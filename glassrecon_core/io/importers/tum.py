@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
+from dataclasses import dataclass
 from decimal import ROUND_HALF_EVEN, Decimal
 from pathlib import Path
 from typing import Any, Literal
@@ -42,7 +43,7 @@ from .layout import (
     write_frame,
     write_import_record,
 )
-from .pairing import associate
+from .pairing import Pairing, associate
 from .transforms import Trajectory
 from .undistort import Undistorter, undistorter
 from .units import depth_scale_warning
@@ -218,7 +219,7 @@ def _tum_camera(root: Path, *, camera: FreiburgCamera | None, intrinsics: str | 
     if intrinsics is None:
         cam = camera or guess_freiburg(root)
         if cam is None:
-            raise RecordingError(f"{root}: which camera? pass --camera fr1|fr2|fr3 or --intrinsics FILE "
+            raise RecordingError(f"{root}: which camera? pass `camera` fr1|fr2|fr3 or `intrinsics` FILE "
                                  "(the folder name does not say freiburg1/2/3)")
         intr, published, und = _freiburg_camera(cam, w=w, h=h)
         return intr, published, None, und
@@ -240,23 +241,24 @@ def _tum_camera(root: Path, *, camera: FreiburgCamera | None, intrinsics: str | 
         intr.depth_scale, und
 
 
-def _import_tum(
-    folder: str | Path,
-    out: str | Path,
-    *,
-    camera: FreiburgCamera | None,
-    intrinsics: str | Path | None,
-    depth_scale: float | None,
-    max_dt_s: float,
-    on_progress: Callable[[int, int], None] | None,
-) -> ImportReport:
-    root = Path(folder)
-    if not root.is_dir():
-        raise RecordingError(f"TUM folder not found: {root}")
-    if not (math.isfinite(max_dt_s) and max_dt_s >= 0):
-        raise RecordingError(f"--max-dt must be >= 0 seconds, got {max_dt_s}")
-    if depth_scale is not None and not (math.isfinite(depth_scale) and depth_scale > 0):
-        raise RecordingError(f"depth scale must be a positive number of units per meter, got {depth_scale}")
+@dataclass(frozen=True)
+class _TumLists:
+    """Stage 1-2 of a TUM import: rgb.txt's stamps (s; and exactly, ns) and files, depth.txt's
+    stamps (s) and files, the files' checked paths, and the colour -> depth pairing."""
+
+    rgb_t: npt.NDArray[np.float64]
+    rgb_ns: list[int]
+    rgb_f: list[str]
+    dep_t: npt.NDArray[np.float64]
+    dep_f: list[str]
+    rgb_p: list[Path]
+    dep_p: list[Path]
+    pairing: Pairing
+
+
+def _tum_lists(root: Path, *, max_dt_s: float) -> _TumLists:
+    """Stages 1-2: open the lists (every file inside ``root``) and pair each colour image
+    with the nearest depth image within ``max_dt_s``; none paired is an error."""
     rgb_t, rgb_ns, rgb_f = _read_tum_lines(root / "rgb.txt")
     dep_t, dep_f = read_tum_list(root / "depth.txt")
     if not rgb_f:
@@ -267,51 +269,102 @@ def _import_tum(
     pairing = associate(rgb_t, dep_t, max_dt_s=max_dt_s)
     if not len(pairing):
         raise RecordingError(f"{root}: no colour image has a depth image within {max_dt_s * 1000:g} ms "
-                             "(try a larger --max-dt)")
+                             "(try a larger `max_dt_s`)")
+    return _TumLists(rgb_t, rgb_ns, rgb_f, dep_t, dep_f, rgb_p, dep_p, pairing)
 
-    # size and intrinsics from the first pair; every check before anything is written
-    i0, j0 = int(pairing.first[0]), int(pairing.second[0])
-    _, img0 = _image_size(rgb_p[i0], "colour image")
-    _, dep0 = _image_size(dep_p[j0], "depth image")
+
+@dataclass(frozen=True)
+class _TumCamera:
+    """Stage 3: the frames' size (pixels), intrinsics and their extra JSON keys, the
+    undistortion (None: pinhole), the depth scale (units per meter) and where it is from,
+    the report's warnings."""
+
+    h: int
+    w: int
+    intr: Intrinsics
+    extra: dict[str, Any]
+    und: Undistorter | None
+    scale: float
+    scale_from: str
+    warnings: tuple[str, ...]
+
+
+def _tum_camera_of_first_pair(root: Path, ls: _TumLists, *, camera: FreiburgCamera | None,
+                              intrinsics: str | Path | None, depth_scale: float | None) -> _TumCamera:
+    """Stage 3: size and intrinsics from the first pair, every check before anything is
+    written (16-bit depth of the colour's size, intrinsics of that size)."""
+    i0, j0 = int(ls.pairing.first[0]), int(ls.pairing.second[0])
+    _, img0 = _image_size(ls.rgb_p[i0], "colour image")
+    _, dep0 = _image_size(ls.dep_p[j0], "depth image")
     h, w = int(img0.shape[0]), int(img0.shape[1])
     if dep0.dtype != np.uint16 or dep0.ndim != 2:
-        raise RecordingError(f"{root / dep_f[j0]}: TUM depth must be a 16-bit single-channel PNG, got "
+        raise RecordingError(f"{root / ls.dep_f[j0]}: TUM depth must be a 16-bit single-channel PNG, got "
                              f"{dep0.dtype} with {1 if dep0.ndim == 2 else dep0.shape[2]} channels")
     if dep0.shape != (h, w):
-        raise RecordingError(f"{root / dep_f[j0]}: depth is {dep0.shape[1]}x{dep0.shape[0]} but colour "
+        raise RecordingError(f"{root / ls.dep_f[j0]}: depth is {dep0.shape[1]}x{dep0.shape[0]} but colour "
                              f"is {w}x{h}")
     intr, extra, file_scale, und = _tum_camera(root, camera=camera, intrinsics=intrinsics, w=w, h=h)
     # the stated scale wins: the flag, else the camera file's, else TUM's own
     scale = depth_scale if depth_scale is not None else (file_scale or TUM_DEPTH_SCALE)
     scale_from = "stated" if depth_scale is not None else (
         f"{intrinsics} (depth_scale)" if file_scale else "TUM RGB-D (5000)")
-    warn = depth_scale_warning(dep0, scale, where=f"{dep_p[j0]}")
-    warnings = (warn,) if warn else ()
+    warn = depth_scale_warning(dep0, scale, where=f"{ls.dep_p[j0]}")
+    return _TumCamera(h, w, intr, extra, und, scale, scale_from, (warn,) if warn else ())
 
+
+def _tum_stems(root: Path, ls: _TumLists) -> list[str]:
+    """The stem of each paired colour image (its file's stem: TUM's stamp), checked."""
     stems: list[str] = []
-    for i in pairing.first:
-        stem = Path(rgb_f[int(i)]).stem
+    for i in ls.pairing.first:
+        stem = Path(ls.rgb_f[int(i)]).stem
         try:
             validate_stem(stem)
         except DatasetError as exc:
-            raise RecordingError(f"{root / rgb_f[int(i)]}: {exc}") from None
+            raise RecordingError(f"{root / ls.rgb_f[int(i)]}: {exc}") from None
         stems.append(stem)
     if len(set(stems)) != len(stems):
         raise RecordingError(f"{root / 'rgb.txt'}: two colour images have the same file name")
+    return stems
 
-    traj: Trajectory | None = None
+
+def _tum_trajectory(root: Path) -> Trajectory | None:
+    """The poses of ``groundtruth.txt`` (None: no file, or no pose in it)."""
     gt = root / "groundtruth.txt"
-    if gt.is_file():
-        try:
-            g_t, g_T = parse_tum_trajectory(gt.read_text(encoding="utf-8", errors="replace"), where=str(gt))
-        except DatasetError as exc:
-            raise RecordingError(str(exc)) from None
-        traj = Trajectory()
-        for t, m in zip(g_t, g_T, strict=True):
-            traj.add(float(t), m[:3, 3], matrix_to_quaternion(m[:3, :3]))
-        if not len(traj):
-            traj = None
+    if not gt.is_file():
+        return None
+    try:
+        g_t, g_T = parse_tum_trajectory(gt.read_text(encoding="utf-8", errors="replace"), where=str(gt))
+    except DatasetError as exc:
+        raise RecordingError(str(exc)) from None
+    traj = Trajectory()
+    for t, m in zip(g_t, g_T, strict=True):
+        traj.add(float(t), m[:3, 3], matrix_to_quaternion(m[:3, :3]))
+    return traj if len(traj) else None
 
+
+def _import_tum(
+    folder: str | Path,
+    out: str | Path,
+    *,
+    camera: FreiburgCamera | None,
+    intrinsics: str | Path | None,
+    depth_scale: float | None,
+    max_dt_s: float,
+    on_progress: Callable[[int, int], None] | None,
+) -> ImportReport:
+    """The stages: options checked, the lists opened and paired, the camera from the first
+    pair, stems and poses, OUT checked and claimed, frames converted and written, the record."""
+    root = Path(folder)
+    if not root.is_dir():
+        raise RecordingError(f"TUM folder not found: {root}")
+    if not (math.isfinite(max_dt_s) and max_dt_s >= 0):
+        raise RecordingError(f"`max_dt_s` must be >= 0 seconds, got {max_dt_s}")
+    if depth_scale is not None and not (math.isfinite(depth_scale) and depth_scale > 0):
+        raise RecordingError(f"depth scale must be a positive number of units per meter, got {depth_scale}")
+    ls = _tum_lists(root, max_dt_s=max_dt_s)
+    cam = _tum_camera_of_first_pair(root, ls, camera=camera, intrinsics=intrinsics, depth_scale=depth_scale)
+    stems = _tum_stems(root, ls)
+    traj = _tum_trajectory(root)
     out_p = Path(out)
     src = str(root.resolve())
     record = check_import_output(out_p, lambda r: r.get("source") == "tum" and r.get("folder") == src)
@@ -320,46 +373,11 @@ def _import_tum(
         # claim OUT before the first frame, so that an interrupted import is resumed, not refused
         write_import_record(out_p, {"source": "tum", "folder": str(root.resolve()), "incomplete": True,
                                     "frames": {}})
-
-    written: list[str] = []
-    present: list[str] = []
-    skipped: list[tuple[str, str]] = []
-    unposed: list[str] = []
-    frames: dict[str, dict[str, Any]] = {}
-    total = len(pairing)
-    for n, (i, j, stem) in enumerate(zip(pairing.first, pairing.second, stems, strict=True)):
-        t_rgb, t_dep = float(rgb_t[int(i)]), float(dep_t[int(j)])
-        pose = traj.at(t_rgb, max_gap_s=TUM_MAX_POSE_GAP_S, tolerance_s=max_dt_s) if traj else None
-        if traj is not None and pose is None:
-            unposed.append(stem)
-        rec = {"stamp": t_rgb, "stamp_ns": rgb_ns[int(i)], "depth_stamp": t_dep,
-               "dt_ms": round((t_dep - t_rgb) * 1000, 3), "rgb_file": rgb_f[int(i)],
-               "depth_file": dep_f[int(j)], "posed": pose is not None if traj else None}
-        if frame_present(out_p, stem, pose=pose is not None):
-            present.append(stem)
-            frames[stem] = rec
-        else:
-            try:
-                cdata, cimg = _image_size(rgb_p[int(i)], "colour image")
-                ddata, dimg = _image_size(dep_p[int(j)], "depth image")
-                if cimg.shape[:2] != (h, w) or dimg.shape != (h, w) or dimg.dtype != np.uint16:
-                    raise RecordingError(f"colour {cimg.shape[1]}x{cimg.shape[0]} / depth {dimg.shape[1]}x"
-                                         f"{dimg.shape[0]} {dimg.dtype}, the sequence is {w}x{h} uint16")
-                cdata, ext, ddata = _frame_files(rgb_f[int(i)], cdata, cimg, ddata, dimg, und)
-                write_frame(out_p, stem, image=cdata, image_ext=ext, depth_png=ddata,
-                            depth_scale=scale, intrinsics=intr, intrinsics_extra=extra,
-                            T_world_camera=pose)
-            except GlassReconError as exc:
-                skipped.append((stem, str(exc)))
-            else:
-                written.append(stem)
-                frames[stem] = rec
-        if on_progress is not None:
-            on_progress(n + 1, total)
-
+    done = _write_tum_frames(out_p, ls, cam, stems, traj, max_dt_s=max_dt_s, on_progress=on_progress)
+    written, present, skipped, unposed, frames = done
     old = record.get("frames", {}) if record else {}
     all_frames = {**(old if isinstance(old, dict) else {}), **frames}
-    unpaired = len(rgb_f) - len(pairing)
+    unpaired = len(ls.rgb_f) - len(ls.pairing)
     ok_stems = set(written) | set(present)
     unposed_t = tuple(s for s in unposed if s in ok_stems)
     rec_all: dict[str, Any] = {
@@ -368,12 +386,12 @@ def _import_tum(
         "files": {"rgb": "rgb.txt", "depth": "depth.txt",
                   "groundtruth": "groundtruth.txt" if traj is not None else None},
         "frame_id": "openni_rgb_optical_frame",
-        "depth_scale": scale,
-        "depth_scale_from": scale_from,
-        "intrinsics": {**intr.to_json(), **extra},
+        "depth_scale": cam.scale,
+        "depth_scale_from": cam.scale_from,
+        "intrinsics": {**cam.intr.to_json(), **cam.extra},
         "options": {"max_dt_s": max_dt_s, "camera": camera, "depth_scale": depth_scale},
-        "warnings": list(warnings),
-        "counts": {"colour_images": len(rgb_f), "depth_images": len(dep_f), "paired": len(pairing),
+        "warnings": list(cam.warnings),
+        "counts": {"colour_images": len(ls.rgb_f), "depth_images": len(ls.dep_f), "paired": len(ls.pairing),
                    "unpaired": unpaired, "kept": len(ok_stems), "written": len(written),
                    "already_present": len(present), "skipped": len(skipped), "unposed": len(unposed_t),
                    "frames_in_folder": len(set(list_stems(out_p)) & set(all_frames))},
@@ -382,9 +400,57 @@ def _import_tum(
     }
     write_import_record(out_p, rec_all)
     return ImportReport(out=out_p, written=tuple(written), present=tuple(present), unpaired=unpaired,
-                        skipped=tuple(skipped), unposed=unposed_t, thinned=0, colour_frames=len(rgb_f),
-                        depth_frames=len(dep_f), depth_scale=scale, intrinsics=intr,
-                        poses=traj is not None, record=rec_all, warnings=warnings)
+                        skipped=tuple(skipped), unposed=unposed_t, thinned=0, colour_frames=len(ls.rgb_f),
+                        depth_frames=len(ls.dep_f), depth_scale=cam.scale, intrinsics=cam.intr,
+                        poses=traj is not None, record=rec_all, warnings=cam.warnings)
+
+
+_Frames = tuple[list[str], list[str], list[tuple[str, str]], list[str], dict[str, dict[str, Any]]]
+
+
+def _write_tum_frames(out_p: Path, ls: _TumLists, cam: _TumCamera, stems: list[str], traj: Trajectory | None,
+                      *, max_dt_s: float, on_progress: Callable[[int, int], None] | None) -> _Frames:
+    """Convert and write each pair not yet complete in OUT (the files as they are, or
+    undistorted: :func:`_frame_files`), its pose from the trajectory at the colour stamp.
+    Returns (written, already present, (stem, why) skipped, without a pose, the record's
+    frames)."""
+    h, w = cam.h, cam.w
+    written: list[str] = []
+    present: list[str] = []
+    skipped: list[tuple[str, str]] = []
+    unposed: list[str] = []
+    frames: dict[str, dict[str, Any]] = {}
+    total = len(ls.pairing)
+    for n, (i, j, stem) in enumerate(zip(ls.pairing.first, ls.pairing.second, stems, strict=True)):
+        t_rgb, t_dep = float(ls.rgb_t[int(i)]), float(ls.dep_t[int(j)])
+        pose = traj.at(t_rgb, max_gap_s=TUM_MAX_POSE_GAP_S, tolerance_s=max_dt_s) if traj else None
+        if traj is not None and pose is None:
+            unposed.append(stem)
+        rec = {"stamp": t_rgb, "stamp_ns": ls.rgb_ns[int(i)], "depth_stamp": t_dep,
+               "dt_ms": round((t_dep - t_rgb) * 1000, 3), "rgb_file": ls.rgb_f[int(i)],
+               "depth_file": ls.dep_f[int(j)], "posed": pose is not None if traj else None}
+        if frame_present(out_p, stem, pose=pose is not None):
+            present.append(stem)
+            frames[stem] = rec
+        else:
+            try:
+                cdata, cimg = _image_size(ls.rgb_p[int(i)], "colour image")
+                ddata, dimg = _image_size(ls.dep_p[int(j)], "depth image")
+                if cimg.shape[:2] != (h, w) or dimg.shape != (h, w) or dimg.dtype != np.uint16:
+                    raise RecordingError(f"colour {cimg.shape[1]}x{cimg.shape[0]} / depth {dimg.shape[1]}x"
+                                         f"{dimg.shape[0]} {dimg.dtype}, the sequence is {w}x{h} uint16")
+                cdata, ext, ddata = _frame_files(ls.rgb_f[int(i)], cdata, cimg, ddata, dimg, cam.und)
+                write_frame(out_p, stem, image=cdata, image_ext=ext, depth_png=ddata,
+                            depth_scale=cam.scale, intrinsics=cam.intr, intrinsics_extra=cam.extra,
+                            T_world_camera=pose)
+            except GlassReconError as exc:
+                skipped.append((stem, str(exc)))
+            else:
+                written.append(stem)
+                frames[stem] = rec
+        if on_progress is not None:
+            on_progress(n + 1, total)
+    return written, present, skipped, unposed, frames
 
 
 def _encode_png(img: npt.NDArray[Any]) -> bytes:

@@ -1,7 +1,7 @@
 """The shared-storage gate of a Dask run: a worker plugin that keeps a run's tasks on the
 workers that see its dataset, including workers that join the cluster during the run.
 
-At the start of a run :mod:`app.cli.executor` writes a probe file in each shared folder
+At the start of a run :mod:`app.executor` writes a probe file in each shared folder
 and checks that every worker reads it (a worker that cannot stops the run, naming it).
 The probe files then stay until the run ends, and :class:`SharedStorageGate` is
 registered with the scheduler: Dask runs its ``setup`` on every worker there now and on
@@ -21,6 +21,8 @@ from typing import Any
 
 from distributed import WorkerPlugin
 
+from .probe import read_probe
+
 __all__ = ["SharedStorageGate"]
 
 #: A child of Dask's worker logger, so the worker prints it as its own messages.
@@ -31,7 +33,7 @@ class SharedStorageGate(WorkerPlugin):
     """Give ``resource`` (one unit per thread) to each worker that reads every probe file.
 
     folders: ``[(folder, probe file name, token, writable)]`` as
-    :func:`app.cli.executor.read_probe` takes them; resource: the run's resource name.
+    :func:`app.executor.probe.read_probe` takes them; resource: the run's resource name.
     """
 
     def __init__(self, folders: list[tuple[str, str, str, bool]], resource: str) -> None:
@@ -39,8 +41,6 @@ class SharedStorageGate(WorkerPlugin):
         self.resource = resource
 
     async def setup(self, worker: Any) -> None:
-        from app.cli.executor import read_probe
-
         problems = await asyncio.to_thread(read_probe, self.folders)
         if problems:
             log.warning("glassrecon: this worker takes no task of this run: %s; the dataset "

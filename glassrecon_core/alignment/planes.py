@@ -1,7 +1,7 @@
 """The ``planes`` alignment method: robust alignment, then the suggested pane planes.
 
-``planes`` = ``robust`` (exactly as :func:`glassrecon_core.alignment.align` does it, with the
-same options, seed and mask use), then inside every glass instance whose suggested plane
+``planes`` = ``robust`` (its fit, :func:`~.robust.fit_robust`, with the same options, seed
+and mask use), then inside every glass instance whose suggested plane
 (:func:`glassrecon_core.suggest.suggest_sample`, from the sensor's ring around the mask)
 is confident (``confidence >= min_confidence``, default ``tolerances.SUGGEST_CONFIDENT``)
 the depth is the ray-plane depth of that plane
@@ -9,9 +9,10 @@ the depth is the ray-plane depth of that plane
 confident plane, the aligned prior. It fixes what no scale and shift can: a prior that is
 itself wrong on the glass (it sees the garden through the window).
 
-Unlike the paper's methods it USES THE GLASS MASK (and the camera intrinsics): tables
-mark it (:data:`MASK_METHODS`, :func:`uses_glass_mask`, :data:`MASK_NOTE`; defined with
-the other methods in :mod:`glassrecon_core.alignment.common`, re-exported here).
+Unlike the paper's methods it USES THE GLASS MASK (and the camera intrinsics): its
+:class:`~.registry.MethodSpec` says ``needs_mask`` and ``needs_intrinsics``, so tables mark
+it (:data:`~.registry.MASK_METHODS`, :func:`~.registry.uses_glass_mask`) and the request
+gives it the sample's mask and camera.
 
 As an :class:`~glassrecon_core.alignment.request.AlignRequest`: its options are
 :class:`PlanesOptions` (the ``robust`` options plus ``min_confidence``), and the request's
@@ -21,6 +22,7 @@ As an :class:`~glassrecon_core.alignment.request.AlignRequest`: its options are
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -29,34 +31,44 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
-from glassrecon_core.alignment.common import (
-    MASK_MARK,
-    MASK_METHODS,
-    MASK_NOTE,
-    Alignment,
-    PlanesOptions,
-    Space,
-    method_label,
-    uses_glass_mask,
-)
-from glassrecon_core.alignment.dispatch import align
 from glassrecon_core.camera import Intrinsics
 from glassrecon_core.errors import AlignmentError
 from glassrecon_core.rays import ray_plane_depth
+from glassrecon_core.suggest.frames import SampleSuggestions, SuggestOptions, suggest_sample
 
-from .frames import SampleSuggestions, SuggestOptions, suggest_sample
+from .common import Alignment, RobustOptions, Space, as_image, parse_options
+from .cost import robust_limits, robust_work
+from .registry import FitCall, MaskWording, MethodSpec, option_field, register_method
+from .robust import fit_robust
 
 __all__ = [
-    "MASK_MARK",
-    "MASK_METHODS",
-    "MASK_NOTE",
+    "PLANES",
     "PlanesOptions",
     "PlanesResult",
     "align_planes",
     "apply_planes",
-    "method_label",
-    "uses_glass_mask",
+    "fit_planes",
 ]
+
+
+@dataclass(frozen=True)
+class PlanesOptions(RobustOptions):
+    """Options of ``planes``: every :class:`RobustOptions` field (its robust fit,
+    ``use_mask`` aside: the request's own field), plus min_confidence
+    [``tolerances.SUGGEST_CONFIDENT``]: a pane's suggested plane replaces the prior only
+    with at least this confidence (0..1)."""
+
+    min_confidence: float = option_field(tol.SUGGEST_CONFIDENT, minimum=0.0, maximum=1.0,
+                                         description="a pane's suggested plane replaces the "
+                                         "prior only with at least this confidence")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        v = self.min_confidence
+        if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
+                                       and 0.0 <= v <= 1.0):
+            raise AlignmentError(f"align: min_confidence must be a number in 0..1, got {v!r}")
+
 
 @dataclass(frozen=True)
 class PlanesResult:
@@ -121,6 +133,20 @@ def align_planes(
     """
     t0 = time.perf_counter()
     PlanesOptions(min_confidence=min_confidence)  # its check: a number in 0..1
+    opts = parse_options(PlanesOptions, "planes", {**options, "min_confidence": min_confidence})
+    p_img, r_img = as_image("prior", prior), as_image("raw depth", raw_m)
+    if p_img.shape != r_img.shape:
+        raise AlignmentError(f"align: prior is {p_img.shape[1]}x{p_img.shape[0]} but raw depth "
+                             f"is {r_img.shape[1]}x{r_img.shape[0]}")
+    call = FitCall(p_img, r_img, space, seed=seed, options=opts, mask=mask, valid=valid,
+                   glass_mask=instances, intrinsics=intrinsics, t_start=t0)
+    return _planes(call, suggest_options=suggest_options, suggestions=suggestions)
+
+
+def _planes(call: FitCall, *, suggest_options: SuggestOptions | None = None,
+            suggestions: SampleSuggestions | None = None) -> PlanesResult:
+    opts: PlanesOptions = call.options if call.options is not None else PlanesOptions()
+    instances, intrinsics, raw_m = call.glass_mask, call.intrinsics, call.raw_m
     if instances is None or intrinsics is None:
         raise AlignmentError(
             "method 'planes' needs the glass mask and the camera intrinsics of the sample "
@@ -130,11 +156,30 @@ def align_planes(
         raise AlignmentError(
             f"planes: glass mask {ids.shape}, sensor depth {np.shape(raw_m)} and intrinsics "
             f"{intrinsics.shape} must have the same (H, W)")
-    a = align(prior, raw_m, "robust", space=space, valid=valid, mask=mask, seed=seed, **options)
+    a = fit_robust(call, method="planes")
     sug = suggestions if suggestions is not None else suggest_sample(
         raw_m, ids, intrinsics, options=suggest_options)
-    depth, used = apply_planes(a.depth, ids, intrinsics, sug, min_confidence=min_confidence)
-    diag = replace(a.diagnostics, seconds=time.perf_counter() - t0)
+    depth, used = apply_planes(a.depth, ids, intrinsics, sug, min_confidence=opts.min_confidence)
+    diag = replace(a.diagnostics, seconds=time.perf_counter() - call.t_start)
     return PlanesResult(
         alignment=Alignment(a.scale, a.shift, depth, "planes", a.space, diag),
         suggestions=sug, used=used)
+
+
+def fit_planes(call: FitCall) -> Alignment:
+    """The ``planes`` method (:class:`~.registry.MethodSpec` fit): ``call.options``
+    (:class:`PlanesOptions`), ``call.glass_mask`` and ``call.intrinsics`` required."""
+    return _planes(call).alignment
+
+
+PLANES = register_method(MethodSpec(
+    "planes", fit_planes, options=PlanesOptions, cost=robust_work, limits=robust_limits,
+    needs_mask=True, needs_intrinsics=True,
+    label="Planes † (robust + suggested pane planes)",
+    description="robust, then the depth inside each confident glass pane from its suggested "
+                "plane (uses the glass mask and the intrinsics)",
+    mask_wording=MaskWording(
+        blind="† glass mask used by the pane planes (robust fit blind)",
+        used="† glass mask used by the pane planes (robust fit leaves glass pixels out)",
+        ignored="† glass mask used by the pane planes (robust fit: mask given but not used "
+                "(too few valid pixels outside it))")))

@@ -45,12 +45,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
-from .common import CliError, progress
+from .probe import PROBE_PREFIX, read_probe
+from .progress import progress
 
 __all__ = [
     "DASK_HINT",
     "ENV_SCHEDULER",
     "ENV_TIMEOUT",
+    "ExecutorError",
     "ExecutorKind",
     "ExecutorOptions",
     "MALLOC_ENV",
@@ -77,9 +79,14 @@ ENV_TIMEOUT = "GLASSRECON_DASK_TIMEOUT"
 DASK_HINT = "pip install 'glassrecon[dask]'"
 _DEFAULT_TIMEOUT_S = 10.0
 _CLOSE_TIMEOUT_S = 3.0  # closing a Client or LocalCluster (a dead scheduler is not waited for)
-_PROBE_PREFIX = ".glassrecon-probe-"
 
 log = logging.getLogger("glassrecon.executor")
+
+
+class ExecutorError(Exception):
+    """The tasks cannot run where they were asked to (a bad option, Dask missing or
+    unreachable, a worker that cannot see the dataset): one line for the user. The CLI
+    reports it as its other errors (exit code 2); a benchmark job ends with it as its error."""
 
 
 @dataclass(frozen=True)
@@ -138,9 +145,9 @@ def connect_timeout_s() -> float:
     try:
         value = float(raw) if raw else _DEFAULT_TIMEOUT_S
     except ValueError:
-        raise CliError(f"{ENV_TIMEOUT} must be a number of seconds, got {raw!r}") from None
+        raise ExecutorError(f"{ENV_TIMEOUT} must be a number of seconds, got {raw!r}") from None
     if not value > 0:
-        raise CliError(f"{ENV_TIMEOUT} must be positive, got {raw!r}")
+        raise ExecutorError(f"{ENV_TIMEOUT} must be positive, got {raw!r}")
     return value
 
 
@@ -161,17 +168,17 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
 def executor_options(args: argparse.Namespace, *, shared: Iterable[str | Path] = (),
                      writes: Iterable[str | Path] = ()) -> ExecutorOptions:
     """The executor the command's flags (and ``GLASSRECON_DASK_SCHEDULER``) ask for.
-    shared / writes: the folders the tasks read / write (made absolute). Raises CliError
+    shared / writes: the folders the tasks read / write (made absolute). Raises ExecutorError
     for a bad combination, or when ``dask`` is asked for and not installed."""
     workers = int(getattr(args, "workers", 1))
     if workers < 1:
-        raise CliError(f"--workers must be at least 1, got {workers}")
+        raise ExecutorError(f"--workers must be at least 1, got {workers}")
     flag = getattr(args, "scheduler", None) or None
     address = flag or os.environ.get(ENV_SCHEDULER, "").strip() or None
     kind: ExecutorKind = getattr(args, "executor", None) or ("dask" if address else "local")
     if kind == "local":
         if flag:
-            raise CliError("--scheduler needs --executor dask")
+            raise ExecutorError("--scheduler needs --executor dask")
         address = None
     else:
         _require_dask()
@@ -185,7 +192,7 @@ def executor_options(args: argparse.Namespace, *, shared: Iterable[str | Path] =
 
 def _require_dask() -> None:
     if importlib.util.find_spec("distributed") is None:
-        raise CliError(f"--executor dask needs Dask: {DASK_HINT}")
+        raise ExecutorError(f"--executor dask needs Dask: {DASK_HINT}")
 
 
 # ----------------------------------------------------------------------------- per worker
@@ -220,7 +227,7 @@ def run_tasks(fn: Callable[[T], R], items: Iterable[T], *, desc: str,
 
     ``fn`` must be picklable unless the tasks run in this process. Closing the iterator
     early (or Ctrl-C) cancels the tasks that have not run; those running finish their
-    (atomic) writes. Raises CliError when the Dask cluster cannot be reached or cannot
+    (atomic) writes. Raises ExecutorError when the Dask cluster cannot be reached or cannot
     see the folders of ``options.shared`` / ``options.writes``."""
     todo = list(items)
     if not todo:
@@ -240,11 +247,11 @@ def run_tasks(fn: Callable[[T], R], items: Iterable[T], *, desc: str,
 
 def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, desc: str,
                 options: ExecutorOptions) -> Generator[R, None, None]:
-    """:func:`run_tasks` as ``map``: the results in order; a failed task raises CliError
+    """:func:`run_tasks` as ``map``: the results in order; a failed task raises ExecutorError
     naming its item (for commands whose task function reports its own errors)."""
     for item, result in run_tasks(fn, items, desc=desc, options=options):
         if isinstance(result, TaskError):
-            raise CliError(f"{item}: the task failed ({result})")
+            raise ExecutorError(f"{item}: the task failed ({result})")
         yield result
 
 
@@ -322,7 +329,7 @@ def _run_dask(fn: Callable[[T], R], todo: list[T], desc: str,
             # CommClosedError: fetching a result when the scheduler went away (a task's own
             # errors come back as what it raised, never as this)
             except (cf.CancelledError, CommClosedError):
-                raise CliError(f"the Dask scheduler at {where} cancelled the tasks "
+                raise ExecutorError(f"the Dask scheduler at {where} cancelled the tasks "
                                f"(it stopped, or another client cancelled them)") from None
             except Exception as exc:  # after its retries, or KilledWorker
                 return TaskError.of(exc)
@@ -425,7 +432,7 @@ def _first_line(exc: BaseException) -> str:
 
 
 def _check_address(address: str) -> None:
-    """CliError (at once, before any connection) when ``address`` is not a Dask address
+    """ExecutorError (at once, before any connection) when ``address`` is not a Dask address
     this client can dial: an unknown scheme (``http://...``) or a malformed host and port
     (``tcp://[::1``)."""
     from distributed.comm import registry
@@ -439,7 +446,7 @@ def _check_address(address: str) -> None:
             if not host or port is None:
                 raise ValueError(f"{address!r} has no host and port")
     except (ValueError, TypeError) as exc:
-        raise CliError(f"not a Dask scheduler address: {address} ({_first_line(exc)}); "
+        raise ExecutorError(f"not a Dask scheduler address: {address} ({_first_line(exc)}); "
                        "give tcp://HOST:PORT, e.g. tcp://head-node:8786") from None
 
 
@@ -456,7 +463,7 @@ async def _identity(address: str, timeout_s: float) -> Any:
 
 
 def _probe_scheduler(address: str, timeout_s: float) -> None:
-    """CliError unless a Dask scheduler answers at ``address`` within ``timeout_s``, the
+    """ExecutorError unless a Dask scheduler answers at ``address`` within ``timeout_s``, the
     whole exchange included. Dask's own ``connect`` bounds only the TCP connection: a peer
     that accepts and then says nothing (any other server) left ``Client(...)`` waiting
     forever for the handshake. Runs on a private event loop in a daemon thread, so nothing
@@ -476,23 +483,23 @@ def _probe_scheduler(address: str, timeout_s: float) -> None:
     thread.join(timeout_s + 2)
     err = result.get("error")
     if thread.is_alive() or isinstance(err, asyncio.TimeoutError | TimeoutError):
-        raise CliError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s "
+        raise ExecutorError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s "
                        "(something accepted the connection but did not answer as a Dask "
                        "scheduler: is that the scheduler's address and port?)")
     if err is not None:
-        raise CliError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s "
+        raise ExecutorError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s "
                        f"({_first_line(err)})")
     reply = result.get("reply")
     kind = reply.get("type") if isinstance(reply, dict) else None
     if kind != "Scheduler":
         what = f"a Dask {kind}" if isinstance(kind, str) else "not a Dask scheduler"
-        raise CliError(f"{address} is {what}, not a Dask scheduler (give the scheduler's address, "
+        raise ExecutorError(f"{address} is {what}, not a Dask scheduler (give the scheduler's address, "
                        "e.g. tcp://head-node:8786)")
 
 
 def _connect(address: str, timeout_s: float) -> Any:
     """A Client of the scheduler at ``address``: the address checked, then a bounded
-    probe (:func:`_probe_scheduler`), then the Client; CliError (one line) otherwise."""
+    probe (:func:`_probe_scheduler`), then the Client; ExecutorError (one line) otherwise."""
     from distributed import Client
 
     _check_address(address)
@@ -500,7 +507,7 @@ def _connect(address: str, timeout_s: float) -> Any:
     try:
         return Client(address, timeout=timeout_s, set_as_default=False)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
-        raise CliError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s "
+        raise ExecutorError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s "
                        f"({_first_line(exc)})") from None
 
 
@@ -508,7 +515,7 @@ def _wait_for_workers(client: Any, options: ExecutorOptions) -> int:
     try:
         client.wait_for_workers(1, timeout=options.connect_timeout_s)
     except (TimeoutError, OSError):
-        raise CliError(f"no Dask worker joined the scheduler at {options.scheduler} within "
+        raise ExecutorError(f"no Dask worker joined the scheduler at {options.scheduler} within "
                        f"{options.connect_timeout_s:g} s (start some: dask worker "
                        f"{options.scheduler})") from None
     return len(client.scheduler_info(n_workers=-1).get("workers", {}))
@@ -538,7 +545,7 @@ def _dashboard_link(client: Any) -> str | None:
 
 def check_scheduler(address: str, timeout_s: float | None = None) -> int:
     """Connect to the scheduler at ``address`` and return its number of workers;
-    CliError (one line) when Dask is missing or it cannot be reached in time."""
+    ExecutorError (one line) when Dask is missing or it cannot be reached in time."""
     _require_dask()
     client = _connect(address, connect_timeout_s() if timeout_s is None else timeout_s)
     try:
@@ -550,38 +557,14 @@ def check_scheduler(address: str, timeout_s: float | None = None) -> int:
 # ----------------------------------------------------------------------------- shared storage
 
 
-def read_probe(folders: list[tuple[str, str, str, bool]]) -> list[str]:
-    """On a worker: read each folder's probe file, compare its token, and for writable
-    folders create and remove a file; one line per problem."""
-    problems = []
-    for folder, name, token, writable in folders:
-        path = Path(folder) / name
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            problems.append(f"cannot read {path} ({exc.strerror or type(exc).__name__})")
-            continue
-        if text != token:
-            problems.append(f"{path} is another file than the one written here")
-            continue
-        if writable:
-            mine = path.with_name(f"{name}.{os.getpid()}.{threading.get_ident()}")
-            try:
-                mine.write_text(token, encoding="utf-8")
-                mine.unlink()
-            except OSError as exc:
-                problems.append(f"cannot write in {folder} ({exc.strerror or type(exc).__name__})")
-    return problems
-
-
 def _write_probes(shared: Sequence[Path], writes: Sequence[Path]
                   ) -> tuple[list[tuple[str, str, str, bool]], list[Path]]:
     """Write one probe file (a random token) in each folder: ([(folder, name, token,
     writable)] the workers are to read, [files written]). A read-only shared folder is
-    left out (the tasks themselves say what they miss); CliError when a ``writes``
+    left out (the tasks themselves say what they miss); ExecutorError when a ``writes``
     folder cannot be written."""
     token = uuid.uuid4().hex
-    name = f"{_PROBE_PREFIX}{token[:12]}"
+    name = f"{PROBE_PREFIX}{token[:12]}"
     folders: list[tuple[str, str, str, bool]] = []
     written: list[Path] = []
     try:
@@ -593,7 +576,7 @@ def _write_probes(shared: Sequence[Path], writes: Sequence[Path]
                 probe.write_text(token, encoding="utf-8")
             except OSError as exc:
                 if writable:
-                    raise CliError(f"cannot write in {folder} ({exc.strerror})") from None
+                    raise ExecutorError(f"cannot write in {folder} ({exc.strerror})") from None
                 continue
             written.append(probe)
             folders.append((str(folder), name, token, writable))
@@ -606,11 +589,11 @@ def _write_probes(shared: Sequence[Path], writes: Sequence[Path]
 
 def _check_probes(client: Any, folders: list[tuple[str, str, str, bool]]) -> None:
     """Every worker of ``client`` must read each probe file (and write beside it where
-    writable), or CliError names the first worker that cannot."""
+    writable), or ExecutorError names the first worker that cannot."""
     try:
         answers = client.run(read_probe, folders, on_error="return")
     except Exception as exc:
-        raise CliError(f"the Dask workers cannot run glassrecon's code ({TaskError.of(exc)}); "
+        raise ExecutorError(f"the Dask workers cannot run glassrecon's code ({TaskError.of(exc)}); "
                        "install the same glassrecon on every worker") from None
     bad: list[str] = []
     for worker, answer in sorted(answers.items()):
@@ -621,7 +604,7 @@ def _check_probes(client: Any, folders: list[tuple[str, str, str, bool]]) -> Non
             bad.append(f"worker {worker}: {answer[0]}")
     if bad:
         more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
-        raise CliError(f"{bad[0]}{more}; the dataset must be on storage every worker sees, "
+        raise ExecutorError(f"{bad[0]}{more}; the dataset must be on storage every worker sees, "
                        "at the same path (docs/scale.md)")
 
 
@@ -629,11 +612,11 @@ def _check_probes(client: Any, folders: list[tuple[str, str, str, bool]]) -> Non
 def _shared_storage(client: Any, shared: Sequence[Path], writes: Sequence[Path]
                     ) -> Iterator[dict[str, float]]:
     """Write a probe file in each folder (:func:`_write_probes`); every worker must read
-    it (and write beside it in ``writes``), or CliError names the first worker that cannot
+    it (and write beside it in ``writes``), or ExecutorError names the first worker that cannot
     (:func:`_check_probes`). The files stay for the whole run: yields the resources
     each task of the run asks for (``{}`` when no folder could be probed). Workers that
     join later get the run's resource only if they read the probe files too
-    (:class:`app.cli.dask_storage.SharedStorageGate`), so no task goes to a worker that
+    (:class:`app.executor.dask_storage.SharedStorageGate`), so no task goes to a worker that
     cannot see the dataset. On exit the gate is unregistered and the files removed."""
     folders, written = _write_probes(shared, writes)
     plugin = None
@@ -693,7 +676,7 @@ class _DaskPool(cf.Executor):
 def dask_pool(address: str, *, shared: Iterable[str | Path] = (), retries: int = 2,
               timeout_s: float | None = None) -> cf.Executor:
     """A concurrent.futures Executor whose tasks run on the Dask scheduler at ``address``
-    (after the shared-storage probe of ``shared``). CliError when it cannot be used."""
+    (after the shared-storage probe of ``shared``). ExecutorError when it cannot be used."""
     _require_dask()
     t = connect_timeout_s() if timeout_s is None else timeout_s
     client = _connect(address, t)
