@@ -102,6 +102,13 @@ export function renderInstances(ctx) {
   ctx.decorate?.(list);
 }
 
+/** The residual legend's keys: [class, word, tooltip] (docs/pages.md, Residual colours). */
+const LEGEND_KEYS = [
+  ["good", "fine", "Fine: under half the limit (sensor noise and the 5x5 depth window)"],
+  ["check", "worth a look", "Worth a look: over half the sensor's limit, under the limit"],
+  ["bad", "off the plane", "Off the plane: at or over the limit, or named by the fit's verdict"],
+];
+
 function residualTable(ctx, id, fit) {
   const { store } = ctx;
   const table = document.createElement("table");
@@ -130,11 +137,17 @@ function residualTable(ctx, id, fit) {
   wrap.className = "residual-box";
   const legend = document.createElement("p");
   legend.className = "residual-legend";
-  legend.title = "Residual: the point's distance to the fitted plane, against what the sensor's "
+  legend.title = "Residual: the point's distance to the fitted plane, against the limit the sensor's "
     + "noise explains at its depth: 3 sigma(z) + 3 mm, 7.5 mm at 1 m, 14 mm at 2 m, 25 mm at 3 m "
     + "(docs/pages.md, Residual colours)";
-  legend.innerHTML = '<i class="res-good"></i>fine <i class="res-check"></i>over half the sensor\'s '
-    + 'limit <i class="res-bad"></i>off the plane';
+  // short words that wrap between keys (never inside one); the rule of each in its tooltip
+  for (const [cls, word, tip] of LEGEND_KEYS) {
+    const key = document.createElement("span");
+    key.className = "res-key";
+    key.title = tip;
+    key.innerHTML = `<i class="res-${cls}"></i>${word}`;
+    legend.append(key);
+  }
   wrap.append(table, legend);
   return wrap;
 }
