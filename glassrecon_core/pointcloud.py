@@ -92,8 +92,10 @@ def error_colors(
     vmin_m: float = 0.0,
     valid: npt.NDArray[np.bool_] | None = None,
 ) -> npt.NDArray[np.uint8]:
-    """TURBO colours of per-point errors: ``vmin_m`` (default 0) dark blue, ``vmax_m`` and
-    beyond dark red.
+    """Colours of per-point errors, the pages' colour map
+    (:mod:`glassrecon_core.evaluation.colormap`: TURBO without its darkest blues):
+    ``vmin_m`` (default 0) medium blue, visible on the 3D view's dark background, ``vmax_m``
+    and beyond dark red.
 
     error_m: (N,) float, meters (e.g. |depth - GT|). valid: (N,) bool, points that have
     a reference (default: the finite errors); the others get :data:`NO_REFERENCE_RGB`.

@@ -1,8 +1,14 @@
 """Colour-mapped images of depth and other scalar maps (TURBO), colour bars, instance overlays.
 
-Used by the web app to show sensor depth, ground truth, priors and error maps. The
-convention is the same everywhere: the low end of the range is dark blue, the high end
-dark red (OpenCV's TURBO), and invalid pixels are black. Pure functions on numpy arrays.
+Used by the web app to show sensor depth, ground truth, priors and error maps, and by the 3D
+view for its error and uncertainty colours (:func:`glassrecon_core.pointcloud.error_colors`).
+The convention is the same everywhere: the low end of the range is blue, the high end dark
+red, and invalid pixels are black. The map is OpenCV's TURBO without its darkest blues: it
+starts at TURBO's entry :data:`TURBO_START` (a medium blue, ``(70, 107, 227)``) so that low
+values stay visible on the dark pages and the dark 3D view (contrast about 3.9 : 1 against
+viser's background ``#141414``). Its order is its hue, blue -> cyan -> green -> yellow ->
+orange -> red; its lightness is not monotonic (brightest at the green-yellow middle).
+Pure functions on numpy arrays.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import numpy.typing as npt
 from glassrecon_core.errors import GlassReconError
 
 __all__ = [
+    "TURBO_START",
     "colorbar",
     "colorize",
     "colorize_depth",
@@ -25,12 +32,21 @@ __all__ = [
 ]
 
 
+#: The entry of OpenCV's 256-entry TURBO table where the map starts (0..31, the darkest
+#: blues and purple, are left out: they hardly show on a dark background).
+TURBO_START = 32
+
+
 def _turbo_lut() -> npt.NDArray[np.uint8]:
+    """(256, 3) uint8 RGB: TURBO's entries TURBO_START..255 resampled (linearly) to 256."""
     ramp = np.arange(256, dtype=np.uint8).reshape(1, 256)
-    bgr = cv2.applyColorMap(ramp, cv2.COLORMAP_TURBO)
-    return np.ascontiguousarray(bgr[0, :, ::-1])  # (256, 3) RGB
+    turbo = cv2.applyColorMap(ramp, cv2.COLORMAP_TURBO)[0, :, ::-1].astype(np.float64)  # RGB
+    at = np.linspace(float(TURBO_START), 255.0, 256)
+    rgb = np.stack([np.interp(at, np.arange(256.0), turbo[:, c]) for c in range(3)], axis=-1)
+    return np.ascontiguousarray(np.clip(np.rint(rgb), 0, 255).astype(np.uint8))
 
 
+#: The app's colour map, low end first: (256, 3) uint8 RGB (see the module docstring).
 _TURBO_RGB = _turbo_lut()
 
 
@@ -53,7 +69,7 @@ def colorize(
     valid: npt.NDArray[np.bool_] | None = None,
     invert: bool = False,
 ) -> npt.NDArray[np.uint8]:
-    """TURBO colour image of a scalar map.
+    """Colour image of a scalar map (the module's TURBO, low end blue).
 
     values: (H, W) float, any unit. vmin, vmax: the values shown as the two ends of the
     map (same unit; values outside are clipped). valid: (H, W) bool, pixels to colour
@@ -87,7 +103,7 @@ def colorize_depth(
     vmax_m: float,
     invert: bool = False,
 ) -> npt.NDArray[np.uint8]:
-    """TURBO colour image of a depth map: near (vmin_m) blue, far (vmax_m) red.
+    """Colour image of a depth map (the module's TURBO): near (vmin_m) blue, far (vmax_m) red.
 
     depth_m: (H, W) float, meters; 0, negative or non-finite = invalid, shown black.
     Returns (H, W, 3) uint8 RGB. ``invert`` as in :func:`colorize`.

@@ -201,7 +201,7 @@ def error_image(
 ) -> npt.NDArray[np.uint8]:
     """Colour image of a relative error map: (H, W, 3) uint8 RGB.
 
-    TURBO from 0 (dark blue) to ``vmax`` (unitless, > 0; dark red, larger errors clipped);
+    TURBO from 0 (blue) to ``vmax`` (unitless, > 0; dark red, larger errors clipped);
     pixels without valid GT are black. instances: optional (H, W) glass ids whose
     boundaries are drawn on top in white with a black halo, ``thickness`` pixels wide
     (default :func:`outline_thickness`).

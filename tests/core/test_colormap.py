@@ -1,6 +1,5 @@
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -9,6 +8,7 @@ from hypothesis.extra.numpy import arrays
 
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.colormap import (
+    _TURBO_RGB,
     colorbar,
     colorize,
     colorize_depth,
@@ -19,8 +19,9 @@ from glassrecon_core.evaluation.colormap import (
 
 
 def _turbo(i: int) -> list[int]:
-    bgr = cv2.applyColorMap(np.array([[i]], dtype=np.uint8), cv2.COLORMAP_TURBO)[0, 0]
-    return [int(bgr[2]), int(bgr[1]), int(bgr[0])]
+    """Entry ``i`` (0..255) of the app's map: TURBO from its entry TURBO_START on
+    (tests/core/test_colormap_dark_background.py pins the map itself)."""
+    return [int(x) for x in _TURBO_RGB[i]]
 
 
 def test_depth_ends_and_invalid_pixels() -> None:
@@ -110,8 +111,6 @@ def test_instance_overlay_colours_are_stable_and_distinct() -> None:
 
 def test_colorize_maps_huge_finite_ranges_right() -> None:
     """Ranges beyond float32 (min/max ~1e300 from a query) map by value, not to garbage."""
-    from glassrecon_core.evaluation.colormap import _TURBO_RGB
-
     v = np.array([[0.0, 5e299, 1e300, 2.0]])
     out = colorize(v, vmin=-1e300, vmax=1e300)
     np.testing.assert_array_equal(out[0, 0], _TURBO_RGB[128])  # the middle of the range
