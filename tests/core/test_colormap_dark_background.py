@@ -75,3 +75,22 @@ def test_the_map_still_reads_low_blue_to_high_red_in_hue_order() -> None:
     step = np.diff(lum)  # 8-bit rounding makes a step of ~0.001 back (at entry 59) now and then
     assert (step[:peak - 8] > -0.002).all() and lum[peak - 8] > lum[0] + 0.4
     assert (step[peak + 8:] < 0.002).all() and lum[peak + 8] > lum[-1] + 0.4
+
+
+def test_the_nav_pages_css_colour_bar_follows_the_map() -> None:
+    """static/css/nav.css draws the nav page's depth and uncertainty colour bars as a CSS
+    gradient (the pictures beside them come from the map): its stops must be the map's
+    colours at their positions, or the bar says another colour than the picture."""
+    import re
+    from pathlib import Path
+
+    css = (Path(__file__).resolve().parents[2] / "static/css/nav.css").read_text()
+    block = re.search(r"\.cbar \{[^}]*linear-gradient\(to right,(.*?)\);", css, re.S)
+    assert block, "no .cbar gradient in nav.css"
+    stops = re.findall(r"rgb\((\d+),\s*(\d+),\s*(\d+)\)\s+([\d.]+)%", block.group(1))
+    assert len(stops) >= 5
+    lut = _TURBO_RGB
+    for r, g, b, pct in stops:
+        want = lut[int(round(float(pct) / 100 * (len(lut) - 1)))]
+        got = np.array([int(r), int(g), int(b)])
+        assert np.abs(got - want.astype(int)).max() <= 2, (pct, got, want)
