@@ -343,6 +343,7 @@ class MetaOut(BaseModel):
     segmentation: bool = False
     methods: list[MethodOut] = Field(default_factory=list, description="the registered alignment "
                                      "methods, in order")
+    default_method: str = Field(default="", description="the method of a request that names none")
     mask_note: str = Field(default="", description="the note under a table with a method marked †")
     mask_statements: dict[str, str] = Field(default_factory=dict, description="how the glass "
                                             "mask took part, for no particular method: blind, "

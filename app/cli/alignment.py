@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from app.executor import TaskError, add_executor_arguments, executor_options, run_tasks
-from glassrecon_core.alignment import Alignment, align, default_methods, method_names
+from glassrecon_core.alignment import DEFAULT_METHOD, Alignment, align, default_methods, method_names
 from glassrecon_core.alignment.request import AlignRequest, mask_statement, parse_option, requests_for
 from glassrecon_core.camera import load_intrinsics
 from glassrecon_core.errors import GlassReconError
@@ -46,8 +46,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_depth_scale(a, per=None)
     a.add_argument("--space", choices=("depth", "disparity"), default="depth",
                    help="what the prior is (default depth)")
-    a.add_argument("--method", choices=method_names(), default="robust",  # the registry's
-                   help="alignment method (default robust; planes: robust, then the pane planes "
+    a.add_argument("--method", choices=method_names(), default=DEFAULT_METHOD,  # the registry's
+                   help=f"alignment method (default {DEFAULT_METHOD}; planes: robust, then the pane planes "
                    "suggested around each glass instance, needs --mask and --intrinsics)")
     a.add_argument("--mask", help="optional glass mask PNG (0 = not glass): excluded from the fit "
                    "(with --method planes: the instances whose planes are suggested, and not "

@@ -16,7 +16,7 @@ from typing import Any, Literal
 import numpy as np
 
 from app.executor import add_executor_arguments, executor_options, map_ordered
-from glassrecon_core.alignment import METHODS
+from glassrecon_core.alignment import DEFAULT_METHOD, METHODS
 from glassrecon_core.alignment.request import AlignRequest, mask_statement, parse_option
 from glassrecon_core.io.dataset import write_json
 from glassrecon_core.io.special import is_special_file, own_descriptor
@@ -96,9 +96,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     c.add_argument("sequence", metavar="SEQUENCE", help="sequence folder (dataset layout)")
     c.add_argument("--prior", required=True, metavar="NAME", help="prior name (priors/NAME)")
-    c.add_argument("--method", choices=METHODS, default="robust",
-                   help="alignment method (default robust; planes: robust, then the suggested pane "
-                   "planes, always uses the glass masks)")
+    c.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                   help=f"alignment method (default {DEFAULT_METHOD}; planes: robust, then the "
+                   "suggested pane planes, always uses the glass masks)")
     c.add_argument("--space", choices=("auto", "depth", "disparity"), default="auto",
                    help="prior space (default auto: priors/NAME/prior.json)")
     c.add_argument("--out", help=f"output folder (default SEQUENCE/{CORRECTED_DIR})")

@@ -15,6 +15,7 @@ from app.services.reviews import REJECT_REASONS
 from glassrecon_core import __version__
 from glassrecon_core import tolerances as tol
 from glassrecon_core.alignment import MASK_NOTE
+from glassrecon_core.alignment.registry import DEFAULT_METHOD
 from glassrecon_core.alignment.request import MAX_WORK, OPTION_PREFIX, describe_methods, mask_statement
 from glassrecon_core.io import dataset
 
@@ -47,6 +48,7 @@ def meta(services: ServicesDep, _user: CurrentUser) -> dict[str, Any]:
         "segmentation": st.segmentation_enabled,  # POST /api/samples/{stem}/segment works
         # the registered alignment methods: the pages' pickers, labels and mask statements
         "methods": describe_methods(),
+        "default_method": DEFAULT_METHOD,  # what a request without a method gets
         "mask_note": MASK_NOTE,
         "mask_statements": {"blind": mask_statement(False), "used": mask_statement(True),
                             "ignored": mask_statement(True, False)},

@@ -36,6 +36,7 @@ from .planes import PlanesOptions, PlanesResult, align_planes, apply_planes
 from .range_guard import range_ratio
 from .reference import plain_local_loop
 from .registry import (
+    DEFAULT_METHOD,
     MASK_MARK,
     MASK_METHODS,
     MASK_NOTE,
@@ -77,6 +78,7 @@ __all__ = [
     "MASK_METHODS",
     "MASK_NOTE",
     "MAX_SEED",
+    "DEFAULT_METHOD",
     "METHODS",
     "OPTION_PREFIX",
     "SPACES",

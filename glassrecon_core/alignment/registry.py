@@ -43,6 +43,7 @@ __all__ = [
     "NO_FIT_WORDING",
     "AlignRequestError",
     "BuiltinMethod",
+    "DEFAULT_METHOD",
     "FitCall",
     "MaskWording",
     "Method",
@@ -72,6 +73,9 @@ Method: TypeAlias = str
 #: (that is the registry; ``tests/core/test_method_registry.py`` checks the built-ins
 #: registered are exactly these, in this order). A request takes any registered name.
 BuiltinMethod: TypeAlias = Literal["global", "local", "robust", "none", "planes"]
+#: The method used when none is named (an :class:`~.request.AlignRequest`, ``align`` and
+#: ``correct`` on the command line, ``GET /api/meta`` ``default_method`` for the pages).
+DEFAULT_METHOD: BuiltinMethod = "robust"
 #: A method option's value (as :class:`~.request.AlignRequest` holds it).
 OptionValue: TypeAlias = int | float | str | bool | None
 #: Entry point group whose entries register methods (:func:`load_entry_points`).

@@ -68,6 +68,7 @@ from .cost import (
 )
 from .dispatch import run_method
 from .registry import (
+    DEFAULT_METHOD,
     METHODS,
     NO_FIT_STATEMENT,
     AlignRequestError,
@@ -475,7 +476,7 @@ class AlignRequest:
     read-only and sorted by name.
     """
 
-    method: Method = "robust"
+    method: Method = DEFAULT_METHOD
     space: SpaceChoice = "auto"
     seed: int = 0
     use_mask: bool = False

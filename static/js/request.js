@@ -27,7 +27,9 @@ const META = await (globalThis.glassreconMeta ??= readMeta());
 export const METHOD_INFO = Object.freeze((META && META.methods) || []);
 const BY_NAME = new Map(METHOD_INFO.map((m) => [m.name, m]));
 export const METHOD_NAMES = METHOD_INFO.map((m) => m.name);
-/** The default method set of the compare page and the benchmark. */
+/** The method of a request that names none (GET /api/meta `default_method`). */
+export const DEFAULT_METHOD = (META && META.default_method) || null;
+/** The methods a benchmark or compare runs by default (each method's `default` flag). */
 export const DEFAULT_METHODS = METHOD_INFO.filter((m) => m.default).map((m) => m.name);
 /** Each method's name for people (its label). */
 export const METHOD_LABELS = Object.fromEntries(METHOD_INFO.map((m) => [m.name, m.label || m.name]));
@@ -74,7 +76,7 @@ export function requestFromParams(params, { method = null } = {}) {
   }
   const seed = Number.parseInt(p.get("seed") ?? "0", 10);
   return {
-    method: method || p.get("method") || "robust",
+    method: method || p.get("method") || DEFAULT_METHOD,
     space: p.get("space") || "auto",
     seed: Number.isFinite(seed) ? seed : 0,
     use_mask: TRUE.includes(String(p.get("use_mask") ?? "false").toLowerCase()),

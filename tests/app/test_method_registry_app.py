@@ -128,3 +128,29 @@ def test_a_fresh_app_serves_the_toy(toy: MethodSpec, dataset_dir: Path) -> None:
         env.services.jobs.shutdown()
         env.client.close()
         env.services.db.dispose()
+
+
+def test_one_default_method_for_the_core_the_cli_and_the_pages(dataset_dir: Path) -> None:
+    """``DEFAULT_METHOD`` is the one place the default is written: a request without a
+    method, ``align --method`` and ``correct --method`` default to it, and ``GET /api/meta``
+    tells the pages (static/js/request.js reads ``default_method``)."""
+    from app.cli import build_parser
+    from glassrecon_core.alignment import DEFAULT_METHOD, AlignRequest
+    from tests.app.conftest import make_env
+
+    assert AlignRequest().method == DEFAULT_METHOD and DEFAULT_METHOD in method_names()
+    subs = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    for cmd in ("align", "correct"):
+        action = next(a for a in subs[cmd]._actions if a.dest == "method")
+        assert action.default == DEFAULT_METHOD, cmd
+        assert f"default {DEFAULT_METHOD}" in (action.help or ""), cmd
+    env = make_env(dataset_dir)
+    try:
+        meta = env.client.get("/api/meta", headers=env.h("annotator")).json()
+        assert meta["default_method"] == DEFAULT_METHOD
+    finally:
+        env.services.jobs.shutdown()
+        env.client.close()
+        env.services.db.dispose()
+    js = (Path(__file__).resolve().parents[2] / "static/js/request.js").read_text()
+    assert '"robust"' not in js and "META.default_method" in js
