@@ -256,6 +256,23 @@ def _sensor_agreement(depth_m: _F32, raw_m: _F32) -> float:
     return float((np.abs(depth_m[v] - raw_m[v]) <= tol.TEMPORAL_AGREE_REL * raw_m[v]).sum()) / n if n else 1.0
 
 
+def _own_surface(depth_m: npt.NDArray[np.floating[Any]], raw_m: npt.NDArray[np.floating[Any]],
+                 scene_m: npt.NDArray[np.floating[Any]]) -> _B:
+    """Where a frame reads a surface its own sensor does not see, nearer to the fused scene
+    than to that sensor reading: depth_m, raw_m (sensor), scene_m (the fused scene's or its
+    plane's depth), all of one shape, meters (0 = none). True where the sensor reads and
+    ``depth < raw`` and ``depth - scene < raw - depth``. A prior that sees through a pane
+    reads the room behind *as the see-through sensor does* (robust alignment then agrees
+    with the sensor); a frame in front of its see-through sensor reads the pane itself, so
+    reading behind the scene there is the scene's error as much as the frame's (one stored
+    frame too near), and the frame is not overwritten. No threshold: the midpoint between
+    the scene and the sensor decides."""
+    d = np.asarray(depth_m, dtype=np.float64)
+    raw = np.asarray(raw_m, dtype=np.float64)
+    z = np.asarray(scene_m, dtype=np.float64)
+    return np.asarray(sensor_valid(raw) & (d > 0) & (d < raw) & (d - z < raw - d), dtype=bool)
+
+
 def _plane_depth(rays: _F64, n: _F64, off: float) -> _F32:
     """z-depth (H, W) float32 meters where rays (H, W, 3) (z = 1) meet plane n . x + off = 0;
     0 where parallel, behind the camera or beyond TEMPORAL_MAX_DEPTH_M."""
@@ -422,7 +439,11 @@ class TemporalCorrector:
             rel_any = np.where(seen, (dc - fused_c) / np.maximum(fused_c, 1e-6), 0.0)
         confirmed = seen & (np.abs(rel_any) <= tol.TEMPORAL_AGREE_REL)
         unseen = fused_c <= 0
-        behind = (seen & (rel_any > tol.TEMPORAL_SEE_THROUGH_REL)).astype(np.uint8)
+        # a frame that reads the pane in front of its see-through sensor did not see through
+        # it: no seed there, whatever the scene says (see _own_surface)
+        sensor_m = np.asarray(raw_m, dtype=np.float32)
+        own_c = _own_surface(dc, sensor_m[np.ix_(cy, cx)], fused_c)
+        behind = (seen & (rel_any > tol.TEMPORAL_SEE_THROUGH_REL) & ~own_c).astype(np.uint8)
         behind &= cv2.morphologyEx(behind, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(behind, connectivity=8)
         out = d.copy()
@@ -460,7 +481,8 @@ class TemporalCorrector:
             grown = cv2.dilate(region.astype(np.uint8), np.ones((3, 3), np.uint8))
             target = cv2.resize(grown, (wc * g, hc * g),
                                 interpolation=cv2.INTER_NEAREST)[:h, :w].astype(bool)
-            sel = target & (zp > 0) & ((out <= 0) | (out > zp * np.float32(1.0 + tol.TEMPORAL_AGREE_REL)))
+            sel = (target & (zp > 0) & ((out <= 0) | (out > zp * np.float32(1.0 + tol.TEMPORAL_AGREE_REL)))
+                   & ~_own_surface(out, sensor_m, zp))
             disagree[sel] = np.abs(out[sel] - zp[sel])
             out[sel] = zp[sel]
             replaced |= sel

@@ -345,3 +345,50 @@ def test_replaced_pixels_do_not_feed_the_fused_scene(tmp_path: Path) -> None:
     res = TemporalResult(d, np.zeros_like(d), None, None, False, 4, False, None, 0, mask)
     ev = res.evidence_m()
     assert (ev[mask] == 0).all() and (ev[~mask] == 2.0).all() and (res.depth_m[mask] == 2.0).all()
+
+
+def _pane_scene(pane_m: float, frame_m: float, *, sensor_pane_m: float = 5.0) -> tuple[Any, ...]:
+    """Two stored frames and a frame, all at the identity pose (96x80, a wall at 2 m with a
+    pane in the middle on its plane, the room 5 m behind it): both stored frames read the wall
+    (the scene is confident there), only one the pane, at ``pane_m`` (the other has no depth
+    on it); the frame reads the pane at ``frame_m``, its sensor through it at
+    ``sensor_pane_m``. Returns (corrector, depth, raw, intrinsics, pose, pane mask)."""
+    k = Intrinsics(fx=80.0, fy=80.0, cx=47.5, cy=39.5, width=96, height=80)
+    pane = np.zeros((80, 96), bool)
+    pane[20:60, 24:72] = True
+    wall = np.full((80, 96), 2.0, np.float32)
+    pose = np.eye(4)
+    tc = TemporalCorrector()
+    tc.add(0, np.where(pane, np.float32(pane_m), wall), k, pose)
+    tc.add(1, np.where(pane, np.float32(0.0), wall), k, pose)
+    depth = np.where(pane, np.float32(frame_m), wall)
+    raw = np.where(pane, np.float32(sensor_pane_m), wall)
+    return tc, depth, raw, k, pose, pane
+
+
+def test_one_wrong_stored_frame_does_not_overwrite_a_frame_that_reads_the_pane() -> None:
+    """Seed 0's frame_0076: a clean frame reads its pane right (2.0 m, its see-through sensor
+    5 m behind it), the one stored frame that saw the pane read it 25 % too near (1.5 m). The
+    frame reads behind that scene, but it does not read through the pane as its sensor does:
+    it reads a surface in front of its sensor, nearer the scene than the sensor. The old rule
+    replaced 2688 pixels with the wrong 1.5 m plane (the pane's 1920 and a ring of the wall
+    around it); now none."""
+    tc, depth, raw, k, pose, pane = _pane_scene(1.5, 2.0)
+    res = tc.step(2, depth, raw, k, pose)
+    assert res.pixels_replaced == 0
+    np.testing.assert_array_equal(res.depth_m, depth)
+
+
+def test_one_good_stored_frame_still_fixes_a_frame_that_sees_through() -> None:
+    """The fix the rule must keep (seed 1: failing frames often seen by one good stored frame
+    only): the frame's prior reads through the pane as its sensor does (5 m, agreeing), the
+    one stored frame saw the pane at 2 m; the pane's pixels get the pane's plane."""
+    tc, depth, raw, k, pose, pane = _pane_scene(2.0, 5.0)
+    res = tc.step(2, depth, raw, k, pose)
+    assert res.pixels_replaced >= 0.9 * pane.sum()
+    np.testing.assert_allclose(res.depth_m[pane & res.replaced_mask], 2.0, rtol=1e-3)
+    assert (res.depth_m[~pane] == 2.0).all()
+    # a sensor that reads the pane itself (a return on the glass) does not make the frame's
+    # far reading its own surface either: replaced as well
+    tc, depth, raw, k, pose, pane = _pane_scene(2.0, 5.0, sensor_pane_m=2.0)
+    assert tc.step(2, depth, raw, k, pose).pixels_replaced >= 0.9 * pane.sum()
