@@ -94,7 +94,7 @@ def run_uncertainty(size: tuple[int, int], frames: int, voxel: float, failures: 
                     root: Path) -> list[dict[str, object]]:
     """The three maps of issue 24 (see the module docstring), one row each."""
     from glassrecon_core.io.dataset import load_sample
-    from glassrecon_core.nav.mapping import read_uncertainty
+    from glassrecon_core.nav.mapping import read_uncertainty_file
     from tests.synth_uncertainty import UNCERTAINTY_DIR, write_see_through_uncertainty
 
     w, h = size
@@ -116,7 +116,7 @@ def run_uncertainty(size: tuple[int, int], frames: int, voxel: float, failures: 
         for stem, t in zip(seq.stems, seq.T_world_camera, strict=True):
             f = load_frame(folder, stem, depth="corrected")
             npy = folder / UNCERTAINTY_DIR / f"{stem}.npy"
-            s = read_uncertainty(npy, shape=f.depth_m.shape) if sigma else None
+            s = read_uncertainty_file(npy, shape=f.depth_m.shape) if sigma else None
             t0 = time.perf_counter()
             fm.integrate(f.depth_m, f.intrinsics, t, rgb=f.rgb, sigma_m=s)
             ts.append(time.perf_counter() - t0)

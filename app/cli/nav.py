@@ -320,7 +320,7 @@ def run_map(args: argparse.Namespace) -> int:
         FusedMap,
         max_sigma_for,
         occupancy_grid,
-        read_uncertainty,
+        read_uncertainty_file,
         render_occupancy,
         require_open3d,
         write_occupancy_map,
@@ -348,7 +348,8 @@ def run_map(args: argparse.Namespace) -> int:
                                total=len(seq)):
         f = load_frame(root, stem, depth=args.depth, depth_scale=args.depth_scale,
                        corrected_dir=args.corrected_dir)
-        sigma = None if unc_dir is None else read_uncertainty(unc_dir / f"{stem}.npy", shape=f.depth_m.shape)
+        sigma = (None if unc_dir is None
+                 else read_uncertainty_file(unc_dir / f"{stem}.npy", shape=f.depth_m.shape))
         fused.integrate(f.depth_m, f.intrinsics, pose, rgb=f.rgb, sigma_m=sigma)
     t_fuse = time.perf_counter() - t0
     grid = occupancy_grid(fused, resolution_m=args.resolution, band_m=tuple(args.band), floor_z=floor,

@@ -33,10 +33,10 @@ from app.services.images import encode_png
 from glassrecon_core.errors import GlassReconError
 from glassrecon_core.evaluation.colormap import colorize, colorize_depth
 from glassrecon_core.io.dataset import validate_stem
-from glassrecon_core.nav.mapping import UNCERTAIN_CELLS, max_sigma_for, read_uncertainty
+from glassrecon_core.nav.mapping import UNCERTAIN_CELLS, max_sigma_for
 from glassrecon_core.nav.sequence import NAV_DIR, load_frame
 from glassrecon_core.nav.temporal import TEMPORAL_REPORT_FILE
-from glassrecon_core.nav.uncertainty import uncertainty_dir
+from glassrecon_core.nav.uncertainty import read_uncertainty_file, uncertainty_dir
 
 __all__ = ["FILES", "FRAME_IMAGES", "NavFile", "NavFrame", "NavMap", "NavOverview", "NavPlan", "NavService",
            "NavTemporal", "NavTemporalFrame", "NavUncertainty"]
@@ -230,7 +230,7 @@ class NavService:
         d = self._corrected_info().get("corrected_dir")
         return Path(d) if isinstance(d, str) and Path(d).is_dir() else None
 
-    def _uncertainty_dir(self) -> Path:
+    def uncertainty_dir(self) -> Path:
         """The folder the corrected map took its uncertainty from, else where ``correct``
         writes it for that corrected depth folder (:func:`uncertainty_dir`, the one rule)."""
         unc = self._corrected_info().get("uncertainty")
@@ -238,6 +238,16 @@ class NavService:
         if isinstance(d, str) and Path(d).is_dir():
             return Path(d)
         return uncertainty_dir(self.sequence_root(), self._corrected_dir())
+
+    def served_uncertainty_path(self, stem: str) -> Path:
+        """Where the served folder's own frame ``stem`` has its uncertainty map (the 3D
+        view's): in :meth:`uncertainty_dir` when the corrected map was fused from the served
+        folder (``correct --out DIR`` anywhere, then ``map --corrected-dir DIR``), else (no
+        corrected map, or one of another sequence, as the demo's lobby) where ``correct``
+        writes it for the default output."""
+        if self.sequence_root().resolve() == self.root.resolve():
+            return self.uncertainty_dir() / f"{validate_stem(stem)}.npy"
+        return uncertainty_dir(self.root) / f"{validate_stem(stem)}.npy"
 
     def _ranges(self) -> tuple[float, float, float]:
         """(cut, colour top of the uncertainty, colour top of the depth), meters."""
@@ -253,7 +263,7 @@ class NavService:
 
     def uncertainty(self) -> NavUncertainty | None:
         """The frames with an uncertainty map and the colour ranges; None when there are none."""
-        d = self._uncertainty_dir()
+        d = self.uncertainty_dir()
         if not d.is_dir():
             return None
         stems = sorted(p.stem for p in d.glob("*.npy") if _stem_ok(p.stem))
@@ -268,7 +278,7 @@ class NavService:
     def temporal(self) -> NavTemporal | None:
         """temporal_report.json of the sequence, or None when absent or not a report."""
         # beside the uncertainty folder, as correct writes it (temporal_report_path)
-        data = _read_json(self._uncertainty_dir().parent / TEMPORAL_REPORT_FILE)
+        data = _read_json(self.uncertainty_dir().parent / TEMPORAL_REPORT_FILE)
         if data is None or not isinstance(data.get("frames"), list):
             return None
         frames = [f for f in (_parse(NavTemporalFrame, x if isinstance(x, dict) else None)
@@ -283,13 +293,13 @@ class NavService:
         :data:`FRAME_IMAGES`); NotFound when the frame has no uncertainty map or no corrected depth."""
         if not _stem_ok(stem) or image not in FRAME_IMAGES:
             raise NotFound(f"no image {image!r} for frame {stem!r}")
-        npy = self._uncertainty_dir() / f"{stem}.npy"
+        npy = self.uncertainty_dir() / f"{stem}.npy"
         if not npy.is_file():
             raise NotFound(f"frame {stem!r} has no uncertainty map")
         root = self.sequence_root()
         try:
             f = load_frame(root, stem, depth="corrected", corrected_dir=self._corrected_dir())
-            sigma = read_uncertainty(npy, shape=f.depth_m.shape)
+            sigma = read_uncertainty_file(npy, shape=f.depth_m.shape)
         except GlassReconError as exc:
             raise NotFound(f"frame {stem!r}: {exc}") from None
         _, top, depth = self._ranges()

@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any, Literal, get_args
 import numpy as np
 import numpy.typing as npt
 
+from app.services.nav import NavService
 from glassrecon_core import tolerances as tol
 from glassrecon_core.alignment.request import AlignRequest, mask_statement
 from glassrecon_core.camera import Intrinsics, backproject_pixels
@@ -52,7 +53,7 @@ from glassrecon_core.evaluation.provenance import AGREEMENT_NOTE
 from glassrecon_core.evaluation.table import parse_methods
 from glassrecon_core.groundtruth import build_ground_truth
 from glassrecon_core.io.dataset import Sample
-from glassrecon_core.nav.mapping import UNCERTAINTY_DIR, read_uncertainty
+from glassrecon_core.nav.uncertainty import read_uncertainty_file
 from glassrecon_core.planes import Plane
 from glassrecon_core.pointcloud import (
     Cloud,
@@ -359,16 +360,17 @@ def build_sample_scene(
 
 def read_frame_uncertainty(root: Path | None, stem: str,
                            shape: tuple[int, int]) -> npt.NDArray[np.float32] | None:
-    """Frame ``stem``'s uncertainty map under the dataset ``root`` (``uncertainty/<stem>.npy``),
+    """Frame ``stem``'s uncertainty map (H, W) float32 meters of the dataset ``root``: the
+    one of the corrected depth the nav page shows
+    (:meth:`app.services.nav.NavService.served_uncertainty_path`: beside ``correct --out
+    DIR``'s depth when the corrected map was made from it, else ``uncertainty/<stem>.npy``),
     or None when it has none or it does not fit the frame (its points are then grey in the
     ``uncertainty`` colours)."""
     if root is None:
         return None
-    p = Path(root) / UNCERTAINTY_DIR / f"{stem}.npy"
-    if not p.is_file():
-        return None
     try:
-        return read_uncertainty(p, shape=shape)
+        p = NavService(Path(root)).served_uncertainty_path(stem)
+        return read_uncertainty_file(p, shape=shape) if p.is_file() else None
     except GlassReconError:
         return None
 

@@ -70,6 +70,8 @@ from .temporal import TEMPORAL_REPORT_FILE, temporal_report_path
 from .uncertainty import (
     UNCERTAINTY_DIR,
     frame_uncertainty,
+    read_uncertainty,
+    read_uncertainty_file,
     uncertainty_dir,
     uncertainty_path,
     write_uncertainty,
@@ -129,6 +131,8 @@ __all__ = [
     "plan_path",
     "quaternion_to_matrix",
     "read_poses",
+    "read_uncertainty",
+    "read_uncertainty_file",
     "render_occupancy",
     "require_open3d",
     "temporal_report_path",

@@ -3,7 +3,9 @@
 ``correct`` writes each frame's per-pixel uncertainty as ``<uncertainty_dir(root, out_dir)>/<stem>.npy``
 (:mod:`glassrecon_core.nav.uncertainty`, the one rule for that folder; float32, meters, one
 sigma, the image's size, 0 where the corrected depth is 0);
-:func:`read_uncertainty` reads one. A sample whose sigma is over the map's cut
+:func:`~glassrecon_core.nav.uncertainty.read_uncertainty` reads one (by frame;
+:func:`~glassrecon_core.nav.uncertainty.read_uncertainty_file` by path: the one reader).
+A sample whose sigma is over the map's cut
 (:func:`max_sigma_for`) is not evidence (:mod:`glassrecon_core.nav.mapping` neither fuses it
 nor lets it make a cell free); the cells only such samples saw are written beside the map as
 ``unknown_uncertain.png`` (:func:`write_uncertain_cells`), which ``plan`` and the nav page
@@ -19,11 +21,10 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
-from glassrecon_core.errors import DatasetError, GlassReconError
+from glassrecon_core.errors import GlassReconError
 from glassrecon_core.io.dataset import atomic_write
 
-__all__ = ["UNCERTAIN_CELLS", "max_sigma_for", "read_uncertain_cells", "read_uncertainty",
-           "write_uncertain_cells"]
+__all__ = ["UNCERTAIN_CELLS", "max_sigma_for", "read_uncertain_cells", "write_uncertain_cells"]
 
 _F32 = npt.NDArray[np.float32]
 
@@ -36,24 +37,6 @@ def max_sigma_for(resolution_m: float, radius_m: float = tol.MAP_SIGMA_RADIUS_M)
     ``tolerances.MAP_SIGMA_SAFETY`` (0.1 m for a 0.05 m grid and a 0.2 m robot). A depth
     sample above it is not evidence: not fused, it makes no cell occupied or free."""
     return max(float(resolution_m), float(radius_m)) / tol.MAP_SIGMA_SAFETY
-
-
-def read_uncertainty(path: str | Path, *, shape: tuple[int, int]) -> _F32:
-    """A frame's uncertainty map (``uncertainty/<stem>.npy`` of ``correct``): (H, W) float32
-    meters, one sigma, of the frame's ``shape``; DatasetError naming the file when it is
-    missing, unreadable, of another size, not finite or negative."""
-    p = Path(path)
-    try:
-        a = np.load(p, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        why = "missing" if isinstance(exc, FileNotFoundError) else "unreadable"
-        raise DatasetError(f"{p}: uncertainty map {why}") from None
-    if a.shape != tuple(shape) or not np.issubdtype(a.dtype, np.floating):
-        raise DatasetError(f"{p}: uncertainty must be a float ({shape[0]}, {shape[1]}) array, "
-                           f"got {a.dtype} {a.shape}")
-    if not np.isfinite(a).all() or (a < 0).any():
-        raise DatasetError(f"{p}: uncertainty must be finite and >= 0 meters")
-    return a.astype(np.float32)
 
 
 def write_uncertain_cells(path: str | Path, uncertain: npt.NDArray[np.bool_]) -> Path:

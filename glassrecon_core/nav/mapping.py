@@ -61,7 +61,6 @@ from .evidence import (
     UNCERTAIN_CELLS,
     max_sigma_for,
     read_uncertain_cells,
-    read_uncertainty,
     write_uncertain_cells,
 )
 from .open3d_env import (
@@ -71,7 +70,7 @@ from .open3d_env import (
     open3d_load_error,
     require_open3d,
 )
-from .uncertainty import UNCERTAINTY_DIR
+from .uncertainty import UNCERTAINTY_DIR, read_uncertainty, read_uncertainty_file
 
 __all__ = [
     "COLOURS",
@@ -98,6 +97,7 @@ __all__ = [
     "occupancy_grid",
     "read_uncertain_cells",
     "read_uncertainty",
+    "read_uncertainty_file",
     "open3d_load_error",
     "render_occupancy",
     "require_open3d",

@@ -37,8 +37,8 @@ from glassrecon_core.conventions import sensor_valid
 from glassrecon_core.errors import DatasetError
 from glassrecon_core.io.dataset import validate_stem, write_npy
 
-__all__ = ["UNCERTAINTY_DIR", "frame_uncertainty", "read_uncertainty", "uncertainty_dir",
-           "uncertainty_path", "write_uncertainty"]
+__all__ = ["UNCERTAINTY_DIR", "frame_uncertainty", "read_uncertainty", "read_uncertainty_file",
+           "uncertainty_dir", "uncertainty_path", "write_uncertainty"]
 
 #: Folder name of the uncertainty maps (beside the corrected depth folder).
 UNCERTAINTY_DIR = "uncertainty"
@@ -119,20 +119,32 @@ def write_uncertainty(root: str | Path, stem: str, sigma_m: _F32, *,
     return p
 
 
-def read_uncertainty(root: str | Path, stem: str, *, out_dir: str | Path | None = None,
-                     shape: tuple[int, int] | None = None) -> _F32:
-    """Read one frame's map (H, W) float32 meters; DatasetError when missing, not 2-D, not
-    ``shape`` (when given), negative or not finite."""
-    p = uncertainty_path(root, stem, out_dir=out_dir)
-    if not p.exists():
-        raise DatasetError(f"{p}: no uncertainty for frame '{stem}' (run glassrecon correct)")
+def read_uncertainty_file(path: str | Path, *, shape: tuple[int, int] | None = None) -> _F32:
+    """One uncertainty map file (``<stem>.npy`` of ``correct``): (H, W) float32 meters, one
+    sigma. The one reader of the file contract (``map``, ``plan``, the nav page and the 3D
+    view read through it); DatasetError naming the file when it is missing, unreadable, not
+    a 2-D float array, not of ``shape`` (H, W) when given, not finite or negative."""
+    p = Path(path)
     try:
         a = np.load(p, allow_pickle=False)
     except (OSError, ValueError) as exc:
-        raise DatasetError(f"{p}: unreadable uncertainty ({exc})") from None
-    if a.ndim != 2 or (shape is not None and a.shape != tuple(shape)):
-        raise DatasetError(f"{p}: uncertainty has shape {a.shape}, expected {shape or '(H, W)'}")
-    a = a.astype(np.float32, copy=False)
+        why = "missing" if isinstance(exc, FileNotFoundError) else f"unreadable ({exc})"
+        raise DatasetError(f"{p}: uncertainty map {why}") from None
+    if (a.ndim != 2 or (shape is not None and a.shape != tuple(shape))
+            or not np.issubdtype(a.dtype, np.floating)):
+        want = f"({shape[0]}, {shape[1]})" if shape is not None else "(H, W)"
+        raise DatasetError(f"{p}: uncertainty must be a float {want} array, got {a.dtype} {a.shape}")
     if not np.isfinite(a).all() or (a < 0).any():
-        raise DatasetError(f"{p}: uncertainty must be finite and >= 0")
-    return a
+        raise DatasetError(f"{p}: uncertainty must be finite and >= 0 meters")
+    return a.astype(np.float32, copy=False)
+
+
+def read_uncertainty(root: str | Path, stem: str, *, out_dir: str | Path | None = None,
+                     shape: tuple[int, int] | None = None) -> _F32:
+    """Frame ``stem``'s map of sequence ``root`` corrected into ``out_dir``
+    (:func:`uncertainty_path`), (H, W) float32 meters, one sigma; DatasetError as
+    :func:`read_uncertainty_file` (a missing one names the frame: run ``glassrecon correct``)."""
+    p = uncertainty_path(root, stem, out_dir=out_dir)
+    if not p.is_file():
+        raise DatasetError(f"{p}: no uncertainty for frame '{stem}' (run glassrecon correct)")
+    return read_uncertainty_file(p, shape=shape)

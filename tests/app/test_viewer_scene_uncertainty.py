@@ -89,3 +89,32 @@ def test_uncertainty_colours_every_cloud_by_its_pixels_sigma(
     assert plain.uncertainty_m is None
     view.show(plain, ViewOptions(color_mode="uncertainty"))
     assert (fake.nodes[cloud_node("raw")].colors == NO_REFERENCE_RGB).all()
+
+
+def test_uncertainty_of_a_sequence_corrected_elsewhere(tmp_path: Path) -> None:
+    """``correct --out DIR`` outside the sequence writes DIR/uncertainty; once ``map
+    --corrected-dir DIR`` made the corrected map from it (the one the nav page shows), the 3D
+    view colours the served sequence's frames by those maps too (it read only
+    SEQUENCE/uncertainty, so every point was grey)."""
+    from app.cli import main
+    from tests.optional import import_or_skip
+
+    import_or_skip("open3d")
+    root, away = tmp_path / "walk", tmp_path / "away" / "depths"
+    assert main(["synth-seq", str(root), "--frames", "6", "--seed", "3", "--width", "160", "--height", "120",
+                 "--prior-failures", "1"]) == 0
+    stem = dataset.list_stems(root)[2]
+    s = dataset.load_sample(root, stem)
+    assert main(["correct", str(root), "--prior", "synthetic-depth", "--temporal", "--out", str(away)]) == 0
+    assert not (root / "uncertainty").exists()
+    assert read_frame_uncertainty(root, stem, s.shape) is None  # no map names DIR yet: nothing to go by
+    assert main(["map", str(root), "--depth", "corrected", "--corrected-dir", str(away),
+                 "--voxel", "0.04"]) == 0
+    got = read_frame_uncertainty(root, stem, s.shape)
+    assert got is not None
+    assert np.array_equal(got, np.load(away / "uncertainty" / f"{stem}.npy"))
+    fake = _Scene()
+    view = SceneView(fake)  # type: ignore[arg-type]
+    view.show(build_sample_scene(s, uncertainty_m=got), ViewOptions(color_mode="uncertainty"))
+    colours = fake.nodes[cloud_node("raw")].colors
+    assert colours is not None and (colours != NO_REFERENCE_RGB).any(axis=1).mean() > 0.5

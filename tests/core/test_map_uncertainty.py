@@ -20,7 +20,7 @@ from glassrecon_core.nav.mapping import (
     load_occupancy_map,
     max_sigma_for,
     read_uncertain_cells,
-    read_uncertainty,
+    read_uncertainty_file,
     render_occupancy,
     write_occupancy_map,
     write_uncertain_cells,
@@ -59,16 +59,16 @@ def test_uncertain_cells_file_and_picture(tmp_path: Path) -> None:
     assert (pgm[unc] == PGM_UNKNOWN).all() and (load_occupancy_map(yml).data[unc] == UNKNOWN).all()
 
 
-def test_read_uncertainty_names_the_file(tmp_path: Path) -> None:
+def test_read_uncertainty_file_names_the_file(tmp_path: Path) -> None:
     np.save(tmp_path / "a.npy", np.full((3, 4), 0.1, dtype=np.float32))
-    assert read_uncertainty(tmp_path / "a.npy", shape=(3, 4)).dtype == np.float32
+    assert read_uncertainty_file(tmp_path / "a.npy", shape=(3, 4)).dtype == np.float32
     with pytest.raises(DatasetError, match=r"a\.npy: uncertainty must be a float \(4, 3\)"):
-        read_uncertainty(tmp_path / "a.npy", shape=(4, 3))
+        read_uncertainty_file(tmp_path / "a.npy", shape=(4, 3))
     np.save(tmp_path / "b.npy", np.array([[np.nan, 0.1]], dtype=np.float32))
     with pytest.raises(DatasetError, match=r"b\.npy: uncertainty must be finite"):
-        read_uncertainty(tmp_path / "b.npy", shape=(1, 2))
+        read_uncertainty_file(tmp_path / "b.npy", shape=(1, 2))
     with pytest.raises(DatasetError, match=r"c\.npy: uncertainty map missing"):
-        read_uncertainty(tmp_path / "c.npy", shape=(1, 2))
+        read_uncertainty_file(tmp_path / "c.npy", shape=(1, 2))
 
 
 # ---------------------------------------------------------------- the lobby (Open3D)
@@ -95,7 +95,7 @@ def _grid(root: Path, *, sigma: str | None, **kw: object) -> tuple[OccupancyGrid
         f = load_frame(root, stem, depth="corrected")
         s = None
         if sigma == "files":
-            s = read_uncertainty(root / UNCERTAINTY_DIR / f"{stem}.npy", shape=f.depth_m.shape)
+            s = read_uncertainty_file(root / UNCERTAINTY_DIR / f"{stem}.npy", shape=f.depth_m.shape)
         elif sigma is not None:
             s = np.full(f.depth_m.shape, float(sigma), dtype=np.float32)
         fm.integrate(f.depth_m, f.intrinsics, t, rgb=f.rgb, sigma_m=s)
