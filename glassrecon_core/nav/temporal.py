@@ -21,7 +21,11 @@ Each frame is first corrected alone (any alignment method, through
    pane) when they are planar (``TEMPORAL_PLANE_RMS_REL``), else the fused depth itself.
    The planes so found are kept in world coordinates (:attr:`TemporalCorrector.planes`);
    a region whose own fused points make no plane (a pane seen grazing, or without its
-   frame) takes the kept plane most of them lie on.
+   frame) takes the kept plane most of them lie on. Not replaced: a pixel where the frame
+   reads a surface in front of its own sensor, nearer the scene than the sensor
+   (:func:`_own_surface`): a see-through prior reads the room behind as the see-through
+   sensor does; a frame in front of that sensor reads the pane itself, and reading behind
+   the scene there is the scene's error as much as the frame's (one stored frame too near).
 
 Frames without a pose, and frames whose pose jumps (translation or rotation since the last
 fused frame beyond ``TEMPORAL_JUMP_FACTOR`` times the median step so far, per frame gap,
