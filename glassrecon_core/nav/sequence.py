@@ -37,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from glassrecon_core import tolerances as tol
-from glassrecon_core.alignment import Alignment, Method, Space
+from glassrecon_core.alignment import DEFAULT_METHOD, Alignment, Method, Space
 from glassrecon_core.alignment.common import uses_glass_mask
 from glassrecon_core.alignment.request import AlignRequest, align_request
 from glassrecon_core.camera import Intrinsics
@@ -460,7 +460,7 @@ def correct_frame(
     prior: npt.NDArray[np.floating[Any]],
     raw_m: npt.NDArray[np.floating[Any]],
     *,
-    method: Method = "robust",
+    method: Method = DEFAULT_METHOD,
     space: Space = "depth",
     mask: npt.NDArray[Any] | None = None,
     keep_raw: bool = False,
@@ -567,7 +567,7 @@ def correct_sequence(
     root: str | Path,
     *,
     prior: str,
-    method: Method = "robust",
+    method: Method = DEFAULT_METHOD,
     space: Space | Literal["auto"] = "auto",
     out_dir: str | Path | None = None,
     stems: Sequence[str] | None = None,
