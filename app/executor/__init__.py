@@ -537,7 +537,8 @@ def _dashboard_link(client: Any) -> str | None:
         if not client.run_on_scheduler(_has_dashboard):
             return None
         link = str(client.dashboard_link)
-        with urllib.request.urlopen(link, timeout=2) as reply:  # noqa: S310 - the scheduler's http URL
+        # bokeh renders the page on the first request: seconds on a busy machine
+        with urllib.request.urlopen(link, timeout=15) as reply:  # noqa: S310 - the scheduler's http URL
             return link if reply.status == 200 else None
     except Exception:  # noqa: BLE001 - only a convenience: 404, unreachable, no scheduler
         return None

@@ -171,7 +171,8 @@ def test_an_open_3d_tab_follows_a_save(fresh: tuple[Env, list[dict[str, Any]]]) 
             assert f"version {first['version']}" in status(p) and "no ground truth" not in status(p)
             _save(env, items[:1], version=first["version"])
             assert p.pump(lambda q: "panes: 1" in status(q), timeout_s=10.0), status(p)
-            assert p.node("/panes/pane_1/plane") is not None
+            # the counts come before the clouds and planes (issue 26, item 10): wait for them
+            assert p.pump(lambda q: q.node("/panes/pane_1/plane") is not None, timeout_s=10.0)
             assert p.node("/panes/pane_2/plane") is None
     finally:
         viewer.stop()
