@@ -82,6 +82,7 @@ def test_suggest_missing_dataset_and_all_failed(tmp_path: Path, dataset_dir: Pat
     assert "every sample failed" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # a real LocalCluster
 def test_suggest_on_a_local_dask_cluster_writes_the_same_files(
         dataset_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """The executor layer (docs/scale.md): `--executor dask` on a real LocalCluster of 2

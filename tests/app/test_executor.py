@@ -241,7 +241,7 @@ def test_worker_cached_makes_once_per_key() -> None:
 # ----------------------------------------------------------------------------- run_tasks
 
 
-@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("workers", [1, pytest.param(2, marks=pytest.mark.slow)])  # 2: processes
 def test_local_results_in_order_and_errors_reported(workers: int) -> None:
     opts = ex.ExecutorOptions(workers=workers)
     got = list(ex.run_tasks(square, range(6), desc="t", options=opts))
@@ -252,6 +252,7 @@ def test_local_results_in_order_and_errors_reported(workers: int) -> None:
     assert list(ex.run_tasks(square, [], desc="t", options=opts)) == []
 
 
+@pytest.mark.slow  # starts worker processes
 def test_local_processes_get_blas_threads_and_malloc_settings(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)

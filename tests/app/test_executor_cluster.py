@@ -240,6 +240,7 @@ def test_a_worker_killed_mid_run_is_replaced_and_the_run_completes(
     assert spawned_workers(cluster.workers[0].pid)[0].pid != victim[0].pid
 
 
+@pytest.mark.slow  # the module's real scheduler and workers (the only quick test that started them)
 def test_benchmark_jobs_run_on_the_scheduler(cluster: Cluster, dataset_dir: Path) -> None:
     from app import urls
     from app.main import build_services

@@ -138,6 +138,7 @@ def _start(argv: list[str], log: Path, cwd: Path) -> subprocess.Popen[bytes]:
                             stderr=log.open("wb"), start_new_session=True)
 
 
+@pytest.mark.slow  # a real scheduler and worker, killed
 def test_a_scheduler_killed_mid_run_is_one_line_and_exit_2(tmp_path: Path) -> None:
     """``prior`` of a model slow enough to kill the scheduler in the middle (SIGKILL, as
     a lost head node): the command stops with one line, no CancelledError tracebacks."""
