@@ -11,22 +11,35 @@ uses its own samples (:data:`ROLE`). Screenshots at 1280x800 and 1920x1080 go to
 from __future__ import annotations
 
 import datetime as dt
-import json
 import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.e2e.conftest import SCREENSHOTS, VIEWPORT, chromium, failure_evidence, require_browser, serve
+from tests.e2e.conftest import (
+    SCREENSHOTS,
+    DatasetServer,
+    Tab,
+    app_on,
+    click_pixel,
+    evidence_tabs,
+    frame_clicks,
+    open_browser,
+    ready,
+    require_browser,
+    select,
+    served,
+    shots_at,
+    unlabel,
+    wait_saved,
+)
 
 pytestmark = pytest.mark.e2e
 
 SHOTS = SCREENSHOTS / "issue26"
 SIZES = ((1280, 800), (1920, 1080))
-REPO = Path(__file__).resolve().parents[2]
 #: what each sample is for; the unlabeled ones start without annotation or GT
 ROLE = {
     "synth_0000": "unlabeled: submitted first (item 1)",
@@ -42,25 +55,8 @@ DATE_RE = r"[A-Z][a-z]{2} \d{1,2}, \d{4}, \d{1,2}:\d{2} [AP]M"
 
 
 @dataclass
-class Server:
-    url: str
-    root: Path
-    tokens: dict[str, str]
-    app: Any
+class Server(DatasetServer):
     frames: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
-
-    def api(self, method: str, path: str, *, user: str, body: Any = None) -> tuple[int, Any]:
-        import urllib.error
-        import urllib.request
-
-        data = None if body is None else json.dumps(body).encode()
-        req = urllib.request.Request(self.url + path, data=data, method=method, headers={
-            "Authorization": f"Bearer {self.tokens[user]}", "Content-Type": "application/json"})
-        try:
-            with urllib.request.urlopen(req, timeout=60) as resp:
-                return resp.status, json.loads(resp.read() or b"null")
-        except urllib.error.HTTPError as exc:
-            return exc.code, json.loads(exc.read() or b"null")
 
     def annotation(self, stem: str) -> dict[str, Any]:
         status, ann = self.api("GET", f"/api/samples/{stem}/annotation", user="ann")
@@ -79,95 +75,33 @@ class Server:
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     require_browser()
-    from app.main import create_app
-    from app.services.users import add_user
-    from app.settings import Settings
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
     root = tmp_path_factory.mktemp("issue26") / "dataset"
     write_synthetic_dataset(root, count=len(ROLE), seed=0, config=SceneConfig(width=640, height=480))
     frames = {}
     for stem in UNLABELED:
-        ann = root / "annotations" / f"{stem}.json"
-        frames[stem] = [{"mask_id": int(i["mask_id"]), "points": [[int(u), int(v)] for u, v in i["points"]]}
-                        for i in json.loads(ann.read_text())["instances"]]
-        ann.unlink()
-        (root / "evaluation_depths" / "depths_npy" / f"{stem}.npy").unlink(missing_ok=True)
-    app = create_app(Settings(dataset=root, static_dir=REPO / "static", index_masks_at_startup=False))
-    db = app.state.services.db
-    tokens = {name: add_user(db, name, role)[1]
-              for name, role in [("ann", "annotator"), ("ann2", "annotator"), ("rev", "reviewer")]}
-    try:
-        with serve(app) as url:
-            yield Server(url, root, tokens, app, frames)
-    finally:
-        db.dispose()
+        frames[stem] = frame_clicks(root, stem)
+        unlabel(root, stem)
+    app = app_on(root, index_masks_at_startup=False)
+    with served(app, {"ann": "annotator", "ann2": "annotator", "rev": "reviewer"}) as (url, tokens):
+        yield Server(url, root, tokens, app, frames)
 
 
 @pytest.fixture(scope="module")
 def browser(server: Server) -> Iterator[Any]:
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    with chromium() as b:
-        yield b
-
-
-class Tab:
-    """A browser context signed in as ``user``, with its page's JS errors and dialogs."""
-
-    def __init__(self, browser: Any, server: Server, user: str) -> None:
-        self.context = browser.new_context(viewport=VIEWPORT, base_url=server.url, device_scale_factor=1)
-        self.context.set_default_timeout(20_000)
-        login = self.context.request.post(f"{server.url}/api/login", data={"token": server.tokens[user]})
-        assert login.ok
-        self.errors: list[str] = []
-        self.dialogs: list[str] = []  # native prompts ("Leave site?" is a beforeunload one)
-        self.page = self.context.new_page()
-        self.page.on("pageerror", lambda exc: self.errors.append(f"pageerror: {exc}"))
-        self.page.on("console", lambda m: self.errors.append(f"console: {m.text}")
-                     if m.type == "error" and "Failed to load resource" not in m.text else None)
-
-        def on_dialog(d: Any) -> None:
-            self.dialogs.append(f"{d.type}: {d.message}")
-            d.accept()
-
-        self.page.on("dialog", on_dialog)
+    yield from open_browser(SHOTS)
 
 
 @pytest.fixture
 def tab(browser: Any, server: Server, request: pytest.FixtureRequest) -> Iterator[Callable[[str], Tab]]:
-    with failure_evidence(request, SHOTS) as made:
-
-        def make(user: str) -> Tab:
-            t = Tab(browser, server, user)
-            made.append((t.context, t.errors))
-            return t
-
+    with evidence_tabs(request, SHOTS, lambda user: Tab(browser, server, user, dialogs=True)) as make:
         yield make
 
 
 def shots(page: Any, name: str) -> None:
     """Screenshots of the page at 1280x800 and 1920x1080 (then back to the test viewport)."""
-    for w, h in SIZES:
-        page.set_viewport_size({"width": w, "height": h})
-        page.wait_for_timeout(300)  # canvases redraw on resize
-        page.screenshot(path=str(SHOTS / f"{name}-{w}x{h}.png"))
-    page.set_viewport_size(VIEWPORT)
-    page.wait_for_timeout(200)
-
-
-def ready(page: Any) -> None:
-    page.wait_for_selector("body[data-ready='true']")
-
-
-def click_pixel(page: Any, u: float, v: float, **kwargs: Any) -> None:
-    pt = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [u, v])
-    page.mouse.click(pt["x"], pt["y"], **kwargs)
-
-
-def select(page: Any, mask_id: int) -> None:
-    key = page.evaluate("(k) => window.glassrecon.state.model.ids.indexOf(k) + 1", mask_id)
-    page.keyboard.press(str(key))
-    assert page.evaluate("() => window.glassrecon.state.selectedId") == mask_id
+    shots_at(page, SHOTS, name, SIZES)
 
 
 def click_frames(page: Any, server: Server, stem: str) -> None:
@@ -176,19 +110,6 @@ def click_frames(page: Any, server: Server, stem: str) -> None:
         select(page, inst["mask_id"])
         for p in inst["points"][:4]:
             click_pixel(page, *p)
-
-
-def wait_saved(page: Any) -> None:
-    page.wait_for_selector("#save-state[data-state='saved']", timeout=20_000)
-
-
-def set_status(server: Server, stem: str, status: str) -> None:
-    import sqlalchemy as sa
-
-    from app.models import Sample
-
-    with server.app.state.services.db.write() as s:
-        s.execute(sa.update(Sample).where(Sample.stem == stem).values(status=status))
 
 
 # ------------------------------------------------------------------------------ 1
@@ -234,14 +155,14 @@ def test_1_submit_opens_the_next_sample_that_needs_my_work_whatever_the_way_in(
     page.wait_for_url(re.compile(r"/annotate\?stem=synth_0006"))
     ready(page)
     # "That was the last" only when nothing is left (synth_0006 labeled behind its back)
-    set_status(server, "synth_0006", "labeled")
+    server.set_status("labeled", "synth_0006")
     page.goto("/annotate?stem=synth_0004")
     ready(page)
     page.keyboard.press("Control+Enter")
     page.wait_for_selector(".toast:has-text('That was the last sample that needs your work')")
     assert page.url.endswith("/annotate?stem=synth_0004")
     shots(page, "1-last-sample")
-    set_status(server, "synth_0006", "unlabeled")
+    server.set_status("unlabeled", "synth_0006")
     help_keys = page.eval_on_selector_all("#help-dialog th", "ths => ths.map((th) => th.textContent)")
     assert any("Ctrl+Enter" in k for k in help_keys), help_keys
     assert not t.errors, t.errors
@@ -254,9 +175,7 @@ def test_2_a_lost_session_asks_to_sign_in_on_the_page_and_keeps_the_edit(
         tab: Callable[[str], Tab], server: Server) -> None:
     stem = "synth_0005"
     t = tab("ann")
-    page = t.page
-    page.goto(f"/annotate?stem={stem}")
-    ready(page)
+    page = t.open(f"/annotate?stem={stem}")
     before = server.annotation(stem)
     k = before["instances"][0]["mask_id"]
     n0 = len(before["instances"][0]["points"])
@@ -302,9 +221,7 @@ def test_9_the_conflict_dialog_writes_dates_as_every_page_does(
         tab: Callable[[str], Tab], server: Server) -> None:
     stem = "synth_0005"
     t = tab("ann")
-    page = t.page
-    page.goto(f"/annotate?stem={stem}")
-    ready(page)
+    page = t.open(f"/annotate?stem={stem}")
     server.save(stem, user="ann2", submit=False)  # someone else saves meanwhile
     ann = page.evaluate("() => window.glassrecon.state.model.toJSON()")
     k, pts = ann[0]["mask_id"], ann[0]["points"]
@@ -367,9 +284,7 @@ def test_7_suggestion_labels_cover_no_point_and_the_numbers_are_explained(
         tab: Callable[[str], Tab], server: Server) -> None:
     stem = "synth_0006"
     t = tab("ann")
-    page = t.page
-    page.goto(f"/annotate?stem={stem}")
-    ready(page)
+    page = t.open(f"/annotate?stem={stem}")
     page.wait_for_selector("body[data-suggestions='ready']")
     ids = page.evaluate("() => window.glassrecon.state.model.ids")
     checked = 0
@@ -454,9 +369,7 @@ def test_9_the_history_groups_autosaves_by_editing_session(
         for row, m in zip(rows, minutes, strict=True):
             row.at = t0 + dt.timedelta(minutes=m)
     t = tab("ann")
-    page = t.page
-    page.goto(f"/annotate?stem={stem}")
-    ready(page)
+    page = t.open(f"/annotate?stem={stem}")
     page.wait_for_selector("#edit-history:not([hidden])")
     assert page.inner_text("#edit-history summary") == \
         "History: 3 editing sessions, 15 autosaves, not submitted yet"
@@ -493,9 +406,7 @@ def test_9_hide_and_lock_per_instance(tab: Callable[[str], Tab], server: Server)
 
     stem = "synth_0004"  # imported with its points
     t = tab("ann")
-    page = t.page
-    page.goto(f"/annotate?stem={stem}")
-    ready(page)
+    page = t.open(f"/annotate?stem={stem}")
     page.uncheck("#submit-next")
     k = page.evaluate("() => window.glassrecon.state.model.ids[0]")
     n0 = page.evaluate(f"() => window.glassrecon.state.model.count({k})")

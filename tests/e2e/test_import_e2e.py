@@ -16,7 +16,7 @@ import cv2
 import pytest
 
 from tests.e2e import conftest
-from tests.e2e.conftest import REPO, LiveServer, Session, _ensure_pages, require_browser, serve
+from tests.e2e.conftest import LiveServer, Session, require_browser, serve_dataset
 
 pytestmark = pytest.mark.e2e
 
@@ -52,20 +52,9 @@ def _import(kind: str, root: Path) -> Path:
 def import_server(request: pytest.FixtureRequest,
                   tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     require_browser()
-    from app.main import create_app
-    from app.services.users import add_user
-    from app.settings import Settings
-
     data = _import(request.param, tmp_path_factory.mktemp(f"e2e_import_{request.param}"))
-    app = create_app(Settings(dataset=data, static_dir=REPO / "static"))
-    _ensure_pages(app)
-    db = app.state.services.db
-    tokens = {"ann": add_user(db, "ann", "annotator")[1]}
-    try:
-        with serve(app) as url:
-            yield LiveServer(url=url, dataset=data, tokens=tokens, fresh_points=[], app=app)
-    finally:
-        db.dispose()
+    with serve_dataset(data, {"ann": "annotator"}) as server:
+        yield server
 
 
 @pytest.fixture(scope="module")

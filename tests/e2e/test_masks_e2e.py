@@ -12,40 +12,39 @@ from __future__ import annotations
 import json
 import statistics
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
 import pytest
 
 from tests import sam_models
-from tests.e2e.conftest import SCREENSHOTS, VIEWPORT, chromium, require_browser, serve
+from tests.e2e.conftest import (
+    REPO,
+    SCREENSHOTS,
+    VIEWPORT,
+    DatasetServer,
+    Tab,
+    app_on,
+    failure_evidence,
+    open_browser,
+    ready,
+    require_browser,
+    served,
+)
 
 pytestmark = pytest.mark.e2e
 
 W, H = 640, 512
 BIG = "synth_0001"  # upscaled to 1280x1024
-REPO = Path(__file__).resolve().parents[2]
 TIMING = REPO / "artifacts" / "mask_redraw_timing.json"
 
 
-class Server:
-    def __init__(self, url: str, root: Path, tokens: dict[str, str], app: Any) -> None:
-        self.url, self.root, self.tokens, self.app = url, root, tokens, app
-
-    def api(self, method: str, path: str, body: Any = None, user: str = "ann") -> tuple[int, Any]:
-        import urllib.error
-        import urllib.request
-
-        data = None if body is None else json.dumps(body).encode()
-        req = urllib.request.Request(self.url + path, data=data, method=method, headers={
-            "Authorization": f"Bearer {self.tokens[user]}", "Content-Type": "application/json"})
-        try:
-            with urllib.request.urlopen(req, timeout=30) as resp:
-                return resp.status, json.loads(resp.read() or b"null")
-        except urllib.error.HTTPError as exc:
-            return exc.code, json.loads(exc.read() or b"null")
+@dataclass
+class Server(DatasetServer):
+    api_timeout_s: ClassVar[float] = 30.0
 
     def stored(self, stem: str) -> np.ndarray:
         return cv2.imread(str(self.root / "masks" / f"{stem}.png"), cv2.IMREAD_UNCHANGED)
@@ -70,9 +69,6 @@ def _upscale(root: Path, stem: str) -> None:
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     require_browser()
-    from app.main import create_app
-    from app.services.users import add_user
-    from app.settings import Settings
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
     base = tmp_path_factory.mktemp("masks-e2e")
@@ -81,46 +77,41 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     _upscale(root, BIG)
     enc = sam_models.encoder(base / "enc.onnx")
     dec = sam_models.decoder(base / "dec.onnx")
-    app = create_app(Settings(dataset=root, static_dir=REPO / "static", index_masks_at_startup=False,
-                              sam_encoder=enc, sam_decoder=dec, max_body_bytes=8 * 1_048_576))
-    db = app.state.services.db
-    tokens = {n: add_user(db, n, r)[1] for n, r in [("ann", "annotator"), ("rev", "reviewer")]}
-    try:
-        with serve(app) as url:
-            yield Server(url, root, tokens, app)
-    finally:
-        db.dispose()
+    app = app_on(root, index_masks_at_startup=False, sam_encoder=enc, sam_decoder=dec,
+                 max_body_bytes=8 * 1_048_576)
+    with served(app, {"ann": "annotator", "rev": "reviewer"}) as (url, tokens):
+        yield Server(url, root, tokens, app)
 
 
 @pytest.fixture(scope="module")
 def browser(server: Server) -> Iterator[Any]:
-    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-    with chromium() as b:
-        yield b
+    yield from open_browser(SCREENSHOTS)
+
+
+def _new_page(browser: Any, server: Server, user: str, viewport: dict[str, int] = VIEWPORT) -> Any:
+    """The page of a new :class:`Tab` signed in as ``user``; its JS errors in ``page.js_errors``."""
+    t = Tab(browser, server, user, viewport=viewport)
+    t.page.js_errors = t.errors
+    return t.page
+
+
+def ann_page(browser: Any, server: Server, request: pytest.FixtureRequest) -> Iterator[Any]:
+    """For a module's ``page`` fixture (``yield from``): ann's page (:func:`_new_page`), saved
+    on failure (:func:`failure_evidence`) and closed."""
+    with failure_evidence(request, SCREENSHOTS) as made:
+        pg = _new_page(browser, server, "ann")
+        made.append((pg.context, pg.js_errors))
+        yield pg
 
 
 @pytest.fixture
 def page(browser: Any, server: Server, request: pytest.FixtureRequest) -> Iterator[Any]:
-    ctx = browser.new_context(viewport=VIEWPORT, base_url=server.url, device_scale_factor=1)
-    ctx.set_default_timeout(20_000)
-    assert ctx.request.post(f"{server.url}/api/login", data={"token": server.tokens["ann"]}).ok
-    pg = ctx.new_page()
-    errors: list[str] = []
-    pg.on("pageerror", lambda exc: errors.append(f"pageerror: {exc}"))
-    pg.on("console", lambda msg: errors.append(f"console: {msg.text}")
-          if msg.type == "error" and "Failed to load resource" not in msg.text else None)
-    pg.js_errors = errors
-    yield pg
-    rep = getattr(request.node, "rep_call", None)
-    if rep is not None and rep.failed:
-        pg.screenshot(path=str(SCREENSHOTS / f"FAILED-{request.node.name}.png"))
-        (SCREENSHOTS / f"FAILED-{request.node.name}.log").write_text("\n".join(errors))
-    ctx.close()
+    yield from ann_page(browser, server, request)
 
 
 def _open(page: Any, stem: str) -> None:
     page.goto(f"/annotate/{stem}")
-    page.wait_for_selector("body[data-ready='true']")
+    ready(page)
 
 
 def _screen(page: Any, u: float, v: float) -> tuple[float, float]:
@@ -196,13 +187,13 @@ def test_polygon_on_a_sample_without_mask_drag_undo_save(page: Any, server: Serv
     page.keyboard.up("Alt")
     assert _polygons(page, 1) == [PANE]
     _save(page)
-    status, got = server.api("GET", f"/api/samples/{stem}/mask")
+    status, got = server.api("GET", f"/api/samples/{stem}/mask", user="ann")
     assert status == 200 and [i["id"] for i in got["instances"]] == [1]
     assert np.array_equal(server.stored(stem), _fill(PANE, (H, W)))
     # the saved mask brings the new pane's suggestion (ghost points, one key to accept)
     page.wait_for_selector("body[data-suggestions='ready']")
     page.wait_for_selector(".instance[data-mask-id='1'] .suggestion")
-    status, sug = server.api("POST", f"/api/samples/{stem}/suggest")
+    status, sug = server.api("POST", f"/api/samples/{stem}/suggest", user="ann")
     assert status == 200 and sug["cached"] is True  # the page's request computed it
     assert page.evaluate("() => window.glassrecon.suggestions.byId.get(1).points") == \
         sug["instances"][0]["points"]
@@ -214,7 +205,7 @@ def test_polygon_on_a_sample_without_mask_drag_undo_save(page: Any, server: Serv
     assert all(mask[v, u] == 0 for u, v in pts)  # on the frame, outside the glass
     page.wait_for_selector("#instances li.instance .metric-rms:not(:has-text('…'))")
     _save(page)
-    status, ann = server.api("GET", f"/api/samples/{stem}/annotation")
+    status, ann = server.api("GET", f"/api/samples/{stem}/annotation", user="ann")
     assert status == 200 and ann["instances"][0]["mask_id"] == 1
     assert len(ann["instances"][0]["points"]) == len(pts)
     page.screenshot(path=str(SCREENSHOTS / "masks-polygon.png"))
@@ -272,9 +263,9 @@ def test_polygon_redraw_at_1280x1024_with_10_panes(page: Any, server: Server) ->
     for k in range(10):  # two rows of five 8-sided panes over the whole image
         x0, y0 = 40 + (k % 5) * 245, 60 + (k // 5) * 470
         panes.append({"id": k + 1, "polygons": [[[x0 + dx, y0 + dy] for dx, dy in shape]]})
-    status, ann = server.api("GET", f"/api/samples/{BIG}/annotation")
-    status, out = server.api("PUT", f"/api/samples/{BIG}/mask",
-                             {"version": ann["version"], "instances": panes})
+    status, ann = server.api("GET", f"/api/samples/{BIG}/annotation", user="ann")
+    status, out = server.api("PUT", f"/api/samples/{BIG}/mask", user="ann",
+                             body={"version": ann["version"], "instances": panes})
     assert status == 200, out
     # the stored mask before the page edits it (read now: autosave may store the drag before the
     # explicit save below, and a baseline read after it would already hold the edit)

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from tests.e2e import conftest
-from tests.e2e.conftest import REPO, LiveServer, Session, _ensure_pages, require_browser, serve
+from tests.e2e.conftest import LiveServer, Session, require_browser, serve_dataset
 from tests.optional import import_or_skip
 
 pytestmark = pytest.mark.e2e
@@ -27,22 +27,9 @@ pytestmark = pytest.mark.e2e
 EXT = ["--extent", "-0.5", "-0.5", "7.0", "8.5", "--voxel", "0.04"]
 
 
-@contextmanager
-def _served(seq: Path) -> Iterator[LiveServer]:
+def _served(seq: Path) -> AbstractContextManager[LiveServer]:
     """The app serving sequence ``seq`` (its nav page) with one annotator, ann."""
-    from app.main import create_app
-    from app.services.users import add_user
-    from app.settings import Settings
-
-    app = create_app(Settings(dataset=seq, static_dir=REPO / "static"))
-    _ensure_pages(app)
-    db = app.state.services.db
-    tokens = {"ann": add_user(db, "ann", "annotator")[1]}
-    try:
-        with serve(app) as url:
-            yield LiveServer(url=url, dataset=seq, tokens=tokens, fresh_points=[], app=app)
-    finally:
-        db.dispose()
+    return serve_dataset(seq, {"ann": "annotator"})
 
 
 @pytest.fixture(scope="module")

@@ -7,58 +7,37 @@ workflow states it needs through the API or the database. The geometry checks ru
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.e2e.conftest import SCREENSHOTS, chromium, failure_evidence, require_browser, serve
+from tests.e2e.conftest import (
+    SCREENSHOTS,
+    DatasetServer,
+    Tab,
+    app_on,
+    evidence_tabs,
+    frame_clicks,
+    open_browser,
+    ready,
+    require_browser,
+    served,
+)
 
 pytestmark = pytest.mark.e2e
 
-REPO = Path(__file__).resolve().parents[2]
 SHOTS = SCREENSHOTS / "issue26"
 VIEWPORT = {"width": 1280, "height": 800}
 STEMS = tuple(f"synth_000{i}" for i in range(5))
 
 
 @dataclass
-class Server:
-    url: str
-    root: Path
-    tokens: dict[str, str]
-    app: Any
+class Server(DatasetServer):
     #: the generator's frame clicks of every sample: {stem: [{"mask_id", "points"}]}
     frames: dict[str, list[dict[str, Any]]]
-
-    def api(self, method: str, path: str, *, user: str, body: Any = None) -> tuple[int, Any]:
-        import urllib.error
-        import urllib.request
-
-        data = None if body is None else json.dumps(body).encode()
-        req = urllib.request.Request(self.url + path, data=data, method=method, headers={
-            "Authorization": f"Bearer {self.tokens[user]}", "Content-Type": "application/json"})
-        try:
-            with urllib.request.urlopen(req, timeout=60) as resp:
-                return resp.status, json.loads(resp.read() or b"null")
-        except urllib.error.HTTPError as exc:
-            return exc.code, json.loads(exc.read() or b"null")
-
-    def set_status(self, status: str, *stems: str) -> None:
-        """Give samples a workflow status directly in the database (test setup)."""
-        import sqlalchemy as sa
-
-        from app.models import Sample
-
-        with self.app.state.services.db.write() as s:
-            q = sa.update(Sample).values(status=status)
-            if stems:
-                q = q.where(Sample.stem.in_(stems))
-            s.execute(q)
 
     def submit(self, stem: str) -> int:
         """Save ``stem`` with the generator's clicks and submit it (labeled); its version."""
@@ -81,63 +60,25 @@ class Server:
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     require_browser()
-    from app.main import create_app
-    from app.services.users import add_user
-    from app.settings import Settings
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
     root = tmp_path_factory.mktemp("review26") / "dataset"
     write_synthetic_dataset(root, count=len(STEMS), seed=0, config=SceneConfig(width=640, height=480))
-    frames = {}
-    for stem in STEMS:
-        ann = root / "annotations" / f"{stem}.json"
-        frames[stem] = [{"mask_id": int(i["mask_id"]), "points": [[int(u), int(v)] for u, v in i["points"]]}
-                        for i in json.loads(ann.read_text())["instances"]]
-    app = create_app(Settings(dataset=root, static_dir=REPO / "static", index_masks_at_startup=False))
-    db = app.state.services.db
-    tokens = {name: add_user(db, name, role)[1]
-              for name, role in [("ann", "annotator"), ("rev", "reviewer"), ("boss", "admin")]}
-    try:
-        with serve(app) as url:
-            yield Server(url, root, tokens, app, frames)
-    finally:
-        db.dispose()
+    frames = {stem: frame_clicks(root, stem) for stem in STEMS}
+    app = app_on(root, index_masks_at_startup=False)
+    with served(app, {"ann": "annotator", "rev": "reviewer", "boss": "admin"}) as (url, tokens):
+        yield Server(url, root, tokens, app, frames)
 
 
 @pytest.fixture(scope="module")
 def browser(server: Server) -> Iterator[Any]:
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    with chromium() as b:
-        yield b
-
-
-class Tab:
-    def __init__(self, browser: Any, server: Server, user: str) -> None:
-        self.context = browser.new_context(viewport=VIEWPORT, base_url=server.url, device_scale_factor=1)
-        self.context.set_default_timeout(20_000)
-        login = self.context.request.post(f"{server.url}/api/login", data={"token": server.tokens[user]})
-        assert login.ok
-        self.errors: list[str] = []
-        self.page = self.context.new_page()
-        self.page.on("pageerror", lambda exc: self.errors.append(f"pageerror: {exc}"))
-        self.page.on("console", lambda m: self.errors.append(f"console: {m.text}")
-                     if m.type == "error" and "Failed to load resource" not in m.text else None)
+    yield from open_browser(SHOTS)
 
 
 @pytest.fixture
 def tab(browser: Any, server: Server, request: pytest.FixtureRequest) -> Iterator[Callable[[str], Tab]]:
-    with failure_evidence(request, SHOTS) as made:
-
-        def make(user: str) -> Tab:
-            t = Tab(browser, server, user)
-            made.append((t.context, t.errors))
-            return t
-
+    with evidence_tabs(request, SHOTS, lambda user: Tab(browser, server, user, viewport=VIEWPORT)) as make:
         yield make
-
-
-def ready(page: Any) -> None:
-    page.wait_for_selector("body[data-ready='true']")
 
 
 def open_review(page: Any, stem: str, *, auto_next: bool | None = None) -> None:
@@ -181,9 +122,7 @@ def test_6_a_rejection_is_history_after_the_resubmit_and_its_advice_follows_the_
     stem = "synth_0001"
     server.reject(stem, "mask is wrong", "the left pane's mask misses its top")
     t = tab("ann")
-    page = t.page
-    page.goto(f"/annotate?stem={stem}")
-    ready(page)
+    page = t.open(f"/annotate?stem={stem}")
     note = page.locator("#review-note")
     note.wait_for()
     assert note.get_attribute("data-decision") == "reject"
@@ -275,9 +214,7 @@ def test_8_the_review_sidebar_fits_1280x800(tab: Any, server: Server) -> None:
 @pytest.mark.parametrize("where", ["review", "annotate"])
 def test_8_the_help_dialog_opens_at_its_title(tab: Any, server: Server, where: str) -> None:
     t = tab("boss")
-    page = t.page
-    page.goto(f"/{where}?stem=synth_0004")
-    ready(page)
+    page = t.open(f"/{where}?stem=synth_0004")
     page.evaluate("() => document.activeElement && document.activeElement.blur()")
     page.keyboard.press("?")
     page.wait_for_selector("#help-dialog[open]")
@@ -293,9 +230,7 @@ def test_8_the_help_dialog_opens_at_its_title(tab: Any, server: Server, where: s
 
 def test_8_compare_shows_its_four_column_titles_uncut(tab: Any, server: Server) -> None:
     t = tab("rev")
-    page = t.page
-    page.goto("/compare?stem=synth_0004")
-    ready(page)
+    page = t.open("/compare?stem=synth_0004")
     page.wait_for_selector("#aligned-tiles .tile figcaption")
     page.wait_for_function("() => !document.querySelector('#metrics-rows').textContent.includes('…')")
     page.wait_for_timeout(500)
@@ -317,9 +252,7 @@ def test_8_compare_shows_its_four_column_titles_uncut(tab: Any, server: Server) 
 
 def test_9_the_compare_breadcrumb_follows_how_it_was_opened(tab: Any, server: Server) -> None:
     t = tab("rev")
-    page = t.page
-    page.goto("/queue")
-    ready(page)
+    page = t.open("/queue")
     page.click("#appbar a[data-page='compare']")  # the top bar
     page.wait_for_url(re.compile(r"/compare"))
     ready(page)
@@ -339,9 +272,7 @@ def test_9_the_benchmark_filter_says_what_each_choice_would_take(tab: Any, serve
     server.set_status("labeled", *STEMS)
     server.set_status("accepted", "synth_0004")
     t = tab("rev")
-    page = t.page
-    page.goto("/benchmark")
-    ready(page)
+    page = t.open("/benchmark")
     page.wait_for_selector("#statuses label")
     labels = page.eval_on_selector_all("#statuses label", "els => els.map((e) => e.textContent.trim())")
     assert "accepted (1)" in labels and "labeled (4)" in labels, labels

@@ -9,16 +9,24 @@ shot also checks the page is ready and has no horizontal scroll bar at that size
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.e2e.conftest import SCREENSHOTS, chromium, require_browser
+from tests.e2e.conftest import (
+    SCREENSHOTS,
+    DatasetServer,
+    Tab,
+    evidence_tabs,
+    open_browser,
+    ready,
+    require_browser,
+    served,
+    unlabel,
+)
 
 pytestmark = pytest.mark.e2e
 
@@ -31,74 +39,38 @@ USERS = {"ann": "annotator", "rev": "reviewer", "boss": "admin"}
 ROLE_OF = {"annotator": "ann", "reviewer": "rev"}
 
 
-@dataclass
-class Site:
-    url: str
-    app: Any
-    root: Path
-    tokens: dict[str, str]
-
-    def api(self, method: str, path: str, *, user: str, body: Any = None) -> tuple[int, Any]:
-        import urllib.error
-        import urllib.request
-
-        data = None if body is None else json.dumps(body).encode()
-        req = urllib.request.Request(self.url + path, data=data, method=method, headers={
-            "Authorization": f"Bearer {self.tokens[user]}", "Content-Type": "application/json"})
-        try:
-            with urllib.request.urlopen(req, timeout=60) as resp:
-                return resp.status, json.loads(resp.read() or b"null")
-        except urllib.error.HTTPError as exc:
-            return exc.code, json.loads(exc.read() or b"null")
-
-
 @pytest.fixture(scope="module")
-def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
+def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DatasetServer]:
     require_browser()
     from app.main import create_app
-    from app.services.users import add_user
-    from app.viewer.testing import serve_in_thread
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
     root = tmp_path_factory.mktemp("screens") / "dataset"
     write_synthetic_dataset(root, count=4, seed=0, config=SceneConfig(width=640, height=480))
-    (root / "annotations" / "synth_0000.json").unlink()  # work left for the annotator
-    (root / "evaluation_depths" / "depths_npy" / "synth_0000.npy").unlink(missing_ok=True)
+    unlabel(root, "synth_0000")  # work left for the annotator
     app = create_app(dataset=root, reindex_interval_s=0, viewer_point_budget=20_000)
-    db = app.state.services.db
-    tokens = {name: add_user(db, name, role)[1] for name, role in USERS.items()}
-    with serve_in_thread(app) as url:
-        yield Site(url=url, app=app, root=root, tokens=tokens)
-    db.dispose()
+    with served(app, USERS, lifespan="on") as (url, tokens):
+        yield DatasetServer(url=url, root=root, tokens=tokens, app=app)
 
 
 @pytest.fixture(scope="module")
-def browser(site: Site) -> Iterator[Any]:
-    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-    with chromium(GL_ARGS) as b:
-        yield b
+def browser(site: DatasetServer) -> Iterator[Any]:
+    yield from open_browser(SCREENSHOTS, GL_ARGS)
 
 
 @pytest.fixture
-def signed_in(browser: Any, site: Site) -> Iterator[Any]:
-    """make(user or None) -> a page of a fresh context signed in as ``user``."""
-    made: list[Any] = []
+def signed_in(browser: Any, site: DatasetServer, request: pytest.FixtureRequest) -> Iterator[Any]:
+    """make(user or None) -> a page of a fresh context signed in as ``user``; its uncaught
+    exceptions in ``page.errors``."""
+    with evidence_tabs(request, SCREENSHOTS,
+                       lambda user: Tab(browser, site, user, timeout_ms=30_000, console=False)) as make:
 
-    def make(user: str | None) -> Any:
-        ctx = browser.new_context(viewport={"width": 1280, "height": 800}, base_url=site.url,
-                                  device_scale_factor=1)
-        ctx.set_default_timeout(30_000)
-        made.append(ctx)
-        if user is not None:
-            assert ctx.request.post(f"{site.url}/api/login", data={"token": site.tokens[user]}).ok
-        page = ctx.new_page()
-        page.errors = []
-        page.on("pageerror", lambda exc: page.errors.append(str(exc)))
-        return page
+        def page_of(user: str | None) -> Any:
+            t = make(user)
+            t.page.errors = t.errors
+            return t.page
 
-    yield make
-    for ctx in made:
-        ctx.close()
+        yield page_of
 
 
 def shots(page: Any, name: str, *, settle_ms: int = 350) -> list[Path]:
@@ -116,11 +88,7 @@ def shots(page: Any, name: str, *, settle_ms: int = 350) -> list[Path]:
     return out
 
 
-def ready(page: Any) -> None:
-    page.wait_for_selector("body[data-ready='true']")
-
-
-def submit(site: Site, stem: str) -> None:
+def submit(site: DatasetServer, stem: str) -> None:
     status, ann = site.api("GET", f"/api/samples/{stem}/annotation", user="ann")
     assert status == 200, ann
     if ann["status"] == "labeled":
@@ -149,7 +117,7 @@ def test_queue(signed_in: Any, role: str) -> None:
 
 
 @pytest.mark.parametrize("role", ["annotator", "reviewer"])
-def test_annotate_and_its_help(signed_in: Any, site: Site, role: str) -> None:
+def test_annotate_and_its_help(signed_in: Any, site: DatasetServer, role: str) -> None:
     page = signed_in(ROLE_OF[role])
     page.goto("/annotate?stem=synth_0001")
     ready(page)
@@ -169,7 +137,7 @@ def test_annotate_unlabeled_sample(signed_in: Any) -> None:
     assert not page.errors
 
 
-def test_conflict_dialog(signed_in: Any, site: Site) -> None:
+def test_conflict_dialog(signed_in: Any, site: DatasetServer) -> None:
     stem = "synth_0003"
     page = signed_in("ann")
     page.goto(f"/annotate?stem={stem}")
@@ -193,7 +161,7 @@ def test_conflict_dialog(signed_in: Any, site: Site) -> None:
 
 
 @pytest.mark.parametrize("role", ["reviewer", "annotator"])
-def test_review_and_its_help(signed_in: Any, site: Site, role: str) -> None:
+def test_review_and_its_help(signed_in: Any, site: DatasetServer, role: str) -> None:
     submit(site, "synth_0001")
     page = signed_in(ROLE_OF[role])
     page.goto("/review?stem=synth_0001&status=labeled")
@@ -207,7 +175,7 @@ def test_review_and_its_help(signed_in: Any, site: Site, role: str) -> None:
     assert not page.errors
 
 
-def test_reject_form(signed_in: Any, site: Site) -> None:
+def test_reject_form(signed_in: Any, site: DatasetServer) -> None:
     submit(site, "synth_0002")
     page = signed_in("rev")
     page.goto("/review?stem=synth_0002&status=labeled")
@@ -247,7 +215,7 @@ def test_nav(signed_in: Any) -> None:
 
 
 @pytest.mark.parametrize("role", ["reviewer", "annotator"])
-def test_3d_view(signed_in: Any, site: Site, role: str) -> None:
+def test_3d_view(signed_in: Any, site: DatasetServer, role: str) -> None:
     import time
 
     page = signed_in(None)

@@ -11,75 +11,44 @@ synth_0003 and synth_0004 without a mask (one per test that draws one).
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
 from tests import sam_models
-from tests.e2e.conftest import SCREENSHOTS, VIEWPORT, chromium, require_browser, serve
-from tests.e2e.test_masks_e2e import Server, _click, _drag, _open, _screen
+from tests.e2e.conftest import SCREENSHOTS, app_on, open_browser, require_browser, served
+from tests.e2e.test_masks_e2e import Server, _click, _drag, _new_page, _open, _screen, ann_page
 
 pytestmark = pytest.mark.e2e
 
 W, H = 640, 512
-REPO = Path(__file__).resolve().parents[2]
 TOOLS = [("points", "v"), ("polygon", "g"), ("brush", "d"), ("eraser", "e"), ("segment", "s")]
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     require_browser()
-    from app.main import create_app
-    from app.services.users import add_user
-    from app.settings import Settings
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
     base = tmp_path_factory.mktemp("tools-e2e")
     root = base / "dataset"
     write_synthetic_dataset(root, count=5, seed=1, config=SceneConfig(width=W, height=H),
                             unannotated=4, unmasked=3)
-    app = create_app(Settings(dataset=root, static_dir=REPO / "static", index_masks_at_startup=False,
-                              sam_encoder=sam_models.encoder(base / "enc.onnx"),
-                              sam_decoder=sam_models.decoder(base / "dec.onnx")))
-    db = app.state.services.db
-    tokens = {n: add_user(db, n, r)[1] for n, r in [("ann", "annotator"), ("rev", "reviewer")]}
-    try:
-        with serve(app) as url:
-            yield Server(url, root, tokens, app)
-    finally:
-        db.dispose()
+    app = app_on(root, index_masks_at_startup=False, sam_encoder=sam_models.encoder(base / "enc.onnx"),
+                 sam_decoder=sam_models.decoder(base / "dec.onnx"))
+    with served(app, {"ann": "annotator", "rev": "reviewer"}) as (url, tokens):
+        yield Server(url, root, tokens, app)
 
 
 @pytest.fixture(scope="module")
 def browser(server: Server) -> Iterator[Any]:
-    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-    with chromium() as b:
-        yield b
-
-
-def _new_page(browser: Any, server: Server, user: str, viewport: dict[str, int] = VIEWPORT) -> Any:
-    ctx = browser.new_context(viewport=viewport, base_url=server.url, device_scale_factor=1)
-    ctx.set_default_timeout(20_000)
-    assert ctx.request.post(f"{server.url}/api/login", data={"token": server.tokens[user]}).ok
-    pg = ctx.new_page()
-    errors: list[str] = []
-    pg.on("pageerror", lambda exc: errors.append(f"pageerror: {exc}"))
-    pg.on("console", lambda msg: errors.append(f"console: {msg.text}")
-          if msg.type == "error" and "Failed to load resource" not in msg.text else None)
-    pg.js_errors = errors
-    return pg
+    yield from open_browser(SCREENSHOTS)
 
 
 @pytest.fixture
 def page(browser: Any, server: Server, request: pytest.FixtureRequest) -> Iterator[Any]:
-    pg = _new_page(browser, server, "ann")
-    yield pg
-    rep = getattr(request.node, "rep_call", None)
-    if rep is not None and rep.failed:
-        pg.screenshot(path=str(SCREENSHOTS / f"FAILED-{request.node.name}.png"))
-    pg.context.close()
+    yield from ann_page(browser, server, request)
 
 
 def _points(page: Any, mask_id: int) -> list[list[int]]:

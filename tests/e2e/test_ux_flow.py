@@ -9,19 +9,34 @@ Every test sets up the states it needs. Each test saves screenshots at 1280x720 
 
 from __future__ import annotations
 
-import json
 import re
 import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
 import numpy as np
 import pytest
 
-from tests.e2e.conftest import SCREENSHOTS, VIEWPORT, chromium, failure_evidence, require_browser, serve
+from tests.e2e.conftest import (
+    REPO,
+    SCREENSHOTS,
+    DatasetServer,
+    Tab,
+    app_on,
+    click_pixel,
+    evidence_tabs,
+    frame_clicks,
+    open_browser,
+    ready,
+    require_browser,
+    select,
+    served,
+    shots_at,
+    unlabel,
+    wait_saved,
+)
 
 pytestmark = pytest.mark.e2e
 
@@ -29,7 +44,6 @@ SHOTS = SCREENSHOTS / "issue18"
 SIZES = ((1280, 720), (1920, 1080))
 PRIOR = "synthetic-depth"
 UNLABELED = ("synth_0000", "synth_0002", "synth_0003")
-REPO = Path(__file__).resolve().parents[2]
 
 
 class Gate:
@@ -50,39 +64,10 @@ class Gate:
 
 
 @dataclass
-class Server:
-    url: str
-    root: Path
-    tokens: dict[str, str]
-    app: Any
+class Server(DatasetServer):
     gate: Gate
     #: the generator's frame clicks of the unlabeled samples: {stem: [{"mask_id", "points"}]}
     frames: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
-
-    def api(self, method: str, path: str, *, user: str, body: Any = None) -> tuple[int, Any]:
-        import urllib.error
-        import urllib.request
-
-        data = None if body is None else json.dumps(body).encode()
-        req = urllib.request.Request(self.url + path, data=data, method=method, headers={
-            "Authorization": f"Bearer {self.tokens[user]}", "Content-Type": "application/json"})
-        try:
-            with urllib.request.urlopen(req, timeout=60) as resp:
-                return resp.status, json.loads(resp.read() or b"null")
-        except urllib.error.HTTPError as exc:
-            return exc.code, json.loads(exc.read() or b"null")
-
-    def set_status(self, status: str, *stems: str) -> None:
-        """Give samples a workflow status directly in the database (test setup)."""
-        import sqlalchemy as sa
-
-        from app.models import Sample
-
-        with self.app.state.services.db.write() as s:
-            q = sa.update(Sample).values(status=status)
-            if stems:
-                q = q.where(Sample.stem.in_(stems))
-            s.execute(q)
 
     def labeled(self, stem: str) -> None:
         """Make ``stem`` labeled (submitted) through the API, with the generator's clicks
@@ -104,23 +89,17 @@ class Server:
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     require_browser()
-    from app.main import create_app
     from app.services import jobs as jobs_mod
     from app.services.jobs import BenchmarkJobs
-    from app.services.users import add_user
-    from app.settings import Settings
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
     root = tmp_path_factory.mktemp("ux-e2e") / "dataset"
     write_synthetic_dataset(root, count=5, seed=0, config=SceneConfig(width=640, height=480))
     frames = {}
     for stem in UNLABELED:
-        ann = root / "annotations" / f"{stem}.json"
-        frames[stem] = [{"mask_id": int(i["mask_id"]), "points": [[int(u), int(v)] for u, v in i["points"]]}
-                        for i in json.loads(ann.read_text())["instances"]]
-        ann.unlink()
-        (root / "evaluation_depths" / "depths_npy" / f"{stem}.npy").unlink(missing_ok=True)
-    app = create_app(Settings(dataset=root, static_dir=REPO / "static", index_masks_at_startup=False))
+        frames[stem] = frame_clicks(root, stem)
+        unlabel(root, stem)
+    app = app_on(root, index_masks_at_startup=False)
     services = app.state.services
     from glassrecon_core.evaluation import pipeline
 
@@ -132,90 +111,36 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     extra = {"statuses_of": lambda: statuses(db)} if statuses else {}  # tests fail, not error
     services.jobs = BenchmarkJobs(root, services.settings.cache_dir, executor="thread",
                                   heartbeat_s=0.1, **extra)
-    tokens = {name: add_user(db, name, role)[1]
-              for name, role in [("ann", "annotator"), ("rev", "reviewer"), ("boss", "admin")]}
-    try:
-        with serve(app) as url:
-            try:
-                yield Server(url, root, tokens, app, gate, frames)
-            finally:
-                gate.hold = False
-                for _ in range(20):
-                    gate.release.release()
-                services.jobs.shutdown()
-                mp.undo()
-    finally:
-        db.dispose()
+    with served(app, {"ann": "annotator", "rev": "reviewer", "boss": "admin"}) as (url, tokens):
+        try:
+            yield Server(url, root, tokens, app, gate, frames)
+        finally:
+            gate.hold = False
+            for _ in range(20):
+                gate.release.release()
+            services.jobs.shutdown()
+            mp.undo()
 
 
 @pytest.fixture(scope="module")
 def browser(server: Server) -> Iterator[Any]:
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    with chromium() as b:
-        yield b
-
-
-class Tab:
-    """A browser context signed in as ``user`` (None: signed out), with its pages' JS errors."""
-
-    def __init__(self, browser: Any, server: Server, user: str | None) -> None:
-        self.context = browser.new_context(viewport=VIEWPORT, base_url=server.url, device_scale_factor=1)
-        self.context.set_default_timeout(20_000)
-        if user is not None:
-            login = self.context.request.post(f"{server.url}/api/login", data={"token": server.tokens[user]})
-            assert login.ok
-        self.errors: list[str] = []
-        self.page = self.new_page()
-
-    def new_page(self) -> Any:
-        page = self.context.new_page()
-        page.on("pageerror", lambda exc: self.errors.append(f"pageerror: {exc}"))
-        page.on("console", lambda m: self.errors.append(f"console: {m.text}")
-                if m.type == "error" and "Failed to load resource" not in m.text else None)
-        return page
+    yield from open_browser(SHOTS)
 
 
 @pytest.fixture
 def tab(browser: Any, server: Server,
         request: pytest.FixtureRequest) -> Iterator[Callable[[str | None], Tab]]:
-    with failure_evidence(request, SHOTS) as made:
-
-        def make(user: str | None) -> Tab:
-            t = Tab(browser, server, user)
-            made.append((t.context, t.errors))
-            return t
-
+    with evidence_tabs(request, SHOTS, lambda user: Tab(browser, server, user)) as make:
         yield make
 
 
 def shots(page: Any, name: str, *, full_page: bool = False) -> None:
     """Screenshots of the page at 1280x720 and 1920x1080 (then back to the test viewport)."""
-    for w, h in SIZES:
-        page.set_viewport_size({"width": w, "height": h})
-        page.wait_for_timeout(300)  # canvases redraw on resize
-        page.screenshot(path=str(SHOTS / f"{name}-{w}x{h}.png"), full_page=full_page)
-    page.set_viewport_size(VIEWPORT)
-    page.wait_for_timeout(200)
-
-
-def ready(page: Any) -> None:
-    page.wait_for_selector("body[data-ready='true']")
-
-
-def click_pixel(page: Any, u: float, v: float, **kwargs: Any) -> None:
-    pt = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [u, v])
-    page.mouse.click(pt["x"], pt["y"], **kwargs)
+    shots_at(page, SHOTS, name, SIZES, full_page=full_page)
 
 
 def points_of(page: Any) -> dict[int, list[list[int]]]:
     return {i["mask_id"]: i["points"] for i in page.evaluate("() => window.glassrecon.state.model.toJSON()")}
-
-
-def select(page: Any, mask_id: int) -> None:
-    """Select instance ``mask_id`` with its key (1-9)."""
-    key = page.evaluate("(k) => window.glassrecon.state.model.ids.indexOf(k) + 1", mask_id)
-    page.keyboard.press(str(key))
-    assert page.evaluate("() => window.glassrecon.state.selectedId") == mask_id
 
 
 def frame_pixel(mask: Any, depth: Any, mask_id: int, avoid: list[list[int]]) -> tuple[int, int]:
@@ -255,10 +180,6 @@ def total(page: Any) -> int:
     return sum(len(p) for p in points_of(page).values())
 
 
-def wait_saved(page: Any) -> None:
-    page.wait_for_selector("#save-state[data-state='saved']", timeout=20_000)
-
-
 def sample_arrays(server: Server, stem: str) -> tuple[Any, Any, Any]:
     """(instance ids, sensor depth m, GT m or None) of ``stem`` as stored now."""
     from glassrecon_core.io.dataset import load_sample, read_gt, sample_paths
@@ -279,9 +200,7 @@ def test_1_the_annotator_sees_why_a_sample_was_rejected(tab: Any, server: Server
         "comment": "the left frame point of pane 1 is on the wall"})
     assert status == 200, res
     t = tab("ann")
-    page = t.page
-    page.goto(f"/annotate?stem={stem}")
-    ready(page)
+    page = t.open(f"/annotate?stem={stem}")
     note = page.locator("#review-note")
     assert note.is_visible()
     text = note.inner_text()
@@ -312,9 +231,7 @@ def _on_frame(mask: Any, depth: Any, u: int, v: int) -> bool:
 def test_2_the_fit_speaks_the_annotators_language(tab: Any, server: Server) -> None:
     stem = "synth_0000"
     t = tab("ann")
-    page = t.page
-    page.goto(f"/annotate?stem={stem}&status=unlabeled")
-    ready(page)
+    page = t.open(f"/annotate?stem={stem}&status=unlabeled")
     mask, depth, _ = sample_arrays(server, stem)
     pane = server.frames[stem][0]
     k, pts = pane["mask_id"], pane["points"]
@@ -448,9 +365,7 @@ def test_4_submit_opens_the_next_sample_and_reviewers_have_shortcuts(tab: Any, s
     first, second = "synth_0002", "synth_0003"
     server.set_status("unlabeled", first, second)
     t = tab("ann")
-    page = t.page
-    page.goto(f"/annotate?stem={first}&status=unlabeled")
-    ready(page)
+    page = t.open(f"/annotate?stem={first}&status=unlabeled")
     assert page.is_checked("#submit-next")
     for inst in server.frames[first]:
         select(page, inst["mask_id"])
@@ -479,9 +394,7 @@ def test_4_submit_opens_the_next_sample_and_reviewers_have_shortcuts(tab: Any, s
     # the reviewer: ? lists the keys; N / P move through the review list; R goes to the
     # reason (none is pre-selected); A accepts
     r = tab("rev")
-    pg = r.page
-    pg.goto(f"/review?stem={first}&status=labeled")
-    ready(pg)
+    pg = r.open(f"/review?stem={first}&status=labeled")
     assert pg.input_value("#reason") == ""
     pg.keyboard.press("?")
     pg.wait_for_selector("#help-dialog[open]")
@@ -551,9 +464,7 @@ def test_6_the_benchmark_evaluates_accepted_samples_and_says_so(tab: Any, server
         server.labeled(stem)
     server.set_status("labeled")  # every sample: none accepted
     t = tab("rev")
-    page = t.page
-    page.goto(f"/benchmark?prior={PRIOR}")
-    ready(page)
+    page = t.open(f"/benchmark?prior={PRIOR}")
     assert page.is_checked("#statuses input[value='accepted']")
     assert not page.is_checked("#statuses input[value='labeled']")
     note = page.locator("#filter-note")
@@ -587,9 +498,7 @@ def test_7_compare_has_one_sensor_absrel_and_values_under_the_cursor(tab: Any, s
     server.labeled(stem)
     mask, depth, gt = sample_arrays(server, stem)
     t = tab("rev")
-    page = t.page
-    page.goto(f"/compare?stem={stem}&prior={PRIOR}&methods=global,local,robust")
-    ready(page)
+    page = t.open(f"/compare?stem={stem}&prior={PRIOR}&methods=global,local,robust")
     badge = page.inner_text("#sample-split")
     (badge_value,) = re.findall(r"sensor AbsRel (\d\.\d{3})", badge)
     row = page.inner_text("#metrics-rows tr.sensor td:nth-child(4)")
@@ -778,9 +687,7 @@ def test_10_benchmark_cancel_and_counts_read_right(tab: Any, server: Server) -> 
     server.set_status("labeled")
     server.set_status("accepted", "synth_0001", "synth_0004")
     t = tab("rev")
-    page = t.page
-    page.goto(f"/benchmark?prior={PRIOR}")
-    ready(page)
+    page = t.open(f"/benchmark?prior={PRIOR}")
     server.gate.hold = True
     try:
         page.click("#run")
