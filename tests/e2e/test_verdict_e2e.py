@@ -54,6 +54,18 @@ def _points(live_server: LiveServer) -> tuple[dict[int, list[list[int]]], int, l
     raise AssertionError("no off-plane pixel found near the pane")
 
 
+def _ensure_click_gt(live_server: LiveServer, stem: str, *, submit: bool) -> None:
+    """When ``stem`` has no GT depth yet, save (``submit``: and submit) the generator's frame
+    points as its first annotation version: the server writes the click GT."""
+    if dataset.sample_paths(live_server.dataset, stem).gt.is_file():
+        return
+    good, _, _ = _points(live_server)
+    body: dict[str, Any] = {"version": 1, **({"submit": True} if submit else {}),
+                            "instances": [{"mask_id": k, "points": v} for k, v in good.items()]}
+    status, _ = live_server.api("PUT", f"/api/samples/{stem}/annotation", user="ann", body=body)
+    assert status == 200
+
+
 def _set_points(page: Any, points: dict[int, list[list[int]]]) -> None:
     page.evaluate("(pts) => { const m = window.glassrecon.state.model;"
                   " for (const [id, list] of Object.entries(pts)) for (const [u, v] of list)"
@@ -136,12 +148,7 @@ def test_compare_marks_planes_against_clicked_gt_and_gives_the_sensor_coverage(
         session: Any, live_server: LiveServer, verdict_stem: str, screenshot_dir: Path) -> None:
     shots = _shots(screenshot_dir)
     # the annotation of the test above wrote click GT; make sure it exists (run alone too)
-    if not dataset.sample_paths(live_server.dataset, verdict_stem).gt.is_file():
-        good, _, _ = _points(live_server)
-        status, _ = live_server.api("PUT", f"/api/samples/{verdict_stem}/annotation", user="ann",
-                                    body={"version": 1, "instances": [
-                                        {"mask_id": k, "points": v} for k, v in good.items()]})
-        assert status == 200
+    _ensure_click_gt(live_server, verdict_stem, submit=False)
     s: Session = session("ann")
     page = s.page
     page.goto(f"/compare?stem={verdict_stem}&prior={PRIOR}&methods=global,robust,planes")
@@ -163,12 +170,7 @@ def test_compare_marks_planes_against_clicked_gt_and_gives_the_sensor_coverage(
 def test_benchmark_marks_planes_against_clicked_gt(
         session: Any, live_server: LiveServer, verdict_stem: str, screenshot_dir: Path) -> None:
     shots = _shots(screenshot_dir)
-    if not dataset.sample_paths(live_server.dataset, verdict_stem).gt.is_file():
-        good, _, _ = _points(live_server)
-        status, _ = live_server.api("PUT", f"/api/samples/{verdict_stem}/annotation", user="ann",
-                                    body={"version": 1, "submit": True, "instances": [
-                                        {"mask_id": k, "points": v} for k, v in good.items()]})
-        assert status == 200
+    _ensure_click_gt(live_server, verdict_stem, submit=True)
     # only this sample (labeled, GT from clicks): robust and planes
     status, _ = live_server.api("POST", f"/api/benchmark/{PRIOR}", user="ann",
                                 body={"methods": ["global", "robust", "planes"], "statuses": ["labeled"]})
