@@ -3,6 +3,11 @@ synthetic dataset, driven by Debian's headless Chromium through Playwright.
 
 Nothing is downloaded: the browser is ``/usr/bin/chromium`` (the tests skip, saying so,
 when it is missing). Screenshots go to ``artifacts/screenshots/`` (git-ignored).
+
+Shared here: the servers (:class:`LiveServer`, :func:`served`, :class:`DatasetServer`), the
+browser and its signed-in contexts (:class:`Tab`, :class:`Session`); the page actions
+(ready, click a pixel, select, wait for the autosave, screenshots) are in
+:mod:`tests.e2e.helpers`.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from typing import Any, ClassVar, Literal, Protocol, TypeVar
 
 import pytest
 
+from tests.e2e.helpers import VIEWPORT, ready
 from tests.optional import import_or_skip
 
 REPO = Path(__file__).resolve().parents[2]
@@ -30,7 +36,6 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 SCREENSHOTS = REPO / "artifacts" / "screenshots"
-VIEWPORT = {"width": 1280, "height": 800}
 #: The sample the tests annotate from scratch (its annotation and GT files are removed).
 FRESH = "synth_0000"
 
@@ -404,46 +409,3 @@ def session(browser: Any, live_server: LiveServer, request: pytest.FixtureReques
     (:func:`failure_evidence`)."""
     with evidence_tabs(request, SCREENSHOTS, lambda user: Session(browser, live_server, user)) as make:
         yield make
-
-
-# ------------------------------------------------------------------------------ pages
-
-def ready(page: Any) -> None:
-    """Wait until the page says it is ready (``body[data-ready='true']``)."""
-    page.wait_for_selector("body[data-ready='true']")
-
-
-def client_point(page: Any, u: float, v: float) -> tuple[float, float]:
-    """The client (CSS px) position of image pixel (u, v) in the annotate page's view."""
-    pt = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [u, v])
-    return pt["x"], pt["y"]
-
-
-def click_pixel(page: Any, u: float, v: float, **kwargs: Any) -> None:
-    """Click image pixel (u, v) of the annotate page's view (``kwargs``: Playwright's click
-    options, e.g. ``button="right"``)."""
-    page.mouse.click(*client_point(page, u, v), **kwargs)
-
-
-def select(page: Any, mask_id: int) -> None:
-    """Select instance ``mask_id`` with its key (1-9) on the annotate page."""
-    key = page.evaluate("(k) => window.glassrecon.state.model.ids.indexOf(k) + 1", mask_id)
-    page.keyboard.press(str(key))
-    assert page.evaluate("() => window.glassrecon.state.selectedId") == mask_id
-
-
-def wait_saved(page: Any) -> None:
-    """Wait (up to 20 s) until the annotate page's autosave says saved."""
-    page.wait_for_selector("#save-state[data-state='saved']", timeout=20_000)
-
-
-def shots_at(page: Any, folder: Path, name: str, sizes: tuple[tuple[int, int], ...], *,
-             full_page: bool = False) -> None:
-    """Screenshots ``folder/name-<w>x<h>.png`` of the page at each (w, h) of ``sizes`` (CSS px),
-    then back to :data:`VIEWPORT`."""
-    for w, h in sizes:
-        page.set_viewport_size({"width": w, "height": h})
-        page.wait_for_timeout(300)  # canvases redraw on resize
-        page.screenshot(path=str(folder / f"{name}-{w}x{h}.png"), full_page=full_page)
-    page.set_viewport_size(VIEWPORT)
-    page.wait_for_timeout(200)

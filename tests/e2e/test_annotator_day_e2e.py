@@ -18,23 +18,9 @@ from typing import Any
 
 import pytest
 
-from tests.e2e.conftest import (
-    SCREENSHOTS,
-    DatasetServer,
-    Tab,
-    app_on,
-    click_pixel,
-    evidence_tabs,
-    frame_clicks,
-    open_browser,
-    ready,
-    require_browser,
-    select,
-    served,
-    shots_at,
-    unlabel,
-    wait_saved,
-)
+from tests.e2e import conftest
+from tests.e2e.conftest import SCREENSHOTS, DatasetServer, Tab
+from tests.e2e.helpers import click_pixel, drag_pixels, ready, select, shots_at, wait_saved
 
 pytestmark = pytest.mark.e2e
 
@@ -74,28 +60,29 @@ class Server(DatasetServer):
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    require_browser()
+    conftest.require_browser()
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
 
     root = tmp_path_factory.mktemp("issue26") / "dataset"
     write_synthetic_dataset(root, count=len(ROLE), seed=0, config=SceneConfig(width=640, height=480))
     frames = {}
     for stem in UNLABELED:
-        frames[stem] = frame_clicks(root, stem)
-        unlabel(root, stem)
-    app = app_on(root, index_masks_at_startup=False)
-    with served(app, {"ann": "annotator", "ann2": "annotator", "rev": "reviewer"}) as (url, tokens):
+        frames[stem] = conftest.frame_clicks(root, stem)
+        conftest.unlabel(root, stem)
+    app = conftest.app_on(root, index_masks_at_startup=False)
+    with conftest.served(app, {"ann": "annotator", "ann2": "annotator", "rev": "reviewer"}) as (url, tokens):
         yield Server(url, root, tokens, app, frames)
 
 
 @pytest.fixture(scope="module")
 def browser(server: Server) -> Iterator[Any]:
-    yield from open_browser(SHOTS)
+    yield from conftest.open_browser(SHOTS)
 
 
 @pytest.fixture
 def tab(browser: Any, server: Server, request: pytest.FixtureRequest) -> Iterator[Callable[[str], Tab]]:
-    with evidence_tabs(request, SHOTS, lambda user: Tab(browser, server, user, dialogs=True)) as make:
+    with conftest.evidence_tabs(request, SHOTS,
+                                lambda user: Tab(browser, server, user, dialogs=True)) as make:
         yield make
 
 
@@ -438,12 +425,7 @@ def test_9_hide_and_lock_per_instance(tab: Callable[[str], Tab], server: Server)
     page.keyboard.press("a")  # accept a suggestion: refused too (or nothing to accept)
     for tool in ("d", "e"):   # brush and eraser through the pane
         page.keyboard.press(tool)
-        a = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [glass[0] - 8, glass[1]])
-        b = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [glass[0] + 8, glass[1]])
-        page.mouse.move(a["x"], a["y"])
-        page.mouse.down()
-        page.mouse.move(b["x"], b["y"], steps=5)
-        page.mouse.up()
+        drag_pixels(page, (glass[0] - 8, glass[1]), (glass[0] + 8, glass[1]), steps=5)
     page.keyboard.press("v")
     page.keyboard.press("Shift+Delete")  # delete the instance: refused
     assert page.evaluate(f"() => window.glassrecon.state.model.count({k})") == n0

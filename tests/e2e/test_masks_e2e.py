@@ -30,10 +30,10 @@ from tests.e2e.conftest import (
     app_on,
     failure_evidence,
     open_browser,
-    ready,
     require_browser,
     served,
 )
+from tests.e2e.helpers import ready
 
 pytestmark = pytest.mark.e2e
 

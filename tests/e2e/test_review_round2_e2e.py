@@ -22,10 +22,10 @@ from tests.e2e.conftest import (
     evidence_tabs,
     frame_clicks,
     open_browser,
-    ready,
     require_browser,
     served,
 )
+from tests.e2e.helpers import ready
 
 pytestmark = pytest.mark.e2e
 

@@ -22,11 +22,11 @@ from tests.e2e.conftest import (
     Tab,
     evidence_tabs,
     open_browser,
-    ready,
     require_browser,
     served,
     unlabel,
 )
+from tests.e2e.helpers import ready
 
 pytestmark = pytest.mark.e2e
 

@@ -19,24 +19,9 @@ from urllib.parse import quote
 import numpy as np
 import pytest
 
-from tests.e2e.conftest import (
-    REPO,
-    SCREENSHOTS,
-    DatasetServer,
-    Tab,
-    app_on,
-    click_pixel,
-    evidence_tabs,
-    frame_clicks,
-    open_browser,
-    ready,
-    require_browser,
-    select,
-    served,
-    shots_at,
-    unlabel,
-    wait_saved,
-)
+from tests.e2e import conftest
+from tests.e2e.conftest import REPO, SCREENSHOTS, DatasetServer, Tab
+from tests.e2e.helpers import click_pixel, drag_pixels, ready, select, shots_at, wait_saved
 
 pytestmark = pytest.mark.e2e
 
@@ -88,7 +73,7 @@ class Server(DatasetServer):
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    require_browser()
+    conftest.require_browser()
     from app.services import jobs as jobs_mod
     from app.services.jobs import BenchmarkJobs
     from glassrecon_core.synthetic import SceneConfig, write_synthetic_dataset
@@ -97,9 +82,9 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     write_synthetic_dataset(root, count=5, seed=0, config=SceneConfig(width=640, height=480))
     frames = {}
     for stem in UNLABELED:
-        frames[stem] = frame_clicks(root, stem)
-        unlabel(root, stem)
-    app = app_on(root, index_masks_at_startup=False)
+        frames[stem] = conftest.frame_clicks(root, stem)
+        conftest.unlabel(root, stem)
+    app = conftest.app_on(root, index_masks_at_startup=False)
     services = app.state.services
     from glassrecon_core.evaluation import pipeline
 
@@ -111,7 +96,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     extra = {"statuses_of": lambda: statuses(db)} if statuses else {}  # tests fail, not error
     services.jobs = BenchmarkJobs(root, services.settings.cache_dir, executor="thread",
                                   heartbeat_s=0.1, **extra)
-    with served(app, {"ann": "annotator", "rev": "reviewer", "boss": "admin"}) as (url, tokens):
+    with conftest.served(app, {"ann": "annotator", "rev": "reviewer", "boss": "admin"}) as (url, tokens):
         try:
             yield Server(url, root, tokens, app, gate, frames)
         finally:
@@ -124,13 +109,13 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
 
 @pytest.fixture(scope="module")
 def browser(server: Server) -> Iterator[Any]:
-    yield from open_browser(SHOTS)
+    yield from conftest.open_browser(SHOTS)
 
 
 @pytest.fixture
 def tab(browser: Any, server: Server,
         request: pytest.FixtureRequest) -> Iterator[Callable[[str | None], Tab]]:
-    with evidence_tabs(request, SHOTS, lambda user: Tab(browser, server, user)) as make:
+    with conftest.evidence_tabs(request, SHOTS, lambda user: Tab(browser, server, user)) as make:
         yield make
 
 
@@ -666,12 +651,7 @@ def test_10_conflict_with_your_own_other_tab_and_the_refused_click(tab: Any, ser
     px0 = page.evaluate(glass_px)
     click_pixel(page, *glass)  # refused
     page.keyboard.press("e")  # the eraser, through the middle of the pane
-    a = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [glass[0] - 6, glass[1]])
-    b = page.evaluate("([u, v]) => window.glassrecon.view.clientPoint(u, v)", [glass[0] + 6, glass[1]])
-    page.mouse.move(a["x"], a["y"])
-    page.mouse.down()
-    page.mouse.move(b["x"], b["y"], steps=6)
-    page.mouse.up()
+    drag_pixels(page, (glass[0] - 6, glass[1]), (glass[0] + 6, glass[1]), steps=6)
     page.keyboard.press("v")  # back to the points tool
     assert page.evaluate(glass_px) < px0
     page.keyboard.press("Control+z")
