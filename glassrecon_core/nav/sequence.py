@@ -665,8 +665,11 @@ _Loaded = tuple[Sample, _F32, CorrectedFrame]
 
 
 def _temporal_step(tc: TemporalCorrector, i: int, got: _Loaded, pose: _F64 | None, *, space: Space,
-                   keep_raw: bool, request: AlignRequest) -> tuple[TemporalResult | None, PoseCheck]:
-    """Frame i through the corrector (checked, stepped, stored); None when corrected alone."""
+                   keep_raw: bool, request: AlignRequest,
+                   has_mask: bool) -> tuple[TemporalResult | None, PoseCheck]:
+    """Frame i through the corrector (checked, stepped, stored); None when corrected alone.
+    has_mask: the frame has a glass mask file (its mask then tells the corrector which
+    pixels are off the glass; without one its empty mask would say none is glass)."""
     s, p, c = got
     pc = tc.check_pose(i, pose)
     if pc.alone or pose is None:
@@ -676,7 +679,8 @@ def _temporal_step(tc: TemporalCorrector, i: int, got: _Loaded, pose: _F64 | Non
         return correct_frame(p, raw_m, space=space, mask=s.mask, keep_raw=keep_raw, request=request,
                              intrinsics=s.intrinsics).depth_m
 
-    res = tc.step(i, c.depth_m, s.depth_m, s.intrinsics, pose, refit=refit)
+    res = tc.step(i, c.depth_m, s.depth_m, s.intrinsics, pose, refit=refit,
+                  glass_mask=(s.mask > 0) if has_mask else None)
     tc.add(i, res.evidence_m(), s.intrinsics, pose)  # not its replaced pixels: they came from the store
     return res, pc
 
@@ -722,7 +726,8 @@ def _correct_temporal(r: Path, names: Sequence[str], *, prior: str, space: Space
         for i in reversed(range(n)):
             got = loaded[i]
             if not isinstance(got, str):  # indices mirrored: the pose check sees a forward walk
-                backward[i] = _temporal_step(tb, n - 1 - i, got, poses.get(names[i]), **kw)[0]
+                backward[i] = _temporal_step(tb, n - 1 - i, got, poses.get(names[i]), **kw,
+                                             has_mask=sample_paths(r, names[i]).mask.exists())[0]
     tc = TemporalCorrector()
     for i, stem in enumerate(names):
         t0 = time.perf_counter()
@@ -731,7 +736,8 @@ def _correct_temporal(r: Path, names: Sequence[str], *, prior: str, space: Space
             yield stem, None, got, time.perf_counter() - t0
             continue
         s, _, c = got
-        res, pc = _temporal_step(tc, i, got, poses.get(stem), **kw)
+        res, pc = _temporal_step(tc, i, got, poses.get(stem), **kw,
+                                 has_mask=sample_paths(r, stem).mask.exists())
         if res is not None and mode == "both":
             res = _merge_both(res, backward.pop(i, None))
         d = c.depth_m if res is None else res.depth_m

@@ -26,6 +26,11 @@ Each frame is first corrected alone (any alignment method, through
    (:func:`_own_surface`): a see-through prior reads the room behind as the see-through
    sensor does; a frame in front of that sensor reads the pane itself, and reading behind
    the scene there is the scene's error as much as the frame's (one stored frame too near).
+   Nor, off the frame's glass mask (when it has one), a pixel whose own sensor refutes the
+   scene (:func:`_sensor_refutes`): a sensor sees through glass only, so off the glass it
+   is the judge, and a replacement (or a re-fit) that moves a pixel away from it, beyond
+   ``TEMPORAL_AGREE_REL``, is refused: one stored frame whose own fit was off, or a plane
+   of its points extended across an opening, no longer overwrites the walls behind it.
 
 Frames without a pose, and frames whose pose jumps (translation or rotation since the last
 fused frame beyond ``TEMPORAL_JUMP_FACTOR`` times the median step so far, per frame gap,
@@ -277,6 +282,29 @@ def _own_surface(depth_m: npt.NDArray[np.floating[Any]], raw_m: npt.NDArray[np.f
     return np.asarray(sensor_valid(raw) & (d > 0) & (d < raw) & (d - z < raw - d), dtype=bool)
 
 
+def _sensor_refutes(depth_m: npt.NDArray[np.floating[Any]], raw_m: npt.NDArray[np.floating[Any]],
+                    scene_m: npt.NDArray[np.floating[Any]], glass: npt.NDArray[np.bool_] | None) -> _B:
+    """Where the frame's own sensor refutes the scene off the glass: depth_m (the frame's
+    corrected depth), raw_m (its sensor), scene_m (the fused scene's, its plane's or a
+    re-fit's depth), all meters (0 = none), glass (the frame's glass mask, True = glass;
+    None: the frame has no mask, nothing can be told apart: all False), all of one shape.
+    True off the glass where the sensor reads and the scene is off it by more than
+    ``TEMPORAL_AGREE_REL`` (the scene's own agreement) and by more than the frame's depth is.
+    A sensor sees through glass only: off the glass it is the judge, and a scene that moves
+    a pixel away from it (one stored frame whose own fit was off, a plane of its points
+    extended across an opening) is the scene's error, not the frame's. A scene within the
+    sensor's agreement, or nearer the sensor than the frame, may still replace. No new
+    threshold."""
+    if glass is None:
+        return np.zeros(np.shape(depth_m), dtype=bool)
+    d = np.asarray(depth_m, dtype=np.float64)
+    raw = np.asarray(raw_m, dtype=np.float64)
+    z = np.asarray(scene_m, dtype=np.float64)
+    off = np.abs(z - raw)
+    return np.asarray(sensor_valid(raw) & (d > 0) & (off > tol.TEMPORAL_AGREE_REL * raw)
+                      & (off > np.abs(d - raw)) & ~np.asarray(glass, dtype=bool), dtype=bool)
+
+
 def _plane_depth(rays: _F64, n: _F64, off: float) -> _F32:
     """z-depth (H, W) float32 meters where rays (H, W, 3) (z = 1) meet plane n . x + off = 0;
     0 where parallel, behind the camera or beyond TEMPORAL_MAX_DEPTH_M."""
@@ -382,12 +410,15 @@ class TemporalCorrector:
         *,
         refit: Any = None,
         extra: list[StoredFrame] | None = None,
+        glass_mask: _B | None = None,
     ) -> TemporalResult:
         """The temporal step of frame ``index``: per-frame corrected ``depth_m`` (H, W)
         meters, its sensor depth ``raw_m`` (H, W) meters, intrinsics and pose. refit: called
         as ``refit(raw_restricted_m)`` -> new depth (H, W) meters when the frame must be
         re-fitted (None: never). extra: stored frames beyond the store (``both``: later
-        frames' per-frame depth)."""
+        frames' per-frame depth). glass_mask: the frame's glass mask (H, W) bool (True =
+        glass; None: the frame has none): off the glass, no pixel is replaced (nor re-fitted)
+        with a depth that its own sensor refutes (:func:`_sensor_refutes`)."""
         d = np.asarray(depth_m, dtype=np.float32)
         h, w = d.shape
         g = tol.TEMPORAL_GRID_PX
@@ -432,6 +463,10 @@ class TemporalCorrector:
                 # keep the re-fit only when it agrees better with the scene and no worse
                 # with the sensor pixels it was fitted to
                 if cons2 > cons and _sensor_agreement(d2, raw) >= _sensor_agreement(d, raw):
+                    # a re-fit replaces the frame too: off the glass, where the sensor
+                    # refutes the re-fit's depth, the per-frame depth stays (_sensor_refutes)
+                    keep = _sensor_refutes(d, np.asarray(raw_m, dtype=np.float32), d2, glass_mask)
+                    d2 = np.where(keep, d, d2).astype(np.float32)
                     d, ok, cons, ratio, did_refit = d2, ok2, cons2, ratio2, True
         # where the frame sees behind the fused scene: seeds (seen by one stored frame or
         # more, the frame farther), a plane through their fused points when planar, grown
@@ -446,8 +481,13 @@ class TemporalCorrector:
         # a frame that reads the pane in front of its see-through sensor did not see through
         # it: no seed there, whatever the scene says (see _own_surface)
         sensor_m = np.asarray(raw_m, dtype=np.float32)
-        own_c = _own_surface(dc, sensor_m[np.ix_(cy, cx)], fused_c)
-        behind = (seen & (rel_any > tol.TEMPORAL_SEE_THROUGH_REL) & ~own_c).astype(np.uint8)
+        raw_c = sensor_m[np.ix_(cy, cx)]
+        own_c = _own_surface(dc, raw_c, fused_c)
+        # off the glass, where the frame's sensor refutes the scene's depth: no seed, no
+        # growth, no replaced pixel (see _sensor_refutes)
+        glass_c = None if glass_mask is None else np.asarray(glass_mask, dtype=bool)[np.ix_(cy, cx)]
+        refuted_c = _sensor_refutes(dc, raw_c, fused_c, glass_c)
+        behind = (seen & (rel_any > tol.TEMPORAL_SEE_THROUGH_REL) & ~own_c & ~refuted_c).astype(np.uint8)
         behind &= cv2.morphologyEx(behind, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(behind, connectivity=8)
         out = d.copy()
@@ -473,7 +513,8 @@ class TemporalCorrector:
                 # unseen cells join only when the frame reads far behind the plane there
                 grow = (dc <= 0) | (dc > zpc * (1.0 + tol.TEMPORAL_SEE_THROUGH_REL))
                 cand = (((zpc > 0) & unseen & grow)
-                        | ((behind > 0) & (dc > zpc * (1.0 + tol.TEMPORAL_AGREE_REL)))) & ~confirmed | cells
+                        | ((behind > 0) & (dc > zpc * (1.0 + tol.TEMPORAL_AGREE_REL)))) & ~confirmed \
+                    & ~_sensor_refutes(dc, raw_c, zpc, glass_c) | cells
                 n_c, lab_c = cv2.connectedComponents(cand.astype(np.uint8), connectivity=8)
                 keep = np.unique(lab_c[cells])
                 region = np.isin(lab_c, keep[keep > 0])
@@ -486,7 +527,7 @@ class TemporalCorrector:
             target = cv2.resize(grown, (wc * g, hc * g),
                                 interpolation=cv2.INTER_NEAREST)[:h, :w].astype(bool)
             sel = (target & (zp > 0) & ((out <= 0) | (out > zp * np.float32(1.0 + tol.TEMPORAL_AGREE_REL)))
-                   & ~_own_surface(out, sensor_m, zp))
+                   & ~_own_surface(out, sensor_m, zp) & ~_sensor_refutes(d, sensor_m, zp, glass_mask))
             disagree[sel] = np.abs(out[sel] - zp[sel])
             out[sel] = zp[sel]
             replaced |= sel

@@ -392,3 +392,68 @@ def test_one_good_stored_frame_still_fixes_a_frame_that_sees_through() -> None:
     # far reading its own surface either: replaced as well
     tc, depth, raw, k, pose, pane = _pane_scene(2.0, 5.0, sensor_pane_m=2.0)
     assert tc.step(2, depth, raw, k, pose).pixels_replaced >= 0.9 * pane.sum()
+
+
+def test_one_wrong_stored_frame_does_not_overwrite_an_opening_the_frame_sees() -> None:
+    """Seed 2's walk through the real opening (frames 28 to 42, no glass in view): one stored
+    frame whose own fit was off (frame_0034, robust alone non-glass AbsRel 0.167) put a
+    surface 2 m away where the opening shows the room 5 m behind; the frame reads the room
+    as its own sensor does, off the glass (its mask). Before the rule its opening got the
+    stored frame's plane (all 1920 pixels of it, AbsRel 0.6 on them); off the glass a
+    reading the frame's prior and sensor agree on is never replaced.
+    The same frame with the region in its glass mask (a prior that sees through a pane, as
+    its sensor does) is still fixed from the one stored frame."""
+    tc, depth, raw, k, pose, opening = _pane_scene(2.0, 5.0)
+    no_glass = np.zeros(opening.shape, bool)
+    res = tc.step(2, depth, raw, k, pose, glass_mask=no_glass)
+    assert res.pixels_replaced == 0
+    np.testing.assert_array_equal(res.depth_m, depth)
+    tc, depth, raw, k, pose, pane = _pane_scene(2.0, 5.0)
+    res = tc.step(2, depth, raw, k, pose, glass_mask=pane)
+    assert res.pixels_replaced >= 0.9 * pane.sum()
+    np.testing.assert_allclose(res.depth_m[pane & res.replaced_mask], 2.0, rtol=1e-3)
+
+
+@pytest.mark.slow
+def test_the_walk_through_the_opening_keeps_its_walls(tmp_path: Path) -> None:
+    """Seed 2 (80 frames at 320x240, 8 failing frames), frames 30 to 43: the walk through the
+    real opening, no glass in view. One stored frame whose own fit was off (frame_0034)
+    seeded planes that replaced 20 000 to 43 000 of 76 800 pixels in the frames after it;
+    10.3 % of these frames' non-glass pixels were made more than 10 % wrong (the whole walk:
+    6.9 %). With the sensor the judge off the glass (the frames' masks), none."""
+    root = tmp_path / "walk"
+    write_synthetic_sequence(root, frames=80, seed=2,
+                             config=SequenceConfig(width=320, height=240, prior_failures=8))
+    stems = list_stems(root)[30:44]
+    alone, causal = tmp_path / "alone", tmp_path / "causal"
+    correct_sequence(root, prior=PRIOR, method="robust", out_dir=alone, stems=stems)
+    rep = correct_sequence(root, prior=PRIOR, method="robust", out_dir=causal, stems=stems, temporal="causal")
+    worse = total = 0
+    for stem in stems:
+        s = load_sample(root, stem)
+        gt = s.gt_depth_m
+        assert gt is not None
+        a, b = (read_depth_png(d / f"{stem}.png", s.depth_scale) for d in (alone, causal))
+        c = (s.mask == 0) & (gt > 0)
+        ea, eb = np.abs(a[c] - gt[c]) / gt[c], np.abs(b[c] - gt[c]) / gt[c]
+        worse += int(((eb > 0.1) & (ea <= 0.1)).sum())
+        total += int(c.sum())
+    assert worse <= 0.001 * total, worse / total
+    assert sum(f["pixels_replaced"] for f in rep.temporal) < 1000
+
+
+def test_sensor_refutes_only_off_the_glass_and_only_a_move_away_from_it() -> None:
+    """The rule itself: off the glass the sensor refutes a scene depth that is off it by more
+    than TEMPORAL_AGREE_REL and more than the frame's own depth is; on the glass (a see-through
+    sensor) and without a mask it refutes nothing."""
+    from glassrecon_core.nav.temporal import _sensor_refutes
+
+    raw = np.array([5.0, 5.0, 5.0, 5.0, 0.0, 5.0], np.float32)
+    depth = np.array([5.0, 5.0, 4.0, 5.0, 5.0, 5.0], np.float32)
+    scene = np.array([2.0, 4.8, 4.5, 2.0, 2.0, 2.0], np.float32)
+    glass = np.array([False, False, False, False, False, True])
+    # refuted: 2 m against a 5 m sensor; not: within 8 %, nearer the sensor than the frame
+    # (4.5 against 4.0), no sensor reading, glass
+    np.testing.assert_array_equal(_sensor_refutes(depth, raw, scene, glass),
+                                  [True, False, False, True, False, False])
+    assert not _sensor_refutes(depth, raw, scene, None).any()
