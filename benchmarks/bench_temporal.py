@@ -35,8 +35,18 @@ from glassrecon_core.nav.sequence import correct_sequence
 from glassrecon_core.nav.uncertainty import read_uncertainty
 from glassrecon_core.synthetic.lobby import SequenceConfig, write_synthetic_sequence
 
+#: "made wrong": more than this far off the ground truth (relative) with the temporal step,
+#: within it without.
+WRONG_REL = 0.10
 
-def _frame_stats(root: Path, out: Path, stems: list[str]) -> dict[str, dict[str, float]]:
+
+def _frame_stats(root: Path, out: Path, stems: list[str],
+                 alone_ok: dict[str, np.ndarray] | None = None) -> dict[str, dict[str, float]]:
+    """Per frame (stem -> row): glass AbsRel, uncertainty sums, non-glass AbsRel ("ng_absrel",
+    over the valid non-glass pixels, a missing depth counted 1.0) and, given ``alone_ok``
+    (stem -> (H, W) bool: non-glass pixels within WRONG_REL of the ground truth without the
+    temporal step; filled in when it is an empty dict), the pixels made wrong ("ng_wrong",
+    with "ng_px" the valid non-glass pixels)."""
     res: dict[str, dict[str, float]] = {}
     for stem in stems:
         s = load_sample(root, stem, require_mask=True)
@@ -54,6 +64,16 @@ def _frame_stats(root: Path, out: Path, stems: list[str]) -> dict[str, dict[str,
             if through.any():
                 row["sig_through"] = float(sig[through].mean())
                 row["n_through"] = float(through.sum())
+        ng = (s.mask == 0) & (gt > 1e-6)
+        if ng.any():
+            err_ng = np.where(d > 0, np.abs(gt - d) / np.maximum(gt, 1e-6), 1.0)
+            row["ng_absrel"] = float(err_ng[ng].mean())
+            row["ng_px"] = float(ng.sum())
+            ok = ng & (err_ng <= WRONG_REL)
+            if alone_ok is not None and stem in alone_ok:
+                row["ng_wrong"] = float((alone_ok[stem] & ng & ~ok).sum())
+            elif alone_ok is not None:
+                alone_ok[stem] = ok
         clean = (s.mask == 0) & (s.depth_m > 0) & (d > 0)
         if clean.any():
             row["sig_clean"] = float(sig[clean].mean())
@@ -108,10 +128,28 @@ def _summary(stats: dict[str, dict[str, float]], failing: set[str]) -> dict[str,
     # uncertainty on the failing frames' glass alone (where the prior saw through)
     thr_f = sum(stats[s].get("sig_through", 0) * stats[s].get("n_through", 0) for s in fail)
     n_thr_f = sum(stats[s].get("n_through", 0) for s in fail)
+    ng = [r["ng_absrel"] for r in stats.values() if "ng_absrel" in r]
+    n_ng = sum(r.get("ng_px", 0) for r in stats.values())
+    wrong = [(r["ng_wrong"] / r["ng_px"], s) for s, r in stats.items() if "ng_wrong" in r and r["ng_px"]]
+    worst_ng = max(stats, key=lambda s: stats[s].get("ng_absrel", -1.0))
     return {"fail_mean": fm, "fail_worst": fw, "clean_mean": cm, "clean_worst": cw,
+            "ng_mean": float(np.mean(ng)) if ng else float("nan"),
+            "ng_worst": float(np.max(ng)) if ng else float("nan"), "ng_worst_frame": worst_ng,
+            "made_wrong": (sum(r.get("ng_wrong", 0) for r in stats.values()) / n_ng
+                           if wrong and n_ng else float("nan")),
+            "made_wrong_worst": max(wrong)[0] if wrong else float("nan"),
+            "made_wrong_frame": max(wrong)[1] if wrong and max(wrong)[0] > 0 else None,
             "unc_ratio": (thr / n_thr) / (cl / n_cl) if n_thr and n_cl else float("nan"),
             "unc_ratio_failing": (thr_f / n_thr_f) / (cl / n_cl) if n_thr_f and n_cl else float("nan"),
             "n_fail": len(fail), "n_clean": len(clean)}
+
+
+def _pct(x: float) -> str:
+    return "-" if x != x else f"{100 * x:.2f} %"
+
+
+def _frame(stem: str | None) -> str:
+    return f" ({stem})" if stem else ""
 
 
 def main() -> None:
@@ -139,12 +177,13 @@ def main() -> None:
         stems = sorted(p.stem for p in (root / "images").iterdir())
         rows = []
         for method in a.methods.split(","):
+            alone_ok: dict[str, np.ndarray] = {}  # filled by the run alone, read by the temporal one
             for temporal in (None, "causal"):
                 out = root.parent / f"{root.name}_out_{method}_{temporal or 'alone'}"
                 rep = correct_sequence(root, prior="synthetic-depth", out_dir=out,
                                        request=AlignRequest(method=method, space="auto"),  # type: ignore[arg-type]
                                        temporal=temporal)  # type: ignore[arg-type]
-                stats = _frame_stats(root, out, stems)
+                stats = _frame_stats(root, out, stems, alone_ok)
                 row = {"method": method, "temporal": temporal or "-", **_summary(stats, failing),
                        "refit": sum(1 for f in rep.temporal if f["refit"]),
                        "replaced_frames": sum(1 for f in rep.temporal if f["pixels_replaced"]),
@@ -173,13 +212,16 @@ def main() -> None:
         print("| method | temporal | failing glass AbsRel mean | worst | clean glass AbsRel mean | worst "  # noqa: T201
               "| uncertainty see-through / clean (all; failing frames) | frames/s (median) "
               "| slowest frame ms "
-              "| re-fitted | frames w/ replaced px | map: glass length blocked |")
-        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")  # noqa: T201
+              "| re-fitted | frames w/ replaced px | map: glass length blocked "
+              "| non-glass AbsRel mean | worst frame | non-glass made >10 % wrong: walk | worst frame |")
+        print("| --- " * 16 + "|")  # noqa: T201
         for r in rows:
             print(f"| {r['method']} | {r['temporal']} | {r['fail_mean']:.3f} | {r['fail_worst']:.3f} "  # noqa: T201
                   f"| {r['clean_mean']:.3f} | {r['clean_worst']:.3f} | {r['unc_ratio']:.1f}x; "
                   f"{r['unc_ratio_failing']:.1f}x | {r['fps']:.1f} | {r['worst_ms']:.0f} | {r['refit']} "
-                  f"| {r['replaced_frames']} | {r['map_glass']:.0%} |")
+                  f"| {r['replaced_frames']} | {r['map_glass']:.0%} | {r['ng_mean']:.3f} "
+                  f"| {r['ng_worst']:.3f} ({r['ng_worst_frame']}) | {_pct(r['made_wrong'])} "
+                  f"| {_pct(r['made_wrong_worst'])}{_frame(r['made_wrong_frame'])} |")
         base = {r["method"]: r["fps"] for r in rows if r["temporal"] == "-"}
         for r in rows:
             if r["temporal"] != "-":
