@@ -316,28 +316,40 @@ def test_uncertainty_counts_the_alignment_error_once() -> None:
     np.testing.assert_allclose(u, 1.4826 * 0.02 * depth, rtol=1e-3)  # the larger; not their hypot
 
 
+def _made_wrong(root: Path, alone: Path, temporal: Path, stems: list[str], *,
+                both_depth: bool = False) -> tuple[int, int]:
+    """(non-glass pixels the temporal run puts >10 % off the ground truth where the run alone
+    was within 10 %, valid non-glass pixels) over ``stems``; both_depth: only pixels both
+    runs give a depth."""
+    worse = total = 0
+    for stem in stems:
+        s = load_sample(root, stem)
+        gt = s.gt_depth_m
+        assert gt is not None
+        a, b = (read_depth_png(d / f"{stem}.png", s.depth_scale) for d in (alone, temporal))
+        c = (s.mask == 0) & (gt > 0)
+        if both_depth:
+            c &= (a > 0) & (b > 0)
+        ea, eb = np.abs(a[c] - gt[c]) / gt[c], np.abs(b[c] - gt[c]) / gt[c]
+        worse += int(((eb > 0.1) & (ea <= 0.1)).sum())
+        total += int(c.sum())
+    return worse, total
+
+
 def test_replaced_pixels_do_not_feed_the_fused_scene(tmp_path: Path) -> None:
     """A walk through the real opening (seed 1, 80 frames, 160x120): the pixels a frame took
     from the fused scene (a kept plane) are not stored as that frame's evidence, so one wrong
     replacement cannot seed the next frame's and spread down the walk; temporal then leaves
     the non-glass surfaces as the per-frame fit had them. Share of non-glass pixels temporal
-    made >10 % wrong: 0.98 % when replaced pixels were stored, 0.38 % now (at 320x240: 14.6 %
-    and 0.24 %, seed 1 with 8 failing frames)."""
+    made >10 % wrong: 0.98 % when replaced pixels were stored, 0.38 % once they were not,
+    0.00 % with the sensor the judge off the glass (at 320x240: 14.6 %, 0.24 % and 0.00 %,
+    seed 1 with 8 failing frames)."""
     root = tmp_path / "walk"
     write_synthetic_sequence(root, frames=80, seed=1, config=SequenceConfig(prior_failures=8))
     alone, causal = tmp_path / "alone", tmp_path / "causal"
     correct_sequence(root, prior=PRIOR, method="robust", out_dir=alone)
     correct_sequence(root, prior=PRIOR, method="robust", out_dir=causal, temporal="causal")
-    worse = total = 0
-    for stem in list_stems(root):
-        s = load_sample(root, stem)
-        gt = s.gt_depth_m
-        assert gt is not None
-        a, b = (read_depth_png(d / f"{stem}.png", s.depth_scale) for d in (alone, causal))
-        c = (s.mask == 0) & (gt > 0) & (a > 0) & (b > 0)
-        ea, eb = np.abs(a[c] - gt[c]) / gt[c], np.abs(b[c] - gt[c]) / gt[c]
-        worse += int(((eb > 0.1) & (ea <= 0.1)).sum())
-        total += int(c.sum())
+    worse, total = _made_wrong(root, alone, causal, list_stems(root), both_depth=True)
     assert worse < 0.006 * total, worse / total
     d = np.full((8, 8), 2.0, np.float32)
     mask = np.zeros((8, 8), bool)
@@ -428,16 +440,7 @@ def test_the_walk_through_the_opening_keeps_its_walls(tmp_path: Path) -> None:
     alone, causal = tmp_path / "alone", tmp_path / "causal"
     correct_sequence(root, prior=PRIOR, method="robust", out_dir=alone, stems=stems)
     rep = correct_sequence(root, prior=PRIOR, method="robust", out_dir=causal, stems=stems, temporal="causal")
-    worse = total = 0
-    for stem in stems:
-        s = load_sample(root, stem)
-        gt = s.gt_depth_m
-        assert gt is not None
-        a, b = (read_depth_png(d / f"{stem}.png", s.depth_scale) for d in (alone, causal))
-        c = (s.mask == 0) & (gt > 0)
-        ea, eb = np.abs(a[c] - gt[c]) / gt[c], np.abs(b[c] - gt[c]) / gt[c]
-        worse += int(((eb > 0.1) & (ea <= 0.1)).sum())
-        total += int(c.sum())
+    worse, total = _made_wrong(root, alone, causal, stems)
     assert worse <= 0.001 * total, worse / total
     assert sum(f["pixels_replaced"] for f in rep.temporal) < 1000
 
