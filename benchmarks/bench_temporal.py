@@ -1,12 +1,14 @@
 """Temporal correction benchmark: glass depth on frames whose prior sees through the glass.
 
     python benchmarks/bench_temporal.py [--frames 80] [--size 320x240] [--failures 8] [--seed 0]
-                                        [--methods robust,planes] [--repeats 1] [--keep DIR]
+                                        [--methods robust,planes] [--modes causal,both]
+                                        [--repeats 1] [--keep DIR]
 
 Builds a ``synth-seq`` walk (``--prior-failures``: the frames with the most glass in view get
 a prior that reads the surface behind the pane) in a temp dir, then in this one process,
-side by side, corrects it with each method with and without ``--temporal`` (causal, no
-glass mask given to the aligner). Per frame: glass AbsRel against the ground truth
+side by side, corrects it with each method with and without ``--temporal`` (``--modes``,
+default causal; no glass mask given to the aligner; the temporal step reads the frames'
+masks, off which their sensor is the judge). Per frame: glass AbsRel against the ground truth
 (``evaluation_depths``, the pane's plane) over the glass pixels; mean and WORST over the
 failing frames and over the clean frames (those with glass in view). Uncertainty: mean
 sigma on see-through glass (glass pixels whose sensor depth reads behind the ground truth)
@@ -165,7 +167,9 @@ def main() -> None:
     ap.add_argument("--keep", help="build the walk here (kept) instead of a temp dir")
     ap.add_argument("--no-map", action="store_true", help="skip the maps' glass coverage (needs Open3D)")
     ap.add_argument("--json", help="also write the rows as JSON here")
+    ap.add_argument("--modes", default="causal", help="temporal modes beside the run alone: causal, both")
     a = ap.parse_args()
+    modes = [m for m in a.modes.split(",") if m]
     w, h = (int(v) for v in a.size.split("x"))
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(a.keep) if a.keep else Path(tmp) / "walk"
@@ -178,7 +182,7 @@ def main() -> None:
         rows = []
         for method in a.methods.split(","):
             alone_ok: dict[str, np.ndarray] = {}  # filled by the run alone, read by the temporal one
-            for temporal in (None, "causal"):
+            for temporal in (None, *modes):
                 out = root.parent / f"{root.name}_out_{method}_{temporal or 'alone'}"
                 rep = correct_sequence(root, prior="synthetic-depth", out_dir=out,
                                        request=AlignRequest(method=method, space="auto"),  # type: ignore[arg-type]
@@ -193,9 +197,9 @@ def main() -> None:
                 rows.append(row)
         # speed: both configurations alternated (the machine's load drifts), per-frame medians
         for method in a.methods.split(","):
-            secs: dict[str, list[float]] = {"-": [], "causal": []}
+            secs: dict[str, list[float]] = {"-": [], **{m: [] for m in modes}}
             for _ in range(a.repeats):
-                for temporal in (None, "causal"):
+                for temporal in (None, *modes):
                     rep = correct_sequence(root, prior="synthetic-depth", stems=stems[:a.timed],
                                            out_dir=root.parent / f"{root.name}_timing",
                                            request=AlignRequest(method=method, space="auto"),  # type: ignore[arg-type]
