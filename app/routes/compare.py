@@ -13,7 +13,6 @@ it is now, rebuilt when a method is registered), so a method registered before
 ``create_app`` is in the schema, the validation and the PNG paths.
 """
 
-import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal, TypeVar
@@ -30,7 +29,7 @@ from app.services.compare import AlignResult, CompareService, make_requests, que
 from app.services.images import ImageResult
 from app.services.jobs import DEFAULT_STATUSES, BenchmarkJobs, BenchmarkReport, BenchmarkStatus
 from glassrecon_core.alignment import SpaceChoice, default_methods, method_names, methods
-from glassrecon_core.alignment.registry import registry_version
+from glassrecon_core.alignment.registry import per_registry
 from glassrecon_core.alignment.request import (
     AlignRequest,
     option_schema,
@@ -121,9 +120,9 @@ class RequestModels:
     benchmark_in: type[BaseModel]
 
 
-@functools.cache
-def _models(version: int) -> RequestModels:
-    del version  # the cache key: the registry's state
+@per_registry
+def request_models() -> RequestModels:
+    """The request models of the registry as it is now."""
     names = method_names()
     with_options = tuple(s.name for s in methods() if s.option_names())
     default = default_methods()
@@ -169,11 +168,6 @@ def _models(version: int) -> RequestModels:
                                               "statuses only (default: accepted)")
 
     return RequestModels(method_name, method_options, AlignIn, BenchmarkIn)
-
-
-def request_models() -> RequestModels:
-    """The request models of the registry as it is now."""
-    return _models(registry_version())
 
 
 def _compare(services: ServicesDep) -> CompareService:
@@ -342,17 +336,14 @@ def build_router(models: RequestModels | None = None) -> APIRouter:
     return router
 
 
-@functools.cache
-def _router(version: int) -> APIRouter:
-    del version  # the cache key: the registry's state
-    return build_router()
+_router = per_registry(build_router)
 
 
 def __getattr__(name: str) -> Any:
     """``router``, ``AlignIn``, ``BenchmarkIn``, ``MethodOptions``: of the registry as it
     is now (a method registered later is in them)."""
     if name == "router":
-        return _router(registry_version())
+        return _router()
     models = request_models()
     found = {"AlignIn": models.align_in, "BenchmarkIn": models.benchmark_in,
              "MethodOptions": models.method_options}.get(name)

@@ -4,7 +4,6 @@ Its request model extends the compare page's align request, built from the metho
 registry (:func:`app.routes.compare.request_models`), so ``router`` is rebuilt when a method
 is registered, as the compare routes are."""
 
-import functools
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends
@@ -17,7 +16,7 @@ from app.routes.samples import StemPath
 from app.schemas import ErrorOut
 from app.services.compare import make_requests
 from app.services.probe import PixelValues, ProbeService
-from glassrecon_core.alignment.registry import registry_version
+from glassrecon_core.alignment.registry import per_registry
 
 __all__ = ["build_router", "router"]  # noqa: F822
 
@@ -58,14 +57,11 @@ def build_router() -> APIRouter:
     return router
 
 
-@functools.cache
-def _router(version: int) -> APIRouter:
-    del version  # the cache key: the registry's state
-    return build_router()
+_router = per_registry(build_router)
 
 
 def __getattr__(name: str) -> Any:
     """``router``: of the registry as it is now."""
     if name == "router":
-        return _router(registry_version())
+        return _router()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -17,11 +17,12 @@ point group (each entry point names a module, or a callable run once, that regis
 
 from __future__ import annotations
 
+import functools
 import threading
 from collections.abc import Callable, Collection, Iterator, Sequence
 from collections.abc import Set as AbstractSet
 from dataclasses import MISSING, Field, dataclass, field, fields
-from typing import TYPE_CHECKING, Any, Literal, TypeAlias
+from typing import TYPE_CHECKING, Any, Literal, TypeAlias, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -60,6 +61,7 @@ __all__ = [
     "option_bounds",
     "option_field",
     "register_method",
+    "per_registry",
     "registry_version",
     "unregister_method",
     "uses_glass_mask",
@@ -275,6 +277,22 @@ def registry_version() -> int:
     """A number that changes whenever a method is registered or removed (caches of what is
     derived from the registry, such as the web app's request models, key on it)."""
     return _VERSION[0]
+
+
+_T = TypeVar("_T")
+
+
+def per_registry(build: Callable[[], _T]) -> Callable[[], _T]:
+    """``build`` wrapped to run once per state of the registry (:func:`registry_version`):
+    what is derived from the method set (the web app's request models and routers) is built
+    again only after a method is registered or removed."""
+    cached = functools.cache(lambda _version: build())
+
+    @functools.wraps(build)
+    def current() -> _T:
+        return cached(registry_version())
+
+    return current
 
 
 def methods() -> tuple[MethodSpec, ...]:
