@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, ClassVar, Self
 
 import cv2
 import numpy as np
@@ -102,7 +102,32 @@ PRIORS_DIR = "priors"
 _PRIOR_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 
 
-class Stem(str):
+class _CheckedName(str):
+    """A ``str`` checked once where it enters: :meth:`_pattern` matched whole, no ``..``.
+    ``Cls(text)`` / ``Cls.parse(text)`` raise DatasetError ("invalid <_NOUN> ...")
+    otherwise; a value of the class given again is returned as is."""
+
+    __slots__ = ()
+    _NOUN: ClassVar[str]
+
+    @staticmethod
+    def _pattern() -> re.Pattern[str]:  # the module's, read at each check
+        raise NotImplementedError
+
+    def __new__(cls, text: str) -> Self:
+        if type(text) is cls:
+            return text
+        if not isinstance(text, str) or not cls._pattern().fullmatch(text) or ".." in text:
+            raise DatasetError(f"invalid {cls._NOUN} {text!r}: use letters, digits, '.', '_', '-'")
+        return super().__new__(cls, text)
+
+    @classmethod
+    def parse(cls, text: str) -> Self:
+        """``text`` as this class, or DatasetError."""
+        return cls(text)
+
+
+class Stem(_CheckedName):
     """A sample name, checked once where it enters (a route's path parameter):
     a safe file stem (a letter or digit, then letters, digits, ``._-``, at most 200; no
     ``..``, slashes or absolute paths). A ``str``; what takes a Stem (``sample_paths``,
@@ -113,38 +138,24 @@ class Stem(str):
     for anything else; a Stem given again is returned as is."""
 
     __slots__ = ()
+    _NOUN = "sample name"
 
-    def __new__(cls, text: str) -> Stem:
-        if type(text) is cls:
-            return text
-        if not isinstance(text, str) or not _STEM_RE.fullmatch(text) or ".." in text:
-            raise DatasetError(f"invalid sample name {text!r}: use letters, digits, '.', '_', '-'")
-        return super().__new__(cls, text)
-
-    @classmethod
-    def parse(cls, text: str) -> Stem:
-        """``text`` as a Stem, or DatasetError."""
-        return cls(text)
+    @staticmethod
+    def _pattern() -> re.Pattern[str]:
+        return _STEM_RE
 
 
-class PriorName(str):
+class PriorName(_CheckedName):
     """A prior's folder name (``priors/<name>/``), checked once as :class:`Stem` is: a
     letter or digit, then letters, digits, ``._-``, at most 64, no ``..``.
     ``PriorName(text)`` / ``PriorName.parse(text)`` raise DatasetError otherwise."""
 
     __slots__ = ()
+    _NOUN = "prior name"
 
-    def __new__(cls, text: str) -> PriorName:
-        if type(text) is cls:
-            return text
-        if not isinstance(text, str) or not _PRIOR_NAME_RE.fullmatch(text) or ".." in text:
-            raise DatasetError(f"invalid prior name {text!r}: use letters, digits, '.', '_', '-'")
-        return super().__new__(cls, text)
-
-    @classmethod
-    def parse(cls, text: str) -> PriorName:
-        """``text`` as a PriorName, or DatasetError."""
-        return cls(text)
+    @staticmethod
+    def _pattern() -> re.Pattern[str]:
+        return _PRIOR_NAME_RE
 
 
 def validate_stem(stem: str) -> str:
