@@ -8,6 +8,7 @@ calibrated by ``benchmarks/bench_align_limits.py``). Each method's
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection
 from typing import Any
 
@@ -51,43 +52,37 @@ MAX_SCREENED = 2**30
 MAX_WORK = 500_000_000
 
 
-def _first(given: Collection[str], names: tuple[str, ...], fallback: str) -> str:
-    return next((n for n in names if n in given), fallback)
+def _bound(full: Any, given: Collection[str], factors: tuple[str, ...], limit: int,
+           blame: tuple[str, ...], fallback: str) -> None:
+    """AlignRequestError when the product of the options ``factors`` of ``full`` exceeds
+    ``limit``; it names the first of ``blame`` that was ``given`` (else ``fallback``: an
+    option, or ``options`` itself), and the values (and their product, over two factors)."""
+    values = [int(getattr(full, f)) for f in factors]
+    product = math.prod(values)
+    if product <= limit:
+        return
+    name = next((n for n in blame if n in given), fallback)
+    got = " x ".join(map(str, values)) + (f" = {product}" if len(values) > 2 else "")
+    raise AlignRequestError(f"options.{name}" if name != "options" else name,
+                            f"{' x '.join(factors)} must be at most {limit}, got {got}")
 
 
 def local_limits(full: Any, given: Collection[str]) -> None:
     """The bounds between ``local``'s options (the grid and the pixels drawn); the error
     names one of the options ``given``."""
-    patches = full.rows * full.cols
-    if patches > MAX_PATCHES:
-        name = "rows" if "rows" in given else "cols"
-        raise AlignRequestError(f"options.{name}", f"rows x cols must be at most {MAX_PATCHES}, "
-                                                   f"got {full.rows} x {full.cols}")
-    drawn = patches * full.iterations * full.sample_size
-    if drawn > MAX_DRAWN_PIXELS:
-        name = _first(given, ("iterations", "sample_size", "rows", "cols"), "options")
-        raise AlignRequestError(f"options.{name}" if name != "options" else name,
-                                f"rows x cols x iterations x sample_size must be at most "
-                                f"{MAX_DRAWN_PIXELS}, got {full.rows} x {full.cols} x "
-                                f"{full.iterations} x {full.sample_size} = {drawn}")
+    _bound(full, given, ("rows", "cols"), MAX_PATCHES, ("rows",), "cols")
+    _bound(full, given, ("rows", "cols", "iterations", "sample_size"), MAX_DRAWN_PIXELS,
+           ("iterations", "sample_size", "rows", "cols"), "options")
 
 
 def robust_limits(full: Any, given: Collection[str]) -> None:
     """``local``'s bounds, plus the refinement loops (``top_k x refine_iterations``) and
     the screened pixels of ``robust`` / ``planes``."""
     local_limits(full, given)
-    if full.top_k * full.refine_iterations > MAX_REFINE_LOOPS:
-        name = "top_k" if "top_k" in given else "refine_iterations"
-        raise AlignRequestError(f"options.{name}", f"top_k x refine_iterations must be at most "
-                                                   f"{MAX_REFINE_LOOPS}, got {full.top_k} x "
-                                                   f"{full.refine_iterations}")
-    screened = full.rows * full.cols * full.iterations * full.screen_pixels
-    if screened > MAX_SCREENED:
-        name = _first(given, ("screen_pixels", "iterations", "rows", "cols"), "options")
-        raise AlignRequestError(f"options.{name}" if name != "options" else name,
-                                f"rows x cols x iterations x screen_pixels must be at most "
-                                f"{MAX_SCREENED}, got {full.rows} x {full.cols} x "
-                                f"{full.iterations} x {full.screen_pixels} = {screened}")
+    _bound(full, given, ("top_k", "refine_iterations"), MAX_REFINE_LOOPS, ("top_k",),
+           "refine_iterations")
+    _bound(full, given, ("rows", "cols", "iterations", "screen_pixels"), MAX_SCREENED,
+           ("screen_pixels", "iterations", "rows", "cols"), "options")
 
 
 #
