@@ -433,3 +433,16 @@ def legacy_sqlite3(src: Path, dst: Path, *, distro: Literal["foxy", "galactic", 
     con.commit()
     con.close()
     return dst if metadata else db
+
+
+def import_rosbag_argv(bag: Path, out: Path, args: Sequence[str] = ()) -> list[str]:
+    """``glassrecon import rosbag BAG OUT`` with the default RGB, depth and camera-info topics
+    of :func:`write_rgbd_bag`; ``args`` (flag, value, flag, value, ...) replace a flag's value
+    or are added."""
+    argv = ["import", "rosbag", str(bag), str(out), "--rgb", RGB, "--depth", DEPTH, "--camera-info", INFO]
+    for flag, value in zip(args[::2], args[1::2], strict=True):
+        if flag in argv:
+            argv[argv.index(flag) + 1] = value
+        else:
+            argv += [flag, value]
+    return argv

@@ -21,7 +21,7 @@ from glassrecon_core.io.dataset import (
     write_prior_info,
 )
 from glassrecon_core.nav.sequence import load_sequence
-from tests.bags import DEPTH, INFO, KINDS, RGB, Kind, write_lens_bag, write_rgbd_bag
+from tests.bags import DEPTH, INFO, KINDS, RGB, Kind, import_rosbag_argv, write_lens_bag, write_rgbd_bag
 from tests.core.test_importers_tum import make_tum
 
 pytest.importorskip("rosbags")
@@ -87,13 +87,7 @@ def test_import_errors_exit_2_with_one_line(tmp_path: Path, capsys: pytest.Captu
     bag = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=3, **bag_kw).path
     if args[:1] == ["BAG=missing.bag"]:
         bag, args = tmp_path / "missing.bag", []
-    argv = ["import", "rosbag", str(bag), str(tmp_path / "out"), "--rgb", RGB, "--depth", DEPTH,
-            "--camera-info", INFO]
-    for flag, value in zip(args[::2], args[1::2], strict=True):
-        if flag in argv:
-            argv[argv.index(flag) + 1] = value
-        else:
-            argv += [flag, value]
+    argv = import_rosbag_argv(bag, tmp_path / "out", args)
     capsys.readouterr()
     assert main(argv) == 2
     assert text in _one_line_error(capsys, "import")

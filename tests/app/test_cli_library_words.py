@@ -10,7 +10,7 @@ import pytest
 
 from app.cli import main
 from glassrecon_core.io.importers.layout import RecordingError
-from tests.bags import DEPTH, INFO, RGB, write_rgbd_bag
+from tests.bags import DEPTH, INFO, RGB, import_rosbag_argv, write_rgbd_bag
 from tests.core.test_importers_tum import make_tum
 
 pytest.importorskip("rosbags")
@@ -45,13 +45,7 @@ BAG_ERRORS: list[tuple[str, list[str], str]] = [
 def test_import_rosbag_errors_name_the_flags(tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str,
                                              args: list[str], text: str) -> None:
     bag = write_rgbd_bag(tmp_path / "a.bag", "ros1", frames=3).path
-    argv = ["import", "rosbag", str(bag), str(tmp_path / "out"), "--rgb", RGB, "--depth", DEPTH,
-            "--camera-info", INFO]
-    for flag, value in zip(args[::2], args[1::2], strict=True):
-        if flag in argv:
-            argv[argv.index(flag) + 1] = value
-        else:
-            argv += [flag, value]
+    argv = import_rosbag_argv(bag, tmp_path / "out", args)
     line = _error_line(capsys, argv)
     assert line.startswith("glassrecon import: error: ") and text in line, line
     assert not (tmp_path / "out").exists()
